@@ -1,0 +1,1 @@
+"""The ``rocsafe-dbn`` command line: one module per subcommand, each exposing ``register``."""
