@@ -1,0 +1,180 @@
+"""Nearest-neighbour routes with a spatial index (SPEC section 10, the source's Algorithm 5).
+
+The nearest *unvisited* waypoint is found with a :class:`scipy.spatial.cKDTree` over the
+waypoints that were unvisited when the tree was last built: a query asks for the ``k``
+nearest and skips visited ones, doubling ``k`` when all are visited, and the tree is
+rebuilt over the remaining waypoints once half of its points are gone. Each rebuild
+costs ``O(m log m)`` for ``m`` remaining points and halves ``m``, so the whole route costs
+``O(n log n)`` tree work plus the skipped candidates, instead of the ``O(n^2)`` of a scan.
+
+Ties (equal distances, common on a lattice) go to the lowest waypoint index, so routes
+are deterministic and can be derived by hand.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["UnvisitedIndex", "nearest_neighbour_path", "round_robin_routes"]
+
+# Distances closer than this (relative to the distance itself) count as ties.
+_TIE_RTOL = 1e-12
+
+
+class UnvisitedIndex:
+    """Nearest-unvisited-waypoint queries over a fixed point set, with removal.
+
+    Parameters
+    ----------
+    xy:
+        ``(n, 2)`` float array of waypoint coordinates (metres, planar).
+
+    Notes
+    -----
+    This object is mutable by design (it records which waypoints are taken); it is a
+    working structure inside one route construction, never part of a result.
+    """
+
+    def __init__(self, xy: np.ndarray) -> None:
+        points = np.asarray(xy, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 2:
+            raise ValueError(f"waypoints must be an (n, 2) array, got shape {points.shape}")
+        if not np.isfinite(points).all():
+            raise ValueError("waypoint coordinates must be finite")
+        self._xy = points
+        self._visited = np.zeros(len(points), dtype=bool)
+        self._remaining = len(points)
+        self._rebuild()
+
+    @property
+    def remaining(self) -> int:
+        """Number of waypoints not yet removed."""
+        return self._remaining
+
+    def _rebuild(self) -> None:
+        self._ids = np.flatnonzero(~self._visited)
+        self._tree = cKDTree(self._xy[self._ids]) if len(self._ids) else None
+        self._gone_since_build = 0
+
+    def remove(self, index: int) -> None:
+        """Mark waypoint ``index`` visited."""
+        if self._visited[index]:
+            raise ValueError(f"waypoint {index} was already visited")
+        self._visited[index] = True
+        self._remaining -= 1
+        self._gone_since_build += 1
+        if self._tree is not None and 2 * self._gone_since_build >= len(self._ids):
+            self._rebuild()
+
+    def nearest(self, point: Sequence[float]) -> tuple[int, float]:
+        """The nearest unvisited waypoint to ``point`` and its distance (lowest index on ties)."""
+        if self._remaining == 0 or self._tree is None:
+            raise ValueError("no unvisited waypoints remain")
+        size = len(self._ids)
+        k = min(8, size)
+        while True:
+            dist, pos = self._tree.query(point, k=k)
+            dist = np.atleast_1d(dist)
+            pos = np.atleast_1d(pos)
+            ids = self._ids[pos]
+            alive = ~self._visited[ids]
+            if alive.any():
+                best = dist[alive].min()
+                tied = alive & (dist <= best * (1 + _TIE_RTOL) + 1e-12)
+                # Every candidate tied with the best must be in view before choosing the
+                # lowest index; if the k-th candidate is itself tied, look further.
+                if k == size or dist[-1] > best * (1 + _TIE_RTOL) + 1e-12:
+                    return int(ids[tied].min()), float(best)
+            if k == size:
+                raise AssertionError("unvisited waypoint missing from the index")
+            k = min(2 * k, size)
+
+    def pop_nearest(self, point: Sequence[float]) -> tuple[int, float]:
+        """Like :meth:`nearest`, and remove the waypoint found."""
+        index, dist = self.nearest(point)
+        self.remove(index)
+        return index, dist
+
+
+def nearest_neighbour_path(xy: np.ndarray, start: int = 0) -> np.ndarray:
+    """Open nearest-neighbour path over all waypoints, beginning at waypoint ``start``.
+
+    Parameters
+    ----------
+    xy:
+        ``(n, 2)`` planar coordinates in metres.
+    start:
+        Index of the first waypoint.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` int64 permutation of ``0 .. n-1`` beginning with ``start``.
+
+    Examples
+    --------
+    >>> nearest_neighbour_path(np.array([[0.0, 0.0], [5.0, 0.0], [1.0, 0.0]])).tolist()
+    [0, 2, 1]
+    """
+    points = np.asarray(xy, dtype=float)
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    if not (0 <= start < n):
+        raise ValueError(f"start must be a waypoint index in 0..{n - 1}, got {start}")
+    index = UnvisitedIndex(points)
+    order = [start]
+    index.remove(start)
+    while index.remaining:
+        nxt, _ = index.pop_nearest(points[order[-1]])
+        order.append(nxt)
+    return np.asarray(order, dtype=np.int64)
+
+
+def round_robin_routes(xy: np.ndarray, depot: Sequence[float], drones: int) -> list[np.ndarray]:
+    """The source's nearest-neighbour round robin, without battery limits.
+
+    Drones take turns in the order ``0, 1, ..., K-1, 0, ...``; on its turn a drone appends
+    to its own route the unvisited waypoint nearest to its current position (the depot
+    before its first waypoint).
+
+    Parameters
+    ----------
+    xy:
+        ``(n, 2)`` planar coordinates in metres.
+    depot:
+        ``(2,)`` depot coordinates in the same frame.
+    drones:
+        Number of drones ``K >= 1``.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        ``K`` int64 arrays of waypoint indices, one route per drone (depot legs implied).
+
+    Examples
+    --------
+    Two drones from the origin over four points on a line:
+
+    >>> xy = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
+    >>> [r.tolist() for r in round_robin_routes(xy, (0.0, 0.0), 2)]
+    [[0, 2], [1, 3]]
+    """
+    if not isinstance(drones, (int, np.integer)) or drones < 1:
+        raise ValueError(f"drones must be a positive integer, got {drones!r}")
+    points = np.asarray(xy, dtype=float)
+    here = [np.asarray(depot, dtype=float)] * drones
+    routes: list[list[int]] = [[] for _ in range(drones)]
+    if len(points) == 0:
+        return [np.zeros(0, dtype=np.int64) for _ in range(drones)]
+    index = UnvisitedIndex(points)
+    turn = 0
+    while index.remaining:
+        nxt, _ = index.pop_nearest(here[turn])
+        routes[turn].append(nxt)
+        here[turn] = points[nxt]
+        turn = (turn + 1) % drones
+    return [np.asarray(r, dtype=np.int64) for r in routes]
