@@ -1,0 +1,289 @@
+"""A declared discrete 2-time-slice DBN: variables, the initial network B0 and the transition B->.
+
+The model holds structure and parameters as immutable data; inference compiles it to arrays
+(:mod:`rocsafe_dbn.inference`). Changing a parameter (say a sensor rate) is
+:meth:`TwoTBN.with_cpd`, which swaps one CPD and re-validates; the graph is not rebuilt.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import networkx as nx
+
+from rocsafe_dbn.models.cpds import CPD, cpd_from_dict
+from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.models.variables import Role, Variable, split_reference
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """What "target present" means: H0 is every ``variables`` in state ``absent``."""
+
+    variables: tuple[str, ...]
+    absent: int
+
+
+@dataclass(frozen=True)
+class SearchLayout:
+    """How a search model's agents map onto its variables (one entry per agent).
+
+    ``actions[j]``, ``locations[j]`` and ``readings[j]`` are agent ``j``'s control, location and
+    reading variables; action state ``i`` (for ``i < n``) is ``move_cell_i``, and location state
+    ``i`` is cell ``i`` of ``grid``.
+    """
+
+    grid: Grid = field(compare=False)
+    actions: tuple[str, ...]
+    locations: tuple[str, ...]
+    readings: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class TwoTBN:
+    """A discrete 2-TBN.
+
+    Parameters
+    ----------
+    variables:
+        Every variable, once. Hidden variables have a CPD in both networks, evidence
+        variables only in ``transition``; controls have none (they are set, not modelled).
+    initial:
+        B0: one CPD per hidden variable of slice 0; parents are hidden slice-0 variables.
+    transition:
+        B->: one CPD per hidden and evidence variable of slice ``t``; parents are any
+        non-evidence variable of slice ``t`` or hidden variables of slice ``t-1`` (``"X[t-1]"``).
+    hypothesis:
+        Optional meaning of "target present" for the SPRT.
+    layout:
+        Optional agent layout of a search model (used by ``update(cell, reading)``).
+    """
+
+    variables: tuple[Variable, ...]
+    initial: tuple[CPD, ...]
+    transition: tuple[CPD, ...]
+    hypothesis: Hypothesis | None = None
+    layout: SearchLayout | None = None
+    name: str = "model"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "variables", tuple(self.variables))
+        object.__setattr__(self, "initial", tuple(self.initial))
+        object.__setattr__(self, "transition", tuple(self.transition))
+        self._validate()
+
+    # ---- lookup -------------------------------------------------------------------------
+
+    @property
+    def by_name(self) -> dict[str, Variable]:
+        return {v.name: v for v in self.variables}
+
+    def variable(self, name: str) -> Variable:
+        try:
+            return self.by_name[name]
+        except KeyError:
+            raise ValueError(
+                f"no variable {name!r} in model {self.name!r}; variables: "
+                + ", ".join(v.name for v in self.variables)
+            ) from None
+
+    @property
+    def cardinalities(self) -> dict[str, int]:
+        return {v.name: v.cardinality for v in self.variables}
+
+    def names(self, role: Role) -> tuple[str, ...]:
+        return tuple(v.name for v in self.variables if v.role is role)
+
+    def initial_cpd(self, name: str) -> CPD:
+        return {c.variable: c for c in self.initial}[name]
+
+    def transition_cpd(self, name: str) -> CPD:
+        return {c.variable: c for c in self.transition}[name]
+
+    def slice_order(self, network: str) -> list[str]:
+        """Variables with a CPD in ``network`` (``"initial"`` or ``"transition"``), parents first."""
+        cpds = self.initial if network == "initial" else self.transition
+        graph = nx.DiGraph()
+        graph.add_nodes_from(c.variable for c in cpds)
+        for cpd in cpds:
+            for parent in cpd.parents:
+                name, lag = split_reference(parent)
+                if lag == 0 and name in graph:
+                    graph.add_edge(name, cpd.variable)
+        return list(nx.lexicographical_topological_sort(graph, key=[c.variable for c in cpds].index))
+
+    def with_cpd(self, cpd: CPD, network: str = "transition") -> "TwoTBN":
+        """A copy with ``cpd`` replacing the CPD of the same variable in ``network``."""
+        if network not in ("initial", "transition"):
+            raise ValueError(f"network must be 'initial' or 'transition', got {network!r}")
+        cpds = self.initial if network == "initial" else self.transition
+        if cpd.variable not in {c.variable for c in cpds}:
+            raise ValueError(f"{network} network has no CPD of {cpd.variable!r} to replace")
+        new = tuple(cpd if c.variable == cpd.variable else c for c in cpds)
+        return replace(self, **{network: new})
+
+    # ---- validation ---------------------------------------------------------------------
+
+    def _validate(self) -> None:
+        names = [v.name for v in self.variables]
+        duplicated = {n for n in names if names.count(n) > 1}
+        if duplicated:
+            raise ValueError(f"model {self.name!r}: variables declared twice: {sorted(duplicated)}")
+        by_name = self.by_name
+        hidden = set(self.names(Role.HIDDEN))
+        evidence = set(self.names(Role.EVIDENCE))
+        for network, cpds, needs in (
+            ("initial", self.initial, hidden),
+            ("transition", self.transition, hidden | evidence),
+        ):
+            declared = [c.variable for c in cpds]
+            for name in declared:
+                if name not in by_name:
+                    raise ValueError(f"{network} network: CPD of unknown variable {name!r}")
+                if declared.count(name) > 1:
+                    raise ValueError(f"{network} network: two CPDs of {name!r}")
+                if name not in needs:
+                    raise ValueError(
+                        f"{network} network: {name!r} is a {by_name[name].role.value} variable "
+                        f"and takes no CPD there"
+                    )
+            missing = needs - set(declared)
+            if missing:
+                raise ValueError(f"{network} network: no CPD for {sorted(missing)}")
+            for cpd in cpds:
+                self._validate_parents(network, cpd, by_name, hidden, evidence)
+            cycle = self._find_cycle(cpds)
+            if cycle:
+                raise ValueError(f"{network} network has a cycle within the slice: {' -> '.join(cycle)}")
+        if self.hypothesis is not None:
+            for name in self.hypothesis.variables:
+                if name not in hidden:
+                    raise ValueError(f"hypothesis variable {name!r} is not a hidden variable")
+                if not 0 <= self.hypothesis.absent < by_name[name].cardinality:
+                    raise ValueError(f"hypothesis: absent state {self.hypothesis.absent} out of range")
+
+    @staticmethod
+    def _validate_parents(network: str, cpd: CPD, by_name: Mapping[str, Variable],
+                          hidden: set[str], evidence: set[str]) -> None:
+        cards = {cpd.variable: by_name[cpd.variable].cardinality}
+        for parent in cpd.parents:
+            name, lag = split_reference(parent)
+            if name not in by_name:
+                raise ValueError(f"{network} CPD of {cpd.variable!r}: parent {parent!r} does not exist")
+            if name in evidence:
+                raise ValueError(
+                    f"{network} CPD of {cpd.variable!r}: parent {parent!r} is evidence; evidence "
+                    "variables are leaves"
+                )
+            if network == "initial" and (lag == 1 or name not in hidden):
+                raise ValueError(
+                    f"initial CPD of {cpd.variable!r}: parent {parent!r} must be a hidden variable "
+                    "of slice 0"
+                )
+            if lag == 1 and name not in hidden:
+                raise ValueError(
+                    f"transition CPD of {cpd.variable!r}: previous-slice parent {parent!r} must be hidden"
+                )
+            cards[parent] = by_name[name].cardinality
+        cpd.validate(cards)
+
+    @staticmethod
+    def _find_cycle(cpds: tuple[CPD, ...]) -> list[str]:
+        graph = nx.DiGraph()
+        for cpd in cpds:
+            graph.add_node(cpd.variable)
+            for parent in cpd.parents:
+                name, lag = split_reference(parent)
+                if lag == 0:
+                    graph.add_edge(name, cpd.variable)
+        try:
+            return [edge[0] for edge in nx.find_cycle(graph)]
+        except nx.NetworkXNoCycle:
+            return []
+
+    # ---- files --------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        data: dict[str, Any] = {
+            "format": "rocsafe-dbn/2tbn",
+            "version": FORMAT_VERSION,
+            "name": self.name,
+            "variables": [
+                {"name": v.name, "role": v.role.value, "states": list(v.states)} for v in self.variables
+            ],
+            "initial": [c.to_dict() for c in self.initial],
+            "transition": [c.to_dict() for c in self.transition],
+        }
+        if self.hypothesis is not None:
+            data["hypothesis"] = {"variables": list(self.hypothesis.variables),
+                                  "absent": self.hypothesis.absent}
+        if self.layout is not None:
+            data["layout"] = {
+                "cells": self.layout.grid.coordinates.astype(int).tolist(),
+                "actions": list(self.layout.actions),
+                "locations": list(self.layout.locations),
+                "readings": list(self.layout.readings),
+            }
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "TwoTBN":
+        if data.get("format") != "rocsafe-dbn/2tbn":
+            raise ValueError(f"not a rocsafe-dbn model file (format {data.get('format')!r})")
+        if data.get("version") != FORMAT_VERSION:
+            raise ValueError(f"model file version {data.get('version')!r}; this toolkit reads {FORMAT_VERSION}")
+        roles = {r.value: r for r in Role}
+        variables = []
+        for v in data["variables"]:
+            if v.get("role") not in roles:
+                raise ValueError(f"variable {v.get('name')!r}: role {v.get('role')!r} is not one of {sorted(roles)}")
+            variables.append(Variable(v["name"], tuple(v["states"]), roles[v["role"]]))
+        hypothesis = None
+        if "hypothesis" in data:
+            h = data["hypothesis"]
+            hypothesis = Hypothesis(tuple(h["variables"]), int(h["absent"]))
+        layout = None
+        if "layout" in data:
+            lay = data["layout"]
+            layout = SearchLayout(
+                grid=Grid.from_cells([tuple(c) for c in lay["cells"]]),
+                actions=tuple(lay["actions"]),
+                locations=tuple(lay["locations"]),
+                readings=tuple(lay["readings"]),
+            )
+        return cls(
+            variables=tuple(variables),
+            initial=tuple(cpd_from_dict(c) for c in data["initial"]),
+            transition=tuple(cpd_from_dict(c) for c in data["transition"]),
+            hypothesis=hypothesis,
+            layout=layout,
+            name=data.get("name", "model"),
+        )
+
+    def save(self, path: str | Path) -> None:
+        """Write the model as JSON (written whole, then renamed, so no half file is left)."""
+        path = Path(path)
+        temporary = path.with_suffix(path.suffix + ".tmp")
+        temporary.write_text(json.dumps(self.to_dict()))
+        temporary.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TwoTBN":
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{path}: not valid JSON ({error})") from None
+        return cls.from_dict(data)
+
+    # ---- export -------------------------------------------------------------------------
+
+    def to_pgmpy(self) -> Any:
+        """Export as a pgmpy ``DynamicBayesianNetwork`` (imports pgmpy; small models only)."""
+        from rocsafe_dbn.models.pgmpy_export import to_pgmpy_dbn
+
+        return to_pgmpy_dbn(self)
