@@ -1,0 +1,95 @@
+"""The ``cost_weighted`` strategy: search theory's "probability per unit cost" rule."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.strategies.base import StrategyName, check_batch, check_real, empty_memory
+from rocsafe_dbn.strategies.greedy import pairwise_distances
+from rocsafe_dbn.strategies.ties import break_ties
+
+__all__ = ["CostWeightedStrategy"]
+
+
+@dataclass(frozen=True, eq=False)
+class CostWeightedStrategy:
+    """The cell with the highest belief per unit cost of looking there.
+
+    Score of cell ``i`` for an agent at cell ``a``::
+
+        score_i = b_i / (look_cost + travel_cost * d(a, i))
+
+    with ``b_i`` the agent's belief that the target is in ``i`` and ``d`` the Euclidean distance
+    in cell units; the own cell (``d = 0``) is a candidate. Ties in the score: nearest, then
+    uniformly at random (:func:`~rocsafe_dbn.strategies.ties.break_ties`). Draws ``(R, A)``
+    uniforms per call. Memory: none.
+
+    Why this strategy. Search theory's classical result (Blackwell; Stone, *Theory of Optimal
+    Search*, 1975) for a stationary target is that the look minimising the expected cost of
+    finding it is in the cell maximising ``b_i * P_detect_i / c_i``, posterior probability times
+    detection probability over the cost of the look. Here every cell has the same detection
+    probability ``1 - fnr`` under the agents' model, a constant factor that cannot change the
+    choice, so it is left out. The issue records travel distance because people flying real
+    drones pay for it, while ``saccadic`` jumps across the grid whenever the maximum moves; with
+    the cost of a look made ``look_cost`` plus ``travel_cost`` per cell flown, the rule trades a
+    little time to decision for much shorter flights, and ``travel_cost = 0`` is exactly
+    ``saccadic``, so the experiments can measure that trade-off along one parameter. (With a
+    travel cost the cost depends on where the agent is, which is outside Blackwell's setting;
+    the rule is then the standard myopic index heuristic, not a proven optimum.)
+
+    The alternative considered, the cell with the largest expected reduction in the entropy of
+    the *presence* decision, was rejected because it chooses what ``saccadic`` chooses: a
+    reading at cell ``i`` is Bernoulli(``fpr``) if no target is present and
+    Bernoulli(``fpr + (b_i / P) (1 - fnr - fpr)``) if one is (``P`` = belief in presence), so
+    the mutual information between presence and the reading depends on the cell only through
+    ``b_i``. Mutual information is convex in the channel for a fixed input distribution and zero
+    when the two rows are equal, hence non-decreasing in ``b_i`` whenever ``1 - fnr > fpr``: its
+    argmax is the most probable cell.
+
+    Parameters
+    ----------
+    grid:
+        The cells.
+    look_cost:
+        Cost of one reading, ``> 0`` (the unit of cost).
+    travel_cost:
+        Cost per cell unit flown, ``>= 0``.
+    """
+
+    grid: Grid
+    look_cost: float = 1.0
+    travel_cost: float = 0.1
+    name: ClassVar[StrategyName] = StrategyName.COST_WEIGHTED
+    _costs: np.ndarray = field(init=False, repr=False)
+    _distances: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        look = check_real("look_cost", self.look_cost, low=0.0, low_open=True)
+        travel = check_real("travel_cost", self.travel_cost, low=0.0)
+        object.__setattr__(self, "look_cost", look)
+        object.__setattr__(self, "travel_cost", travel)
+        distances = pairwise_distances(self.grid)
+        costs = look + travel * distances
+        costs.setflags(write=False)
+        object.__setattr__(self, "_costs", costs)
+        object.__setattr__(self, "_distances", distances)
+
+    def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return empty_memory(positions)
+
+    def select(
+        self,
+        belief: np.ndarray,
+        positions: np.ndarray,
+        memory: np.ndarray,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        check_batch(self.grid, belief, positions, memory)
+        n = self.grid.n_cells
+        scores = belief[..., :n] / self._costs[positions]  # (R, A, n)
+        cells = break_ties(scores, self._distances[positions], rng)
+        return cells, memory

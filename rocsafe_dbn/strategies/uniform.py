@@ -1,0 +1,48 @@
+"""The ``random`` strategy: every agent moves to a cell drawn uniformly from all cells."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.strategies.base import StrategyName, check_batch, empty_memory
+
+__all__ = ["RandomStrategy"]
+
+
+@dataclass(frozen=True, eq=False)
+class RandomStrategy:
+    """A cell uniformly at random from all ``n`` cells, the agent's own cell included.
+
+    The baseline of the source's experiments: it ignores the belief entirely. Draws ``(R, A)``
+    integers per call. Memory: none (``m = 0``).
+
+    Examples
+    --------
+    >>> s = RandomStrategy(Grid.lattice(2, 2))
+    >>> rng = np.random.default_rng(1)
+    >>> pos = np.zeros((1, 1), dtype=np.int64)
+    >>> cells, _ = s.select(np.full((1, 1, 5), 0.2), pos, s.initial_memory(pos, rng), rng)
+    >>> cells.shape
+    (1, 1)
+    """
+
+    grid: Grid
+    name: ClassVar[StrategyName] = StrategyName.RANDOM
+
+    def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return empty_memory(positions)
+
+    def select(
+        self,
+        belief: np.ndarray,
+        positions: np.ndarray,
+        memory: np.ndarray,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        check_batch(self.grid, belief, positions, memory)
+        cells = rng.integers(0, self.grid.n_cells, size=positions.shape, dtype=np.int64)
+        return cells, memory
