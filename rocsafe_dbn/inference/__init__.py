@@ -1,0 +1,10 @@
+"""Exact inference on declared 2-TBNs: the generic filter and the grid fast paths.
+
+Imports nothing from ``strategies`` or the simulator (STYLE 1).
+"""
+
+from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator
+from rocsafe_dbn.inference.exact import ExactFilter
+from rocsafe_dbn.inference.grid import BatchGridFilter, GridFilter
+
+__all__ = ["BatchGridFilter", "CompiledModel", "ExactFilter", "GridFilter", "TransitionOperator"]

@@ -1,0 +1,305 @@
+"""The occupancy-grid fast path: a static target and a known agent position (SPEC section 3).
+
+A reading ``r`` at cell ``a`` multiplies the belief of ``a`` by ``hit = P(r | target at a)``
+and every other state (other cells and ``absent``) by ``miss = P(r | not at a)``. Keeping
+unnormalised log-weights ``w`` with a global offset, that is one change,
+``w[a] += log(hit / miss)`` and ``offset += log(miss)``, plus an O(1) update of a running
+total of the cells' weights. So one reading costs O(1) whatever the grid size, and
+
+    log P(e_1:t, X = i) = w[i] + offset,      log P(e_1:t) = offset + log sum_i exp(w[i]).
+
+Precision: the running total loses accuracy only through cancellation, when the weight
+removed from it is large against what remains. The filter keeps a bound on the relative
+error so accrued and recomputes the total exactly (O(n)) as soon as it passes
+``RECOMPUTE_TOLERANCE``, and rebases the weights when one grows far past the reference.
+This is the toolkit's own algorithm (no library offers it); tests prove it equal to
+:class:`~rocsafe_dbn.inference.exact.ExactFilter` and to brute force.
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import Mapping
+
+import numpy as np
+
+from rocsafe_dbn.inference.compiled import CompiledModel
+from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
+from rocsafe_dbn.models.network import TwoTBN
+
+EPS = np.finfo(float).eps
+RECOMPUTE_TOLERANCE = 1e-13  # bound on the running total's relative error before recomputing
+REBASE_GAP = 64.0  # recompute when a weight exceeds the reference by this much (e^64 < 1e28)
+
+
+def grid_sensors(model: TwoTBN) -> tuple[CompiledModel, list[BinarySensorCPD]]:
+    """Check that ``model`` fits the fast path; return its compiled form and sensor CPDs."""
+    compiled = CompiledModel(model)
+    hypothesis = model.hypothesis
+    if model.layout is None or hypothesis is None or len(hypothesis.variables) != 1:
+        raise ValueError(f"model {model.name!r} is not a single-target search model")
+    target = hypothesis.variables[0]
+    if compiled.tracked != (target,):
+        raise ValueError(
+            f"the grid fast path needs {target!r} as the only unknown variable; model "
+            f"{model.name!r} also tracks {[n for n in compiled.tracked if n != target]}"
+        )
+    if not isinstance(model.transition_cpd(target), StaticCPD):
+        raise ValueError(f"the grid fast path needs a static target; {target!r} moves (use ExactFilter)")
+    sensors = []
+    for reading in model.layout.readings:
+        cpd = model.transition_cpd(reading)
+        if not isinstance(cpd, BinarySensorCPD) or cpd.targets != (target,):
+            raise ValueError(f"the grid fast path needs binary sensors of {target!r}; {reading!r} is not one")
+        sensors.append(cpd)
+    if hypothesis.absent != model.variable(target).cardinality - 1:
+        raise ValueError("the grid fast path expects 'absent' as the last target state")
+    return compiled, sensors
+
+
+def _log(x: float) -> float:
+    return float(np.log(x)) if x > 0 else -np.inf
+
+
+class GridFilter:
+    """O(1)-per-reading exact filter of a static-target search model.
+
+    Attributes match :class:`~rocsafe_dbn.inference.exact.ExactFilter`: :attr:`belief`
+    (length ``n+1``, ``absent`` last), :attr:`p_present`, :attr:`log_evidence`,
+    :attr:`log_joint_present`, :attr:`log_joint_absent`, :attr:`prior_log_odds`, and
+    :attr:`most_probable_cell` (ties go to the lowest index).
+
+    Examples
+    --------
+    >>> from rocsafe_dbn.models import search_model
+    >>> f = GridFilter(search_model(2, 2, fpr=0.2, fnr=0.15))
+    >>> _ = f.update((0, 1), 1)
+    >>> round(f.p_present, 4)  # (0.125*0.85 + 0.375*0.2) / (0.125*0.85 + 0.375*0.2 + 0.5*0.2)
+    0.6444
+    """
+
+    def __init__(self, model: TwoTBN) -> None:
+        compiled, sensors = grid_sensors(model)
+        self.model = model
+        self.grid = model.layout.grid
+        self._sensors = [(cpd.fpr, cpd.fnr, cpd.match) for cpd in sensors]
+        prior = compiled.prior()
+        with np.errstate(divide="ignore"):
+            self._w = np.log(prior)
+        self.n = len(prior) - 1
+        self._offset = 0.0
+        self._recompute()
+        self.prior_log_odds = self.log_joint_present - self.log_joint_absent
+        self.readings = 0
+        self.recomputations = 0
+
+    def _recompute(self) -> None:
+        """Exact total, weights rebased to their maximum (folded into the offset)."""
+        top = float(np.max(self._w[: self.n])) if self.n else -np.inf
+        if np.isfinite(top):
+            self._w -= top
+            self._offset += top
+        self._total = float(np.exp(self._w[: self.n]).sum())
+        self._error = 0.0
+        self._heap = [(-w, i) for i, w in enumerate(self._w[: self.n].tolist())]
+        heapq.heapify(self._heap)
+
+    def update(self, cell: int | tuple[int, int], reading: int, agent: int = 0) -> float:
+        """Apply reading ``reading`` (0/1) of agent ``agent``'s sensor at ``cell``.
+
+        Returns the step's log normaliser ``log P(e_t | e_1:t-1)``.
+        """
+        if reading not in (0, 1, True, False):
+            raise ValueError(f"a binary reading is 0 or 1, got {reading!r}")
+        if not 0 <= agent < len(self._sensors):
+            raise ValueError(f"agent {agent} out of range 0..{len(self._sensors) - 1}")
+        fpr, fnr, match = self._sensors[agent]
+        return self.apply(match[self.grid.index(cell)], int(reading), fpr, fnr)
+
+    def apply(self, state: int, reading: int, fpr: float, fnr: float) -> float:
+        """Apply a reading at target state ``state`` with the given sensor rates (O(1))."""
+        hit, miss = (1.0 - fnr, fpr) if reading else (fnr, 1.0 - fpr)
+        before = self.log_evidence
+        if hit == 0.0 or miss == 0.0:
+            self._dense_update(state, hit, miss)
+        else:
+            old = self._w[state]
+            new = old + (np.log(hit) - np.log(miss))
+            self._offset += np.log(miss)
+            self._w[state] = new
+            removed, added = np.exp(old), np.exp(new)
+            total = self._total - removed + added
+            if total <= 0.0 or not np.isfinite(total):
+                self._recompute()
+            else:
+                # Relative rounding error of the subtraction, against what remains.
+                self._error += EPS * (self._total + removed + added) / total
+                self._total = total
+                heapq.heappush(self._heap, (-new, state))
+                if self._error > RECOMPUTE_TOLERANCE or new > REBASE_GAP or len(self._heap) > 4 * self.n + 64:
+                    self._recompute()
+                    self.recomputations += 1
+        self.readings += 1
+        after = self.log_evidence
+        if after == -np.inf:
+            raise ValueError(f"reading {reading} at state {state} has zero probability under the model")
+        return after - before
+
+    def _dense_update(self, state: int, hit: float, miss: float) -> None:
+        """A reading with a zero rate (fpr or fnr of 0 or 1): O(n), exact."""
+        with np.errstate(divide="ignore"):
+            log_hit, log_miss = _log(hit), _log(miss)
+            new = np.full_like(self._w, log_miss)
+            new[state] = log_hit
+            self._w = self._w + new
+        if not np.isfinite(np.max(self._w)):
+            raise ValueError(f"reading at state {state} has zero probability under the model")
+        self._recompute()
+
+    def exclude(self, state: int) -> None:
+        """Condition on "no target at ``state``" (the sequential multi-target search): O(n)."""
+        self._w[state] = -np.inf
+        self._recompute()
+
+    # ---- read-outs ----------------------------------------------------------------------
+
+    @property
+    def log_joint_present(self) -> float:
+        return self._offset + _log(self._total)
+
+    @property
+    def log_joint_absent(self) -> float:
+        return self._offset + float(self._w[self.n])
+
+    @property
+    def log_evidence(self) -> float:
+        """``log P(e_1:t)``."""
+        return float(np.logaddexp(self.log_joint_present, self.log_joint_absent))
+
+    @property
+    def p_present(self) -> float:
+        absent = np.exp(self._w[self.n])
+        return self._total / (self._total + absent)
+
+    @property
+    def belief(self) -> np.ndarray:
+        """Normalised belief, length ``n+1`` (O(n); computed exactly from the weights)."""
+        weights = np.exp(self._w - np.max(self._w))
+        return weights / weights.sum()
+
+    @property
+    def most_probable_cell(self) -> int:
+        """The cell of highest belief (lowest index among ties), O(log n) amortised."""
+        while True:
+            negative, cell = self._heap[0]
+            if -negative == self._w[cell]:
+                return cell
+            heapq.heappop(self._heap)
+
+
+class BatchGridFilter:
+    """Many independent static-target grid beliefs advanced at once (one per Monte Carlo run).
+
+    Parameters
+    ----------
+    prior:
+        ``(R, n+1)`` array of priors (rows may differ, e.g. a Gaussian centred per run).
+
+    All per-run read-outs are ``(R,)`` arrays; :meth:`belief` is ``(R, n+1)``.
+    """
+
+    def __init__(self, prior: np.ndarray) -> None:
+        prior = np.asarray(prior, dtype=float)
+        if prior.ndim != 2 or prior.shape[1] < 2:
+            raise ValueError(f"prior must be an (R, n+1) array, got shape {prior.shape}")
+        if (prior < 0).any() or not np.allclose(prior.sum(axis=1), 1.0, rtol=0, atol=1e-9):
+            raise ValueError("every prior row must be a probability vector (>= 0, summing to 1)")
+        self.runs, width = prior.shape
+        self.n = width - 1
+        with np.errstate(divide="ignore"):
+            self._w = np.log(prior)
+        self._offset = np.zeros(self.runs)
+        self._total = np.zeros(self.runs)
+        self._error = np.zeros(self.runs)
+        self._recompute(np.arange(self.runs))
+        self.prior_log_odds = self.log_joint_present - self.log_joint_absent
+
+    @classmethod
+    def from_model(cls, model: TwoTBN, runs: int) -> "BatchGridFilter":
+        compiled, _ = grid_sensors(model)
+        return cls(np.broadcast_to(compiled.prior(), (runs, compiled.shape[0])))
+
+    def _recompute(self, rows: np.ndarray) -> None:
+        if rows.size == 0:
+            return
+        cells = self._w[rows, : self.n]
+        top = cells.max(axis=1)
+        top = np.where(np.isfinite(top), top, 0.0)
+        self._w[rows] -= top[:, None]
+        self._offset[rows] += top
+        self._total[rows] = np.exp(self._w[rows, : self.n]).sum(axis=1)
+        self._error[rows] = 0.0
+
+    def update(self, rows: np.ndarray, states: np.ndarray, readings: np.ndarray,
+               fpr: float | np.ndarray, fnr: float | np.ndarray) -> None:
+        """Apply one reading to each of the runs ``rows`` (distinct), O(len(rows)).
+
+        ``states`` are target-state indices (cells), ``readings`` 0/1, rates scalars or per row.
+        Rates must lie strictly inside (0, 1).
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        states = np.asarray(states, dtype=np.int64)
+        readings = np.asarray(readings).astype(bool)
+        fpr = np.broadcast_to(np.asarray(fpr, dtype=float), rows.shape)
+        fnr = np.broadcast_to(np.asarray(fnr, dtype=float), rows.shape)
+        if ((fpr <= 0) | (fpr >= 1) | (fnr <= 0) | (fnr >= 1)).any():
+            raise ValueError("the batched fast path needs rates strictly inside (0, 1)")
+        hit = np.where(readings, 1.0 - fnr, fnr)
+        miss = np.where(readings, fpr, 1.0 - fpr)
+        old = self._w[rows, states]
+        new = old + np.log(hit / miss)
+        self._offset[rows] += np.log(miss)
+        self._w[rows, states] = new
+        removed, added = np.exp(old), np.exp(new)
+        before = self._total[rows]
+        total = before - removed + added
+        bad = ~(total > 0) | ~np.isfinite(total)
+        safe_total = np.where(bad, 1.0, total)
+        self._error[rows] += EPS * (before + removed + added) / safe_total
+        self._total[rows] = safe_total
+        needs = bad | (self._error[rows] > RECOMPUTE_TOLERANCE) | (new > REBASE_GAP)
+        self._recompute(rows[needs])
+
+    def exclude(self, rows: np.ndarray, states: np.ndarray) -> None:
+        """Condition runs ``rows`` on "no target at ``states``" (O(n) per row)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        self._w[rows, np.asarray(states, dtype=np.int64)] = -np.inf
+        self._recompute(rows)
+
+    @property
+    def log_joint_present(self) -> np.ndarray:
+        with np.errstate(divide="ignore"):
+            return self._offset + np.log(self._total)
+
+    @property
+    def log_joint_absent(self) -> np.ndarray:
+        return self._offset + self._w[:, self.n]
+
+    @property
+    def log_evidence(self) -> np.ndarray:
+        return np.logaddexp(self.log_joint_present, self.log_joint_absent)
+
+    @property
+    def p_present(self) -> np.ndarray:
+        absent = np.exp(self._w[:, self.n])
+        return self._total / (self._total + absent)
+
+    def belief(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """Normalised beliefs of ``rows`` (all runs by default), shape ``(len(rows), n+1)``."""
+        w = self._w if rows is None else self._w[rows]
+        weights = np.exp(w - w.max(axis=1, keepdims=True))
+        return weights / weights.sum(axis=1, keepdims=True)
+
+    def log_weights(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """Unnormalised log-weights (``log P(e, X=i)`` up to a per-row constant)."""
+        return (self._w if rows is None else self._w[rows]).copy()
