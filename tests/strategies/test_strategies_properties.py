@@ -99,7 +99,9 @@ def test_dropping_rows_keeps_the_other_rows_choices(batch, name, data):
     rng = np.random.default_rng(0)
     memory = s.initial_memory(positions, rng)
     full, full_memory = s.select(belief, positions, memory, rng)
-    sub, sub_memory = s.select(belief[keep], positions[keep], memory[keep], np.random.default_rng(9))
+    sub, sub_memory = s.select(
+        belief[keep], positions[keep], memory[keep], np.random.default_rng(9)
+    )
     assert np.array_equal(full[keep], sub)
     assert np.array_equal(full_memory[keep], sub_memory)
 
