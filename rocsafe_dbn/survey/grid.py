@@ -158,8 +158,9 @@ def waypoint_grid(
         ellipsoid: the lattice is laid in the polygon's local azimuthal-equidistant
         plane, so the geodesic distance between two neighbouring waypoints equals
         ``dy`` or ``dx`` up to the projection's scale error ``(d / R)**2 / 6``
-        (``d`` the distance from the centre, ``R`` the Earth's radius; measured at
-        most 0.3 micrometre per 25 m step over a 5 km area, see the tests). The grid
+        (``d`` the distance from the centre, ``R`` the Earth's radius; measured with
+        ``pyproj.Geod.inv``: at most 0.65 micrometre per 25 m step over a 5 km square,
+        see the tests). The grid
         axes are true north and east at the projection centre and turn away from them
         by the meridian convergence, about ``delta_lon * sin(lat)`` (0.03 degrees
         2.5 km east of the centre at latitude 53 degrees).

@@ -56,13 +56,21 @@ def _ring_array(ring: Any, name: str) -> np.ndarray:
     return array
 
 
+def _collinear(ring: np.ndarray) -> bool:
+    # Twice the area of every triangle (vertex 0, i, i+1), relative to the ring's size.
+    d = ring - ring[0]
+    cross = d[1:-1, 0] * d[2:, 1] - d[1:-1, 1] * d[2:, 0]
+    scale = float(np.abs(d).max()) ** 2
+    return bool(np.abs(cross).max() <= 1e-12 * scale)
+
+
 def _check_ring(ring: np.ndarray, name: str, crs: CRS) -> np.ndarray:
     """Validate one ring; return it open (no closing vertex), read-only."""
     for i, vertex in enumerate(ring):
         if not np.isfinite(vertex).all():
             raise ValueError(f"{name} vertex {i} is not finite: {tuple(vertex.tolist())}")
     if crs is CRS.WGS84:
-        for i, (lon, lat) in enumerate(ring):
+        for i, (lon, lat) in enumerate(ring.tolist()):
             if not -90.0 <= lat <= 90.0:
                 raise ValueError(
                     f"{name} vertex {i} has latitude {lat!r}, outside [-90, 90] "
@@ -81,8 +89,8 @@ def _check_ring(ring: np.ndarray, name: str, crs: CRS) -> np.ndarray:
             f"{name} ring has {distinct} distinct vertices; a polygon needs at least 3"
         )
     if crs is CRS.WGS84:
-        lon = ring[:, 0]
-        jumps = np.abs(np.diff(np.append(lon, lon[0])))
+        lon = ring[:, 0].tolist()
+        jumps = np.abs(np.diff(lon + lon[:1]))
         if (jumps >= 180.0).any():
             i = int(np.argmax(jumps >= 180.0))
             j = (i + 1) % len(ring)
@@ -91,6 +99,8 @@ def _check_ring(ring: np.ndarray, name: str, crs: CRS) -> np.ndarray:
                 f"{j} have longitudes {lon[i]!r} and {lon[j]!r} (a jump of {jumps[i]:.6g} degrees); "
                 "split it at 180 degrees of longitude"
             )
+    if _collinear(ring):
+        raise ValueError(f"{name} ring has zero area: its {len(ring)} vertices are collinear")
     ring = np.ascontiguousarray(ring)
     ring.setflags(write=False)
     return ring
@@ -126,7 +136,7 @@ class SurveyPolygon:
         On a ring that is not ``(n, 2)``, a non-finite vertex, a latitude outside
         ``[-90, 90]`` or longitude outside ``[-180, 180]``, fewer than three distinct
         vertices, a ring crossing the antimeridian, an invalid (for example
-        self-intersecting) polygon, zero area, or a WGS84 polygon reaching farther
+        self-intersecting) polygon, collinear vertices, or a WGS84 polygon reaching farther
         than :data:`MAX_WGS84_RADIUS_M` from its centre.
 
     Examples
@@ -155,8 +165,6 @@ class SurveyPolygon:
         shape = shapely.Polygon(exterior, holes)
         if not shape.is_valid:
             raise ValueError(f"polygon is not valid: {_explain(shape)}")
-        if not shape.area > 0.0:
-            raise ValueError("polygon has zero area (its vertices are collinear)")
 
         projection: LocalProjection | None = None
         local = shape
