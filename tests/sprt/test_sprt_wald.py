@@ -264,7 +264,9 @@ def test_decide_filter_reads_the_three_attributes():
     # The same evidence under the likelihood statistic with p_present = 0.75 (prior odds 3):
     # LR = 10 / 3 < 8.5, continue.
     filt_like = SimpleNamespace(
-        log_joint_present=math.log(0.5), log_joint_absent=math.log(0.05), prior_log_odds=_logit(0.75)
+        log_joint_present=math.log(0.5),
+        log_joint_absent=math.log(0.05),
+        prior_log_odds=_logit(0.75),
     )
     assert LIKELIHOOD.decide_filter(filt_like) is Decision.CONTINUE
     # Batched filter: arrays of one value per run.
