@@ -33,10 +33,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "SPRT",
     "Decision",
     "FilterLike",
     "PresenceThresholds",
-    "SPRT",
     "Statistic",
 ]
 
