@@ -11,7 +11,7 @@ The GeoJSON is a ``FeatureCollection`` of ``Point`` features, ``[lon, lat]`` for
     "projection": {"proj": "aeqd", "datum": "WGS84", "lat_0": ..., "lon_0": ...}   (WGS84 only)
 
 :func:`read_points_geojson` rebuilds the :class:`~rocsafe_dbn.survey.grid.WaypointGrid`
-from it; only ``crs``, ``spacing_m`` and the features are required.
+from it; every member but ``lattice_shape`` is required.
 """
 
 from __future__ import annotations
@@ -97,8 +97,8 @@ def points_from_geojson(document: Mapping[str, Any]) -> WaypointGrid:
     Returns
     -------
     WaypointGrid
-        With ``xy`` at the exact lattice positions ``origin + (col * dx, row * dy)``
-        when ``origin_m`` is present (otherwise the points' own local coordinates).
+        With ``xy`` at the exact lattice positions ``origin + (col * dx, row * dy)``;
+        ``shape`` from ``lattice_shape``, or the cells' extents without it.
 
     Raises
     ------
@@ -147,46 +147,46 @@ def points_from_geojson(document: Mapping[str, Any]) -> WaypointGrid:
         if i >= n or seen[i]:
             raise ValueError(f"feature {k} has index {i}: indices must be 0..{n - 1}, each once")
         seen[i] = True
-        coords[i] = point[:2]
+        try:
+            coords[i] = point[:2]
+        except (TypeError, ValueError):
+            raise ValueError(f"feature {k} has non-numeric coordinates {point!r}") from None
         cells[i] = (r, c)
     if len(np.unique(cells, axis=0)) != n:
         raise ValueError("the points file lists a (row, col) cell twice")
     if not np.isfinite(coords).all():
         raise ValueError("the points file has a non-finite coordinate")
 
+    origin = _pair(document, "origin_m", positive=False)
     projection: LocalProjection | None = None
     lonlat: np.ndarray | None = None
     local = coords
     if crs is CRS.WGS84:
         lonlat = coords
         spec = document.get("projection")
-        if spec is None:
-            projection = LocalProjection.centred_on(lonlat[:, 0], lonlat[:, 1])
-        elif isinstance(spec, Mapping) and spec.get("proj") == "aeqd":
-            lat_0, lon_0 = spec.get("lat_0"), spec.get("lon_0")
-            if not all(isinstance(v, (int, float)) for v in (lat_0, lon_0)):
-                raise ValueError(f'points GeoJSON "projection" needs lat_0 and lon_0, got {spec!r}')
-            projection = LocalProjection(lat_0=float(lat_0), lon_0=float(lon_0))  # type: ignore[arg-type]
-        else:
-            raise ValueError(f'points GeoJSON "projection" must be an aeqd projection, got {spec!r}')
+        lat_0 = spec.get("lat_0") if isinstance(spec, Mapping) else None
+        lon_0 = spec.get("lon_0") if isinstance(spec, Mapping) else None
+        if not (
+            isinstance(spec, Mapping)
+            and spec.get("proj") == "aeqd"
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (lat_0, lon_0))
+        ):
+            raise ValueError(
+                f'points GeoJSON "projection" must be an aeqd projection with lat_0 and lon_0, '
+                f"got {spec!r}"
+            )
+        projection = LocalProjection(lat_0=float(lat_0), lon_0=float(lon_0))  # type: ignore[arg-type]
         local = np.column_stack(projection.to_local(lonlat[:, 0], lonlat[:, 1]))
 
-    steps = cells[:, ::-1] * np.array([dx, dy])
-    if "origin_m" in document:
-        origin = _pair(document, "origin_m", positive=False)
-        lattice = np.asarray(origin) + steps
-        miss = np.hypot(*(local - lattice).T)
-        worst = int(np.argmax(miss))
-        if miss[worst] > LATTICE_MISMATCH_M:
-            raise ValueError(
-                f"point {worst} (row {cells[worst, 0]}, col {cells[worst, 1]}) lies "
-                f"{miss[worst]:.6g} m from its lattice position; the file does not match "
-                f"spacing_m {[dy, dx]} and origin_m {list(origin)}"
-            )
-        xy = lattice
-    else:
-        origin = (float(local[0, 0] - steps[0, 0]), float(local[0, 1] - steps[0, 1]))
-        xy = local
+    xy = np.asarray(origin) + cells[:, ::-1] * np.array([dx, dy])
+    miss = np.hypot(*(local - xy).T)
+    worst = int(np.argmax(miss))
+    if miss[worst] > LATTICE_MISMATCH_M:
+        raise ValueError(
+            f"point {worst} (row {cells[worst, 0]}, col {cells[worst, 1]}) lies "
+            f"{miss[worst]:.6g} m from its lattice position; the file does not match "
+            f"spacing_m {[dy, dx]} and origin_m {list(origin)}"
+        )
     shape = document.get("lattice_shape")
     if isinstance(shape, list) and len(shape) == 2 and all(isinstance(v, int) for v in shape):
         if (cells >= np.asarray(shape)).any():
@@ -196,7 +196,7 @@ def points_from_geojson(document: Mapping[str, Any]) -> WaypointGrid:
         lattice_shape = (int(cells[:, 0].max()) + 1, int(cells[:, 1].max()) + 1)
     return WaypointGrid(
         cells=cells,
-        xy=np.ascontiguousarray(xy, dtype=float),
+        xy=xy,
         lonlat=lonlat,
         spacing=(dy, dx),
         origin=origin,
