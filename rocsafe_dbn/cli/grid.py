@@ -22,17 +22,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "written."
         ),
     )
-    parser.add_argument("polygon", metavar="POLYGON.geojson", help="Polygon, one-part "
-                        "MultiPolygon, Feature or FeatureCollection holding one polygon")
-    parser.add_argument("--spacing", nargs=2, type=float, required=True, metavar=("DY", "DX"),
-                        help="north-south and east-west spacing in metres")
-    parser.add_argument("-o", "--output", metavar="POINTS.geojson",
-                        help="write the points as a GeoJSON FeatureCollection")
+    parser.add_argument(
+        "polygon",
+        metavar="POLYGON.geojson",
+        help="Polygon, one-part MultiPolygon, Feature or FeatureCollection holding one polygon",
+    )
+    parser.add_argument(
+        "--spacing",
+        nargs=2,
+        type=float,
+        required=True,
+        metavar=("DY", "DX"),
+        help="north-south and east-west spacing in metres",
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        metavar="POINTS.geojson",
+        help="write the points as a GeoJSON FeatureCollection",
+    )
     parser.add_argument("--csv", metavar="POINTS.csv", help="write the points as CSV")
-    parser.add_argument("--planar", action="store_true",
-                        help="the file's coordinates are planar x/y metres, not lon/lat")
-    parser.add_argument("--max-points", type=int, default=None, metavar="N",
-                        help="refuse grids with more points than this (default 20000000)")
+    parser.add_argument(
+        "--planar",
+        action="store_true",
+        help="the file's coordinates are planar x/y metres, not lon/lat",
+    )
+    parser.add_argument(
+        "--max-points",
+        type=int,
+        default=None,
+        metavar="N",
+        help="refuse grids with more points than this (default 20000000)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -40,8 +61,10 @@ def _summary(grid: WaypointGrid) -> list[str]:
     dy, dx = grid.spacing
     n_rows, n_cols = grid.shape
     lines = [
-        f"{grid.n_points} points on a {n_rows} x {n_cols} lattice "
-        f"(rows x cols; spacing {dy:g} m north-south, {dx:g} m east-west; {grid.crs.value})"
+        (
+            f"{grid.n_points} points on a {n_rows} x {n_cols} lattice "
+            f"(rows x cols; spacing {dy:g} m north-south, {dx:g} m east-west; {grid.crs.value})"
+        )
     ]
     x_min, y_min = grid.xy.min(axis=0)
     x_max, y_max = grid.xy.max(axis=0)

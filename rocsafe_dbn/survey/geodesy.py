@@ -93,7 +93,7 @@ class LocalProjection:
         return np.asarray(lon, dtype=float), np.asarray(lat, dtype=float)
 
     @classmethod
-    def centred_on(cls, lon: ArrayLike, lat: ArrayLike) -> "LocalProjection":
+    def centred_on(cls, lon: ArrayLike, lat: ArrayLike) -> LocalProjection:
         """The projection centred on the longitude/latitude bounding box of the points.
 
         The caller must have refused rings that cross the antimeridian, so the
@@ -122,5 +122,6 @@ def geodesic_distance(
         Distances in metres (Karney's algorithm through :class:`pyproj.Geod`).
     """
     arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (lon1, lat1, lon2, lat2)))
-    _, _, dist = GEOD.inv(*(a.ravel() for a in arrays))
+    lon_a, lat_a, lon_b, lat_b = (a.ravel() for a in arrays)
+    _, _, dist = GEOD.inv(lon_a, lat_a, lon_b, lat_b)
     return np.asarray(dist, dtype=float).reshape(arrays[0].shape)

@@ -195,9 +195,15 @@ def waypoint_grid(
         raise ValueError(f"polygon must be a SurveyPolygon, got {type(polygon).__name__}")
     dy = _check_spacing("dy", dy)
     dx = _check_spacing("dx", dx)
-    if isinstance(max_points, bool) or not isinstance(max_points, (int, np.integer)) or max_points < 1:
+    if (
+        isinstance(max_points, bool)
+        or not isinstance(max_points, (int, np.integer))
+        or max_points < 1
+    ):
         raise ValueError(f"max_points must be a positive integer, got {max_points!r}")
-    if not (isinstance(tolerance_m, (int, float)) and math.isfinite(tolerance_m) and tolerance_m > 0):
+    if not (
+        isinstance(tolerance_m, (int, float)) and math.isfinite(tolerance_m) and tolerance_m > 0
+    ):
         raise ValueError(f"tolerance_m must be positive and finite, got {tolerance_m!r}")
 
     local = polygon.local_shape

@@ -21,7 +21,7 @@ import json
 import math
 from collections.abc import Mapping
 from os import PathLike
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -81,7 +81,8 @@ def _pair(document: Mapping[str, Any], key: str, positive: bool) -> tuple[float,
     if not ok:
         kind = "two positive numbers" if positive else "two finite numbers"
         raise ValueError(f'points GeoJSON member "{key}" must be {kind}, got {value!r}')
-    return float(value[0]), float(value[1])
+    pair = cast(list[float], value)
+    return float(pair[0]), float(pair[1])
 
 
 def points_from_geojson(document: Mapping[str, Any]) -> WaypointGrid:
@@ -138,12 +139,12 @@ def points_from_geojson(document: Mapping[str, Any]) -> WaypointGrid:
             raise ValueError(f"feature {k} is not a GeoJSON Point")
         if not isinstance(properties, Mapping):
             raise ValueError(f"feature {k} has no properties")
-        values = [properties.get(name) for name in ("index", "row", "col")]
-        if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values):
+        raw = [properties.get(name) for name in ("index", "row", "col")]
+        if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in raw):
             raise ValueError(
                 f"feature {k} needs non-negative integer index, row and col, got {properties!r}"
             )
-        i, r, c = values
+        i, r, c = cast(list[int], raw)
         if i >= n or seen[i]:
             raise ValueError(f"feature {k} has index {i}: indices must be 0..{n - 1}, each once")
         seen[i] = True

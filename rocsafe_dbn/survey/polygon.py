@@ -48,7 +48,9 @@ def _ring_array(ring: Any, name: str) -> np.ndarray:
     try:
         array = np.array(ring, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} ring must be a sequence of coordinate pairs, got {ring!r}") from None
+        raise ValueError(
+            f"{name} ring must be a sequence of coordinate pairs, got {ring!r}"
+        ) from None
     if array.ndim != 2 or array.shape[1] != 2:
         raise ValueError(
             f"{name} ring must be a sequence of coordinate pairs, got an array of shape {array.shape}"
@@ -193,21 +195,21 @@ class SurveyPolygon:
     @classmethod
     def planar(
         cls, exterior: Sequence[Sequence[float]], holes: Sequence[Sequence[Sequence[float]]] = ()
-    ) -> "SurveyPolygon":
+    ) -> SurveyPolygon:
         """A polygon in planar ``(x, y)`` metres."""
         return cls(exterior=exterior, holes=tuple(holes), crs=CRS.PLANAR)  # type: ignore[arg-type]
 
     @classmethod
     def from_lonlat(
         cls, exterior: Sequence[Sequence[float]], holes: Sequence[Sequence[Sequence[float]]] = ()
-    ) -> "SurveyPolygon":
+    ) -> SurveyPolygon:
         """A WGS84 polygon from ``(lon, lat)`` pairs in degrees (GeoJSON order)."""
         return cls(exterior=exterior, holes=tuple(holes), crs=CRS.WGS84)  # type: ignore[arg-type]
 
     @classmethod
     def from_latlon(
         cls, exterior: Sequence[Sequence[float]], holes: Sequence[Sequence[Sequence[float]]] = ()
-    ) -> "SurveyPolygon":
+    ) -> SurveyPolygon:
         """A WGS84 polygon from ``(lat, lon)`` pairs in degrees (the order of SPEC section 10)."""
         swapped = [_ring_array(exterior, "exterior")[:, ::-1]]
         swapped += [_ring_array(h, f"hole {k}")[:, ::-1] for k, h in enumerate(holes)]
@@ -263,9 +265,7 @@ def _polygon_rings(geometry: Mapping[str, Any]) -> list[Any]:
     rings = []
     for k, ring in enumerate(coordinates):
         name = "exterior" if k == 0 else f"hole {k - 1}"
-        if not isinstance(ring, list) or not all(
-            isinstance(p, list) and len(p) >= 2 for p in ring
-        ):
+        if not isinstance(ring, list) or not all(isinstance(p, list) and len(p) >= 2 for p in ring):
             raise ValueError(f"{name} ring must be a list of [lon, lat] positions, got {ring!r}")
         # A third number in a position is an altitude: the survey is 2-D.
         rings.append([p[:2] for p in ring])

@@ -38,8 +38,19 @@ def test_summary_only_writes_nothing(tmp_path, capsys, monkeypatch):
 
 def test_outputs_match_the_python_api(tmp_path, capsys):
     points, table = tmp_path / "points.geojson", tmp_path / "points.csv"
-    code = cli_main.main(["grid", str(REGIONS / "hexagon.geojson"), "--spacing", "32", "38",
-                          "-o", str(points), "--csv", str(table)])
+    code = cli_main.main(
+        [
+            "grid",
+            str(REGIONS / "hexagon.geojson"),
+            "--spacing",
+            "32",
+            "38",
+            "-o",
+            str(points),
+            "--csv",
+            str(table),
+        ]
+    )
     assert code == 0 and f"wrote {points}" in capsys.readouterr().out
     expected = waypoint_grid(read_polygon_geojson(REGIONS / "hexagon.geojson"), 32, 38)
     back = read_points_geojson(points)
@@ -52,10 +63,23 @@ def test_outputs_match_the_python_api(tmp_path, capsys):
 def test_planar_files(tmp_path, capsys):
     # The 100 m x 50 m rectangle at 10 m: 66 points on 6 x 11 (see the grid tests).
     polygon = tmp_path / "rect.geojson"
-    polygon.write_text(json.dumps({"type": "Polygon", "coordinates": [
-        [[0, 0], [100, 0], [100, 50], [0, 50], [0, 0]]]}))
-    code = cli_main.main(["grid", str(polygon), "--spacing", "10", "10", "--planar",
-                          "-o", str(tmp_path / "p.geojson")])
+    polygon.write_text(
+        json.dumps(
+            {"type": "Polygon", "coordinates": [[[0, 0], [100, 0], [100, 50], [0, 50], [0, 0]]]}
+        )
+    )
+    code = cli_main.main(
+        [
+            "grid",
+            str(polygon),
+            "--spacing",
+            "10",
+            "10",
+            "--planar",
+            "-o",
+            str(tmp_path / "p.geojson"),
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0 and out.startswith("66 points on a 6 x 11 lattice")
     assert "x 0..100, y 0..50" in out
@@ -82,14 +106,21 @@ def test_bad_files_give_one_clear_line(tmp_path, capsys):
     assert cli_main.main(["grid", str(tmp_path / "none.geojson"), "--spacing", "1", "1"]) == 2
     assert "No such file" in capsys.readouterr().err
     bowtie = tmp_path / "bowtie.geojson"
-    bowtie.write_text(json.dumps({"type": "Polygon", "coordinates": [
-        [[0, 0], [0.001, 0.001], [0.001, 0], [0, 0.001], [0, 0]]]}))
+    bowtie.write_text(
+        json.dumps(
+            {
+                "type": "Polygon",
+                "coordinates": [[[0, 0], [0.001, 0.001], [0.001, 0], [0, 0.001], [0, 0]]],
+            }
+        )
+    )
     assert cli_main.main(["grid", str(bowtie), "--spacing", "10", "10"]) == 2
     assert "polygon is not valid: Self-intersection" in capsys.readouterr().err
     # Planar metres read as lon/lat: the error says so.
     metres = tmp_path / "metres.geojson"
-    metres.write_text(json.dumps({"type": "Polygon", "coordinates": [
-        [[0, 0], [100, 0], [100, 500], [0, 0]]]}))
+    metres.write_text(
+        json.dumps({"type": "Polygon", "coordinates": [[[0, 0], [100, 0], [100, 500], [0, 0]]]})
+    )
     assert cli_main.main(["grid", str(metres), "--spacing", "10", "10"]) == 2
     err = capsys.readouterr().err
     assert "latitude 500.0, outside [-90, 90]" in err and "planar" in err

@@ -13,15 +13,30 @@ from rocsafe_dbn.survey.polygon import CRS, SurveyPolygon
 GEOD = pyproj.Geod(ellps="WGS84")
 
 # The source's regions, SPEC section 10, (lat, lon) and (dy, dx) in metres.
-RECTANGLE = [(53.2781933786, -9.0671226391), (53.2803800539, -9.067182416),
-             (53.2804392784, -9.0611222377), (53.2782526061, -9.0610624609)]
-TRIANGLE = [(53.2781933786, -9.0671226391), (53.2782526061, -9.0610624609),
-            (53.2803800539, -9.06409255)]
-HEXAGON = [(53.2782526061, -9.0610624609), (53.2803800539, -9.06409255),
-           (53.2781933786, -9.0671226391), (53.27621, -9.0671226391),
-           (53.27402, -9.06409255), (53.27615, -9.0610624609)]
-SOURCE_REGIONS = {"rectangle": (RECTANGLE, 23, 25), "triangle": (TRIANGLE, 23, 25),
-                  "hexagon": (HEXAGON, 32, 38)}
+RECTANGLE = [
+    (53.2781933786, -9.0671226391),
+    (53.2803800539, -9.067182416),
+    (53.2804392784, -9.0611222377),
+    (53.2782526061, -9.0610624609),
+]
+TRIANGLE = [
+    (53.2781933786, -9.0671226391),
+    (53.2782526061, -9.0610624609),
+    (53.2803800539, -9.06409255),
+]
+HEXAGON = [
+    (53.2782526061, -9.0610624609),
+    (53.2803800539, -9.06409255),
+    (53.2781933786, -9.0671226391),
+    (53.27621, -9.0671226391),
+    (53.27402, -9.06409255),
+    (53.27615, -9.0610624609),
+]
+SOURCE_REGIONS = {
+    "rectangle": (RECTANGLE, 23, 25),
+    "triangle": (TRIANGLE, 23, 25),
+    "hexagon": (HEXAGON, 32, 38),
+}
 
 
 def _cells(grid):
@@ -94,8 +109,11 @@ def test_to_grid_feeds_the_search_model():
 
 def _neighbour_pairs(grid, step):
     lookup = {cell: i for i, cell in enumerate(_cells(grid))}
-    pairs = [(i, lookup[(r + step[0], c + step[1])]) for i, (r, c) in enumerate(_cells(grid))
-             if (r + step[0], c + step[1]) in lookup]
+    pairs = [
+        (i, lookup[(r + step[0], c + step[1])])
+        for i, (r, c) in enumerate(_cells(grid))
+        if (r + step[0], c + step[1]) in lookup
+    ]
     return np.array(pairs)
 
 
@@ -105,8 +123,9 @@ def _max_spacing_error(grid):
     worst = 0.0
     for step, spacing in (((1, 0), dy), ((0, 1), dx)):
         a, b = _neighbour_pairs(grid, step).T
-        _, _, dist = GEOD.inv(grid.lonlat[a, 0], grid.lonlat[a, 1],
-                              grid.lonlat[b, 0], grid.lonlat[b, 1])
+        _, _, dist = GEOD.inv(
+            grid.lonlat[a, 0], grid.lonlat[a, 1], grid.lonlat[b, 0], grid.lonlat[b, 1]
+        )
         worst = max(worst, float(np.abs(np.asarray(dist) - spacing).max()))
     return worst
 
@@ -119,8 +138,9 @@ def test_source_rectangle_spacing_on_the_ellipsoid():
 
 def test_five_km_square_spacing_on_the_ellipsoid():
     # 0.045 deg of latitude x 0.075 deg of longitude at 53 N: about 5.0 km x 5.0 km.
-    polygon = SurveyPolygon.from_latlon([(53.0, -9.0), (53.045, -9.0), (53.045, -8.925),
-                                         (53.0, -8.925)])
+    polygon = SurveyPolygon.from_latlon(
+        [(53.0, -9.0), (53.045, -9.0), (53.045, -8.925), (53.0, -8.925)]
+    )
     x_min, y_min, x_max, y_max = polygon.local_shape.bounds
     assert 4900 < x_max - x_min < 5100 and 4900 < y_max - y_min < 5100
     grid = waypoint_grid(polygon, 50, 50)
@@ -140,8 +160,9 @@ def _local_projection(latlon):
     """An aeqd projection built here, independently of the package, about the lon/lat bbox."""
     lat = [p[0] for p in latlon]
     lon = [p[1] for p in latlon]
-    return pyproj.Proj(proj="aeqd", lat_0=(min(lat) + max(lat)) / 2,
-                       lon_0=(min(lon) + max(lon)) / 2, datum="WGS84")
+    return pyproj.Proj(
+        proj="aeqd", lat_0=(min(lat) + max(lat)) / 2, lon_0=(min(lon) + max(lon)) / 2, datum="WGS84"
+    )
 
 
 @pytest.mark.parametrize("name", sorted(SOURCE_REGIONS))
@@ -196,8 +217,12 @@ def test_too_many_points_is_refused_before_allocating():
     ):
         waypoint_grid(square, 0.01, 0.01)
     with pytest.raises(ValueError, match="about 1.002e\\+06 points .* max_points=1000;"):
-        waypoint_grid(SurveyPolygon.planar([(0, 0), (1001, 0), (1001, 1001), (0, 1001)]),
-                      1.0, 1.0, max_points=1000)
+        waypoint_grid(
+            SurveyPolygon.planar([(0, 0), (1001, 0), (1001, 1001), (0, 1001)]),
+            1.0,
+            1.0,
+            max_points=1000,
+        )
 
 
 def test_a_thin_diagonal_polygon_with_a_huge_lattice_is_refused():
@@ -225,8 +250,16 @@ def test_result_arrays_are_read_only_and_consistent():
     grid = waypoint_grid(SurveyPolygon.from_latlon(TRIANGLE), 23, 25)
     assert not grid.cells.flags.writeable and not grid.lonlat.flags.writeable
     with pytest.raises(ValueError, match="lonlat and projection are given exactly when"):
-        WaypointGrid(cells=grid.cells, xy=grid.xy, lonlat=None, spacing=grid.spacing,
-                     origin=grid.origin, shape=grid.shape, crs=CRS.WGS84, projection=None)
+        WaypointGrid(
+            cells=grid.cells,
+            xy=grid.xy,
+            lonlat=None,
+            spacing=grid.spacing,
+            origin=grid.origin,
+            shape=grid.shape,
+            crs=CRS.WGS84,
+            projection=None,
+        )
 
 
 @st.composite

@@ -15,11 +15,14 @@ from rocsafe_dbn.survey.points_io import (
     write_points_csv,
     write_points_geojson,
 )
-from rocsafe_dbn.survey.polygon import CRS, SurveyPolygon
+from rocsafe_dbn.survey.polygon import SurveyPolygon
 
 # The source's triangle, (lat, lon), SPEC section 10.
-TRIANGLE = [(53.2781933786, -9.0671226391), (53.2782526061, -9.0610624609),
-            (53.2803800539, -9.06409255)]
+TRIANGLE = [
+    (53.2781933786, -9.0671226391),
+    (53.2782526061, -9.0610624609),
+    (53.2803800539, -9.06409255),
+]
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +45,12 @@ def _same(a, b):
     else:
         np.testing.assert_array_equal(a.lonlat, b.lonlat)
     assert (a.spacing, a.origin, a.shape, a.crs, a.projection) == (
-        b.spacing, b.origin, b.shape, b.crs, b.projection)
+        b.spacing,
+        b.origin,
+        b.shape,
+        b.crs,
+        b.projection,
+    )
 
 
 def test_wgs84_geojson_is_lon_lat_with_the_lattice_members(wgs84_grid, tmp_path):
@@ -87,7 +95,9 @@ def test_lattice_shape_is_optional(wgs84_grid):
     del document["lattice_shape"]
     # Without it the shape is the cells' extent: the triangle's apex row and east column.
     assert points_from_geojson(document).shape == (
-        int(wgs84_grid.cells[:, 0].max()) + 1, int(wgs84_grid.cells[:, 1].max()) + 1)
+        int(wgs84_grid.cells[:, 0].max()) + 1,
+        int(wgs84_grid.cells[:, 1].max()) + 1,
+    )
 
 
 def _edit(document, change):
@@ -104,19 +114,32 @@ def _edit(document, change):
         (lambda d: d.pop("spacing_m"), '"spacing_m" must be two positive numbers, got None'),
         (lambda d: d.update(spacing_m=[23, 0]), r"must be two positive numbers, got \[23, 0\]"),
         (lambda d: d.update(features=[]), "the points file has no features"),
-        (lambda d: d["features"][3]["geometry"].update(type="LineString"),
-         "feature 3 is not a GeoJSON Point"),
-        (lambda d: d["features"][2]["properties"].pop("row"),
-         "feature 2 needs non-negative integer index, row and col"),
-        (lambda d: d["features"][1]["properties"].update(index=0),
-         r"feature 1 has index 0: indices must be 0..79, each once"),
-        (lambda d: d["features"][1]["properties"].update(
-            row=d["features"][0]["properties"]["row"], col=d["features"][0]["properties"]["col"]),
-         r"lists a \(row, col\) cell twice"),
-        (lambda d: d["features"][5]["geometry"]["coordinates"].__setitem__(1, 53.28),
-         "point 5 .* lies .* m from its lattice position"),
-        (lambda d: d["features"][4]["geometry"].update(coordinates=["a", 1]),
-         r"feature 4 has non-numeric coordinates \['a', 1\]"),
+        (
+            lambda d: d["features"][3]["geometry"].update(type="LineString"),
+            "feature 3 is not a GeoJSON Point",
+        ),
+        (
+            lambda d: d["features"][2]["properties"].pop("row"),
+            "feature 2 needs non-negative integer index, row and col",
+        ),
+        (
+            lambda d: d["features"][1]["properties"].update(index=0),
+            r"feature 1 has index 0: indices must be 0..79, each once",
+        ),
+        (
+            lambda d: d["features"][1]["properties"].update(
+                row=d["features"][0]["properties"]["row"], col=d["features"][0]["properties"]["col"]
+            ),
+            r"lists a \(row, col\) cell twice",
+        ),
+        (
+            lambda d: d["features"][5]["geometry"]["coordinates"].__setitem__(1, 53.28),
+            "point 5 .* lies .* m from its lattice position",
+        ),
+        (
+            lambda d: d["features"][4]["geometry"].update(coordinates=["a", 1]),
+            r"feature 4 has non-numeric coordinates \['a', 1\]",
+        ),
         (lambda d: d.update(projection={"proj": "utm"}), '"projection" must be an aeqd projection'),
         (lambda d: d.pop("projection"), '"projection" must be an aeqd projection .* got None'),
         (lambda d: d.pop("origin_m"), '"origin_m" must be two finite numbers, got None'),

@@ -58,8 +58,11 @@ def test_from_latlon_swaps_to_lonlat_and_projects_about_the_bbox_centre():
         lambda g: {
             "type": "FeatureCollection",
             "features": [
-                {"type": "Feature", "properties": {"role": "depot"},
-                 "geometry": {"type": "Point", "coordinates": [0.5, 0.5]}},
+                {
+                    "type": "Feature",
+                    "properties": {"role": "depot"},
+                    "geometry": {"type": "Point", "coordinates": [0.5, 0.5]},
+                },
                 {"type": "Feature", "properties": {}, "geometry": g},
             ],
         },
@@ -103,18 +106,37 @@ def test_a_projected_crs_object_needs_planar():
     "document, message",
     [
         ({"type": "LineString", "coordinates": [[0, 0], [1, 1]]}, "got GeoJSON type 'LineString'"),
-        ({"type": "MultiPolygon", "coordinates": [[[[0, 0], [1, 0], [1, 1], [0, 0]]]] * 2},
-         "exactly one part here, got 2"),
+        (
+            {"type": "MultiPolygon", "coordinates": [[[[0, 0], [1, 0], [1, 1], [0, 0]]]] * 2},
+            "exactly one part here, got 2",
+        ),
         ({"type": "FeatureCollection", "features": []}, "exactly one Polygon feature, got 0"),
-        ({"type": "FeatureCollection", "features": [
-            {"type": "Feature", "geometry": {"type": "Polygon",
-                                             "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 0]]]}}] * 2},
-         "exactly one Polygon feature, got 2"),
+        (
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "geometry": {
+                            "type": "Polygon",
+                            "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 0]]],
+                        },
+                    }
+                ]
+                * 2,
+            },
+            "exactly one Polygon feature, got 2",
+        ),
         ({"type": "Feature", "geometry": None}, "the Feature has no geometry"),
         ({"type": "Polygon", "coordinates": []}, "needs at least an exterior ring"),
-        ({"type": "Polygon", "coordinates": [[[0, 0], [1], [1, 1]]]}, "exterior ring must be a list"),
-        ({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1]]], "crs": "mercator"},
-         'GeoJSON "crs" must be "planar" or "WGS84"'),
+        (
+            {"type": "Polygon", "coordinates": [[[0, 0], [1], [1, 1]]]},
+            "exterior ring must be a list",
+        ),
+        (
+            {"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1]]], "crs": "mercator"},
+            'GeoJSON "crs" must be "planar" or "WGS84"',
+        ),
     ],
 )
 def test_malformed_geojson_is_refused(document, message):
@@ -134,28 +156,47 @@ def test_unreadable_files(tmp_path):
 @pytest.mark.parametrize(
     "build, message",
     [
-        (lambda: SurveyPolygon.planar([(0, 0), (10, 10), (10, 0), (0, 10)]),
-         r"polygon is not valid: Self-intersection\[5 5\]"),
-        (lambda: SurveyPolygon.planar([(0, 0), (1, 1), (0, 0), (1, 1)]),
-         "exterior ring has 2 distinct vertices; a polygon needs at least 3"),
-        (lambda: SurveyPolygon.planar([(0, 0), (1, 0)]),
-         "exterior ring has 2 distinct vertices"),
-        (lambda: SurveyPolygon.planar([(0, 0), (1, 1), (2, 2)]),
-         "exterior ring has zero area: its 3 vertices are collinear"),
-        (lambda: SurveyPolygon.planar(SQUARE, [[(50, 50), (60, 50), (60, 60)]]),
-         "polygon is not valid: Hole lies outside shell"),
-        (lambda: SurveyPolygon.planar(SQUARE, [[(1, 1), (2, 2), (1, 1)]]),
-         "hole 0 ring has 2 distinct vertices"),
-        (lambda: SurveyPolygon.planar([(0, 0), (1, float("nan")), (1, 1)]),
-         r"exterior vertex 1 is not finite: \(1.0, nan\)"),
-        (lambda: SurveyPolygon.planar([(0, 0, 0), (1, 0, 0), (1, 1, 0)]),
-         r"exterior ring must be a sequence of coordinate pairs, got an array of shape \(3, 3\)"),
-        (lambda: SurveyPolygon.from_lonlat([(0, 0), (1, 0), (1, 95)]),
-         r"exterior vertex 2 has latitude 95.0, outside \[-90, 90\]"),
-        (lambda: SurveyPolygon.from_latlon([(0, 0), (1, 0), (1, -181.5)]),
-         r"exterior vertex 2 has longitude -181.5, outside \[-180, 180\]"),
-        (lambda: SurveyPolygon.from_latlon(TRIANGLE_LATLON, [[(100, 0), (0, 0), (0, 1)]]),
-         "hole 0 vertex 0 has latitude 100.0"),
+        (
+            lambda: SurveyPolygon.planar([(0, 0), (10, 10), (10, 0), (0, 10)]),
+            r"polygon is not valid: Self-intersection\[5 5\]",
+        ),
+        (
+            lambda: SurveyPolygon.planar([(0, 0), (1, 1), (0, 0), (1, 1)]),
+            "exterior ring has 2 distinct vertices; a polygon needs at least 3",
+        ),
+        (lambda: SurveyPolygon.planar([(0, 0), (1, 0)]), "exterior ring has 2 distinct vertices"),
+        (
+            lambda: SurveyPolygon.planar([(0, 0), (1, 1), (2, 2)]),
+            "exterior ring has zero area: its 3 vertices are collinear",
+        ),
+        (
+            lambda: SurveyPolygon.planar(SQUARE, [[(50, 50), (60, 50), (60, 60)]]),
+            "polygon is not valid: Hole lies outside shell",
+        ),
+        (
+            lambda: SurveyPolygon.planar(SQUARE, [[(1, 1), (2, 2), (1, 1)]]),
+            "hole 0 ring has 2 distinct vertices",
+        ),
+        (
+            lambda: SurveyPolygon.planar([(0, 0), (1, float("nan")), (1, 1)]),
+            r"exterior vertex 1 is not finite: \(1.0, nan\)",
+        ),
+        (
+            lambda: SurveyPolygon.planar([(0, 0, 0), (1, 0, 0), (1, 1, 0)]),
+            r"exterior ring must be a sequence of coordinate pairs, got an array of shape \(3, 3\)",
+        ),
+        (
+            lambda: SurveyPolygon.from_lonlat([(0, 0), (1, 0), (1, 95)]),
+            r"exterior vertex 2 has latitude 95.0, outside \[-90, 90\]",
+        ),
+        (
+            lambda: SurveyPolygon.from_latlon([(0, 0), (1, 0), (1, -181.5)]),
+            r"exterior vertex 2 has longitude -181.5, outside \[-180, 180\]",
+        ),
+        (
+            lambda: SurveyPolygon.from_latlon(TRIANGLE_LATLON, [[(100, 0), (0, 0), (0, 1)]]),
+            "hole 0 vertex 0 has latitude 100.0",
+        ),
         (lambda: SurveyPolygon(exterior=SQUARE, crs="planar"), "crs must be a CRS member"),
     ],
 )
