@@ -296,9 +296,13 @@ class BatchGridFilter:
 
     def belief(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Normalised beliefs of ``rows`` (all runs by default), shape ``(len(rows), n+1)``."""
-        w = self._w if rows is None else self._w[rows]
-        weights = np.exp(w - w.max(axis=1, keepdims=True))
-        return weights / weights.sum(axis=1, keepdims=True)
+        # Weights stay within REBASE_GAP of 0 (rebased at recomputation), so exp cannot
+        # overflow and the running totals normalise without another pass over the cells.
+        rows = np.arange(self.runs) if rows is None else np.asarray(rows)
+        weights = np.exp(self._w[rows])
+        norm = self._total[rows] + weights[:, self.n]
+        weights /= norm[:, None]
+        return weights
 
     def log_weights(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Unnormalised log-weights (``log P(e, X=i)`` up to a per-row constant)."""

@@ -1,0 +1,21 @@
+"""The testbed (SPEC sections 6, 8, 9): configuration, the simulated world and agents, and the
+vectorised Monte Carlo engine. The agents never see the world's targets."""
+
+from rocsafe_dbn.simulation.config import (
+    CommsModel,
+    ExperimentConfig,
+    TargetMethod,
+    config_from_dict,
+    default_config,
+    load_config,
+)
+from rocsafe_dbn.simulation.engine import BlockResult, run_block
+from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
+from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
+from rocsafe_dbn.simulation.team import Team, teams
+
+__all__ = [
+    "BlockResult", "CommsModel", "ExperimentConfig", "ExperimentResult", "Records", "ResultStore",
+    "Summary", "TargetMethod", "Team", "config_from_dict", "default_config", "load_config",
+    "run_block", "run_experiment", "summarise", "teams",
+]

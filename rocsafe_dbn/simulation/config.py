@@ -1,0 +1,308 @@
+"""Experiment configuration: TOML files, validated, with the defaults of SPEC section 9.
+
+Every section is a frozen dataclass. An unknown section or key, or a bad value, is a
+``ValueError`` that names it and says what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import enum
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from rocsafe_dbn.models.builders import PriorShape
+from rocsafe_dbn.sprt import Statistic
+from rocsafe_dbn.strategies import StrategyName
+
+
+class TargetMethod(enum.Enum):
+    """How several targets are searched for (SPEC section 7)."""
+
+    SEQUENTIAL = "sequential"
+
+
+class CommsModel(enum.Enum):
+    """How messages between agents fare (SPEC section 8)."""
+
+    PERFECT = "perfect"  # every message arrives
+    INVERSE_DISTANCE = "inverse_distance"  # P(arrive) = min(1, 1/d) within range, 0 beyond
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    rows: int = 10
+    cols: int = 10
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The true sensor of the simulated world."""
+
+    fpr: float = 0.2
+    fnr: float = 0.15
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The agents' belief: their sensor model and prior."""
+
+    fpr: float = 0.2
+    fnr: float = 0.15
+    prior: PriorShape = PriorShape.UNIFORM
+    prior_variance: float = 3.0
+    p_present: float = 0.5
+
+
+@dataclass(frozen=True)
+class SPRTConfig:
+    alpha: float = 0.1
+    beta: float = 0.15
+    statistic: Statistic = Statistic.POSTERIOR
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    strategy: tuple[StrategyName, ...] = (StrategyName.RANDOM,)
+    epsilon: float = 0.2
+    radius: float = 4.0
+    look_cost: float = 1.0
+    travel_cost: float = 1.0
+    agents: int = 1
+    targets: int = 1
+    max_targets: int | None = None  # defaults to ``targets``
+    method: TargetMethod = TargetMethod.SEQUENTIAL
+
+    @property
+    def target_limit(self) -> int:
+        return self.targets if self.max_targets is None else self.max_targets
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """One agent of a heterogeneous team; unset values fall back to the shared sections."""
+
+    strategy: StrategyName | None = None
+    fpr: float | None = None  # modelled
+    fnr: float | None = None
+    true_fpr: float | None = None
+    true_fnr: float | None = None
+    start: tuple[int, int] | None = None
+
+
+@dataclass(frozen=True)
+class CommsConfig:
+    model: CommsModel = CommsModel.PERFECT
+    range: float = float("inf")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    runs: int = 5000
+    seed: int = 0
+    block_size: int = 1000  # runs per random stream: results depend on it, never on batching
+    max_steps: int = 20000
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    grid: GridConfig = field(default_factory=GridConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    sprt: SPRTConfig = field(default_factory=SPRTConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
+    agent: tuple[AgentConfig, ...] = ()
+    comms: CommsConfig = field(default_factory=CommsConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.agent) if self.agent else self.search.agents
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain TOML/JSON-ready values (enums as their strings)."""
+        return _plain(dataclasses.asdict(self))
+
+    def fingerprint(self) -> str:
+        """A short hash of everything that determines one block's results (the result store's
+        key). The number of runs and the strategy list are left out: blocks are stored per
+        strategy and index, so more runs or another strategy reuse what is there."""
+        data = self.to_dict()
+        del data["run"]["runs"]
+        del data["search"]["strategy"]
+        text = json.dumps(data, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def replace_run(self, **changes: Any) -> "ExperimentConfig":
+        return dataclasses.replace(self, run=dataclasses.replace(self.run, **changes))
+
+    def with_strategies(self, names: list[str]) -> "ExperimentConfig":
+        data = self.to_dict()
+        data["search"]["strategy"] = names
+        return config_from_dict(data)
+
+
+SECTIONS: dict[str, type] = {
+    "grid": GridConfig, "sensor": SensorConfig, "model": ModelConfig, "sprt": SPRTConfig,
+    "search": SearchConfig, "comms": CommsConfig, "run": RunConfig,
+}
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a TOML configuration file."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"configuration file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{path}: not valid TOML ({error})") from None
+    try:
+        return config_from_dict(data)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
+
+
+def default_config() -> ExperimentConfig:
+    """The default experiment of SPEC section 9."""
+    return ExperimentConfig()
+
+
+def config_from_dict(data: Mapping[str, Any]) -> ExperimentConfig:
+    """Validate a configuration given as nested dictionaries (as TOML reads it)."""
+    data = copy.deepcopy(dict(data))
+    allowed = sorted([*SECTIONS, "agent"])
+    for key in data:
+        if key not in SECTIONS and key != "agent":
+            raise ValueError(f"unknown section [{key}]; allowed sections: {', '.join(allowed)}")
+    sections: dict[str, Any] = {}
+    for name, cls in SECTIONS.items():
+        section = data.get(name, {})
+        if not isinstance(section, dict):
+            raise ValueError(f"[{name}] must be a table, got {section!r}")
+        sections[name] = _build_section(name, cls, section)
+    agents_raw = data.get("agent", [])
+    if not isinstance(agents_raw, list):
+        raise ValueError("agents are given as [[agent]] tables")
+    agents = tuple(_build_section(f"agent {i + 1}", AgentConfig, a) for i, a in enumerate(agents_raw))
+    config = ExperimentConfig(agent=agents, **sections)
+    _check(config)
+    return config
+
+
+def _build_section(name: str, cls: type, values: Mapping[str, Any]) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    converted: dict[str, Any] = {}
+    for key, value in values.items():
+        if key not in fields:
+            raise ValueError(f"unknown key {key!r} in [{name}]; allowed keys: {', '.join(fields)}")
+        converted[key] = _convert(f"{name}.{key}", fields[key].type, value)
+    return cls(**converted)
+
+
+def _convert(where: str, annotation: Any, value: Any) -> Any:
+    text = str(annotation)
+    enums = {"PriorShape": PriorShape, "Statistic": Statistic, "StrategyName": StrategyName,
+             "TargetMethod": TargetMethod, "CommsModel": CommsModel}
+    if "tuple[StrategyName" in text:
+        names = [value] if isinstance(value, str) else value
+        if not isinstance(names, list) or not names:
+            raise ValueError(f"{where} must be a strategy name or a non-empty list of names")
+        return tuple(_enum(where, StrategyName, v) for v in names)
+    for enum_name, enum_type in enums.items():
+        if text.startswith(enum_name):
+            return None if value is None else _enum(where, enum_type, value)
+    if "tuple[int, int]" in text:
+        if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value)):
+            raise ValueError(f"{where} must be a [row, col] pair of integers, got {value!r}")
+        return (value[0], value[1])
+    if text.startswith("int"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} must be an integer, got {value!r}")
+        return value
+    if text.startswith("float"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{where} must be a number, got {value!r}")
+        return float(value)
+    return value
+
+
+def _enum(where: str, enum_type: type[enum.Enum], value: Any) -> Any:
+    try:
+        return enum_type(value)
+    except ValueError:
+        allowed = ", ".join(repr(m.value) for m in enum_type)
+        raise ValueError(f"{where} = {value!r} is not allowed; allowed: {allowed}") from None
+
+
+def _check(config: ExperimentConfig) -> None:
+    def positive_int(where: str, value: int, minimum: int = 1) -> None:
+        if value < minimum:
+            raise ValueError(f"{where} must be >= {minimum}, got {value!r}")
+
+    def probability(where: str, value: float | None, open_interval: bool = False) -> None:
+        if value is None:
+            return
+        ok = 0.0 < value < 1.0 if open_interval else 0.0 <= value <= 1.0
+        if not ok:
+            bounds = "strictly between 0 and 1" if open_interval else "in [0, 1]"
+            raise ValueError(f"{where} must be {bounds}, got {value!r}")
+
+    positive_int("grid.rows", config.grid.rows)
+    positive_int("grid.cols", config.grid.cols)
+    n = config.grid.rows * config.grid.cols
+    probability("sensor.fpr", config.sensor.fpr)
+    probability("sensor.fnr", config.sensor.fnr)
+    # The agents' model must be informative and strictly inside (0, 1) for the fast path.
+    probability("model.fpr", config.model.fpr, open_interval=True)
+    probability("model.fnr", config.model.fnr, open_interval=True)
+    if config.model.fpr + config.model.fnr >= 1:
+        raise ValueError(f"model.fpr + model.fnr must be < 1 (an informative sensor), got "
+                         f"{config.model.fpr} + {config.model.fnr}")
+    probability("model.p_present", config.model.p_present, open_interval=True)
+    if not config.model.prior_variance > 0:
+        raise ValueError(f"model.prior_variance must be positive, got {config.model.prior_variance!r}")
+    probability("sprt.alpha", config.sprt.alpha, open_interval=True)
+    probability("sprt.beta", config.sprt.beta, open_interval=True)
+    if config.sprt.alpha + config.sprt.beta >= 1:
+        raise ValueError("sprt.alpha + sprt.beta must be < 1")
+    probability("search.epsilon", config.search.epsilon)
+    if not config.search.radius > 0:
+        raise ValueError(f"search.radius must be positive, got {config.search.radius!r}")
+    positive_int("search.agents", config.search.agents)
+    positive_int("search.targets", config.search.targets, minimum=0)
+    if config.search.targets > n:
+        raise ValueError(f"search.targets = {config.search.targets} exceeds the {n} cells of the grid")
+    positive_int("search.max_targets", config.search.target_limit)
+    if config.agent and config.search.agents not in (1, len(config.agent)):
+        raise ValueError(f"search.agents = {config.search.agents} but {len(config.agent)} [[agent]] tables")
+    for i, agent in enumerate(config.agent):
+        for key in ("fpr", "fnr"):
+            probability(f"agent {i + 1}.{key}", getattr(agent, key), open_interval=True)
+        for key in ("true_fpr", "true_fnr"):
+            probability(f"agent {i + 1}.{key}", getattr(agent, key))
+        if agent.start is not None and not (0 <= agent.start[0] < config.grid.rows
+                                            and 0 <= agent.start[1] < config.grid.cols):
+            raise ValueError(f"agent {i + 1}.start {list(agent.start)} is outside the grid")
+    if not config.comms.range > 0:
+        raise ValueError(f"comms.range must be positive, got {config.comms.range!r}")
+    positive_int("run.runs", config.run.runs)
+    positive_int("run.block_size", config.run.block_size)
+    positive_int("run.max_steps", config.run.max_steps)
+    if config.run.seed < 0:
+        raise ValueError(f"run.seed must be a non-negative integer, got {config.run.seed!r}")

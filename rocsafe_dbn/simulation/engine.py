@@ -1,0 +1,286 @@
+"""The Monte Carlo engine: many independent searches advanced at once (SPEC sections 6-9).
+
+One *block* of ``R`` runs is the unit of randomness: its world (true targets, start cells)
+and its search (moves, readings, message losses) come from two streams derived with
+:class:`numpy.random.SeedSequence` from ``(seed, *stream, block)``, so a block's results
+depend on the configuration, the team and the block index only, never on how blocks are
+grouped into batches or spread over processes.
+
+Within a block every step advances all runs that are still searching, vectorised with numpy:
+each agent's belief is one row of a :class:`~rocsafe_dbn.inference.BatchGridFilter`, each
+strategy chooses for all runs at once, and the SPRT tests all rows at once. The agents never
+see the world's targets; the world only answers readings.
+
+Per step (SPEC section 8): every active agent moves, reads, updates its own belief and tests;
+then agents exchange logs. Knowledge is kept as ``known[r, j, k]``, the number of reader
+``k``'s readings that agent ``j`` holds: every agent's log is a prefix of each reader's
+readings, because a message carries the sender's whole log (readings missed earlier arrive
+when two agents next talk) and prefixes are closed under union. So a reading is applied
+exactly once, when ``known`` grows past it.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from rocsafe_dbn.inference import BatchGridFilter
+from rocsafe_dbn.models.builders import PriorShape
+from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig
+from rocsafe_dbn.simulation.team import Team, build_strategy
+from rocsafe_dbn.sprt import SPRT, Decision
+from rocsafe_dbn.strategies import StrategyName
+
+# Strategies that never read the belief: the engine skips computing it for them.
+BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
+TRACE_RUNS = 64  # runs of block 0 whose belief in presence is recorded step by step
+SNAPSHOT_STEPS = (1, 5, 20, 50, 100)
+
+
+@dataclass(frozen=True)
+class BlockResult:
+    """Per-run records of one block. Shapes: ``R`` runs, ``A`` agents, ``K`` max targets.
+
+    ``ttd`` (R,) steps until the last agent stopped; ``found`` (R, K) the team's returned cells
+    (-1 padded; the team's answer is that of the last agent to stop); ``n_found`` (R,);
+    ``targets`` (R, T) true target cells; ``distance`` (R,) total travel of the team in cell
+    units; ``agent_ttd`` (R, A); ``agent_found`` (R, A, K); ``agent_n_found`` (R, A);
+    ``truncated`` (R,) runs stopped by ``max_steps`` undecided; ``trace`` (steps, TRACE_RUNS)
+    belief in presence of agent 0 (block 0 only, NaN after a run stops); ``snapshots``
+    (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped).
+    """
+
+    block: int
+    ttd: np.ndarray
+    found: np.ndarray
+    n_found: np.ndarray
+    targets: np.ndarray
+    distance: np.ndarray
+    agent_ttd: np.ndarray
+    agent_found: np.ndarray
+    agent_n_found: np.ndarray
+    truncated: np.ndarray
+    readings: np.ndarray
+    trace: np.ndarray
+    snapshots: np.ndarray
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+
+
+def block_sizes(runs: int, block_size: int) -> list[int]:
+    """Sizes of the blocks that make up ``runs`` runs (the last may be partial)."""
+    full, rest = divmod(runs, block_size)
+    return [block_size] * full + ([rest] if rest else [])
+
+
+def block_rngs(seed: int, stream: tuple[int, ...], block: int, label: str) -> tuple[np.random.Generator, np.random.Generator]:
+    """The world's and the search's random streams of a block.
+
+    The world stream does not depend on the team, so every team meets the same worlds
+    (common random numbers make strategy comparisons sharper).
+    """
+    team_key = zlib.crc32(label.encode())
+    world = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*stream, block, 0)))
+    search = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*stream, block, 1, team_key)))
+    return world, search
+
+
+def draw_world(config: ExperimentConfig, team: Team, runs: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """True target cells ``(R, T)`` (distinct per run) and start cells ``(R, A)``."""
+    n = config.grid.rows * config.grid.cols
+    keys = rng.random((runs, n))
+    targets = np.argsort(keys, axis=1)[:, : config.search.targets].astype(np.int64)
+    random_starts = rng.integers(0, n, size=(runs, team.size), dtype=np.int64)
+    starts = np.where(team.starts >= 0, team.starts, random_starts)
+    return targets, starts
+
+
+def priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndarray:
+    """The agents' prior ``(R, n+1)``: ``p_present`` spread by the prior shape, then ``absent``.
+
+    The Gaussian prior of SPEC section 9 is centred on the (first) true target of each run,
+    with covariance ``prior_variance * I`` in cell units.
+    """
+    runs, n = len(targets), grid.n_cells
+    p = config.model.p_present
+    if config.model.prior is PriorShape.UNIFORM or targets.shape[1] == 0:
+        shape = np.full((runs, n), 1.0 / n)
+    else:
+        centre = grid.coordinates[targets[:, 0]]
+        squared = ((grid.coordinates[None, :, :] - centre[:, None, :]) ** 2).sum(axis=2)
+        weights = np.exp(-squared / (2.0 * config.model.prior_variance))
+        shape = weights / weights.sum(axis=1, keepdims=True)
+    return np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
+
+
+def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
+              stream: tuple[int, ...] = ()) -> BlockResult:
+    """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment)."""
+    grid = Grid.lattice(config.grid.rows, config.grid.cols)
+    n, A = grid.n_cells, team.size
+    K = config.search.target_limit
+    sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
+    world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
+    targets, positions = draw_world(config, team, runs, world_rng)
+
+    prior = priors(config, grid, targets)
+    filt = BatchGridFilter(np.repeat(prior, A, axis=0))  # row r*A + a: agent a of run r
+    prior_log_odds = filt.prior_log_odds.copy()
+    groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
+    memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
+
+    agent_active = np.ones((runs, A), dtype=bool)
+    agent_ttd = np.zeros((runs, A), dtype=np.int64)
+    agent_found = np.full((runs, A, K), -1, dtype=np.int64)
+    agent_n_found = np.zeros((runs, A), dtype=np.int64)
+    distance = np.zeros((runs, A))
+    n_read = np.zeros((runs, A), dtype=np.int64)
+    known = np.zeros((runs, A, A), dtype=np.int64)
+    history_cell = np.zeros((runs, A, 64), dtype=np.int64)
+    history_value = np.zeros((runs, A, 64), dtype=bool)
+    record_trace = block == 0
+    trace_rows = min(TRACE_RUNS, runs)
+    trace: list[np.ndarray] = []
+    snapshots = np.full((len(SNAPSHOT_STEPS), n + 1), np.nan)
+    agents_index = np.arange(A)
+    needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
+
+    step = 0
+    while agent_active.any() and step < config.run.max_steps:
+        step += 1
+        act = np.flatnonzero(agent_active.any(axis=1))
+        rows = (act[:, None] * A + agents_index).ravel()
+        if needs_belief:
+            belief = filt.belief(rows).reshape(len(act), A, n + 1)
+        else:
+            belief = np.broadcast_to(np.zeros(()), (len(act), A, n + 1))
+        moves = positions[act].copy()
+        for (strategy, agents), g in zip(groups, range(len(groups))):
+            chosen, memories[g][act] = strategy.select(
+                belief[:, agents], positions[act][:, agents], memories[g][act], rng)
+            moves[:, agents] = chosen
+        moving = agent_active[act]
+        moves = np.where(moving, moves, positions[act])
+        distance[act] += grid.distance(positions[act], moves)
+        positions[act] = moves
+
+        # The world answers the readings (the agents never see ``targets``).
+        in_cell = (targets[act][:, None, :] == moves[:, :, None]).any(axis=2)
+        p_one = np.where(in_cell, 1.0 - team.true_fnr, team.true_fpr)
+        values = rng.random((len(act), A)) < p_one
+
+        # Each moving agent logs and applies its own reading, then tests.
+        r_idx, a_idx = np.nonzero(moving)
+        runs_m = act[r_idx]
+        slot = n_read[runs_m, a_idx]
+        if A > 1:
+            if slot.max(initial=0) >= history_cell.shape[2]:
+                history_cell = np.concatenate([history_cell, np.zeros_like(history_cell)], axis=2)
+                history_value = np.concatenate([history_value, np.zeros_like(history_value)], axis=2)
+            history_cell[runs_m, a_idx, slot] = moves[r_idx, a_idx]
+            history_value[runs_m, a_idx, slot] = values[r_idx, a_idx]
+        n_read[runs_m, a_idx] += 1
+        known[runs_m, a_idx, a_idx] += 1
+        own_rows = runs_m * A + a_idx
+        filt.update(own_rows, moves[r_idx, a_idx], values[r_idx, a_idx],
+                    team.model_fpr[a_idx], team.model_fnr[a_idx])
+        _test(sprt, filt, prior_log_odds, own_rows, runs_m, a_idx, K, step, n,
+              agent_active, agent_ttd, agent_found, agent_n_found)
+
+        if A > 1:
+            _exchange(config, grid, team, filt, act, positions, agent_active, known,
+                      history_cell, history_value, rng)
+        if record_trace:
+            present = np.where(agent_active[:trace_rows, 0] | (agent_ttd[:trace_rows, 0] == step),
+                               filt.p_present[np.arange(trace_rows) * A], np.nan)
+            trace.append(present)
+            if step in SNAPSHOT_STEPS and (agent_active[0, 0] or agent_ttd[0, 0] == step):
+                snapshots[SNAPSHOT_STEPS.index(step)] = filt.belief(np.array([0]))[0]
+
+    truncated = agent_active.any(axis=1)
+    agent_ttd[agent_active] = step
+    # The team's answer: the last agent to stop (ties: the one holding most readings).
+    held = known.sum(axis=2)
+    order = agent_ttd * (held.max() + 1) + held
+    last = np.argmax(order, axis=1)
+    run_index = np.arange(runs)
+    return BlockResult(
+        block=block,
+        ttd=agent_ttd.max(axis=1),
+        found=agent_found[run_index, last],
+        n_found=agent_n_found[run_index, last],
+        targets=targets,
+        distance=distance.sum(axis=1),
+        agent_ttd=agent_ttd,
+        agent_found=agent_found,
+        agent_n_found=agent_n_found,
+        truncated=truncated,
+        readings=n_read.sum(axis=1),
+        trace=np.array(trace) if trace else np.zeros((0, trace_rows)),
+        snapshots=snapshots,
+    )
+
+
+def _test(sprt: SPRT, filt: BatchGridFilter, prior_log_odds: np.ndarray, rows: np.ndarray,
+          runs: np.ndarray, agents: np.ndarray, K: int, step: int, n: int,
+          agent_active: np.ndarray, agent_ttd: np.ndarray, agent_found: np.ndarray,
+          agent_n_found: np.ndarray) -> None:
+    """The SPRT on the agents that just read; sequential localisation on acceptance of H1."""
+    if rows.size == 0:
+        return
+    statistic = sprt.log_statistic(filt.log_joint_present[rows], filt.log_joint_absent[rows],
+                                   prior_log_odds[rows])
+    decision = np.atleast_1d(sprt.decide(np.atleast_1d(statistic)))
+    present = decision == Decision.PRESENT
+    if present.any():
+        p_rows, p_runs, p_agents = rows[present], runs[present], agents[present]
+        cells = np.argmax(filt.log_weights(p_rows)[:, :n], axis=1)
+        count = agent_n_found[p_runs, p_agents]
+        agent_found[p_runs, p_agents, count] = cells
+        agent_n_found[p_runs, p_agents] = count + 1
+        done = count + 1 >= K
+        agent_active[p_runs[done], p_agents[done]] = False
+        agent_ttd[p_runs[done], p_agents[done]] = step
+        # Not done: condition on "no target at the recorded cell" and search again (SPEC 7).
+        filt.exclude(p_rows[~done], cells[~done])
+    absent = decision == Decision.ABSENT
+    agent_active[runs[absent], agents[absent]] = False
+    agent_ttd[runs[absent], agents[absent]] = step
+
+
+def _exchange(config: ExperimentConfig, grid: Grid, team: Team, filt: BatchGridFilter,
+              act: np.ndarray, positions: np.ndarray, agent_active: np.ndarray, known: np.ndarray,
+              history_cell: np.ndarray, history_value: np.ndarray, rng: np.random.Generator) -> None:
+    """One simultaneous round of messages; each active agent applies the readings it lacked."""
+    A = team.size
+    pos = positions[act]
+    draws = rng.random((len(act), A, A))  # drawn whatever the model, to keep streams aligned
+    if config.comms.model is CommsModel.PERFECT:
+        arrive = np.ones((len(act), A, A), dtype=bool)
+    else:
+        d = grid.distance(pos[:, :, None], pos[:, None, :])
+        p = np.where(d <= 1.0, 1.0, 1.0 / np.maximum(d, 1.0))
+        p = np.where(d > config.comms.range, 0.0, p)
+        arrive = draws < p
+    arrive |= np.eye(A, dtype=bool)  # arrive[r, i, j]: i's log reaches j
+    before = known[act]
+    # after[r, j, k] = max over senders i reaching j of before[r, i, k]
+    offered = np.where(arrive[:, :, :, None], before[:, :, None, :], 0)
+    after = np.maximum(before, offered.max(axis=1))
+    known[act] = after
+    receivers = agent_active[act]
+    for k in range(A):
+        gap = np.where(receivers, after[:, :, k] - before[:, :, k], 0)
+        gap[:, k] = 0
+        level = 0
+        while (gap > level).any():
+            r_idx, j_idx = np.nonzero(gap > level)
+            index = before[r_idx, j_idx, k] + level
+            run = act[r_idx]
+            filt.update(run * A + j_idx, history_cell[run, k, index], history_value[run, k, index],
+                        team.model_fpr[k], team.model_fnr[k])
+            level += 1
