@@ -305,8 +305,8 @@ def _agents(
             Variable(reading, ("0", "1"), Role.EVIDENCE),
         ]
         initial += [
-            TabularCPD(loc, (), np.eye(n)[start]),
-            TabularCPD(status, (), np.eye(len(status_states))[0]),
+            TabularCPD(loc, (), _one_hot(n, start)),
+            TabularCPD(status, (), _one_hot(len(status_states), 0)),
         ]
         transition += [
             SwitchCPD(loc, (action, previous(loc)), sources=loc_sources, constants=loc_constants,
@@ -327,6 +327,13 @@ def _agents(
         readings=tuple(v.name for v in variables if v.role is Role.EVIDENCE),
     )
     return variables, initial, transition, layout
+
+
+def _one_hot(size: int, index: int) -> np.ndarray:
+    """Point mass on ``index``, built in O(size) (``np.eye(size)[index]`` needs size^2 memory)."""
+    vector = np.zeros(size)
+    vector[index] = 1.0
+    return vector
 
 
 def _check_probability(name: str, value: float) -> None:
