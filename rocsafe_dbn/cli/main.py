@@ -14,7 +14,7 @@ import sys
 
 # Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = [
-    "rocsafe_dbn.cli.demo",
+    "rocsafe_dbn.cli.simulate",
     "rocsafe_dbn.cli.grid",
 ]
 

@@ -1,0 +1,69 @@
+"""``rocsafe-dbn simulate``: Monte Carlo search experiments from a TOML configuration."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from rocsafe_dbn.strategies import StrategyName
+
+DEFAULT_STRATEGIES = [s.value for s in StrategyName]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "simulate",
+        help="run Monte Carlo searches and report time to decision and error rates",
+        description="Run N simulated searches per strategy. Without CONFIG, the built-in default "
+                    "experiment of SPEC section 9 (10 x 10 grid, fpr 0.2, fnr 0.15, 5000 runs) "
+                    "for every strategy.",
+    )
+    parser.add_argument("config", nargs="?", help="TOML configuration file")
+    parser.add_argument("--runs", type=int, help="runs per strategy (overrides [run] runs)")
+    parser.add_argument("--seed", type=int, help="random seed (overrides [run] seed)")
+    parser.add_argument("--strategy", action="append", metavar="NAME",
+                        help=f"strategy to run (repeatable): {', '.join(DEFAULT_STRATEGIES)}")
+    parser.add_argument("--json", action="store_true", help="print one JSON document")
+    parser.add_argument("--out", metavar="DIR", default="results",
+                        help="result store and figures (default: ./results; rerunning resumes)")
+    parser.add_argument("--no-store", action="store_true", help="keep nothing on disk")
+    parser.add_argument("--workers", type=int, default=1, help="local worker processes")
+    parser.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rocsafe_dbn.simulation import config_from_dict, default_config, load_config, run_experiment
+    from rocsafe_dbn.simulation.report import text_table, write_figures
+
+    if args.config:
+        config = load_config(args.config)
+    else:
+        config = default_config().with_strategies(DEFAULT_STRATEGIES)
+    if args.strategy:
+        config = config.with_strategies(args.strategy)
+    changes = {}
+    if args.runs is not None:
+        changes["runs"] = args.runs
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if changes:
+        data = config.to_dict()
+        data["run"].update(changes)
+        config = config_from_dict(data)
+    out = None if args.no_store else Path(args.out)
+    result = run_experiment(config, out=out, workers=args.workers, progress=not args.json)
+    figures = []
+    if out is not None and not args.no_plots:
+        figures = write_figures(result, out / config.fingerprint() / "figures")
+    if args.json:
+        print(json.dumps({"results": [s.to_json() for s in result.summaries]}, indent=2))
+        return 0
+    print(text_table(result))
+    if result.loaded_blocks:
+        print(f"\n(resumed: {result.loaded_blocks} block(s) loaded from {out})", file=sys.stderr)
+    if figures:
+        print(f"\nfigures: {figures[0].parent}")
+    return 0

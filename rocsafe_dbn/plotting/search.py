@@ -1,0 +1,93 @@
+"""Figures of Monte Carlo searches (SPEC section 9)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from rocsafe_dbn.sprt import SPRT  # noqa: E402
+
+
+def ttd_histograms(records: Sequence, bins: int = 40) -> Figure:
+    """One histogram of time to decision per team (``records``: :class:`Records`)."""
+    fig, axes = plt.subplots(len(records), 1, figsize=(7, 2.2 * len(records)), squeeze=False,
+                             sharex=True)
+    top = max(float(np.percentile(r.arrays["ttd"], 99)) for r in records)
+    edges = np.linspace(0, max(top, 1.0), bins + 1)
+    for ax, rec in zip(axes[:, 0], records):
+        ttd = rec.arrays["ttd"]
+        ax.hist(ttd, bins=edges, color="tab:blue", alpha=0.8)
+        ax.axvline(ttd.mean(), color="k", linestyle="--", linewidth=1, label=f"mean {ttd.mean():.1f}")
+        ax.set_ylabel("runs")
+        ax.set_title(rec.label, fontsize=10, loc="left")
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("time to decision (readings); 99th percentile shown")
+    fig.tight_layout()
+    return fig
+
+
+def belief_traces(record, sprt: SPRT, prior_log_odds: float, max_traces: int = 6) -> Figure:
+    """Belief in presence over time for a few runs of block 0, with both SPRT thresholds.
+
+    Runs that stopped wrongly (concluded absent, or returned a cell with no target) are
+    drawn first in red, so at least one is shown when the block has any.
+    """
+    trace = record.trace
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    if trace.size == 0:
+        ax.text(0.5, 0.5, "no trace recorded", ha="center")
+        return fig
+    runs = trace.shape[1]
+    a = record.arrays
+    found, targets = a["found"][:runs], a["targets"][:runs]
+    correct = ((found[:, :, None] == targets[:, None, :]) & (found[:, :, None] >= 0)).any(2).sum(1)
+    wrong = np.flatnonzero((a["n_found"][:runs] != correct) | (a["n_found"][:runs] == 0))
+    right = np.flatnonzero(~np.isin(np.arange(runs), wrong))
+    chosen = list(wrong[:2]) + list(right[: max_traces - min(len(wrong), 2)])
+    steps = np.arange(1, trace.shape[0] + 1)
+    for i in chosen:
+        colour = "tab:red" if i in wrong else "tab:blue"
+        ax.plot(steps, trace[:, i], color=colour, linewidth=1, alpha=0.8)
+    thresholds = sprt.presence_thresholds(prior_log_odds)
+    ax.axhline(thresholds.upper, color="k", linestyle="--", linewidth=1,
+               label=f"accept present ({thresholds.upper:.3f})")
+    ax.axhline(thresholds.lower, color="k", linestyle=":", linewidth=1,
+               label=f"accept absent ({thresholds.lower:.3f})")
+    ax.set_xlabel("step")
+    ax.set_ylabel("P(target present | readings)")
+    ax.set_ylim(0, 1)
+    ax.set_title(f"{record.label}: belief traces (red: stopped wrongly)", fontsize=10)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def belief_maps(beliefs: np.ndarray, rows: int, cols: int, steps: Sequence[int],
+                targets: Sequence[int] = ()) -> Figure:
+    """Heat maps of beliefs (``(k, n+1)``, ``absent`` last) at the given steps."""
+    shown = [(s, b) for s, b in zip(steps, beliefs) if np.isfinite(b).all()]
+    fig, axes = plt.subplots(1, max(len(shown), 1), figsize=(3 * max(len(shown), 1), 3), squeeze=False)
+    for ax, (step, belief) in zip(axes[0], shown):
+        image = ax.imshow(belief[:-1].reshape(rows, cols), cmap="viridis", origin="upper")
+        for t in targets:
+            ax.plot(t % cols, t // cols, marker="x", color="red", markersize=8)
+        ax.set_title(f"step {step}, P(absent) = {belief[-1]:.2f}", fontsize=9)
+        ax.set_xticks([]), ax.set_yticks([])
+        fig.colorbar(image, ax=ax, fraction=0.046)
+    fig.tight_layout()
+    return fig
+
+
+def save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,78 @@
+"""Tables and figures of an experiment: plain text, Markdown, CSV and PNG."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from rocsafe_dbn.simulation.engine import SNAPSHOT_STEPS
+from rocsafe_dbn.simulation.runner import ExperimentResult
+from rocsafe_dbn.sprt import SPRT
+
+COLUMNS = ("strategy", "runs", "mean_ttd", "sd_ttd", "false_negative_rate", "wrong_location_rate",
+           "mean_distance", "undecided_rate", "disagreement_rate")
+
+
+def rows(result: ExperimentResult) -> list[dict]:
+    return [{k: s.to_json()[k] for k in COLUMNS} for s in result.summaries]
+
+
+def text_table(result: ExperimentResult) -> str:
+    header = f"{'strategy':<28}{'runs':>6}{'mean TTD':>10}{'SD TTD':>9}{'FN rate':>9}{'wrong loc':>10}{'distance':>10}"
+    lines = [header, "-" * len(header)]
+    for s in result.summaries:
+        lines.append(f"{s.strategy:<28}{s.runs:>6}{s.mean_ttd:>10.2f}{s.sd_ttd:>9.2f}"
+                     f"{s.false_negative_rate:>9.3f}{s.wrong_location_rate:>10.3f}{s.mean_distance:>10.1f}")
+    k = result.config.search.target_limit
+    if k > 1 or result.config.n_agents > 1:
+        for s in result.summaries:
+            lines.append(f"\n{s.strategy}: decision matrix (rows: cells returned 0..{k}; "
+                         f"columns: correctly localised 0..{k})")
+            for i, row in enumerate(s.decision_matrix):
+                lines.append(f"  {i}: " + " ".join(f"{v:6.3f}" for v in row))
+            if result.config.n_agents > 1:
+                lines.append(f"  agents disagreed in {s.disagreement_rate:.3f} of runs")
+    return "\n".join(lines)
+
+
+def markdown_table(result: ExperimentResult, title: str = "") -> str:
+    out = io.StringIO()
+    if title:
+        out.write(f"### {title}\n\n")
+    out.write("| strategy | runs | mean TTD | SD TTD | FN rate | wrong location | mean distance |\n")
+    out.write("| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n")
+    for s in result.summaries:
+        out.write(f"| {s.strategy} | {s.runs} | {s.mean_ttd:.2f} | {s.sd_ttd:.2f} | "
+                  f"{s.false_negative_rate:.3f} | {s.wrong_location_rate:.3f} | {s.mean_distance:.1f} |\n")
+    return out.getvalue()
+
+
+def write_csv(result: ExperimentResult, path: Path, extra: dict | None = None) -> None:
+    extra = extra or {}
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=[*extra, *COLUMNS])
+        writer.writeheader()
+        for row in rows(result):
+            writer.writerow({**extra, **row})
+
+
+def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -> list[Path]:
+    """TTD histograms, belief traces and belief maps of every team as PNG files."""
+    from rocsafe_dbn.plotting import belief_maps, belief_traces, save, ttd_histograms
+
+    config = result.config
+    sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
+    p = config.model.p_present
+    import math
+
+    prior_log_odds = math.log(p / (1 - p))
+    written = [save(ttd_histograms(result.records), directory / f"{prefix}ttd_histograms.png")]
+    for rec in result.records:
+        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in rec.label)
+        written.append(save(belief_traces(rec, sprt, prior_log_odds), directory / f"{prefix}traces_{safe}.png"))
+        written.append(save(
+            belief_maps(rec.snapshots, config.grid.rows, config.grid.cols, SNAPSHOT_STEPS,
+                        targets=rec.arrays["targets"][0].tolist()),
+            directory / f"{prefix}belief_maps_{safe}.png"))
+    return written
