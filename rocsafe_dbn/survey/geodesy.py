@@ -10,6 +10,8 @@ stretched by the tangential scale factor, about ``1 + (d / R)**2 / 6`` at distan
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -21,15 +23,47 @@ from numpy.typing import ArrayLike
 GEOD = pyproj.Geod(ellps="WGS84")
 
 
-@lru_cache(maxsize=32)
-def _transformers(lat_0: float, lon_0: float) -> tuple[pyproj.Transformer, pyproj.Transformer]:
-    # Building a transformer costs about a millisecond; a grid and its export reuse one.
+# Arrays at least this long are transformed in parallel threads (PROJ releases the GIL;
+# the ellipsoidal aeqd costs about 1 microsecond a point).
+_PARALLEL_MIN = 200_000
+
+
+def _build(lat_0: float, lon_0: float, inverse: bool) -> pyproj.Transformer:
     local = pyproj.CRS.from_proj4(
         f"+proj=aeqd +lat_0={lat_0!r} +lon_0={lon_0!r} +datum=WGS84 +units=m +no_defs"
     )
-    forward = pyproj.Transformer.from_crs("EPSG:4326", local, always_xy=True)
-    inverse = pyproj.Transformer.from_crs(local, "EPSG:4326", always_xy=True)
-    return forward, inverse
+    if inverse:
+        return pyproj.Transformer.from_crs(local, "EPSG:4326", always_xy=True)
+    return pyproj.Transformer.from_crs("EPSG:4326", local, always_xy=True)
+
+
+@lru_cache(maxsize=64)
+def _cached(lat_0: float, lon_0: float, inverse: bool) -> pyproj.Transformer:
+    # Building a transformer costs about a millisecond; a grid and its export reuse one.
+    return _build(lat_0, lon_0, inverse)
+
+
+def _transform(
+    lat_0: float, lon_0: float, inverse: bool, a: ArrayLike, b: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    shape = a.shape
+    a, b = a.ravel(), b.ravel()
+    workers = min(4, os.cpu_count() or 1, max(1, a.size // _PARALLEL_MIN))
+    if workers == 1:
+        u, v = _cached(lat_0, lon_0, inverse).transform(a, b)
+    else:
+        # One transformer per thread: each owns its PROJ context.
+        chunks = np.array_split(np.arange(a.size), workers)
+
+        def run(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return _build(lat_0, lon_0, inverse).transform(a[idx], b[idx])
+
+        with ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(run, chunks))
+        u = np.concatenate([p[0] for p in parts])
+        v = np.concatenate([p[1] for p in parts])
+    return np.asarray(u, dtype=float).reshape(shape), np.asarray(v, dtype=float).reshape(shape)
 
 
 @dataclass(frozen=True)
@@ -71,9 +105,7 @@ class LocalProjection:
         x, y:
             Float arrays of shape ``S``: metres east and north of the centre.
         """
-        forward, _ = _transformers(float(self.lat_0), float(self.lon_0))
-        x, y = forward.transform(np.asarray(lon, dtype=float), np.asarray(lat, dtype=float))
-        return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        return _transform(float(self.lat_0), float(self.lon_0), False, lon, lat)
 
     def to_lonlat(self, x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Inverse of :meth:`to_local`: local metres to ``(lon, lat)`` degrees.
@@ -88,9 +120,7 @@ class LocalProjection:
         lon, lat:
             Float arrays of shape ``S``, degrees.
         """
-        _, inverse = _transformers(float(self.lat_0), float(self.lon_0))
-        lon, lat = inverse.transform(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        return np.asarray(lon, dtype=float), np.asarray(lat, dtype=float)
+        return _transform(float(self.lat_0), float(self.lon_0), True, x, y)
 
     @classmethod
     def centred_on(cls, lon: ArrayLike, lat: ArrayLike) -> LocalProjection:
