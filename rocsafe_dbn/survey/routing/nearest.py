@@ -18,7 +18,16 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["UnvisitedIndex", "nearest_neighbour_path", "round_robin_routes"]
+from rocsafe_dbn.survey.drones import DroneSpec
+from rocsafe_dbn.survey.routing.plan import SurveyProblem
+
+__all__ = [
+    "UnvisitedIndex",
+    "nearest_neighbour_path",
+    "round_robin_routes",
+    "round_robin_sorties",
+    "split_into_sorties",
+]
 
 # Distances closer than this (relative to the distance itself) count as ties.
 _TIE_RTOL = 1e-12
@@ -178,3 +187,120 @@ def round_robin_routes(xy: np.ndarray, depot: Sequence[float], drones: int) -> l
         here[turn] = points[nxt]
         turn = (turn + 1) % drones
     return [np.asarray(r, dtype=np.int64) for r in routes]
+
+
+def _air_s(spec: DroneSpec, metres: float, waypoints: int) -> float:
+    return metres / spec.speed_m_s + waypoints * spec.sample_time_s
+
+
+def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) -> list[list[list[int]]]:
+    """Nearest-neighbour round robin with battery limits.
+
+    With ``earliest_first`` the turn goes to the drone whose route time so far (flight,
+    sampling, recharges) is smallest, lowest number on ties, instead of strictly in turn:
+    a better start for solvers when drones differ.
+
+    As :func:`round_robin_routes`, but on its turn a drone first checks it can fly to its
+    nearest unvisited waypoint, sample it and fly back to the depot without its charge
+    falling below the reserve; if not, it flies home, recharges to full and takes the
+    nearest unvisited waypoint from the depot instead. A drone that cannot reach that
+    waypoint even on a full battery sits the turn out.
+
+    Returns
+    -------
+    list
+        Per drone, a list of sorties, each a list of waypoint indices.
+
+    Raises
+    ------
+    ValueError
+        If some waypoint cannot be reached and returned from by any drone.
+    """
+    xy, depot = problem.xy, problem.depot
+    K = problem.k
+    here = [depot] * K
+    at_depot = [True] * K
+    left = [d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones]
+    sorties: list[list[list[int]]] = [[[]] for _ in range(K)]
+    index = UnvisitedIndex(xy)
+    clock = [0.0] * K
+    out_of_range = [False] * K
+    turn = 0
+    idle = 0  # consecutive drones that could not move
+    while index.remaining:
+        if earliest_first:
+            turn = min((k for k in range(K) if not out_of_range[k]), key=lambda k: (clock[k], k))
+        spec = problem.drones[turn]
+        w, d = index.nearest(here[turn])
+        need = _air_s(spec, d + problem.depot_distance[w], 1)
+        if need > left[turn] and not at_depot[turn]:
+            # Fly home and recharge; then take the nearest waypoint from the depot.
+            sorties[turn].append([])
+            clock[turn] += _air_s(spec, problem.depot_distance[sorties[turn][-2][-1]], 0)
+            clock[turn] += spec.recharge_time_s
+            here[turn], at_depot[turn] = depot, True
+            left[turn] = spec.usable_s(1.0, problem.reserve)
+            w, d = index.nearest(depot)
+            need = _air_s(spec, 2 * d, 1)
+        if need > left[turn] and at_depot[turn]:
+            full = spec.usable_s(1.0, problem.reserve)
+            if need <= full:
+                left[turn] = full
+                clock[turn] += spec.recharge_time_s
+                if sorties[turn][-1]:
+                    sorties[turn].append([])
+            else:
+                idle += 1
+                out_of_range[turn] = True
+                if idle >= K or all(out_of_range):
+                    raise ValueError(
+                        f"waypoint {w} is {problem.depot_distance[w]:.1f} m from the depot: "
+                        "no drone can reach it and return within its battery"
+                    )
+                turn = (turn + 1) % K
+                continue
+        idle = 0
+        out_of_range = [False] * K
+        clock[turn] += _air_s(spec, d, 1)
+        index.remove(w)
+        sorties[turn][-1].append(w)
+        left[turn] -= _air_s(spec, d, 1)
+        here[turn], at_depot[turn] = xy[w], False
+        turn = (turn + 1) % K
+    return [[s for s in drone if s] for drone in sorties]
+
+
+def split_into_sorties(problem: SurveyProblem, drone: int, order: Sequence[int]) -> list[list[int]]:
+    """Cut a fixed visiting order into sorties that respect drone ``drone``'s battery.
+
+    Greedy: keep appending the next waypoint while the drone could still return to the
+    depot above the reserve; otherwise return, recharge and start a new sortie. A first
+    sortie that the initial charge cannot even begin starts after a recharge (which
+    :func:`~rocsafe_dbn.survey.routing.plan.evaluate_route` accounts for).
+
+    Raises
+    ------
+    ValueError
+        If a waypoint is out of range on a full battery.
+    """
+    spec = problem.drones[drone]
+    xy, dist0 = problem.xy, problem.depot_distance
+    full = spec.usable_s(1.0, problem.reserve)
+    left = spec.usable_s(spec.initial_charge, problem.reserve)
+    sorties: list[list[int]] = [[]]
+    prev = None
+    for w in (int(i) for i in order):
+        leg = dist0[w] if prev is None else float(np.linalg.norm(xy[w] - xy[prev]))
+        if _air_s(spec, leg + dist0[w], 1) > left:
+            if _air_s(spec, 2 * dist0[w], 1) > full:
+                raise ValueError(
+                    f"waypoint {w} is {dist0[w]:.1f} m from the depot: drone {drone} cannot "
+                    "reach it and return within its battery"
+                )
+            if sorties[-1]:
+                sorties.append([])
+            left, leg = full, dist0[w]
+        sorties[-1].append(w)
+        left -= _air_s(spec, leg, 1)
+        prev = w
+    return [s for s in sorties if s]

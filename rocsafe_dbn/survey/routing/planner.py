@@ -1,0 +1,123 @@
+"""Planning entry point: nearest neighbour, or a solver started from it (SPEC section 10)."""
+
+from __future__ import annotations
+
+import enum
+import sys
+import time
+
+from tqdm import tqdm
+
+from rocsafe_dbn.survey.routing.bounds import lower_bound
+from rocsafe_dbn.survey.routing.nearest import round_robin_sorties
+from rocsafe_dbn.survey.routing.plan import Method, RoutePlan, SurveyProblem, make_plan
+
+__all__ = ["Backend", "plan_routes"]
+
+
+class Backend(enum.Enum):
+    """Which optimiser a :attr:`Method.SOLVER` plan uses."""
+
+    AUTO = "auto"  # PyVRP without battery limits, OR-Tools with them
+    ORTOOLS = "ortools"
+    PYVRP = "pyvrp"
+
+
+def plan_routes(
+    problem: SurveyProblem,
+    method: Method = Method.SOLVER,
+    time_limit_s: float = 30.0,
+    backend: Backend = Backend.AUTO,
+    progress: bool = False,
+    seed: int = 0,
+) -> RoutePlan:
+    """Routes for every drone, minimising the longest route time.
+
+    Parameters
+    ----------
+    problem:
+        Waypoints, depot and drones.
+    method:
+        :attr:`Method.NEAREST`: the round robin of SPEC section 10 (instant).
+        :attr:`Method.SOLVER`: start from the better of the round robin and its
+        earliest-finish variant, then improve with ``backend`` until ``time_limit_s``.
+    time_limit_s:
+        Wall-clock budget of the solver, seconds (> 0). The best plan found so far is
+        returned when it runs out; never worse than the nearest-neighbour start.
+    backend:
+        :attr:`Backend.PYVRP` cannot model batteries and is refused when a drone has a
+        finite flight time; :attr:`Backend.AUTO` picks PyVRP without battery limits
+        (measured better on large lattices) and OR-Tools with them.
+    progress:
+        Show a tqdm bar on stderr with the best longest route so far.
+    seed:
+        Solver random seed (PyVRP); same seed, same machine load: same plan.
+
+    Returns
+    -------
+    RoutePlan
+        Routes, their lengths and times, and the lower bound and even-split figures.
+
+    Raises
+    ------
+    ValueError
+        On a non-positive time limit, an impossible battery range, or PyVRP with batteries.
+    """
+    if not isinstance(method, Method):
+        raise ValueError(f"method must be a Method, got {method!r}")
+    if not isinstance(backend, Backend):
+        raise ValueError(f"backend must be a Backend, got {backend!r}")
+    if not time_limit_s > 0:
+        raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
+    if backend is Backend.PYVRP and problem.has_battery_limits:
+        raise ValueError("the PyVRP backend does not model battery limits; use Backend.ORTOOLS")
+    clock = time.perf_counter()
+    bound = lower_bound(problem).time_s
+    single = SurveyProblem(problem.xy, problem.depot, problem.drones[:1], problem.reserve)
+    single_plan = make_plan(single, round_robin_sorties(single), Method.NEAREST, "nearest", 0.0, 0.0)
+    even = single_plan.longest_time_s / problem.k
+
+    def build(sorties, m, name):
+        return make_plan(problem, sorties, m, name, bound, even)
+
+    nearest = build(round_robin_sorties(problem), Method.NEAREST, "nearest")
+    if method is Method.NEAREST:
+        return nearest
+    balanced = build(round_robin_sorties(problem, earliest_first=True), Method.SOLVER, "nearest")
+    best = min((nearest, balanced), key=lambda p: p.longest_time_s)
+    start = [[s.tolist() for s in r.sorties] for r in best.routes]
+    budget = time_limit_s - (time.perf_counter() - clock)
+    if budget <= 0.5:
+        return best
+
+    bar = tqdm(
+        total=round(budget, 1), unit="s", desc="planning", file=sys.stderr, disable=not progress,
+        bar_format="{desc}: {n:.0f}/{total:.0f} s |{bar}| {postfix}",
+    )
+
+    def report(elapsed: float, longest: float) -> None:
+        bar.set_postfix_str(
+            f"longest {longest:.0f} s, bound {bound:.0f} s ({longest / bound:.3f}x)", refresh=False
+        )
+        bar.update(max(0.0, min(round(elapsed, 1), bar.total) - bar.n))  # redraws at most every 0.1 s
+
+    use_pyvrp = backend is Backend.PYVRP or (backend is Backend.AUTO and not problem.has_battery_limits)
+    try:
+        if use_pyvrp:
+            from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
+
+            routes = cap_search(problem, [sum(r, []) for r in start], bound, budget, seed, report)
+            sorties = [[r] if r else [] for r in routes]
+            name = "pyvrp"
+        else:
+            from rocsafe_dbn.survey.routing.solver import solve_ortools
+
+            sorties = solve_ortools(problem, start, budget, report)
+            name = "ortools"
+    finally:
+        bar.close()
+    if sorties is None:
+        return best
+    candidate = build(sorties, Method.SOLVER, name)
+    ok = all(r.battery_ok for r in candidate.routes)
+    return candidate if ok and candidate.longest_time_s < best.longest_time_s else best

@@ -1,0 +1,188 @@
+"""PyVRP backend: a search on a cap on every drone's route time (no battery limits).
+
+PyVRP minimises a sum of costs, not the longest route, so the longest route is reached
+by a search on a cap ``C``: every vehicle gets ``shift_duration = C`` (violations are
+penalised inside PyVRP's search and reported as infeasible), the objective is the total
+duration, and each trial starts from the best plan so far. Each trial asks for a cap a
+step below the incumbent's longest route (never below the proven lower bound); a trial
+that does not improve halves the step. The issue author measured 1.04x the lower bound on a 1000-waypoint lattice
+with 3 drones this way, against about 3x for OR-Tools' global-span objective.
+
+Times are integer centiseconds inside PyVRP (``_SCALE``); every plan is re-evaluated
+in floating point by :func:`~rocsafe_dbn.survey.routing.plan.evaluate_route`.
+Heterogeneous drones become one vehicle type per distinct spec, each with its own
+duration matrix (``profile``): leg time at its speed plus its sample time on arrival at
+a waypoint.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from rocsafe_dbn.survey.routing.plan import SurveyProblem
+
+__all__ = ["cap_search"]
+
+_SCALE = 100  # centiseconds
+
+
+def _params():
+    import pyvrp
+    from pyvrp.search import NeighbourhoodParams
+
+    # On a lattice the 20 nearest neighbours hold every useful move, and a smaller
+    # neighbourhood makes each local search several times cheaper than the default 50.
+    return pyvrp.SolveParams(neighbourhood=NeighbourhoodParams(num_neighbours=20))
+
+
+def _build(problem: SurveyProblem):
+    import pyvrp
+
+    pts = np.vstack([problem.depot, problem.xy])
+    dist = cdist(pts, pts)
+    specs: list = []
+    groups: list[list[int]] = []
+    for k, spec in enumerate(problem.drones):
+        if spec in specs:
+            groups[specs.index(spec)].append(k)
+        else:
+            specs.append(spec)
+            groups.append([k])
+    matrices = []
+    for spec in specs:
+        dur = dist / spec.speed_m_s
+        dur[:, 1:] += spec.sample_time_s
+        np.fill_diagonal(dur, 0.0)
+        matrices.append(np.rint(dur * _SCALE).astype(np.int64))
+    locations = [pyvrp.Location(x=float(x), y=float(y)) for x, y in pts]
+    # Client i (0-based, as in routes) sits at location i + 1; location 0 is the depot.
+    clients = [pyvrp.Client(location=i + 1) for i in range(problem.n)]
+    depots = [pyvrp.Depot(location=0)]
+    return pyvrp, locations, clients, depots, specs, groups, matrices
+
+
+def cap_search(
+    problem: SurveyProblem,
+    initial: Sequence[Sequence[int]],
+    lower_s: float,
+    time_limit_s: float,
+    seed: int = 0,
+    on_progress: Callable[[float, float], None] | None = None,
+) -> list[list[int]]:
+    """Single-sortie routes minimising the longest route time within ``time_limit_s``.
+
+    Parameters
+    ----------
+    problem:
+        The instance; battery limits are ignored here (the caller uses OR-Tools for those).
+    initial:
+        A route (waypoint indices) per drone to start from, e.g. nearest neighbour.
+    lower_s:
+        A lower bound on the longest route time; the search stops at it.
+    time_limit_s:
+        Wall-clock budget, seconds.
+    seed:
+        PyVRP's random seed.
+    on_progress:
+        Called as ``on_progress(elapsed_s, best_longest_s)`` after every trial.
+
+    Returns
+    -------
+    list of list of int
+        The best routes found (never worse than ``initial``).
+    """
+    import pyvrp
+    from pyvrp.stop import MaxRuntime
+
+    start = time.perf_counter()
+    _, locations, clients, depots, specs, groups, matrices = _build(problem)
+    drone_type = {k: t for t, ks in enumerate(groups) for k in ks}
+
+    def route_time(k: int, route: Sequence[int]) -> float:
+        m = matrices[drone_type[k]]
+        nodes = [0, *[w + 1 for w in route], 0]
+        return float(sum(m[a, b] for a, b in zip(nodes[:-1], nodes[1:]))) if route else 0.0
+
+    def longest(routes: Sequence[Sequence[int]]) -> float:
+        return max(route_time(k, r) for k, r in enumerate(routes))
+
+    best = [list(map(int, r)) for r in initial]
+    hi = longest(best)
+    floor = lower_s * _SCALE
+    # Ask for ``hi * (1 - step)``; a success keeps the step, a failure halves it. Plain
+    # bisection from the lower bound wastes the budget on caps no heuristic reaches, and
+    # a failed cap proves nothing, so it must not become a hard lower end.
+    step = min(0.05, 0.5 * (hi - floor) / hi) if hi > floor else 0.0
+    trial = 0
+    while True:
+        elapsed = time.perf_counter() - start
+        remaining = time_limit_s - elapsed
+        if remaining < 0.5 or hi <= floor * 1.0001 or step < 1e-4:
+            break
+        cap = int(max(floor, hi * (1 - step)))
+        slice_s = max(0.5, min(remaining, time_limit_s / 6))
+        vehicle_types = [
+            pyvrp.VehicleType(
+                num_available=len(groups[t]),
+                shift_duration=cap,
+                unit_distance_cost=0,
+                unit_duration_cost=1,
+                profile=t,
+            )
+            for t in range(len(specs))
+        ]
+        data = pyvrp.ProblemData(
+            locations=locations,
+            clients=clients,
+            depots=depots,
+            vehicle_types=vehicle_types,
+            distance_matrices=matrices,
+            duration_matrices=matrices,
+        )
+        init = _to_solution(pyvrp, data, best, groups)
+        result = pyvrp.solve(
+            data,
+            stop=MaxRuntime(min(slice_s, remaining)),
+            seed=seed + trial,
+            collect_stats=False,
+            display=False,
+            initial_solution=init,
+            params=_params(),
+        )
+        trial += 1
+        sol = result.best
+        # An infeasible answer (some route over the cap) still visits every waypoint and
+        # may beat the incumbent's longest route: keep it either way.
+        improved = False
+        if sol.is_complete():
+            routes = _from_solution(sol, groups, problem.k)
+            value = longest(routes)
+            if value < hi:
+                best, hi, improved = routes, value, True
+        if not (sol.is_feasible() or improved):
+            step /= 2
+        if on_progress is not None:
+            on_progress(time.perf_counter() - start, hi / _SCALE)
+    return best
+
+
+def _to_solution(pyvrp, data, routes: Sequence[Sequence[int]], groups: list[list[int]]):
+    out = []
+    for t, ks in enumerate(groups):
+        for k in ks:
+            if routes[k]:
+                out.append(pyvrp.Route(data, [int(w) for w in routes[k]], t))
+    return pyvrp.Solution(data, out)
+
+
+def _from_solution(solution, groups: list[list[int]], drones: int) -> list[list[int]]:
+    routes: list[list[int]] = [[] for _ in range(drones)]
+    free = {t: list(ks) for t, ks in enumerate(groups)}
+    for route in solution.routes():
+        k = free[route.vehicle_type()].pop(0)
+        routes[k] = [int(a.idx) for a in route if a.is_client()]
+    return routes
