@@ -198,6 +198,15 @@ def test_unreadable_files(tmp_path):
             "hole 0 vertex 0 has latitude 100.0",
         ),
         (lambda: SurveyPolygon(exterior=SQUARE, crs="planar"), "crs must be a CRS member"),
+        (
+            lambda: SurveyPolygon(exterior=SQUARE, holes=np.zeros((3, 2))),
+            "holes must be a sequence of rings, got ndarray",
+        ),
+        (
+            lambda: SurveyPolygon.planar("abc"),
+            "exterior ring must be a sequence of coordinate pairs",
+        ),
+        (lambda: polygon_from_geojson([1, 2]), "GeoJSON must be an object, got list"),
     ],
 )
 def test_bad_polygons_are_refused_by_name(build, message):
