@@ -9,7 +9,7 @@ see :mod:`rocsafe_dbn.strategies.base` for the axis conventions. Strategies:
 - ``saccadic``        the most probable cell of the grid (:class:`SaccadicStrategy`)
 - ``cost_weighted``   the highest belief per unit look-plus-travel cost (:class:`CostWeightedStrategy`)
 
-Ties in "most probable" are broken by :func:`break_ties`: nearest, then uniformly at random.
+Ties in "most probable" are broken by :meth:`CandidateTable.choose`: nearest, then uniformly at random.
 """
 
 from rocsafe_dbn.strategies.base import Strategy, StrategyName
@@ -22,10 +22,11 @@ from rocsafe_dbn.strategies.factory import (
 )
 from rocsafe_dbn.strategies.greedy import EpsilonGreedyStrategy, SaccadicStrategy
 from rocsafe_dbn.strategies.sweep import SweepStrategy
-from rocsafe_dbn.strategies.ties import break_ties, pick_uniform
+from rocsafe_dbn.strategies.ties import CandidateTable, pick_uniform
 from rocsafe_dbn.strategies.uniform import RandomStrategy
 
 __all__ = [
+    "CandidateTable",
     "CostWeightedStrategy",
     "EpsilonGreedyStrategy",
     "RandomStrategy",
@@ -33,7 +34,6 @@ __all__ = [
     "Strategy",
     "StrategyName",
     "SweepStrategy",
-    "break_ties",
     "make_strategy",
     "parse_strategy_name",
     "pick_uniform",

@@ -10,7 +10,7 @@ import numpy as np
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.strategies.base import StrategyName, check_batch, check_real, empty_memory
 from rocsafe_dbn.strategies.greedy import pairwise_distances
-from rocsafe_dbn.strategies.ties import break_ties
+from rocsafe_dbn.strategies.ties import CandidateTable
 
 __all__ = ["CostWeightedStrategy"]
 
@@ -25,7 +25,7 @@ class CostWeightedStrategy:
 
     with ``b_i`` the agent's belief that the target is in ``i`` and ``d`` the Euclidean distance
     in cell units; the own cell (``d = 0``) is a candidate. Ties in the score: nearest, then
-    uniformly at random (:func:`~rocsafe_dbn.strategies.ties.break_ties`). Draws ``(R, A)``
+    uniformly at random (:class:`~rocsafe_dbn.strategies.ties.CandidateTable`). Draws ``(R, A)``
     uniforms per call. Memory: none.
 
     Why this strategy. Search theory's classical result (Blackwell; Stone, *Theory of Optimal
@@ -64,19 +64,20 @@ class CostWeightedStrategy:
     look_cost: float = 1.0
     travel_cost: float = 0.1
     name: ClassVar[StrategyName] = StrategyName.COST_WEIGHTED
+    candidates: CandidateTable = field(init=False, repr=False)
     _costs: np.ndarray = field(init=False, repr=False)
-    _distances: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         look = check_real("look_cost", self.look_cost, low=0.0, low_open=True)
         travel = check_real("travel_cost", self.travel_cost, low=0.0)
         object.__setattr__(self, "look_cost", look)
         object.__setattr__(self, "travel_cost", travel)
-        distances = pairwise_distances(self.grid)
-        costs = look + travel * distances
+        d = pairwise_distances(self.grid)
+        table = CandidateTable.build(d, np.ones(d.shape, dtype=bool))
+        costs = look + travel * d
         costs.setflags(write=False)
+        object.__setattr__(self, "candidates", table)
         object.__setattr__(self, "_costs", costs)
-        object.__setattr__(self, "_distances", distances)
 
     def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return empty_memory(positions)
@@ -89,7 +90,5 @@ class CostWeightedStrategy:
         rng: np.random.Generator,
     ) -> tuple[np.ndarray, np.ndarray]:
         check_batch(self.grid, belief, positions, memory)
-        n = self.grid.n_cells
-        scores = belief[..., :n] / self._costs[positions]  # (R, A, n)
-        cells = break_ties(scores, self._distances[positions], rng)
-        return cells, memory
+        scores = belief[..., : self.grid.n_cells] / self._costs[positions]  # (R, A, n)
+        return self.candidates.choose(scores, positions, rng), memory

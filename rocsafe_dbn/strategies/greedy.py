@@ -9,7 +9,7 @@ import numpy as np
 
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.strategies.base import StrategyName, check_batch, check_real, empty_memory
-from rocsafe_dbn.strategies.ties import break_ties, pick_uniform
+from rocsafe_dbn.strategies.ties import CandidateTable
 
 __all__ = ["EpsilonGreedyStrategy", "SaccadicStrategy", "pairwise_distances"]
 
@@ -19,10 +19,8 @@ _RADIUS_RTOL = 1e-12
 
 
 def pairwise_distances(grid: Grid) -> np.ndarray:
-    """``(n, n)`` read-only Euclidean distances between all cells, in cell units."""
-    d = grid.distances(np.arange(grid.n_cells))
-    d.setflags(write=False)
-    return d
+    """``(n, n)`` Euclidean distances between all cells, in cell units."""
+    return grid.distances(np.arange(grid.n_cells))
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,16 +29,18 @@ class SaccadicStrategy:
 
     Including the own cell means a positive reading (which raises the belief of the cell just
     read) is re-sampled at once. Ties: nearest, then uniformly at random
-    (:func:`~rocsafe_dbn.strategies.ties.break_ties`). Draws ``(R, A)`` uniforms per call.
-    Memory: none.
+    (:class:`~rocsafe_dbn.strategies.ties.CandidateTable`). Draws ``(R, A)`` uniforms per
+    call. Memory: none.
     """
 
     grid: Grid
     name: ClassVar[StrategyName] = StrategyName.SACCADIC
-    _distances: np.ndarray = field(init=False, repr=False)
+    candidates: CandidateTable = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_distances", pairwise_distances(self.grid))
+        d = pairwise_distances(self.grid)
+        table = CandidateTable.build(d, np.ones(d.shape, dtype=bool))
+        object.__setattr__(self, "candidates", table)
 
     def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return empty_memory(positions)
@@ -53,8 +53,7 @@ class SaccadicStrategy:
         rng: np.random.Generator,
     ) -> tuple[np.ndarray, np.ndarray]:
         check_batch(self.grid, belief, positions, memory)
-        n = self.grid.n_cells
-        cells = break_ties(belief[..., :n], self._distances[positions], rng)
+        cells = self.candidates.choose(belief[..., : self.grid.n_cells], positions, rng)
         return cells, memory
 
 
@@ -67,10 +66,11 @@ class EpsilonGreedyStrategy:
     gives the 4-neighbours, radius 1.5 the 8-neighbours, radius 4 up to 48 cells. A cell with
     an empty neighbourhood (a one-cell grid, or ``radius < 1`` on a lattice) stays where it is.
 
-    Neighbourhoods are precomputed as a padded ``(n, k_max)`` index array with a mask, ordered
-    by cell index. Per call, three ``(R, A)`` uniform arrays are drawn, in this order: whether
-    to explore (``u < epsilon``), the exploring choice, the greedy tie-break. So ``epsilon = 0``
-    is purely greedy and ``epsilon = 1`` uniform over the neighbourhood. Memory: none.
+    Neighbourhoods are precomputed as a padded ``(n, k_max)`` table with a count per cell and an ``(n, n)`` mask
+    (:class:`~rocsafe_dbn.strategies.ties.CandidateTable`). Per call, three ``(R, A)`` uniform
+    arrays are drawn, in this order: whether to explore (``u < epsilon``), the exploring
+    choice, the greedy tie-break. So ``epsilon = 0`` is purely greedy and ``epsilon = 1``
+    uniform over the neighbourhood. Memory: none.
 
     Parameters
     ----------
@@ -86,9 +86,8 @@ class EpsilonGreedyStrategy:
     epsilon: float = 0.2
     radius: float = 4.0
     name: ClassVar[StrategyName] = StrategyName.EPSILON_GREEDY
-    neighbours: np.ndarray = field(init=False, repr=False)
-    neighbour_mask: np.ndarray = field(init=False, repr=False)
-    _neighbour_distances: np.ndarray = field(init=False, repr=False)
+    candidates: CandidateTable = field(init=False, repr=False)
+    _penalty: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         epsilon = check_real("epsilon", self.epsilon, low=0.0, high=1.0)
@@ -96,23 +95,18 @@ class EpsilonGreedyStrategy:
         object.__setattr__(self, "epsilon", epsilon)
         object.__setattr__(self, "radius", radius)
         d = pairwise_distances(self.grid)
-        n = self.grid.n_cells
-        within = (d <= radius * (1 + _RADIUS_RTOL)) & ~np.eye(n, dtype=bool)
-        k_max = int(within.sum(axis=1).max())
-        # A stable sort of "not within" puts each row's neighbours first, in index order.
-        order = np.argsort(~within, axis=1, kind="stable")[:, :k_max].astype(np.int64)
-        mask = np.take_along_axis(within, order, axis=1)
-        nd = np.take_along_axis(d, order, axis=1)
-        for a in (order, mask, nd):
-            a.setflags(write=False)
-        object.__setattr__(self, "neighbours", order)
-        object.__setattr__(self, "neighbour_mask", mask)
-        object.__setattr__(self, "_neighbour_distances", nd)
+        within = (d <= radius * (1 + _RADIUS_RTOL)) & ~np.eye(self.grid.n_cells, dtype=bool)
+        table = CandidateTable.build(d, within)
+        # Added to the beliefs: 0 for a neighbour, -inf elsewhere (never the best neighbour).
+        penalty = np.where(within, 0.0, -np.inf)
+        penalty.setflags(write=False)
+        object.__setattr__(self, "candidates", table)
+        object.__setattr__(self, "_penalty", penalty)
 
-    def neighbourhood(self, cell: int) -> np.ndarray:
+    def neighbourhood(self, cell: int | tuple[int, int]) -> np.ndarray:
         """The neighbours of ``cell``, ascending cell indices."""
         c = self.grid.index(cell)
-        return self.neighbours[c][self.neighbour_mask[c]].copy()
+        return np.sort(self.candidates.cells[c, : self.candidates.counts[c]])
 
     def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return empty_memory(positions)
@@ -125,16 +119,16 @@ class EpsilonGreedyStrategy:
         rng: np.random.Generator,
     ) -> tuple[np.ndarray, np.ndarray]:
         check_batch(self.grid, belief, positions, memory)
-        n = self.grid.n_cells
+        table = self.candidates
         explore = rng.random(positions.shape) < self.epsilon
         u_explore = rng.random(positions.shape)
-        cand = self.neighbours[positions]  # (R, A, k_max)
-        mask = self.neighbour_mask[positions]
-        scores = np.take_along_axis(belief[..., :n], cand, axis=-1)
-        greedy = break_ties(scores, self._neighbour_distances[positions], rng, valid=mask)
-        pick = np.where(explore, pick_uniform(mask, u_explore), greedy)
-        if cand.shape[-1] == 0:  # no cell has a neighbour: everyone stays
-            return positions.astype(np.int64), memory
-        chosen = np.take_along_axis(cand, np.maximum(pick, 0)[..., None], axis=-1)[..., 0]
-        cells = np.where(pick >= 0, chosen, positions).astype(np.int64)
-        return cells, memory
+        scores = belief[..., : self.grid.n_cells] + self._penalty[positions]
+        greedy = table.choose(scores, positions, rng)
+        count = table.counts[positions]
+        # Real candidates come first in every row, so a uniform one is at floor(u * count).
+        at = np.minimum((u_explore * count).astype(np.int64), np.maximum(count - 1, 0))
+        uniform = table.cells[positions, at] if table.width else positions
+        cells = np.where(explore, uniform, greedy)
+        # An agent without neighbours stays (greedy gives -1 and uniform its own cell for it).
+        cells = np.where(count > 0, cells, positions)
+        return cells.astype(np.int64), memory

@@ -123,7 +123,7 @@ def test_epsilon_greedy_neighbourhood_sizes_at_radius_4():
     s = EpsilonGreedyStrategy(Grid.lattice(10, 10), radius=4)
     assert len(s.neighbourhood((5, 5))) == 48
     assert len(s.neighbourhood((0, 0))) == 16
-    assert s.neighbours.shape == (100, 48)
+    assert s.candidates.cells.shape == (100, 48)
 
 
 def test_epsilon_zero_is_greedy_over_the_neighbourhood_only():
