@@ -1,0 +1,127 @@
+"""``rocsafe-dbn plan``: routes for K drones over a points file, with exports and maps."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "plan",
+        help="routes for several drones over a waypoints GeoJSON (from `rocsafe-dbn grid`)",
+        description=(
+            "Partition the waypoints among the drones, minimising the longest route time "
+            "(flight + sampling + recharges). The depot defaults to waypoint 0 (for a grid, "
+            "the first point of its southernmost row, next to the bounding box's minimum "
+            "corner). Prints a table, or the plan as JSON with --json."
+        ),
+    )
+    parser.add_argument("points", metavar="POINTS.geojson", help="waypoints file written by `rocsafe-dbn grid`")
+    parser.add_argument("--drones", type=int, default=None, metavar="K",
+                        help="number of identical default drones (or check the count of --drone-config)")
+    parser.add_argument("--depot", metavar="LAT,LON",
+                        help="depot position: LAT,LON for WGS84 points, X,Y metres for planar points")
+    parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (see rocsafe_dbn.survey.drones)")
+    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
+                        help="nearest-neighbour round robin, or a solver started from it (default)")
+    parser.add_argument("--backend", choices=["auto", "ortools", "pyvrp"], default="auto",
+                        help="solver backend (auto: PyVRP without battery limits, OR-Tools with)")
+    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
+    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+    parser.add_argument("-o", "--output", metavar="ROUTES.geojson", help="write waypoints, depot and routes as GeoJSON")
+    parser.add_argument("--csv", metavar="ROUTES.csv", help="write the routes stop by stop as CSV")
+    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
+    parser.add_argument("--altitude", type=float, default=30.0, metavar="M", help="mission altitude above home (default 30 m)")
+    parser.add_argument("--map", metavar="PLAN.html", help="write an interactive HTML map")
+    parser.add_argument("--png", metavar="PLAN.png", help="write a static PNG map")
+    parser.add_argument("--polygon", metavar="POLYGON.geojson", help="polygon to draw on the maps")
+    parser.add_argument("--json", action="store_true", help="print the plan as JSON")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.set_defaults(func=run)
+
+
+def _depot(text: str | None, grid) -> tuple[float, float]:
+    """The depot in the grid's local metres."""
+    if text is None:
+        return float(grid.xy[0, 0]), float(grid.xy[0, 1])
+    parts = text.split(",")
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--depot must be two numbers separated by a comma, got {text!r}") from None
+    if grid.projection is None:
+        return a, b
+    if not (-90 <= a <= 90 and -180 <= b <= 180):
+        raise ValueError(f"--depot must be LAT,LON in degrees (latitude first), got {text!r}")
+    x, y = grid.projection.to_local(b, a)
+    return float(x), float(y)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rocsafe_dbn.survey.drones import identical_drones, load_drone_config
+    from rocsafe_dbn.survey.points_io import read_points_geojson
+    from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem, plan_routes
+
+    if args.drones is not None and args.drones < 1:
+        raise ValueError(f"--drones must be a positive integer, got {args.drones}")
+    if not args.time_limit > 0:
+        raise ValueError(f"--time-limit must be positive, got {args.time_limit}")
+    if args.drone_config:
+        drones = load_drone_config(args.drone_config)
+        if args.drones is not None and args.drones != len(drones):
+            raise ValueError(
+                f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones"
+            )
+    elif args.drones is not None:
+        drones = identical_drones(args.drones)
+    else:
+        raise ValueError("give --drones K or --drone-config FILE.toml")
+    grid = read_points_geojson(args.points)
+    if grid.n_points == 0:
+        raise ValueError(f"{args.points} holds no waypoints")
+    if (args.qgc or args.map) and grid.lonlat is None:
+        raise ValueError("--qgc and --map need WGS84 (lat/lon) points, got planar ones")
+    polygon = None
+    if args.polygon:
+        from rocsafe_dbn.survey.polygon import CRS, read_polygon_geojson
+
+        polygon = read_polygon_geojson(args.polygon, CRS.WGS84 if grid.lonlat is not None else CRS.PLANAR)
+    problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones)
+    plan = plan_routes(
+        problem,
+        Method(args.method),
+        time_limit_s=args.time_limit,
+        backend=Backend(args.backend),
+        progress=not args.no_progress and not args.json,
+        seed=args.seed,
+    )
+
+    from rocsafe_dbn.survey import route_export
+
+    if args.output:
+        route_export.write_routes_geojson(args.output, plan, problem, grid)
+    if args.csv:
+        route_export.write_routes_csv(args.csv, plan, problem, grid)
+    if args.qgc:
+        route_export.write_qgc_plans(args.qgc, plan, problem, grid, altitude_m=args.altitude)
+    if args.map or args.png:
+        from rocsafe_dbn.survey import maps
+
+        if args.map:
+            maps.write_plan_html(args.map, plan, problem, grid, polygon)
+        if args.png:
+            maps.write_plan_png(args.png, plan, problem, grid, polygon)
+
+    if args.json:
+        json.dump(plan.to_dict(), sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"{problem.n} waypoints, {problem.k} drone(s), method {plan.method.value} ({plan.backend})")
+    print(f"{'drone':>5} {'waypoints':>9} {'sorties':>7} {'length m':>10} {'time s':>9}")
+    for r in plan.routes:
+        print(f"{r.drone:>5} {len(r.waypoints):>9} {len(r.sorties):>7} {r.length_m:>10.1f} {r.time_s:>9.1f}")
+    print(f"longest route {plan.longest_time_s:.1f} s; lower bound {plan.lower_bound_time_s:.1f} s "
+          f"({plan.ratio_to_bound:.3f}x); even split of one drone's route {plan.even_split_time_s:.1f} s")
+    return 0
