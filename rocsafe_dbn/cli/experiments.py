@@ -1,0 +1,30 @@
+"""``rocsafe-dbn experiments``: reproduce the source's search studies from ``experiments/``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "experiments",
+        help="run every experiment configuration under a directory; write tables and figures",
+        description="Run each TOML configuration found under PATH (default: experiments/search) "
+                    "and write per-experiment Markdown/CSV tables, PNG figures and a combined "
+                    "summary into --out.",
+    )
+    parser.add_argument("paths", nargs="*", default=["experiments/search"], metavar="PATH")
+    parser.add_argument("--out", default="results/experiments", metavar="DIR")
+    parser.add_argument("--runs", type=int, help="override [run] runs of every configuration")
+    parser.add_argument("--workers", type=int, default=1, help="local worker processes")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rocsafe_dbn.simulation.experiments import reproduce
+
+    out = Path(args.out)
+    done = reproduce([Path(p) for p in args.paths], out, runs=args.runs, workers=args.workers)
+    print(f"\n{len(done)} experiment(s); summary: {out / 'summary.md'}")
+    return 0

@@ -1,0 +1,78 @@
+"""Reproduce a directory of experiment configurations: one table (Markdown and CSV) and a set
+of figures per configuration, and a combined summary of all of them."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+from rocsafe_dbn.simulation.config import ExperimentConfig, config_from_dict, load_config
+from rocsafe_dbn.simulation.report import COLUMNS, markdown_table, rows, write_csv, write_figures
+from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
+
+
+@dataclass(frozen=True)
+class ExperimentRun:
+    name: str
+    config_path: Path
+    result: ExperimentResult
+
+
+def find_configs(paths: list[Path]) -> list[Path]:
+    found: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            found += sorted(path.rglob("*.toml"))
+        elif path.exists():
+            found.append(path)
+        else:
+            raise FileNotFoundError(f"{path} does not exist")
+    if not found:
+        raise ValueError(f"no .toml configuration under {', '.join(map(str, paths))}")
+    return found
+
+
+def _with_runs(config: ExperimentConfig, runs: int | None) -> ExperimentConfig:
+    if runs is None:
+        return config
+    data = config.to_dict()
+    data["run"]["runs"] = runs
+    return config_from_dict(data)
+
+
+def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: int = 1,
+              progress: bool = True) -> list[ExperimentRun]:
+    """Run every configuration under ``paths`` and write tables and figures into ``out``.
+
+    Layout: ``out/<name>/table.md``, ``table.csv``, ``*.png``; ``out/summary.md`` and
+    ``out/summary.csv`` gather every table. ``<name>`` is the configuration's path below the
+    directory given (``single_target/p_present_0.25``). Blocks are stored in ``out/store`` and
+    a rerun resumes.
+    """
+    configs = find_configs(paths)
+    done: list[ExperimentRun] = []
+    for path in configs:
+        base = next((p for p in paths if p.is_dir() and path.is_relative_to(p)), path.parent)
+        name = str(path.relative_to(base).with_suffix(""))
+        if progress:
+            print(f"== {name}", flush=True)
+        config = _with_runs(load_config(path), runs)
+        result = run_experiment(config, out=out / "store", workers=workers, progress=progress)
+        directory = out / name
+        directory.mkdir(parents=True, exist_ok=True)
+        (directory / "table.md").write_text(markdown_table(result, title=name))
+        write_csv(result, directory / "table.csv", extra={"experiment": name})
+        write_figures(result, directory)
+        done.append(ExperimentRun(name, path, result))
+    with open(out / "summary.md", "w") as handle:
+        handle.write("# Search experiments\n\n")
+        for run in done:
+            handle.write(markdown_table(run.result, title=run.name) + "\n")
+    with open(out / "summary.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["experiment", *COLUMNS])
+        writer.writeheader()
+        for run in done:
+            for row in rows(run.result):
+                writer.writerow({"experiment": run.name, **row})
+    return done
