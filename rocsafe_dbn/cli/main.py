@@ -15,6 +15,7 @@ import sys
 # Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = [
     "rocsafe_dbn.cli.simulate",
+    "rocsafe_dbn.cli.study",
     "rocsafe_dbn.cli.experiments",
     "rocsafe_dbn.cli.grid",
     "rocsafe_dbn.cli.plan",

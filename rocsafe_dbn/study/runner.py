@@ -1,0 +1,255 @@
+"""Run a study: every point, every team, every block; serially, on local worker processes or on
+a Dask cluster, with a progress bar and the results streamed into one :class:`ResultStore` per
+point.
+
+Randomness. A point's blocks are the engine's blocks (``[run] block_size`` runs each), simulated
+by :func:`~rocsafe_dbn.simulation.engine.run_block` with ``stream=(point.index,)``: block ``b`` of
+point ``i`` draws from ``SeedSequence(seed, spawn_key=(i, b, ...))``. So a block's results depend
+only on the point's configuration, its index, the team and the block, never on where it ran, on
+how blocks are grouped into tasks (``blocks_per_task``) or on the order they finish: serial, local
+and cluster runs are bit-identical (on the same numpy).
+
+Tasks. A task simulates a few blocks of one team of one point and returns them; it reads and
+writes nothing else, and its Dask key is a hash of everything its result depends on, so a task
+that Dask reruns after a worker died (or that two clients submit) gives the same result. Only the
+client process writes to the store, each block atomically, so an interrupted study leaves whole
+blocks and a rerun loads them instead of simulating them again.
+
+Store layout (``out``)::
+
+    study.json                         the study and, per point, its values and store directory
+    point_0000/<fingerprint>/config.json
+    point_0000/<fingerprint>/<team>/block_00000_<runs>.npz
+    point_0001/...
+
+A point's directory is keyed by its index (its random stream) and by its configuration's
+fingerprint, so editing a study reuses exactly the blocks that are still valid.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Iterator
+
+from tqdm import tqdm
+
+from rocsafe_dbn.simulation.config import ExperimentConfig
+from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
+from rocsafe_dbn.simulation.results import Records, ResultStore, summarise
+from rocsafe_dbn.simulation.runner import ExperimentResult
+from rocsafe_dbn.simulation.team import Team, teams
+from rocsafe_dbn.study.spec import Study, StudyPoint
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+__all__ = ["PointResult", "StudyResult", "run_study", "simulate_blocks"]
+
+DEFAULT_RETRIES = 3  # retries of a task that raised (a dead worker is handled by the scheduler)
+
+
+@dataclass(frozen=True)
+class PointResult:
+    """One point of a study and its experiment (records and per-strategy summaries)."""
+
+    point: StudyPoint
+    experiment: ExperimentResult
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """Every point's results, in point order; ``simulated_blocks`` were run now and
+    ``loaded_blocks`` were found in the store."""
+
+    study: Study
+    points: tuple[PointResult, ...]
+    simulated_blocks: int
+    loaded_blocks: int
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"results": [{"point": {path: value}, "strategy": ..., "runs": ..., ...}]}``: one
+        entry per point and strategy, with the fields of :meth:`Summary.to_json`."""
+        return {"results": [
+            {"point": dict(p.point.values), **s.to_json()}
+            for p in self.points for s in p.experiment.summaries
+        ]}
+
+
+@dataclass(frozen=True)
+class _Task:
+    point: int
+    team: Team
+    blocks: tuple[tuple[int, int], ...]  # (block index, runs)
+
+
+def simulate_blocks(config: ExperimentConfig, team: Team, blocks: tuple[tuple[int, int], ...],
+                    stream: tuple[int, ...]) -> list[BlockResult]:
+    """The work of one task: ``run_block`` for each ``(block, runs)``. Pure: its result depends
+    on its arguments only, so rerunning it (a retry, a second client) is harmless."""
+    return [run_block(config, team, block, runs, stream) for block, runs in blocks]
+
+
+def run_study(
+    study: Study,
+    out: str | Path | None = None,
+    workers: int = 1,
+    scheduler: "str | Client | None" = None,
+    progress: bool = True,
+    blocks_per_task: int = 1,
+    retries: int = DEFAULT_RETRIES,
+    on_block: Callable[[int, str, int], None] | None = None,
+) -> StudyResult:
+    """Simulate every point of ``study`` (``[run] runs`` searches per point and team).
+
+    Parameters
+    ----------
+    study
+        A validated study (:func:`~rocsafe_dbn.study.load_study`).
+    out
+        Root of the result store (see the module docstring), or ``None`` to keep nothing.
+        Blocks already there are loaded, not simulated.
+    workers
+        1: simulate in this process. ``N > 1``: on a ``dask.distributed.LocalCluster`` of ``N``
+        single-threaded worker processes started (and stopped) here.
+    scheduler
+        Address of a running Dask scheduler (``tcp://host:8786``) or a connected ``Client``;
+        excludes ``workers > 1``.
+    blocks_per_task
+        Blocks of one team simulated per task (fewer, larger tasks for tiny blocks). It never
+        changes the results.
+    retries
+        How often Dask reruns a task that raised; a task lost with its worker is rescheduled
+        by the scheduler (up to ``distributed.scheduler.allowed-failures`` times).
+    on_block
+        Called in this process after each block is stored, with (point index, team, block).
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers!r}")
+    if scheduler is not None and workers > 1:
+        raise ValueError("give either workers > 1 (a local cluster) or a scheduler, not both")
+    if blocks_per_task < 1:
+        raise ValueError(f"blocks_per_task must be >= 1, got {blocks_per_task!r}")
+
+    root = Path(out) if out is not None else None
+    stores: dict[int, ResultStore] = {}
+    if root is not None:
+        root.mkdir(parents=True, exist_ok=True)
+        for point in study.points:
+            stores[point.index] = ResultStore(_point_root(root, point), point.config.fingerprint(),
+                                              point.config.to_dict())
+        _write_index(root, study)
+
+    point_teams = {p.index: teams(p.config) for p in study.points}
+    done: dict[tuple[int, str], dict[int, BlockResult]] = {}
+    tasks: list[_Task] = []
+    for point in study.points:
+        store = stores.get(point.index)
+        sizes = block_sizes(point.config.run.runs, point.config.run.block_size)
+        for team in point_teams[point.index]:
+            have = done.setdefault((point.index, team.label), {})
+            missing = []
+            for block, runs in enumerate(sizes):
+                stored = store.load(team.label, block, runs) if store else None
+                if stored is not None:
+                    have[block] = stored
+                else:
+                    missing.append((block, runs))
+            for start in range(0, len(missing), blocks_per_task):
+                tasks.append(_Task(point.index, team, tuple(missing[start:start + blocks_per_task])))
+    loaded = sum(len(v) for v in done.values())
+    simulated = sum(len(t.blocks) for t in tasks)
+
+    configs = {p.index: p.config for p in study.points}
+    bar = tqdm(total=simulated, desc="study", unit="block", file=sys.stderr,
+               disable=not progress or not tasks)
+
+    def finish(task: _Task, results: list[BlockResult]) -> None:
+        for result in results:
+            if task.point in stores:
+                stores[task.point].save(task.team.label, result)
+            done[(task.point, task.team.label)][result.block] = result
+            bar.update(1)
+            if on_block is not None:
+                on_block(task.point, task.team.label, result.block)
+
+    try:
+        if scheduler is None and workers == 1:
+            for task in tasks:
+                finish(task, simulate_blocks(configs[task.point], task.team, task.blocks,
+                                             (task.point,)))
+        elif tasks:
+            for task, results in _run_on_dask(tasks, configs, workers, scheduler, retries):
+                finish(task, results)
+    finally:
+        bar.close()
+
+    points = []
+    for point in study.points:
+        config = point.config
+        records = tuple(Records.from_blocks(t.label, done[(point.index, t.label)].values())
+                        for t in point_teams[point.index])
+        summaries = tuple(summarise(r, config.search.target_limit) for r in records)
+        sizes = block_sizes(config.run.runs, config.run.block_size)
+        n_blocks = len(sizes) * len(records)
+        point_simulated = sum(len(t.blocks) for t in tasks if t.point == point.index)
+        points.append(PointResult(point, ExperimentResult(
+            config, records, summaries, point_simulated, n_blocks - point_simulated)))
+    return StudyResult(study, tuple(points), simulated, loaded)
+
+
+def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], workers: int,
+                 scheduler: "str | Client | None",
+                 retries: int) -> Iterator[tuple[_Task, list[BlockResult]]]:
+    """Submit every task and yield ``(task, results)`` as they finish, in any order."""
+    from dask.base import tokenize
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if isinstance(scheduler, Client):
+        client, owned = scheduler, False
+    elif scheduler is not None:
+        client, owned = Client(scheduler), True
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client, owned = Client(cluster), True
+    try:
+        futures = {}
+        for task in tasks:
+            config = configs[task.point]
+            # The key names everything the result depends on: a resubmitted or retried task is
+            # recognised as the same computation.
+            token = tokenize(config.fingerprint(), task.point, task.team.label, task.blocks)
+            future = client.submit(simulate_blocks, config, task.team, task.blocks, (task.point,),
+                                   key=f"simulate_blocks-{token}", pure=True, retries=retries)
+            futures[future] = task
+        for future in as_completed(list(futures)):
+            task = futures.pop(future)
+            results = future.result()
+            future.release()  # the client has it now: free the worker's memory
+            yield task, results
+    finally:
+        if owned:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _point_root(root: Path, point: StudyPoint) -> Path:
+    return root / f"point_{point.index:04d}"
+
+
+def _write_index(root: Path, study: Study) -> None:
+    index = {
+        "study": study.to_dict(),
+        "points": [{"index": p.index, "values": p.values,
+                    "directory": str(_point_root(root, p).relative_to(root) / p.config.fingerprint())}
+                   for p in study.points],
+    }
+    temporary = root / f"study.json.{os.getpid()}.tmp"
+    temporary.write_text(json.dumps(index, indent=2, default=str))
+    temporary.replace(root / "study.json")
