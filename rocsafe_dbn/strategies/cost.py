@@ -65,7 +65,7 @@ class CostWeightedStrategy:
     travel_cost: float = 0.1
     name: ClassVar[StrategyName] = StrategyName.COST_WEIGHTED
     candidates: CandidateTable = field(init=False, repr=False)
-    _costs: np.ndarray = field(init=False, repr=False)
+    _inverse_costs: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         look = check_real("look_cost", self.look_cost, low=0.0, low_open=True)
@@ -74,10 +74,12 @@ class CostWeightedStrategy:
         object.__setattr__(self, "travel_cost", travel)
         d = pairwise_distances(self.grid)
         table = CandidateTable.build(d, np.ones(d.shape, dtype=bool))
-        costs = look + travel * d
-        costs.setflags(write=False)
+        # Multiplying by the reciprocal is cheaper per call than dividing (the engine calls this
+        # for thousands of runs every step); the rounding difference is far below TIE_RTOL.
+        inverse_costs = 1.0 / (look + travel * d)
+        inverse_costs.setflags(write=False)
         object.__setattr__(self, "candidates", table)
-        object.__setattr__(self, "_costs", costs)
+        object.__setattr__(self, "_inverse_costs", inverse_costs)
 
     def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return empty_memory(positions)
@@ -90,5 +92,5 @@ class CostWeightedStrategy:
         rng: np.random.Generator,
     ) -> tuple[np.ndarray, np.ndarray]:
         check_batch(self.grid, belief, positions, memory)
-        scores = belief[..., : self.grid.n_cells] / self._costs[positions]  # (R, A, n)
+        scores = belief[..., : self.grid.n_cells] * self._inverse_costs[positions]  # (R, A, n)
         return self.candidates.choose(scores, positions, rng), memory
