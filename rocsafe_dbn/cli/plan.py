@@ -6,6 +6,11 @@ import argparse
 import json
 import sys
 
+import numpy as np
+
+# A depot farther than this from every waypoint is taken for a typing mistake.
+_DEPOT_MAX_M = 50_000.0
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -56,6 +61,12 @@ def _depot(text: str | None, grid) -> tuple[float, float]:
     if not (-90 <= a <= 90 and -180 <= b <= 180):
         raise ValueError(f"--depot must be LAT,LON in degrees (latitude first), got {text!r}")
     x, y = grid.projection.to_local(b, a)
+    far = float(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y).min())
+    if far > _DEPOT_MAX_M:
+        raise ValueError(
+            f"--depot {text} is {far / 1000:.0f} km from the nearest waypoint "
+            f"(more than {_DEPOT_MAX_M / 1000:.0f} km): give LAT,LON, latitude first"
+        )
     return float(x), float(y)
 
 
