@@ -25,6 +25,7 @@ class TargetMethod(enum.Enum):
     """How several targets are searched for (SPEC section 7)."""
 
     SEQUENTIAL = "sequential"
+    OCCUPANCY = "occupancy"  # independent-cell map with a per-cell SPRT (simulation.occupancy_engine)
 
 
 class CommsModel(enum.Enum):

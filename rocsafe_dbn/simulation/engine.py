@@ -29,7 +29,7 @@ import numpy as np
 from rocsafe_dbn.inference import BatchGridFilter
 from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig
+from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
 from rocsafe_dbn.simulation.team import Team, build_strategy
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import StrategyName
@@ -120,6 +120,9 @@ def priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndar
 def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
               stream: tuple[int, ...] = ()) -> BlockResult:
     """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment)."""
+    if config.search.method is TargetMethod.OCCUPANCY:
+        from rocsafe_dbn.simulation.occupancy_engine import run_occupancy_block  # imports this module
+        return run_occupancy_block(config, team, block, runs, stream)
     grid = Grid.lattice(config.grid.rows, config.grid.cols)
     n, A = grid.n_cells, team.size
     K = config.search.target_limit

@@ -1,0 +1,190 @@
+"""The independent-cell occupancy map as a search method (SPEC section 7, ``method = "occupancy"``).
+
+Same worlds, streams and :class:`~rocsafe_dbn.simulation.engine.BlockResult` as the sequential
+engine; only the belief and the stopping rule differ.
+
+Belief. Each run keeps one :class:`~rocsafe_dbn.inference.BatchOccupancyFilter` row: the
+log-odds that each cell is occupied. The prior of cell ``i`` is ``p_present * s_i / max_j s_j``
+with ``s`` the configured prior shape, so on a uniform prior every cell is occupied a priori
+with probability ``p_present`` (the single-target SPRT's question, "is a target there?", asked
+of each cell), and a Gaussian prior lowers the cells far from its mean. With several agents
+and perfect communication every reading reaches every agent at once, so the team shares one
+map (addition of log-odds commutes: the order of fused readings cannot matter); lossy
+communication is not supported by this method and is refused.
+
+Stopping rule: a per-cell SPRT. After every step each undecided cell's statistic is compared
+with Wald's thresholds ``A = (1 - beta) / alpha`` and ``B = beta / (1 - alpha)``: the cell is
+declared occupied when the log statistic is ``>= log A`` and cleared when ``<= log B``; a
+decision is final. The search ends when every cell is decided or ``max_targets`` cells are
+declared occupied (cells crossing ``log A`` in the same step beyond that bound are taken in
+order of their statistic and the rest left undecided). The statistic is
+
+* ``likelihood``: ``log P(e_i | occupied_i) / P(e_i | free_i)`` of cell ``i``'s own readings.
+  Given the occupancy states the readings of a cell are i.i.d. Bernoulli, and the interleaving
+  with other cells does not change that sequence, so each cell's test is Wald's SPRT and its
+  error rates obey Wald's bounds: ``P(declare occupied | free) <= alpha / (1 - beta)``,
+  ``P(clear | occupied) <= beta / (1 - alpha)`` (approximately ``alpha``, ``beta`` when the
+  overshoot is small), whatever the prior. A search that ends early (``max_targets`` reached,
+  ``max_steps``) leaves cells undecided, which only removes errors. Over ``n`` cells the chance
+  of any false declaration is at most ``n * alpha / (1 - beta)`` (union bound).
+* ``posterior``: the cell's posterior log-odds, i.e. the likelihood statistic plus the prior
+  log-odds ``lambda_i``. This is Wald's test with thresholds ``A e^{-lambda_i}`` and
+  ``B e^{-lambda_i}``, so the bounds above hold relative to the prior odds
+  (``P(occupied | free) <= e^{lambda_i} / A`` approximately), and, under the model, a
+  declared-occupied cell is free with posterior probability at most ``1 / (1 + A)``. A cell
+  whose prior already lies outside ``(B, A)`` is decided before any reading.
+
+Strategies receive, per run, a belief over cells proportional to the probability that the cell
+is occupied and still undecided, with ``absent`` weighted by the probability that every
+undecided cell is free, normalised to sum to one: decided cells are never worth a look.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rocsafe_dbn.inference import BatchOccupancyFilter
+from rocsafe_dbn.models.builders import PriorShape
+from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig
+from rocsafe_dbn.simulation.engine import (
+    BELIEF_FREE,
+    SNAPSHOT_STEPS,
+    TRACE_RUNS,
+    BlockResult,
+    block_rngs,
+    draw_world,
+    priors,
+)
+from rocsafe_dbn.simulation.team import Team, build_strategy
+from rocsafe_dbn.sprt import SPRT, Statistic
+
+UNDECIDED, OCCUPIED, CLEARED = 0, 1, 2
+
+
+def occupancy_priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndarray:
+    """``(R, n)`` prior occupancy of each cell: ``p_present * s_i / max_j s_j`` (module docstring)."""
+    if config.model.prior is PriorShape.UNIFORM:
+        return np.full((len(targets), grid.n_cells), config.model.p_present)
+    shape = priors(config, grid, targets)[:, : grid.n_cells]
+    return config.model.p_present * shape / shape.max(axis=1, keepdims=True)
+
+
+def strategy_belief(p_occupied: np.ndarray, decided: np.ndarray) -> np.ndarray:
+    """``(R, n+1)`` the belief handed to strategies (module docstring), rows summing to one."""
+    open_ = decided == UNDECIDED
+    cells = np.where(open_, p_occupied, 0.0)
+    with np.errstate(divide="ignore"):
+        log_free = np.where(open_, np.log1p(-p_occupied), 0.0).sum(axis=1)
+    weights = np.concatenate([cells, np.exp(log_free)[:, None]], axis=1)
+    return weights / weights.sum(axis=1, keepdims=True)
+
+
+def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: int,
+                        stream: tuple[int, ...] = ()) -> BlockResult:
+    """Simulate ``runs`` occupancy-map searches of ``team`` (block ``block``); see the module."""
+    A = team.size
+    if A > 1 and config.comms.model is not CommsModel.PERFECT:
+        raise ValueError(
+            f'[search] method = "occupancy" supports several agents only with perfect '
+            f'communication ([comms] model = "perfect"), got {config.comms.model.value!r}'
+        )
+    grid = Grid.lattice(config.grid.rows, config.grid.cols)
+    n, K = grid.n_cells, config.search.target_limit
+    sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
+    world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
+    targets, positions = draw_world(config, team, runs, world_rng)
+
+    filt = BatchOccupancyFilter(occupancy_priors(config, grid, targets))
+    groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
+    memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
+    needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
+
+    decided = np.zeros((runs, n), dtype=np.int8)
+    found = np.full((runs, K), -1, dtype=np.int64)
+    n_found = np.zeros(runs, dtype=np.int64)
+    active = np.ones(runs, dtype=bool)
+    ttd = np.zeros(runs, dtype=np.int64)
+    distance = np.zeros((runs, A))
+    n_read = np.zeros((runs, A), dtype=np.int64)
+    trace_rows = min(TRACE_RUNS, runs)
+    trace: list[np.ndarray] = []
+    snapshots = np.full((len(SNAPSHOT_STEPS), n + 1), np.nan)
+
+    step = 0
+    _decide(sprt, filt, np.arange(runs), decided, found, n_found, active, ttd, step, K)
+    while active.any() and step < config.run.max_steps:
+        step += 1
+        act = np.flatnonzero(active)
+        if needs_belief:
+            belief = np.repeat(strategy_belief(filt.p_occupied[act], decided[act])[:, None], A, axis=1)
+        else:
+            belief = np.broadcast_to(np.zeros(()), (len(act), A, n + 1))
+        moves = positions[act].copy()
+        for g, (strategy, agents) in enumerate(groups):
+            chosen, memories[g][act] = strategy.select(
+                belief[:, agents], positions[act][:, agents], memories[g][act], rng)
+            moves[:, agents] = chosen
+        distance[act] += grid.distance(positions[act], moves)
+        positions[act] = moves
+
+        # The world answers (the agents never see ``targets``); every agent of an active run reads.
+        in_cell = (targets[act][:, None, :] == moves[:, :, None]).any(axis=2)
+        values = rng.random((len(act), A)) < np.where(in_cell, 1.0 - team.true_fnr, team.true_fpr)
+        n_read[act] += 1
+        filt.update(np.repeat(act, A), moves.ravel(), values.ravel(),
+                    np.tile(team.model_fpr, len(act)), np.tile(team.model_fnr, len(act)))
+        _decide(sprt, filt, act, decided, found, n_found, active, ttd, step, K)
+
+        if block == 0:
+            rows = np.arange(trace_rows)
+            # P(some cell occupied) = 1 - prod_i (1 - p_i); log(1 - p_i) = -log(1 + e^{logodds_i}).
+            some = -np.expm1(-np.logaddexp(0.0, filt.logodds[rows]).sum(axis=1))
+            trace.append(np.where(active[rows] | (ttd[rows] == step), some, np.nan))
+            if step in SNAPSHOT_STEPS and (active[0] or ttd[0] == step):
+                snapshots[SNAPSHOT_STEPS.index(step)] = strategy_belief(
+                    filt.p_occupied[:1], decided[:1])[0]
+
+    truncated = active.copy()
+    ttd[active] = step
+    return BlockResult(
+        block=block,
+        ttd=ttd,
+        found=found,
+        n_found=n_found,
+        targets=targets,
+        distance=distance.sum(axis=1),
+        agent_ttd=np.repeat(ttd[:, None], A, axis=1),
+        agent_found=np.repeat(found[:, None, :], A, axis=1),
+        agent_n_found=np.repeat(n_found[:, None], A, axis=1),
+        truncated=truncated,
+        readings=n_read.sum(axis=1),
+        trace=np.array(trace) if trace else np.zeros((0, trace_rows)),
+        snapshots=snapshots,
+    )
+
+
+def _decide(sprt: SPRT, filt: BatchOccupancyFilter, rows: np.ndarray, decided: np.ndarray,
+            found: np.ndarray, n_found: np.ndarray, active: np.ndarray, ttd: np.ndarray,
+            step: int, K: int) -> None:
+    """The per-cell SPRT on runs ``rows``; ends the runs that are done (module docstring)."""
+    if rows.size == 0:
+        return
+    statistic = (filt.logodds[rows] if sprt.statistic is Statistic.POSTERIOR
+                 else filt.log_likelihood_ratio[rows])
+    open_ = decided[rows] == UNDECIDED
+    decided[rows] = np.where(open_ & (statistic <= sprt.log_lower), CLEARED, decided[rows])
+    crossing = open_ & (statistic >= sprt.log_upper)
+    count = crossing.sum(axis=1)
+    if count.any():
+        order = np.argsort(np.where(crossing, -statistic, np.inf), axis=1, kind="stable")
+        base = n_found[rows].copy()
+        for j in range(min(K, int(count.max()))):
+            take = (j < count) & (base + j < K)
+            r, cells = rows[take], order[take, j]
+            found[r, base[take] + j] = cells
+            decided[r, cells] = OCCUPIED
+            n_found[r] += 1
+    done = (n_found[rows] >= K) | (decided[rows] != UNDECIDED).all(axis=1)
+    active[rows[done]] = False
+    ttd[rows[done]] = step
