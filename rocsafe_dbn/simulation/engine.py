@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -69,6 +70,29 @@ class BlockResult:
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+
+
+@dataclass(frozen=True, eq=False)
+class StepView:
+    """The engine's state after one step (moves, readings, tests and the exchange), for an
+    ``observer`` of :func:`run_block` (tests, debugging). The arrays are the engine's own: read
+    them during the call, never keep or modify them.
+
+    ``active`` (R, A) agents still searching; ``known`` (R, A, A) readings of reader ``k``
+    held by agent ``j``; ``n_read`` (R, A); ``history_cell``/``history_value`` (R, A, >=
+    max n_read) every reader's log (recorded only with several agents); ``agent_found``
+    (R, A, K) and ``agent_n_found`` (R, A); ``filt`` the beliefs, row ``r * A + a``.
+    """
+
+    step: int
+    active: np.ndarray
+    known: np.ndarray
+    n_read: np.ndarray
+    history_cell: np.ndarray
+    history_value: np.ndarray
+    agent_found: np.ndarray
+    agent_n_found: np.ndarray
+    filt: BatchGridFilter
 
 
 def block_sizes(runs: int, block_size: int) -> list[int]:
@@ -118,8 +142,13 @@ def priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndar
 
 
 def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
-              stream: tuple[int, ...] = ()) -> BlockResult:
-    """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment)."""
+              stream: tuple[int, ...] = (),
+              observer: Callable[[StepView], None] | None = None) -> BlockResult:
+    """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment).
+
+    ``observer``, if given, is called with a :class:`StepView` after every step (it draws no
+    random numbers, so results are the same with or without it).
+    """
     if config.search.method is TargetMethod.OCCUPANCY:
         from rocsafe_dbn.simulation.occupancy_engine import run_occupancy_block  # imports this module
         return run_occupancy_block(config, team, block, runs, stream)
@@ -197,6 +226,9 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         if A > 1:
             _exchange(config, grid, team, filt, act, positions, agent_active, known,
                       history_cell, history_value, rng)
+        if observer is not None:
+            observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
+                              agent_found, agent_n_found, filt))
         if record_trace:
             present = np.where(agent_active[:trace_rows, 0] | (agent_ttd[:trace_rows, 0] == step),
                                filt.p_present[np.arange(trace_rows) * A], np.nan)
