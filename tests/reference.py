@@ -12,7 +12,8 @@ Nothing here uses :mod:`rocsafe_dbn.inference`. The references read only the dec
 
 Conventions shared by both: slice 0 holds the hidden variables only (B0); slices ``1..T`` take
 ``controls_seq[t-1]`` and ``evidence_seq[t-1]`` (an evidence variable missing from the dict is
-unobserved). ``initial_values`` conditions on slice-0 states. Joints are over
+unobserved). ``initial_values`` sets roots of B0 to a state (their prior becomes a point
+mass; for a root this is what conditioning gives whenever the state has prior mass). Joints are over
 ``model.names(Role.HIDDEN)`` in that order.
 """
 
@@ -230,15 +231,19 @@ class BruteForce:
         self.axes: list[tuple[str, int]] = [(h, 0) for h in self.hidden]
         self.slices = 0
         joint = np.ones([self.cards[h] for h in self.hidden])
+        fixed = {name: model.variable(name).state_index(state)
+                 for name, state in dict(initial_values or {}).items()}
+        for name in fixed:
+            if model.initial_cpd(name).parents:
+                raise ValueError(f"initial value of {name!r}: only roots of B0 can be set")
         for cpd in model.initial:
-            joint = joint * self._factor(cpd, 0, {}, {})
-        for name, state in dict(initial_values or {}).items():
-            index = model.variable(name).state_index(state)
-            mask = np.zeros(self.cards[name])
-            mask[index] = 1.0
-            joint = joint * self._align(mask, [(name, 0)])
-        # Conditioning on the initial values: log P(e | u, x_0) needs P(h_0 | x_0) here.
-        self.joint = joint / joint.sum()
+            if cpd.variable in fixed:
+                # Setting a root: its B0 prior becomes a point mass.
+                mask = np.eye(self.cards[cpd.variable])[fixed[cpd.variable]]
+                joint = joint * self._align(mask, [(cpd.variable, 0)])
+            else:
+                joint = joint * self._factor(cpd, 0, {}, {})
+        self.joint = joint
 
     def _align(self, table: np.ndarray, labels: Sequence[tuple[str, int]]) -> np.ndarray:
         """``table`` (axes ``labels``) broadcast against the joint's axes ``self.axes``."""
@@ -339,10 +344,9 @@ def brute_force_predict(model: TwoTBN, controls_seq: Sequence[States], evidence_
 def pgmpy_filter(model: TwoTBN, controls_seq: Sequence[States], evidence_seq: Sequence[States],
                  initial_values: States | None = None) -> Reference:
     """The same as :func:`brute_force_filter`, by pgmpy's ``VariableElimination`` on the unrolled
-    ``DiscreteBayesianNetwork``.
+    ``DiscreteBayesianNetwork`` (``initial_values`` set there as point masses).
 
-    ``P(H_t | ...)`` is a joint query of slice ``t``'s hidden variables given the initial values
-    and the controls and evidence of slices ``1..t``. The log-evidence follows the chain rule,
+    ``P(H_t | ...)`` is a joint query of slice ``t``'s hidden variables given the controls and evidence of slices ``1..t``. The log-evidence follows the chain rule,
     ``log P(e_1:t | u_1:t) = sum_s log P(e_s | e_1:s-1, u_1:s)``, each factor a joint query of
     slice ``s``'s observed evidence variables given the earlier evidence and controls ``1..s``.
     """
@@ -353,7 +357,7 @@ def pgmpy_filter(model: TwoTBN, controls_seq: Sequence[States], evidence_seq: Se
     steps = len(controls_seq)
     if len(evidence_seq) != steps:
         raise ValueError("controls_seq and evidence_seq differ in length")
-    network = unroll_to_bayesian_network(model, steps)
+    network = unroll_to_bayesian_network(model, steps, initial_values)
     engine = VariableElimination(network)
     hidden = model.names(Role.HIDDEN)
 
@@ -361,26 +365,13 @@ def pgmpy_filter(model: TwoTBN, controls_seq: Sequence[States], evidence_seq: Se
         var = model.variable(variable)
         return var.states[var.state_index(state)]
 
-    observed = {unrolled_name(n, 0): name_of(n, s) for n, s in dict(initial_values or {}).items()}
+    observed: dict[str, str] = {}
 
     def slice_joint(t: int) -> np.ndarray:
-        free = [h for h in hidden if unrolled_name(h, t) not in observed]
-        joint = np.ones([model.variable(h).cardinality for h in hidden])
-        if free:
-            factor = engine.query([unrolled_name(h, t) for h in free], evidence=dict(observed),
-                                  joint=True, show_progress=False)
-            values = factor.values
-            order = [factor.variables.index(unrolled_name(h, t)) for h in free]
-            values = np.transpose(values, order)
-            # States in the factor follow the network's state names, which are ours in order.
-            joint = joint * values.reshape([values.shape[free.index(h)] if h in free else 1
-                                            for h in hidden])
-        for h in hidden:
-            if h not in free:
-                mask = np.zeros(model.variable(h).cardinality)
-                mask[model.variable(h).states.index(observed[unrolled_name(h, t)])] = 1.0
-                joint = joint * mask.reshape([-1 if g == h else 1 for g in hidden])
-        return joint
+        nodes = [unrolled_name(h, t) for h in hidden]
+        factor = engine.query(nodes, evidence=dict(observed), joint=True, show_progress=False)
+        # The factor's states follow the network's state names, which are ours, in order.
+        return np.transpose(factor.values, [factor.variables.index(n) for n in nodes])
 
     joints, logs = [slice_joint(0)], [0.0]
     for t, (controls, evidence) in enumerate(zip(controls_seq, evidence_seq), start=1):

@@ -21,11 +21,14 @@ from reference import (
 )
 
 from rocsafe_dbn.models import (
+    BinarySensor,
+    Grid,
     Role,
     StaticCPD,
     TabularCPD,
     TwoTBN,
     Variable,
+    joint_targets_model,
     previous,
     search_model,
 )
@@ -106,11 +109,17 @@ def test_search_model_known_answer():
     np.testing.assert_allclose(ref.marginal(1, "AgentLoc"), [1.0, 0.0])
 
 
-def test_initial_values_condition_slice_zero():
-    # Fixing H_0 = h1 in the static HMM: after e1 = 1 the state is still h1, P(e1 | h1) = 0.9.
+def test_initial_values_set_roots_of_slice_zero():
+    # Setting H_0 = h1 in the static HMM: after e1 = 1 the state is still h1, P(e1 | h1) = 0.9.
     ref = brute_force_filter(STATIC_HMM, [{"U": 0}], [{"E": 1}], initial_values={"H": "h1"})
     np.testing.assert_allclose(ref.joints[1], [0.0, 1.0])
     assert ref.log_evidence[1] == pytest.approx(math.log(0.9), abs=1e-15)
+    # A state of zero prior mass can be set too (a point-mass start moved elsewhere).
+    model = search_model(1, 2, fpr=0.2, fnr=0.15, start=0)
+    ref = brute_force_filter(model, [], [], initial_values={"AgentLoc": 1})
+    np.testing.assert_allclose(ref.marginal(0, "AgentLoc"), [0.0, 1.0])
+    with pytest.raises(ValueError, match="roots"):
+        BruteForce(joint_targets_model(Grid.lattice(1, 2), 2, BinarySensor(0.2, 0.1)), {"Target_2": 0})
 
 
 def test_brute_force_refuses_large_joints():
@@ -159,12 +168,13 @@ def test_brute_force_agrees_with_pgmpy(seed, deterministic, structured):
 
 
 def test_brute_force_agrees_with_pgmpy_on_the_search_model():
+    # Start at cell 0 (the builder's default), then set the agent to start at cell 2 instead.
     model = search_model(2, 2, fpr=0.2, fnr=0.15, p_present=0.7)
     # Two steps: the brute-force joint has (5 * 4 * 6) ** 3 entries.
     controls = [{"Action": "move_cell_0_1"}, {"Action": "move_cell_1_1"}]
     evidence = [{"SensorReading": "1"}, {"SensorReading": "0"}]
-    brute = brute_force_filter(model, controls, evidence, initial_values={"AgentLoc": 0})
-    pgm = pgmpy_filter(model, controls, evidence, initial_values={"AgentLoc": 0})
+    brute = brute_force_filter(model, controls, evidence, initial_values={"AgentLoc": 2})
+    pgm = pgmpy_filter(model, controls, evidence, initial_values={"AgentLoc": 2})
     for a, b in zip(brute.joints, pgm.joints):
         np.testing.assert_allclose(a, b, atol=1e-12)
     np.testing.assert_allclose(brute.log_evidence, pgm.log_evidence, atol=1e-12)
