@@ -84,6 +84,8 @@ class SweepStrategy:
     def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         positions = np.asarray(positions, dtype=np.int64)
         agents = positions.shape[1]
+        if agents == 0:
+            return np.zeros(positions.shape + (1,), dtype=np.int64)
         offsets = (np.arange(agents, dtype=np.int64) * self.period) // agents
         start = self._join[positions[:, :1]]  # (R, 1): agent 0's join index anchors the team
         return ((start + offsets) % self.period)[..., None]

@@ -328,3 +328,12 @@ def test_batch_shapes_are_checked():
         s.select(np.full((1, 1, 9), 1 / 9), np.zeros((1, 1), np.int64), memory, None)
     with pytest.raises(ValueError, match="positions"):
         s.select(np.full((1, 1, 10), 0.1), np.zeros((1, 2), np.int64), memory, None)
+
+
+def test_sweep_on_an_explicit_cell_list():
+    # An L of five cells, (0,0) (1,0) (2,0) (2,1) (2,2): not a full lattice, so the planner's
+    # nearest-neighbour path from cell 0 walks the L: 0 1 2 3 4; cycle 0 1 2 3 4 3 2 1 (period 8).
+    grid = Grid.from_cells([(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)])
+    s = SweepStrategy(grid)
+    assert s.path.tolist() == [0, 1, 2, 3, 4] and s.period == 8
+    assert walk(s, [[0]], 9)[:, 0, 0].tolist() == [0, 1, 2, 3, 4, 3, 2, 1, 0]
