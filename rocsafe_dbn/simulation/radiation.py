@@ -45,8 +45,8 @@ it assumes a reading away from the target does not depend on how far away the ta
 physical sensor breaks that assumption: near the source the ``fpr`` is far above the
 background's. :func:`calibrate` reports the per-distance table and the grid average
 ``fpr_mean`` (drone and source in distinct cells, uniformly), which is the number the binary
-model can use. The spread between ``fpr_by_distance.max()`` (next to the source) and ``fpr_background`` (far
-away) measures how wrong that assumption is. It is small when the signal falls to the background
+model can use. The spread between ``fpr_by_distance.max()`` (next to the source) and
+``fpr_background`` (far away) measures how wrong that assumption is. It is small when the signal falls to the background
 within one cell (cells wide compared with the altitude, a threshold well above the neighbours'
 rate); it is large when the altitude is comparable with the cell size, because the neighbours
 then see nearly the source's rate. With a large spread, a binary-model agent reads the frequent
