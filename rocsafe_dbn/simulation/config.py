@@ -200,6 +200,10 @@ def config_from_dict(data: Mapping[str, Any]) -> ExperimentConfig:
     agents_raw = data.get("agent", [])
     if not isinstance(agents_raw, list):
         raise ValueError("agents are given as [[agent]] tables")
+    for i, table in enumerate(agents_raw):
+        if not isinstance(table, dict):
+            raise ValueError(f"[agent {i + 1}] must be a table (agents are given as [[agent]] "
+                             f"tables), got {table!r}")
     agents = tuple(_build_section(f"agent {i + 1}", AgentConfig, a) for i, a in enumerate(agents_raw))
     config = ExperimentConfig(agent=agents, **sections)
     _check(config)
@@ -229,7 +233,9 @@ def _convert(where: str, annotation: Any, value: Any) -> Any:
         if text.startswith(enum_name):
             return None if value is None else _enum(where, enum_type, value)
     if "tuple[int, int]" in text:
-        if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) for v in value)):
+        integers = isinstance(value, list) and all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value)
+        if not (integers and len(value) == 2):
             raise ValueError(f"{where} must be a [row, col] pair of integers, got {value!r}")
         return (value[0], value[1])
     if text.startswith("int"):
