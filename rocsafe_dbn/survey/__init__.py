@@ -1,5 +1,7 @@
-"""Survey planning: waypoint grids over map polygons (and, later, multi-drone routes)."""
+"""Survey planning: waypoint grids over map polygons and routes for several drones."""
 
+from rocsafe_dbn.survey.coverage import coverage_path
+from rocsafe_dbn.survey.drones import DroneSpec, identical_drones, load_drone_config
 from rocsafe_dbn.survey.geodesy import LocalProjection, geodesic_distance
 from rocsafe_dbn.survey.grid import WaypointGrid, waypoint_grid
 from rocsafe_dbn.survey.points_io import (
@@ -16,7 +18,19 @@ from rocsafe_dbn.survey.polygon import (
     read_polygon_geojson,
 )
 
+# Routes (see rocsafe_dbn.survey.routing, route_export and maps).
+from rocsafe_dbn.survey.routing import Backend, Method, RoutePlan, SurveyProblem, plan_routes
+
 __all__ = [
+    "Backend",
+    "DroneSpec",
+    "Method",
+    "RoutePlan",
+    "SurveyProblem",
+    "coverage_path",
+    "identical_drones",
+    "load_drone_config",
+    "plan_routes",
     "CRS",
     "LocalProjection",
     "SurveyPolygon",
