@@ -73,7 +73,7 @@ class SearchConfig:
     epsilon: float = 0.2
     radius: float = 4.0
     look_cost: float = 1.0
-    travel_cost: float = 1.0
+    travel_cost: float = 0.1
     agents: int = 1
     targets: int = 1
     max_targets: int | None = None  # defaults to ``targets``
