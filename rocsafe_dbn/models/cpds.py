@@ -27,6 +27,13 @@ def _check_rate(owner: str, name: str, value: float) -> None:
         raise ValueError(f"{owner}: {name} must be a probability in [0, 1], got {value!r}")
 
 
+def _freeze_rates(cpd: Any) -> None:
+    """Validate a sensor CPD's ``fpr``/``fnr`` and store them as floats."""
+    for name in ("fpr", "fnr"):
+        _check_rate(f"sensor CPD of {cpd.variable!r}", name, getattr(cpd, name))
+        object.__setattr__(cpd, name, float(getattr(cpd, name)))
+
+
 def binary_rates(fpr: float, fnr: float, reading: int) -> tuple[float, float]:
     """``(P(reading | target in the sampled cell), P(reading | no target there))``."""
     if reading == 1:
@@ -329,14 +336,12 @@ class BinarySensorCPD(CPD):
     kind: ClassVar[str] = "binary_sensor"
 
     def __post_init__(self) -> None:
-        owner = f"sensor CPD of {self.variable!r}"
-        _check_rate(owner, "fpr", self.fpr)
-        _check_rate(owner, "fnr", self.fnr)
-        object.__setattr__(self, "fpr", float(self.fpr))
-        object.__setattr__(self, "fnr", float(self.fnr))
+        _freeze_rates(self)
         object.__setattr__(self, "match", tuple(int(m) for m in self.match))
         if len(self.parents) < 2:
-            raise ValueError(f"{owner} needs a location parent and at least one target parent")
+            raise ValueError(
+                f"sensor CPD of {self.variable!r} needs a location parent and at least one target parent"
+            )
 
     @property
     def location(self) -> str:
@@ -402,11 +407,7 @@ class OccupancySensorCPD(CPD):
     kind: ClassVar[str] = "occupancy_sensor"
 
     def __post_init__(self) -> None:
-        owner = f"sensor CPD of {self.variable!r}"
-        _check_rate(owner, "fpr", self.fpr)
-        _check_rate(owner, "fnr", self.fnr)
-        object.__setattr__(self, "fpr", float(self.fpr))
-        object.__setattr__(self, "fnr", float(self.fnr))
+        _freeze_rates(self)
         object.__setattr__(self, "cells", tuple(int(c) for c in self.cells))
 
     @property
