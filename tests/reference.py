@@ -19,8 +19,8 @@ mass; for a root this is what conditioning gives whenever the state has prior ma
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 import scipy.sparse

@@ -31,8 +31,9 @@ is not used: it mishandles several query slices and underflows on long sequences
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -150,12 +151,9 @@ def unroll_to_bayesian_network(
         for name in controls:
             tables.append(_Table(unrolled_name(name, t), (), np.full(cards[name], 1.0 / cards[name])))
         for cpd in model.transition:
-            parents = []
-            for reference in cpd.parents:
-                name, lag = split_reference(reference)
-                parents.append(unrolled_name(name, t - lag))
-            tables.append(_Table(unrolled_name(cpd.variable, t), tuple(parents),
-                                 cpd.table(_cpd_cards(cpd, cards))))
+            nodes = tuple(unrolled_name(split_reference(r)[0], t - split_reference(r)[1])
+                          for r in cpd.parents)
+            tables.append(_Table(unrolled_name(cpd.variable, t), nodes, cpd.table(_cpd_cards(cpd, cards))))
 
     from pgmpy.factors.discrete import TabularCPD
     from pgmpy.models import DiscreteBayesianNetwork

@@ -129,7 +129,7 @@ def test_brute_force_refuses_large_joints():
             brute.step({"Action": 0}, {"SensorReading": 1})
 
 
-@pytest.mark.parametrize("flags", [dict(), dict(deterministic=True), dict(structured=True)])
+@pytest.mark.parametrize("flags", [{}, {"deterministic": True}, {"structured": True}])
 def test_random_models_are_valid_and_non_binary(flags):
     cards = set()
     for seed in range(20):
