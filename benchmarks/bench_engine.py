@@ -1,0 +1,118 @@
+"""The Monte Carlo engine against a straightforward per-run loop, on the same configuration.
+
+    python benchmarks/bench_engine.py [--rows 10 --cols 10] [--engine-runs 5000] [--loop-runs 50]
+
+The baseline is what the source did: one run at a time, the belief a numpy vector over the
+``n`` cells and ``absent``, every reading an O(n) multiply-and-renormalise, the strategy and
+the SPRT evaluated in plain Python per step. It is written here, not imported, so that it
+stays the naive thing being measured. Both sides use SPEC section 9's defaults (true and
+modelled sensor fpr 0.2, fnr 0.15, uniform prior, p_present 0.5, posterior SPRT with
+alpha 0.1, beta 0.15) and report readings per second (CPU time of this process), since the
+strategies differ in readings per run. The mean TTD of both is printed as a sanity check.
+
+A third row times the package's own per-run reference loop,
+:func:`rocsafe_dbn.simulation.agent.search_once` (validated strategy and SPRT calls, the O(1)
+grid filter), for users choosing between it and the engine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from rocsafe_dbn.models import Grid
+from rocsafe_dbn.simulation import config_from_dict, run_block, teams
+from rocsafe_dbn.simulation.agent import World, agent_from_config, search_once
+from rocsafe_dbn.sprt import SPRT
+
+
+def baseline_run(grid: Grid, strategy: str, fpr: float, fnr: float, upper: float, lower: float,
+                 rng: np.random.Generator, max_steps: int = 20000) -> int:
+    """One search, the source's way; returns its number of readings."""
+    n = grid.n_cells
+    target = int(rng.integers(n))
+    position = int(rng.integers(n))
+    belief = np.append(np.full(n, 0.5 / n), 0.5)
+    for step in range(1, max_steps + 1):
+        if strategy == "random":
+            cell = int(rng.integers(n))
+        else:  # saccadic: most probable cell; ties to the nearest, then uniformly at random
+            cells = belief[:n]
+            tied = np.flatnonzero(cells >= cells.max() * (1 - 1e-12))
+            d = grid.distance(np.full(len(tied), position), tied)
+            nearest = tied[d <= d.min() + 1e-12]
+            cell = int(nearest[rng.integers(len(nearest))])
+        position = cell
+        reading = rng.random() < (1 - fnr if cell == target else fpr)
+        likelihood = np.full(n + 1, fpr if reading else 1 - fpr)
+        likelihood[cell] = 1 - fnr if reading else fnr
+        belief = belief * likelihood
+        belief /= belief.sum()
+        present = 1.0 - belief[n]
+        if present >= upper or present <= lower:
+            return step
+    return max_steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rows", type=int, default=10)
+    parser.add_argument("--cols", type=int, default=10)
+    parser.add_argument("--engine-runs", type=int, default=5000)
+    parser.add_argument("--loop-runs", type=int, default=50)
+    parser.add_argument("--agent-runs", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    config = config_from_dict({
+        "grid": {"rows": args.rows, "cols": args.cols},
+        "search": {"strategy": ["random", "saccadic"]},
+        "run": {"runs": args.engine_runs, "block_size": args.engine_runs, "seed": args.seed},
+    })
+    grid = Grid.lattice(args.rows, args.cols)
+    sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
+    upper, lower = sprt.presence_thresholds()
+    rng = np.random.default_rng(args.seed)
+
+    print(f"{args.rows} x {args.cols} grid, fpr {config.sensor.fpr}, fnr {config.sensor.fnr}, "
+          f"posterior SPRT (stop at P(present) >= {upper:.3f} or <= {lower:.3f})")
+    header = (f"{'strategy':<10}{'impl':<8}{'runs':>6}{'readings':>10}{'mean TTD':>10}"
+              f"{'CPU s':>8}{'readings/s':>12}{'ratio':>8}")
+    print(header)
+    print("-" * len(header))
+    for team in teams(config):
+        start = time.process_time()
+        block = run_block(config, team, 0, args.engine_runs)
+        engine_time = time.process_time() - start
+        engine_readings = int(block.readings.sum())
+
+        start = time.process_time()
+        ttd = [baseline_run(grid, team.label, config.model.fpr, config.model.fnr, upper, lower, rng)
+               for _ in range(args.loop_runs)]
+        loop_time = time.process_time() - start
+        loop_readings = int(sum(ttd))
+
+        engine_rate = engine_readings / engine_time
+        loop_rate = loop_readings / loop_time
+        print(f"{team.label:<10}{'engine':<8}{args.engine_runs:>6}{engine_readings:>10}"
+              f"{block.ttd.mean():>10.1f}{engine_time:>8.2f}{engine_rate:>12.0f}"
+              f"{engine_rate / loop_rate:>7.0f}x")
+        print(f"{'':<10}{'loop':<8}{args.loop_runs:>6}{loop_readings:>10}{np.mean(ttd):>10.1f}"
+              f"{loop_time:>8.2f}{loop_rate:>12.0f}{1:>7}x")
+
+        agent = agent_from_config(config, team.label)
+        start = time.process_time()
+        agent_ttd = []
+        for _ in range(args.agent_runs):
+            world = World(grid, (int(rng.integers(grid.n_cells)),), config.sensor.fpr, config.sensor.fnr)
+            agent_ttd.append(search_once(world, agent, int(rng.integers(grid.n_cells)), rng).ttd)
+        agent_time = time.process_time() - start
+        agent_rate = sum(agent_ttd) / agent_time
+        print(f"{'':<10}{'agent':<8}{args.agent_runs:>6}{sum(agent_ttd):>10}{np.mean(agent_ttd):>10.1f}"
+              f"{agent_time:>8.2f}{agent_rate:>12.0f}{agent_rate / loop_rate:>8.2f}x")
+
+
+if __name__ == "__main__":
+    main()
