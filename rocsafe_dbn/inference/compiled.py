@@ -177,6 +177,9 @@ class CompiledModel:
         known = self.initial_known()
         operands: list = []
         for name in self.tracked:
+            if name in self.initial_overrides:
+                operands += [np.eye(self.cards[name])[self.initial_overrides[name]], [self._axis[name]]]
+                continue
             cpd = self.model.initial_cpd(name)
             factor, axes = self._restrict(cpd, {p: known[p] for p in cpd.parents if p in known},
                                           lag_of=lambda p: 0)
@@ -264,6 +267,13 @@ class CompiledModel:
             factor_specs.append(spec)
         before = "".join(letters[n][0] for n in self.tracked)
         after = "".join(letters[n][1] for n in self.tracked)
+        for name in self.tracked:
+            # A previous-slice variable that no factor reads: backward needs its axis anyway
+            # (the message is constant along it); a ones factor supplies it.
+            letter = letters[name][0]
+            if factors and letter not in after and not any(letter in spec for spec in factor_specs):
+                factors.append(np.ones(self.cards[name]))
+                factor_specs.append(letter)
         forward_spec = ",".join([before, *factor_specs]) + "->" + after
         backward_spec = ",".join([after, *factor_specs]) + "->" + before
         return TransitionOperator(forward_spec, backward_spec, tuple(factors), tuple(sparse))

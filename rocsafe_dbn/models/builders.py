@@ -309,10 +309,10 @@ def _agents(
             TabularCPD(status, (), _one_hot(len(status_states), 0)),
         ]
         transition += [
-            SwitchCPD(loc, (action, previous(loc)), sources=loc_sources, constants=loc_constants,
-                      maps=((), ())),
-            SwitchCPD(status, (previous(status), action), sources=status_sources,
-                      constants=[0] * (n + 2), maps=((), action_to_status)),
+            SwitchCPD(loc, (action, previous(loc)), sources=tuple(loc_sources),
+                      constants=tuple(loc_constants), maps=((), ())),
+            SwitchCPD(status, (previous(status), action), sources=tuple(status_sources),
+                      constants=(0,) * (n + 2), maps=((), tuple(action_to_status))),
         ]
         if occupancy:
             transition.append(OccupancySensorCPD(reading, (loc, *targets), fpr=sensor.fpr,

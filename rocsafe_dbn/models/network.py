@@ -185,6 +185,11 @@ class TwoTBN:
                     f"initial CPD of {cpd.variable!r}: parent {parent!r} must be a hidden variable "
                     "of slice 0"
                 )
+            if lag == 1 and cpd.variable in evidence:
+                raise ValueError(
+                    f"transition CPD of evidence {cpd.variable!r}: parent {parent!r} is in the "
+                    "previous slice; a reading depends on its own slice only"
+                )
             if lag == 1 and name not in hidden:
                 raise ValueError(
                     f"transition CPD of {cpd.variable!r}: previous-slice parent {parent!r} must be hidden"

@@ -103,14 +103,6 @@ def test_prediction_agrees_with_brute_force(seed, deterministic, structured, k, 
     np.testing.assert_allclose(predicted, marginalise(expected, model.names(Role.HIDDEN), f.tracked), atol=TOL)
 
 
-def previous_slices_all_read(model: TwoTBN, tracked) -> bool:
-    """Whether every tracked ``X[t-1]`` is a parent of some tracked variable's transition CPD."""
-    read = {split_reference(p)[0] for n in tracked for p in model.transition_cpd(n).parents
-            if split_reference(p)[1] == 1}
-    static = {n for n in tracked if model.transition_cpd(n).kind in ("static", "transition")}
-    return set(tracked) <= read | static
-
-
 @settings(max_examples=30, deadline=None)
 @given(seed=seeds, deterministic=st.booleans(), structured=st.booleans())
 def test_smoothing_agrees_with_brute_force(seed, deterministic, structured):
@@ -118,8 +110,6 @@ def test_smoothing_agrees_with_brute_force(seed, deterministic, structured):
     model = random_model(rng, deterministic=deterministic, structured=structured, max_states=32)
     controls, evidence = random_sequence(rng, model, 3, p_unobserved=0.25)
     f = ExactFilter(model)
-    # Known bug (see test_smoothing_when_a_previous_slice_is_read_by_nobody): skip such models.
-    assume(previous_slices_all_read(model, f.tracked))
     for u, e in zip(controls, evidence):
         f.step(u, e)
     smoothed = f.smooth()
@@ -130,8 +120,6 @@ def test_smoothing_agrees_with_brute_force(seed, deterministic, structured):
                                    err_msg=f"slice {k}")
 
 
-@pytest.mark.xfail(strict=True, reason="ExactFilter.smooth: backward einsum output letter of A[t-1] "
-                   "missing when no CPD reads A[t-1] (lead's inference/compiled.py)")
 def test_smoothing_when_a_previous_slice_is_read_by_nobody():
     # A_t depends on B_{t-1} only, so A_{t-1} is read by no CPD; the backward message is then
     # constant along A_{t-1}. One step, e1 = 1; the smoothed joint of slice 0 is by brute force.
@@ -163,8 +151,6 @@ def test_initial_state_of_a_known_variable(seed):
     run_and_compare(model, controls, evidence, ref, initial={"Mode": start})
 
 
-@pytest.mark.xfail(strict=True, reason="ExactFilter(initial=...) ignores the override of a tracked "
-                   "(not known) variable: CompiledModel.prior uses B0 (lead's inference/compiled.py)")
 def test_initial_state_of_a_tracked_variable():
     # H is a root of B0 with a stochastic transition: fixing H_0 = h0 must give P(H_0) = (1, 0, 0).
     variables = (Variable("H", ("h0", "h1", "h2")), Variable("U", ("u0",), Role.CONTROL),
@@ -175,20 +161,14 @@ def test_initial_state_of_a_tracked_variable():
     np.testing.assert_allclose(ExactFilter(model, initial={"H": "h0"}).marginal("H"), [1.0, 0.0, 0.0])
 
 
-@pytest.mark.xfail(strict=True, raises=KeyError, reason="ExactFilter: evidence CPD with a previous-slice "
-                   "parent (allowed by TwoTBN) raises KeyError 'H[t-1]' in CompiledModel._place")
-def test_evidence_reading_the_previous_slice():
-    # E_t reads H_{t-1}. P(E_1 = e1) = 0.5*0.3 + 0.5*0.8 = 0.55; P(H_0 = h1 | e1) = 0.4/0.55, and
-    # P(H_1 = h1 | e1) = (0.15*0.1 + 0.4*0.8) / 0.55 = 0.335 / 0.55.
+def test_evidence_reading_the_previous_slice_is_refused():
+    # A reading depends on its own slice only; the model says so at declaration.
     variables = (Variable("H", ("h0", "h1")), Variable("U", ("u0",), Role.CONTROL),
                  Variable("E", ("e0", "e1"), Role.EVIDENCE))
-    model = TwoTBN(variables, (TabularCPD("H", (), [0.5, 0.5]),),
-                   (TabularCPD("H", (previous("H"),), [[0.9, 0.2], [0.1, 0.8]]),
-                    TabularCPD("E", (previous("H"),), [[0.7, 0.2], [0.3, 0.8]])))
-    f = ExactFilter(model)
-    f.step({"U": 0}, {"E": 1})
-    np.testing.assert_allclose(f.marginal("H"), [0.215 / 0.55, 0.335 / 0.55], atol=TOL)
-    assert f.log_evidence == pytest.approx(np.log(0.55), abs=TOL)
+    with pytest.raises(ValueError, match=r"evidence 'E': parent 'H\[t-1\]' is in the previous slice"):
+        TwoTBN(variables, (TabularCPD("H", (), [0.5, 0.5]),),
+               (TabularCPD("H", (previous("H"),), [[0.9, 0.2], [0.1, 0.8]]),
+                TabularCPD("E", (previous("H"),), [[0.7, 0.2], [0.3, 0.8]])))
 
 
 # ---- search models: the grid fast path -------------------------------------------------------

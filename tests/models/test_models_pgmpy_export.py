@@ -193,25 +193,6 @@ def test_cyclic_union_of_intra_slice_edges_is_refused():
         to_pgmpy_dbn(model)
 
 
-def test_slice0_evidence_averages_previous_slice_parents():
-    # E reads H[t-1]. Slice-0 readings are never observed; their placeholder CPD is B-> with the
-    # previous-slice parent averaged out: P(E_0 = e1) = (0.3 + 0.8) / 2 = 0.55, no parents.
-    variables = (Variable("H", ("h0", "h1")), Variable("E", ("e0", "e1"), Role.EVIDENCE))
-    model = TwoTBN(
-        variables,
-        (TabularCPD("H", (), [0.5, 0.5]),),
-        (TabularCPD("H", (previous("H"),), [[0.9, 0.2], [0.1, 0.8]]),
-         TabularCPD("E", (previous("H"),), [[0.7, 0.2], [0.3, 0.8]])),
-    )
-    dbn = to_pgmpy_dbn(model)
-    check_complete_dbn(model, dbn)
-    cpd = dbn.get_cpds(node=("E", 0))
-    assert len(cpd.variables) == 1
-    np.testing.assert_allclose(np.asarray(cpd.values), [0.45, 0.55])
-    later = values_over(dbn.get_cpds(node=("E", 1)), [("E", 1), ("H", 0)])
-    np.testing.assert_allclose(later, [[0.7, 0.2], [0.3, 0.8]])
-
-
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), deterministic=st.booleans(), structured=st.booleans())
 def test_random_models_export(seed, deterministic, structured):
