@@ -132,11 +132,15 @@ class GridFilter:
             if total <= 0.0 or not np.isfinite(total):
                 self._recompute()
             else:
-                # Relative rounding error of the subtraction, against what remains.
-                self._error += EPS * (self._total + removed + added) / total
+                # Absolute rounding error accrued since the last exact total: each operation
+                # errs by at most EPS times the magnitudes involved, and absolute errors add.
+                # It is weighed against the total *now*: a later cancellation (a towering
+                # cell sinking back) exposes errors made while the total was large.
+                self._error += EPS * (self._total + removed + added)
                 self._total = total
                 heapq.heappush(self._heap, (-new, state))
-                if self._error > RECOMPUTE_TOLERANCE or new > REBASE_GAP or len(self._heap) > 4 * self.n + 64:
+                if (self._error > RECOMPUTE_TOLERANCE * total or new > REBASE_GAP
+                        or len(self._heap) > 4 * self.n + 64):
                     self._recompute()
                     self.recomputations += 1
         self.readings += 1
@@ -265,9 +269,10 @@ class BatchGridFilter:
         total = before - removed + added
         bad = ~(total > 0) | ~np.isfinite(total)
         safe_total = np.where(bad, 1.0, total)
-        self._error[rows] += EPS * (before + removed + added) / safe_total
+        # Absolute error against the current total, as in GridFilter.apply.
+        self._error[rows] += EPS * (before + removed + added)
         self._total[rows] = safe_total
-        needs = bad | (self._error[rows] > RECOMPUTE_TOLERANCE) | (new > REBASE_GAP)
+        needs = bad | (self._error[rows] > RECOMPUTE_TOLERANCE * safe_total) | (new > REBASE_GAP)
         self._recompute(rows[needs])
 
     def exclude(self, rows: np.ndarray, states: np.ndarray) -> None:
@@ -296,11 +301,15 @@ class BatchGridFilter:
 
     def belief(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Normalised beliefs of ``rows`` (all runs by default), shape ``(len(rows), n+1)``."""
-        # Weights stay within REBASE_GAP of 0 (rebased at recomputation), so exp cannot
-        # overflow and the running totals normalise without another pass over the cells.
+        # The cells' weights stay within REBASE_GAP of 0 (rebased at recomputation), so the
+        # running totals normalise without another pass over the cells. The absent weight is
+        # not rebased and grows without bound when no target is found: shift by it when it
+        # is positive so that exp cannot overflow (inf / inf).
         rows = np.arange(self.runs) if rows is None else np.asarray(rows)
-        weights = np.exp(self._w[rows])
-        norm = self._total[rows] + weights[:, self.n]
+        w = self._w[rows]
+        shift = np.maximum(w[:, self.n], 0.0)
+        weights = np.exp(w - shift[:, None])
+        norm = self._total[rows] * np.exp(-shift) + weights[:, self.n]
         weights /= norm[:, None]
         return weights
 
