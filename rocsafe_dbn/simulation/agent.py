@@ -102,7 +102,8 @@ class Agent:
     max_targets: int = 1
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_targets, bool) or not isinstance(self.max_targets, int) or self.max_targets < 1:
+        bad = isinstance(self.max_targets, bool) or not isinstance(self.max_targets, int)
+        if bad or self.max_targets < 1:
             raise ValueError(f"max_targets must be a positive integer, got {self.max_targets!r}")
         if self.model.layout is None or self.model.layout.grid.n_cells != self.strategy.grid.n_cells:
             raise ValueError("the agent's model and strategy must be on the same grid")
@@ -122,7 +123,7 @@ class Agent:
         sprt: SPRT | None = None,
         max_targets: int = 1,
         **strategy_params: Any,
-    ) -> "Agent":
+    ) -> Agent:
         """An agent with modelled sensor ``(fpr, fnr)``, the given prior and strategy.
 
         ``sprt`` defaults to SPEC section 9's ``SPRT(alpha=0.1, beta=0.15)`` on the posterior
@@ -205,14 +206,14 @@ def search_once(
     decision = Decision.CONTINUE
     while len(cells) < max_steps:
         cell, memory = select_one(agent.strategy, belief.belief, position, rng, memory)
-        distance += float(grid.distance(position, cell))
+        distance += float(grid.distance(np.array(position), np.array(cell)))
         position = cell
         reading = world.read(cell, rng)
         belief.update(cell, reading)
         cells.append(cell)
         readings.append(reading)
         trace.append(float(belief.p_present))
-        decision = agent.sprt.decide_filter(belief)
+        decision = Decision(int(agent.sprt.decide_filter(belief)))  # one filter: a scalar
         if decision is Decision.ABSENT:
             break
         if decision is Decision.PRESENT:
