@@ -106,7 +106,8 @@ def plan_routes(
         if use_pyvrp:
             from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
 
-            routes = cap_search(problem, [sum(r, []) for r in start], bound, budget, seed, report)
+            flat = [[w for sortie in r for w in sortie] for r in start]
+            routes = cap_search(problem, flat, bound, budget, seed, report)
             sorties = [[r] if r else [] for r in routes]
             name = "pyvrp"
         else:
