@@ -19,6 +19,7 @@ This is the toolkit's own algorithm (no library offers it); tests prove it equal
 from __future__ import annotations
 
 import heapq
+import math
 from typing import Mapping
 
 import numpy as np
@@ -28,7 +29,7 @@ from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.network import TwoTBN
 
 EPS = np.finfo(float).eps
-RECOMPUTE_TOLERANCE = 1e-13  # bound on the running total's relative error before recomputing
+RECOMPUTE_TOLERANCE = 1e-10  # bound on the running total's relative error before recomputing
 REBASE_GAP = 64.0  # recompute when a weight exceeds the reference by this much (e^64 < 1e28)
 
 
@@ -58,7 +59,7 @@ def grid_sensors(model: TwoTBN) -> tuple[CompiledModel, list[BinarySensorCPD]]:
 
 
 def _log(x: float) -> float:
-    return float(np.log(x)) if x > 0 else -np.inf
+    return math.log(x) if x > 0 else -math.inf
 
 
 class GridFilter:
@@ -88,20 +89,31 @@ class GridFilter:
             self._w = np.log(prior)
         self.n = len(prior) - 1
         self._offset = 0.0
-        self._recompute()
+        self._shift = 0.0  # sum of all rebases: w + shift is the weight in a fixed frame
+        self._recompute(rebase=True)
+        self._rebuild_heap()
         self.prior_log_odds = self.log_joint_present - self.log_joint_absent
         self.readings = 0
         self.recomputations = 0
 
-    def _recompute(self) -> None:
-        """Exact total, weights rebased to their maximum (folded into the offset)."""
-        top = float(np.max(self._w[: self.n])) if self.n else -np.inf
-        if np.isfinite(top):
-            self._w -= top
-            self._offset += top
+    def _recompute(self, rebase: bool) -> None:
+        """Exact total (one vectorised pass); optionally rebase the weights to their maximum,
+        folding the shift into the offset."""
+        if rebase:
+            top = float(np.max(self._w[: self.n])) if self.n else -np.inf
+            if np.isfinite(top):
+                self._w -= top
+                self._offset += top
+                self._shift += top
         self._total = float(np.exp(self._w[: self.n]).sum())
         self._error = 0.0
-        self._heap = [(-w, i) for i, w in enumerate(self._w[: self.n].tolist())]
+
+    def _rebuild_heap(self) -> None:
+        """A max-heap of the cells' weights in the fixed frame; an entry is current while its
+        version matches the cell's (every change of a weight bumps the version)."""
+        self._version = np.zeros(self.n, dtype=np.int64)
+        values = (self._w[: self.n] + self._shift).tolist()
+        self._heap = [(-v, i, 0) for i, v in enumerate(values)]
         heapq.heapify(self._heap)
 
     def update(self, cell: int | tuple[int, int], reading: int, agent: int = 0) -> float:
@@ -123,14 +135,17 @@ class GridFilter:
         if hit == 0.0 or miss == 0.0:
             self._dense_update(state, hit, miss)
         else:
-            old = self._w[state]
-            new = old + (np.log(hit) - np.log(miss))
-            self._offset += np.log(miss)
+            # Scalar maths with ``math``: numpy's scalar calls cost more than the update itself.
+            old = float(self._w[state])
+            new = old + (math.log(hit) - math.log(miss))
+            self._offset += math.log(miss)
             self._w[state] = new
-            removed, added = np.exp(old), np.exp(new)
+            removed, added = math.exp(old) if old > -math.inf else 0.0, math.exp(new) if new > -math.inf else 0.0
             total = self._total - removed + added
+            self._version[state] += 1
+            heapq.heappush(self._heap, (-(new + self._shift), state, int(self._version[state])))
             if total <= 0.0 or not np.isfinite(total):
-                self._recompute()
+                self._recompute(rebase=True)
             else:
                 # Absolute rounding error accrued since the last exact total: each operation
                 # errs by at most EPS times the magnitudes involved, and absolute errors add.
@@ -138,11 +153,11 @@ class GridFilter:
                 # cell sinking back) exposes errors made while the total was large.
                 self._error += EPS * (self._total + removed + added)
                 self._total = total
-                heapq.heappush(self._heap, (-new, state))
-                if (self._error > RECOMPUTE_TOLERANCE * total or new > REBASE_GAP
-                        or len(self._heap) > 4 * self.n + 64):
-                    self._recompute()
+                if self._error > RECOMPUTE_TOLERANCE * total or new > REBASE_GAP:
+                    self._recompute(rebase=new > REBASE_GAP)
                     self.recomputations += 1
+            if len(self._heap) > 4 * self.n + 64:
+                self._rebuild_heap()  # drop stale entries: amortised O(1) per reading
         self.readings += 1
         after = self.log_evidence
         if after == -np.inf:
@@ -158,12 +173,14 @@ class GridFilter:
             self._w = self._w + new
         if not np.isfinite(np.max(self._w)):
             raise ValueError(f"reading at state {state} has zero probability under the model")
-        self._recompute()
+        self._recompute(rebase=True)
+        self._rebuild_heap()
 
     def exclude(self, state: int) -> None:
         """Condition on "no target at ``state``" (the sequential multi-target search): O(n)."""
         self._w[state] = -np.inf
-        self._recompute()
+        self._version[state] += 1  # its heap entries go stale; it is never the most probable
+        self._recompute(rebase=True)
 
     # ---- read-outs ----------------------------------------------------------------------
 
@@ -178,12 +195,19 @@ class GridFilter:
     @property
     def log_evidence(self) -> float:
         """``log P(e_1:t)``."""
-        return float(np.logaddexp(self.log_joint_present, self.log_joint_absent))
+        present, absent = self.log_joint_present, self.log_joint_absent
+        top = max(present, absent)
+        if top == -math.inf:
+            return -math.inf
+        return top + math.log(math.exp(present - top) + math.exp(absent - top))
 
     @property
     def p_present(self) -> float:
-        absent = np.exp(self._w[self.n])
-        return self._total / (self._total + absent)
+        """``P(target present | e_1:t)``."""
+        present, absent = self.log_joint_present, self.log_joint_absent
+        if present == -math.inf:
+            return 0.0
+        return 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
 
     @property
     def belief(self) -> np.ndarray:
@@ -193,12 +217,13 @@ class GridFilter:
 
     @property
     def most_probable_cell(self) -> int:
-        """The cell of highest belief (lowest index among ties), O(log n) amortised."""
-        while True:
-            negative, cell = self._heap[0]
-            if -negative == self._w[cell]:
+        """The cell of highest belief (lowest index among exact ties), O(log n) amortised."""
+        while self._heap:
+            _, cell, version = self._heap[0]
+            if version == self._version[cell] and self._w[cell] > -np.inf:
                 return cell
             heapq.heappop(self._heap)
+        raise ValueError("every cell has zero probability")
 
 
 class BatchGridFilter:
