@@ -166,13 +166,14 @@ class GridFilter:
 
     def _dense_update(self, state: int, hit: float, miss: float) -> None:
         """A reading with a zero rate (fpr or fnr of 0 or 1): O(n), exact."""
-        with np.errstate(divide="ignore"):
-            log_hit, log_miss = _log(hit), _log(miss)
-            new = np.full_like(self._w, log_miss)
-            new[state] = log_hit
-            self._w = self._w + new
-        if not np.isfinite(np.max(self._w)):
+        log_hit, log_miss = _log(hit), _log(miss)
+        change = np.full_like(self._w, log_miss)
+        change[state] = log_hit
+        weights = self._w + change
+        if not np.isfinite(np.max(weights)):
+            # Checked before anything changes: the filter stays as it was.
             raise ValueError(f"reading at state {state} has zero probability under the model")
+        self._w = weights
         self._recompute(rebase=True)
         self._rebuild_heap()
 
