@@ -28,6 +28,13 @@ class TargetMethod(enum.Enum):
     OCCUPANCY = "occupancy"  # independent-cell map with a per-cell SPRT (simulation.occupancy_engine)
 
 
+class SensorKind(enum.Enum):
+    """What the simulated world reads with (SPEC sections 2 and 11)."""
+
+    BINARY = "binary"  # readings are 1 with probability 1 - fnr at a target, fpr elsewhere
+    RADIATION = "radiation"  # Poisson counts of a point source against a threshold ([radiation])
+
+
 class CommsModel(enum.Enum):
     """How messages between agents fare (SPEC section 8)."""
 
@@ -43,10 +50,25 @@ class GridConfig:
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """The true sensor of the simulated world."""
+    """The true sensor of the simulated world (``fpr``/``fnr`` apply to the binary kind)."""
 
+    kind: SensorKind = SensorKind.BINARY
     fpr: float = 0.2
     fnr: float = 0.15
+
+
+@dataclass(frozen=True)
+class RadiationConfig:
+    """The radiation point-source sensor of :mod:`rocsafe_dbn.simulation.radiation`
+    (used when ``[sensor] kind = "radiation"``); defaults are its ``default_sensor()``."""
+
+    strength: float = 0.05
+    background: float = 3e-5
+    altitude_m: float = 10.0
+    cell_size_m: float = 10.0
+    integration_s: float = 1.0
+    counts_per_usv: float = 9000.0
+    threshold: float = 3e-4
 
 
 @dataclass(frozen=True)
@@ -55,6 +77,7 @@ class ModelConfig:
 
     fpr: float = 0.2
     fnr: float = 0.15
+    calibrated: bool = False  # true: fpr/fnr are those the true sensor implies (calibration)
     prior: PriorShape = PriorShape.UNIFORM
     prior_variance: float = 3.0
     p_present: float = 0.5
@@ -114,6 +137,7 @@ class RunConfig:
 class ExperimentConfig:
     grid: GridConfig = field(default_factory=GridConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    radiation: RadiationConfig = field(default_factory=RadiationConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     sprt: SPRTConfig = field(default_factory=SPRTConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
@@ -149,7 +173,8 @@ class ExperimentConfig:
 
 
 SECTIONS: dict[str, type] = {
-    "grid": GridConfig, "sensor": SensorConfig, "model": ModelConfig, "sprt": SPRTConfig,
+    "grid": GridConfig, "sensor": SensorConfig, "radiation": RadiationConfig,
+    "model": ModelConfig, "sprt": SPRTConfig,
     "search": SearchConfig, "comms": CommsConfig, "run": RunConfig,
 }
 
@@ -222,7 +247,7 @@ def _build_section(name: str, cls: type, values: Mapping[str, Any]) -> Any:
 
 def _convert(where: str, annotation: Any, value: Any) -> Any:
     text = str(annotation)
-    enums = {"PriorShape": PriorShape, "Statistic": Statistic, "StrategyName": StrategyName,
+    enums = {"SensorKind": SensorKind, "PriorShape": PriorShape, "Statistic": Statistic, "StrategyName": StrategyName,
              "TargetMethod": TargetMethod, "CommsModel": CommsModel}
     if "tuple[StrategyName" in text:
         names = [value] if isinstance(value, str) else value
@@ -238,6 +263,10 @@ def _convert(where: str, annotation: Any, value: Any) -> Any:
         if not (integers and len(value) == 2):
             raise ValueError(f"{where} must be a [row, col] pair of integers, got {value!r}")
         return (value[0], value[1])
+    if text.startswith("bool"):
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} must be true or false, got {value!r}")
+        return value
     if text.startswith("int"):
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"{where} must be an integer, got {value!r}")
@@ -308,6 +337,10 @@ def _check(config: ExperimentConfig) -> None:
             raise ValueError(f"agent {i + 1}.start {list(agent.start)} is outside the grid")
     if not config.comms.range > 0:
         raise ValueError(f"comms.range must be positive, got {config.comms.range!r}")
+    if config.sensor.kind is SensorKind.RADIATION:
+        from rocsafe_dbn.simulation.radiation import RadiationSensor
+
+        RadiationSensor(**dataclasses.asdict(config.radiation))  # validates, naming the field
     positive_int("run.runs", config.run.runs)
     positive_int("run.block_size", config.run.block_size)
     positive_int("run.max_steps", config.run.max_steps)

@@ -30,8 +30,8 @@ import numpy as np
 from rocsafe_dbn.inference import BatchGridFilter
 from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
-from rocsafe_dbn.simulation.team import Team, build_strategy
+from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, SensorKind, TargetMethod
+from rocsafe_dbn.simulation.team import Team, build_strategy, radiation_sensor
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import StrategyName
 
@@ -141,6 +141,16 @@ def priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndar
     return np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
 
 
+def read_world(config: ExperimentConfig, team: Team, grid: Grid, cells: np.ndarray,
+               targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The true sensor's readings ``(R, A)`` of agents at ``cells`` over the true ``targets``
+    ``(R, T)``: the binary detector with each agent's true rates, or the radiation sensor."""
+    if config.sensor.kind is SensorKind.RADIATION:
+        return radiation_sensor(config).sample(rng, cells, targets, grid)
+    in_cell = (targets[:, None, :] == cells[:, :, None]).any(axis=2)
+    return rng.random(cells.shape) < np.where(in_cell, 1.0 - team.true_fnr, team.true_fpr)
+
+
 def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
               stream: tuple[int, ...] = (),
               observer: Callable[[StepView], None] | None = None) -> BlockResult:
@@ -201,9 +211,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         positions[act] = moves
 
         # The world answers the readings (the agents never see ``targets``).
-        in_cell = (targets[act][:, None, :] == moves[:, :, None]).any(axis=2)
-        p_one = np.where(in_cell, 1.0 - team.true_fnr, team.true_fpr)
-        values = rng.random((len(act), A)) < p_one
+        values = read_world(config, team, grid, moves, targets[act], rng)
 
         # Each moving agent logs and applies its own reading, then tests.
         r_idx, a_idx = np.nonzero(moving)

@@ -55,6 +55,7 @@ from rocsafe_dbn.simulation.engine import (
     block_rngs,
     draw_world,
     priors,
+    read_world,
 )
 from rocsafe_dbn.simulation.team import Team, build_strategy
 from rocsafe_dbn.sprt import SPRT, Statistic
@@ -129,8 +130,7 @@ def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: 
         positions[act] = moves
 
         # The world answers (the agents never see ``targets``); every agent of an active run reads.
-        in_cell = (targets[act][:, None, :] == moves[:, :, None]).any(axis=2)
-        values = rng.random((len(act), A)) < np.where(in_cell, 1.0 - team.true_fnr, team.true_fpr)
+        values = read_world(config, team, grid, moves, targets[act], rng)
         n_read[act] += 1
         filt.update(np.repeat(act, A), moves.ravel(), values.ravel(),
                     np.tile(team.model_fpr, len(act)), np.tile(team.model_fnr, len(act)))
