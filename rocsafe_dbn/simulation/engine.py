@@ -182,6 +182,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     distance = np.zeros((runs, A))
     n_read = np.zeros((runs, A), dtype=np.int64)
     known = np.zeros((runs, A, A), dtype=np.int64)
+    held_at_stop = np.zeros((runs, A), dtype=np.int64)
     history_cell = np.zeros((runs, A, 64), dtype=np.int64)
     history_value = np.zeros((runs, A, 64), dtype=bool)
     record_trace = block == 0
@@ -230,6 +231,9 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
                     team.model_fpr[a_idx], team.model_fnr[a_idx])
         _test(sprt, filt, prior_log_odds, own_rows, runs_m, a_idx, K, step, n,
               agent_active, agent_ttd, agent_found, agent_n_found)
+        if A > 1:
+            stopped = ~agent_active[runs_m, a_idx]
+            held_at_stop[runs_m[stopped], a_idx[stopped]] = known[runs_m[stopped], a_idx[stopped]].sum(axis=1)
 
         if A > 1:
             _exchange(config, grid, team, filt, act, positions, agent_active, known,
@@ -246,9 +250,10 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
 
     truncated = agent_active.any(axis=1)
     agent_ttd[agent_active] = step
-    # The team's answer: the last agent to stop (ties: the one holding most readings).
-    held = known.sum(axis=2)
-    order = agent_ttd * (held.max() + 1) + held
+    held_at_stop[agent_active] = known.sum(axis=2)[agent_active]
+    # The team's answer: the last agent to stop (ties: the one that held most readings then;
+    # a stopped agent still relays logs, but what it received later did not inform it).
+    order = agent_ttd * (held_at_stop.max() + 1) + held_at_stop
     last = np.argmax(order, axis=1)
     run_index = np.arange(runs)
     return BlockResult(
