@@ -212,11 +212,11 @@ def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], worke
     if isinstance(scheduler, Client):
         client, owned = scheduler, False
     elif scheduler is not None:
-        client, owned = Client(scheduler), True
+        client, owned = Client(scheduler, set_as_default=False), True
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None)
-        client, owned = Client(cluster), True
+        client, owned = Client(cluster, set_as_default=False), True
     try:
         futures = {}
         for task in tasks:
@@ -227,7 +227,10 @@ def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], worke
             future = client.submit(simulate_blocks, config, task.team, task.blocks, (task.point,),
                                    key=f"simulate_blocks-{token}", pure=True, retries=retries)
             futures[future] = task
-        for future in as_completed(list(futures)):
+        # as_completed must watch on this client's event loop: by default it takes the default
+        # client's, and a future whose result had to be recomputed (its worker died) then
+        # fails with "bound to a different event loop".
+        for future in as_completed(list(futures), loop=client.loop):
             task = futures.pop(future)
             results = future.result()
             future.release()  # the client has it now: free the worker's memory
