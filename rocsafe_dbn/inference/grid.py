@@ -278,18 +278,19 @@ class BatchGridFilter:
         Rates must lie strictly inside (0, 1).
         """
         rows = np.asarray(rows, dtype=np.int64)
-        states = np.asarray(states, dtype=np.int64)
-        readings = np.asarray(readings).astype(bool)
-        fpr = np.broadcast_to(np.asarray(fpr, dtype=float), rows.shape)
-        fnr = np.broadcast_to(np.asarray(fnr, dtype=float), rows.shape)
+        readings = np.asarray(readings, dtype=bool)
+        fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
         if ((fpr <= 0) | (fpr >= 1) | (fnr <= 0) | (fnr >= 1)).any():
             raise ValueError("the batched fast path needs rates strictly inside (0, 1)")
-        hit = np.where(readings, 1.0 - fnr, fnr)
-        miss = np.where(readings, fpr, 1.0 - fpr)
-        old = self._w[rows, states]
-        new = old + np.log(hit / miss)
-        self._offset[rows] += np.log(miss)
-        self._w[rows, states] = new
+        # log(hit / miss) and log(miss) for a reading of 1 and of 0 (scalars or per row).
+        log_miss = np.where(readings, np.log(fpr), np.log1p(-fpr))
+        delta = np.where(readings, np.log1p(-fnr), np.log(fnr)) - log_miss
+        flat = rows * (self.n + 1) + np.asarray(states, dtype=np.int64)
+        weights = self._w.reshape(-1)  # a view: the array is C-contiguous
+        old = weights[flat]
+        new = old + delta
+        self._offset[rows] += log_miss
+        weights[flat] = new
         removed, added = np.exp(old), np.exp(new)
         before = self._total[rows]
         total = before - removed + added
@@ -306,6 +307,12 @@ class BatchGridFilter:
         rows = np.asarray(rows, dtype=np.int64)
         self._w[rows, np.asarray(states, dtype=np.int64)] = -np.inf
         self._recompute(rows)
+
+    def log_joints(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(log P(e, present), log P(e, absent))`` of runs ``rows`` only (the SPRT's inputs)."""
+        offset = self._offset[rows]
+        with np.errstate(divide="ignore"):
+            return offset + np.log(self._total[rows]), offset + self._w[rows, self.n]
 
     @property
     def log_joint_present(self) -> np.ndarray:

@@ -102,8 +102,8 @@ class Grid:
 
     def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Elementwise Euclidean distance (cell units) between cell arrays ``a`` and ``b``."""
-        d = self.coordinates[np.asarray(a)] - self.coordinates[np.asarray(b)]
-        return np.sqrt((d**2).sum(axis=-1))
+        a, b, c = np.asarray(a), np.asarray(b), self.coordinates
+        return np.hypot(c[a, 0] - c[b, 0], c[a, 1] - c[b, 1])
 
     def neighbours(self, cell: int, connectivity: int = 4) -> np.ndarray:
         """The 4- or 8-neighbours of ``cell`` that are cells of this grid."""

@@ -215,7 +215,10 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         values = read_world(config, team, grid, moves, targets[act], rng)
 
         # Each moving agent logs and applies its own reading, then tests.
-        r_idx, a_idx = np.nonzero(moving)
+        if A == 1:  # every run in ``act`` has its one agent active
+            r_idx, a_idx = np.arange(len(act)), np.zeros(len(act), dtype=np.int64)
+        else:
+            r_idx, a_idx = np.nonzero(moving)
         runs_m = act[r_idx]
         slot = n_read[runs_m, a_idx]
         if A > 1:
@@ -242,8 +245,9 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
                               agent_found, agent_n_found, filt))
         if record_trace:
+            present_log, absent_log = filt.log_joints(np.arange(trace_rows) * A)
             present = np.where(agent_active[:trace_rows, 0] | (agent_ttd[:trace_rows, 0] == step),
-                               filt.p_present[np.arange(trace_rows) * A], np.nan)
+                               1.0 / (1.0 + np.exp(np.minimum(absent_log - present_log, 700.0))), np.nan)
             trace.append(present)
             if step in SNAPSHOT_STEPS and (agent_active[0, 0] or agent_ttd[0, 0] == step):
                 snapshots[SNAPSHOT_STEPS.index(step)] = filt.belief(np.array([0]))[0]
@@ -280,8 +284,7 @@ def _test(sprt: SPRT, filt: BatchGridFilter, prior_log_odds: np.ndarray, rows: n
     """The SPRT on the agents that just read; sequential localisation on acceptance of H1."""
     if rows.size == 0:
         return
-    statistic = sprt.log_statistic(filt.log_joint_present[rows], filt.log_joint_absent[rows],
-                                   prior_log_odds[rows])
+    statistic = sprt.log_statistic(*filt.log_joints(rows), prior_log_odds[rows])
     decision = np.atleast_1d(sprt.decide(np.atleast_1d(statistic)))
     present = decision == Decision.PRESENT
     if present.any():
