@@ -218,6 +218,7 @@ def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], worke
                                dashboard_address=None)
         client, owned = Client(cluster, set_as_default=False), True
     try:
+        _check_versions(client)
         futures = {}
         for task in tasks:
             config = configs[task.point]
@@ -240,6 +241,25 @@ def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], worke
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _versions() -> dict[str, str]:
+    import numpy
+
+    import rocsafe_dbn
+
+    return {"numpy": numpy.__version__, "rocsafe_dbn": getattr(rocsafe_dbn, "__version__", "?")}
+
+
+def _check_versions(client: "Client") -> None:
+    """Refuse workers whose numpy or rocsafe_dbn differ from this process's: their blocks would
+    not be bit-identical to a local run (checked for the workers present at submission)."""
+    here = _versions()
+    for worker, there in sorted(client.run(_versions).items()):
+        for package, version in here.items():
+            if there.get(package) != version:
+                raise ValueError(f"worker {worker} has {package} {there.get(package)} but this "
+                                 f"process has {version}; install the same versions everywhere")
 
 
 def _point_root(root: Path, point: StudyPoint) -> Path:

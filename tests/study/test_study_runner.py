@@ -121,6 +121,23 @@ def test_a_connected_client_can_be_passed(study, serial, cluster):
         assert client.status == "running"  # a client the caller owns is left open
 
 
+def _set_numpy_version(version: str) -> str:
+    previous, np.__version__ = np.__version__, version
+    return previous
+
+
+def test_workers_with_another_numpy_are_refused(study, cluster):
+    with distributed.Client(cluster) as client:
+        previous = client.run(_set_numpy_version, "0.0.1")
+        try:
+            with pytest.raises(ValueError, match=r"worker tcp://\S+ has numpy 0.0.1 but this "
+                                                 r"process has \S+; install the same versions"):
+                run_study(study, scheduler=client, progress=False)
+        finally:
+            for worker, version in previous.items():
+                client.run(_set_numpy_version, version, workers=[worker])
+
+
 def test_killing_a_worker_mid_study_loses_nothing(study, serial, cluster):
     with distributed.Client(cluster) as killer:
         killer.wait_for_workers(2, timeout=TIMEOUT)

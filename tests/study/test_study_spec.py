@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -9,9 +10,13 @@ import pytest
 
 from rocsafe_dbn.cli.main import main
 from rocsafe_dbn.simulation import config_from_dict
+from rocsafe_dbn.simulation.config import SECTIONS, ModelConfig
 from rocsafe_dbn.strategies import StrategyName
 from rocsafe_dbn.study import load_study, study_from_dict
 
+# The message lists what exists; read it from the configuration (it grows as sections are added).
+ALL_SECTIONS = ", ".join(sorted(SECTIONS))
+MODEL_KEYS = ", ".join(f.name for f in dataclasses.fields(ModelConfig))
 BASE = {"grid": {"rows": 4, "cols": 4}, "run": {"runs": 200, "block_size": 50, "seed": 3}}
 
 
@@ -67,11 +72,9 @@ def test_the_example_study_loads():
 
 @pytest.mark.parametrize("sweep, message", [
     ({"model.p_presnt": [0.5]},
-     "[sweep] 'model.p_presnt': unknown key 'p_presnt' in [model]; keys of [model]: "
-     "fpr, fnr, prior, prior_variance, p_present"),
+     f"[sweep] 'model.p_presnt': unknown key 'p_presnt' in [model]; keys of [model]: {MODEL_KEYS}"),
     ({"modle.p_present": [0.5]},
-     "[sweep] 'modle.p_present': unknown section [modle]; sections: comms, grid, model, run, "
-     "search, sensor, sprt"),
+     f"[sweep] 'modle.p_present': unknown section [modle]; sections: {ALL_SECTIONS}"),
     ({"agents": [1, 2]}, "[sweep] 'agents' is not a configuration path 'section.key'"),
     ({"model.prior.shape": [1]}, "[sweep] 'model.prior.shape' is not a configuration path"),
     ({"agent.fpr": [0.1]}, "[sweep] 'agent.fpr': [[agent]] tables cannot be swept"),
