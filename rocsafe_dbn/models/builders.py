@@ -100,12 +100,18 @@ def cell_prior(
         return np.full(grid.n_cells, 1.0 / grid.n_cells)
     if mean is None:
         raise ValueError("a gaussian prior needs a mean (row, col)")
+    return gaussian_cell_priors(grid, np.asarray(mean, dtype=float)[None, :], variance)[0]
+
+
+def gaussian_cell_priors(grid: Grid, means: np.ndarray, variance: float) -> np.ndarray:
+    """Discretised isotropic Gaussians, one per row of ``means`` ``(R, 2)`` (row, col in cell
+    units), with covariance ``variance * I``: an ``(R, n)`` array of probability vectors."""
     if not (np.isfinite(variance) and variance > 0):
         raise ValueError(f"prior variance must be positive, got {variance!r}")
-    squared = ((grid.coordinates - np.asarray(mean, dtype=float)) ** 2).sum(axis=1)
+    squared = ((grid.coordinates[None, :, :] - means[:, None, :]) ** 2).sum(axis=2)
     log_density = -squared / (2.0 * variance)
-    weights = np.exp(log_density - log_density.max())
-    return weights / weights.sum()
+    weights = np.exp(log_density - log_density.max(axis=1, keepdims=True))
+    return weights / weights.sum(axis=1, keepdims=True)
 
 
 def search_model(

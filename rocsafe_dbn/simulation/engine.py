@@ -28,7 +28,7 @@ from typing import Callable
 import numpy as np
 
 from rocsafe_dbn.inference import BatchGridFilter
-from rocsafe_dbn.models.builders import PriorShape
+from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, SensorKind, TargetMethod
 from rocsafe_dbn.simulation.team import Team, build_strategy, radiation_sensor
@@ -134,10 +134,7 @@ def priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndar
     if config.model.prior is PriorShape.UNIFORM or targets.shape[1] == 0:
         shape = np.full((runs, n), 1.0 / n)
     else:
-        centre = grid.coordinates[targets[:, 0]]
-        squared = ((grid.coordinates[None, :, :] - centre[:, None, :]) ** 2).sum(axis=2)
-        weights = np.exp(-squared / (2.0 * config.model.prior_variance))
-        shape = weights / weights.sum(axis=1, keepdims=True)
+        shape = gaussian_cell_priors(grid, grid.coordinates[targets[:, 0]], config.model.prior_variance)
     return np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
 
 
