@@ -31,9 +31,10 @@ from __future__ import annotations
 import json
 import os
 import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator
+from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
@@ -97,7 +98,7 @@ def run_study(
     study: Study,
     out: str | Path | None = None,
     workers: int = 1,
-    scheduler: "str | Client | None" = None,
+    scheduler: str | Client | None = None,
     progress: bool = True,
     blocks_per_task: int = 1,
     retries: int = DEFAULT_RETRIES,
@@ -202,7 +203,7 @@ def run_study(
 
 
 def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], workers: int,
-                 scheduler: "str | Client | None",
+                 scheduler: str | Client | None,
                  retries: int) -> Iterator[tuple[_Task, list[BlockResult]]]:
     """Submit every task and yield ``(task, results)`` as they finish, in any order."""
     from dask.base import tokenize
@@ -251,7 +252,7 @@ def _versions() -> dict[str, str]:
     return {"numpy": numpy.__version__, "rocsafe_dbn": getattr(rocsafe_dbn, "__version__", "?")}
 
 
-def _check_versions(client: "Client") -> None:
+def _check_versions(client: Client) -> None:
     """Refuse workers whose numpy or rocsafe_dbn differ from this process's: their blocks would
     not be bit-identical to a local run (checked for the workers present at submission)."""
     here = _versions()

@@ -24,9 +24,10 @@ import copy
 import dataclasses
 import itertools
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from rocsafe_dbn.simulation.config import SECTIONS, ExperimentConfig, config_from_dict
 
@@ -94,12 +95,12 @@ def study_from_dict(data: Mapping[str, Any]) -> Study:
         value that is not a non-empty list, or repeats an entry; or a point whose configuration
         is invalid (the message names the point and the key).
     """
-    data = copy.deepcopy(dict(data))
-    if "sweep" not in data:
+    base: dict[str, Any] = copy.deepcopy(dict(data))
+    if "sweep" not in base:
         raise ValueError("a study needs a [sweep] table of dotted configuration paths and lists, "
                          "e.g. \"model.p_present\" = [0.25, 0.5]; for one configuration use "
                          "`rocsafe-dbn simulate`")
-    raw = data.pop("sweep")
+    raw = base.pop("sweep")
     if not isinstance(raw, dict):
         raise ValueError(f"[sweep] must be a table, got {raw!r}")
     sweep = tuple((key, _check_values(key, values)) for key, values in _flatten(raw))
@@ -112,7 +113,7 @@ def study_from_dict(data: Mapping[str, Any]) -> Study:
     combinations = list(itertools.product(*(values for _, values in sweep)))
     for index, combination in enumerate(combinations):
         values = dict(zip((key for key, _ in sweep), combination))
-        point_data = copy.deepcopy(data)
+        point_data = copy.deepcopy(base)
         for key, value in values.items():
             section, name = key.split(".")
             table = point_data.setdefault(section, {})
@@ -122,7 +123,7 @@ def study_from_dict(data: Mapping[str, Any]) -> Study:
         where = (f"[sweep] point {index + 1} of {len(combinations)} ("
                  + ", ".join(f"{k} = {v!r}" for k, v in values.items()) + ")")
         points.append(StudyPoint(index, values, _build(point_data, where)))
-    return Study(base=data, sweep=sweep, points=tuple(points))
+    return Study(base=base, sweep=sweep, points=tuple(points))
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:

@@ -160,7 +160,7 @@ def test_killing_a_worker_mid_study_loses_nothing(study, serial, cluster):
             try:
                 outcome["result"] = run_study(study, scheduler=cluster.scheduler_address,
                                               progress=False, on_block=kill_one)
-            except BaseException as error:  # reported below, in the test's thread
+            except BaseException as error:  # noqa: BLE001 (reported below, in the test's thread)
                 outcome["error"] = error
 
         thread = threading.Thread(target=work, daemon=True)

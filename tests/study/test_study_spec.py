@@ -83,14 +83,14 @@ def test_the_example_study_loads():
     ({"search.agents": [1, 2, 1]}, "[sweep] 'search.agents' lists 1 twice"),
     ({}, "[sweep] is empty"),
     ({"search.agents": [1, "two"], "model.p_present": [0.5]},
-     "[sweep] point 2 of 2 (search.agents = 'two', model.p_present = 0.5): "
-     "search.agents must be an integer, got 'two'"),
+     ("[sweep] point 2 of 2 (search.agents = 'two', model.p_present = 0.5): "
+      "search.agents must be an integer, got 'two'")),
     ({"model.p_present": [0.5, 1.5]},
-     "[sweep] point 2 of 2 (model.p_present = 1.5): model.p_present must be strictly between "
-     "0 and 1, got 1.5"),
+     ("[sweep] point 2 of 2 (model.p_present = 1.5): model.p_present must be strictly between "
+      "0 and 1, got 1.5")),
     ({"search.strategy": ["random", "greedy"]},
-     "[sweep] point 2 of 2 (search.strategy = 'greedy'): search.strategy = 'greedy' is not "
-     "allowed; allowed: 'random', 'sweep'"),
+     ("[sweep] point 2 of 2 (search.strategy = 'greedy'): search.strategy = 'greedy' is not "
+      "allowed; allowed: 'random', 'sweep'")),
     # Valid keys, valid values, but an invalid combination: the point that breaks is named.
     ({"model.fpr": [0.3, 0.6], "model.fnr": [0.3, 0.5]},
      "[sweep] point 4 of 4 (model.fpr = 0.6, model.fnr = 0.5): model.fpr + model.fnr must be < 1"),
