@@ -1,9 +1,11 @@
 """The testbed (SPEC sections 6, 8, 9): configuration, the simulated world and agents, and the
 vectorised Monte Carlo engine. The agents never see the world's targets."""
 
+from rocsafe_dbn.simulation.agent import Agent, SearchResult, World, agent_from_config, search_once
 from rocsafe_dbn.simulation.config import (
     CommsModel,
     ExperimentConfig,
+    SensorKind,
     TargetMethod,
     config_from_dict,
     default_config,
@@ -11,10 +13,13 @@ from rocsafe_dbn.simulation.config import (
 )
 from rocsafe_dbn.simulation.engine import BlockResult, run_block
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
+from rocsafe_dbn.simulation.radiation import CalibratedRates, RadiationSensor, calibrate
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
 from rocsafe_dbn.simulation.team import Team, teams
 
 __all__ = [
+    "Agent", "CalibratedRates", "RadiationSensor", "SearchResult", "SensorKind", "World",
+    "agent_from_config", "calibrate", "search_once",
     "BlockResult", "CommsModel", "ExperimentConfig", "ExperimentResult", "Records", "ResultStore",
     "Summary", "TargetMethod", "Team", "config_from_dict", "default_config", "load_config",
     "run_block", "run_experiment", "summarise", "teams",
