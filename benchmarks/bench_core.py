@@ -101,7 +101,7 @@ def time_grid_between_recomputations(side: int, k: int) -> Row:
     cells, values = random_readings(n, 200, 2)
 
     def run():
-        filt._recompute()  # start from a fresh exact total so that none falls inside the loop
+        filt._recompute(rebase=False)  # a fresh exact total, so that none falls inside the loop
         before = filt.recomputations
         t0 = time.perf_counter()
         for cell, value in zip(cells, values):
