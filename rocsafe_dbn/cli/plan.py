@@ -18,16 +18,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="routes for several drones over a waypoints GeoJSON (from `rocsafe-dbn grid`)",
         description=(
             "Partition the waypoints among the drones, minimising the longest route time "
-            "(flight + sampling + recharges). The depot defaults to waypoint 0 (for a grid, "
-            "the first point of its southernmost row, next to the bounding box's minimum "
-            "corner). Prints a table, or the plan as JSON with --json."
+            "(flight + sampling + recharges). The shared depot is --depot, by default waypoint 0 "
+            "(for a grid, the first point of its southernmost row, next to the bounding box's "
+            "minimum corner); a [[drone]] table in --drone-config may give that drone its own "
+            "depot = [lat, lon]. Prints a table, or the plan as JSON with --json."
         ),
     )
     parser.add_argument("points", metavar="POINTS.geojson", help="waypoints file written by `rocsafe-dbn grid`")
     parser.add_argument("--drones", type=int, default=None, metavar="K",
                         help="number of identical default drones (or check the count of --drone-config)")
     parser.add_argument("--depot", metavar="LAT,LON",
-                        help="depot position: LAT,LON for WGS84 points, X,Y metres for planar points")
+                        help="shared depot (drones without their own depot in --drone-config): "
+                        "LAT,LON for WGS84 points, X,Y metres for planar points")
     parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (see rocsafe_dbn.survey.drones)")
     parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
                         help="nearest-neighbour round robin, or a solver started from it (default)")
@@ -48,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _depot(text: str | None, grid) -> tuple[float, float]:
-    """The depot in the grid's local metres."""
+    """The --depot in the grid's local metres."""
     if text is None:
         return float(grid.xy[0, 0]), float(grid.xy[0, 1])
     parts = text.split(",")
@@ -56,22 +58,27 @@ def _depot(text: str | None, grid) -> tuple[float, float]:
         a, b = (float(p) for p in parts)
     except ValueError:
         raise ValueError(f"--depot must be two numbers separated by a comma, got {text!r}") from None
+    return _to_local(a, b, grid, f"--depot {text}")
+
+
+def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
+    """``(a, b)`` = LAT, LON (WGS84 grid) or X, Y metres (planar grid) in local metres."""
     if grid.projection is None:
         return a, b
     if not (-90 <= a <= 90 and -180 <= b <= 180):
-        raise ValueError(f"--depot must be LAT,LON in degrees (latitude first), got {text!r}")
+        raise ValueError(f"{what} must be LAT,LON in degrees (latitude first), got {a}, {b}")
     x, y = grid.projection.to_local(b, a)
     far = float(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y).min())
     if far > _DEPOT_MAX_M:
         raise ValueError(
-            f"--depot {text} is {far / 1000:.0f} km from the nearest waypoint "
+            f"{what} is {far / 1000:.0f} km from the nearest waypoint "
             f"(more than {_DEPOT_MAX_M / 1000:.0f} km): give LAT,LON, latitude first"
         )
     return float(x), float(y)
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.survey.drones import identical_drones, load_drone_config
+    from rocsafe_dbn.survey.drones import identical_drones, load_drone_file
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem, plan_routes
 
@@ -79,8 +86,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--drones must be a positive integer, got {args.drones}")
     if not args.time_limit > 0:
         raise ValueError(f"--time-limit must be positive, got {args.time_limit}")
+    own_depots: tuple = ()
     if args.drone_config:
-        drones = load_drone_config(args.drone_config)
+        config = load_drone_file(args.drone_config)
+        drones, own_depots = config.drones, config.depots
         if args.drones is not None and args.drones != len(drones):
             raise ValueError(
                 f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones"
@@ -99,7 +108,13 @@ def run(args: argparse.Namespace) -> int:
         from rocsafe_dbn.survey.polygon import CRS, read_polygon_geojson
 
         polygon = read_polygon_geojson(args.polygon, CRS.WGS84 if grid.lonlat is not None else CRS.PLANAR)
-    problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones)
+    depots: list | None = None
+    if any(d is not None for d in own_depots):
+        depots = [
+            None if d is None else _to_local(d[0], d[1], grid, f"{args.drone_config}: drone {k}: depot")
+            for k, d in enumerate(own_depots)
+        ]
+    problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)
     plan = plan_routes(
         problem,
         Method(args.method),

@@ -17,6 +17,10 @@ The drone file holds one ``[[drone]]`` table per drone::
     recharge_time_s = 600.0
 
 Every key is optional (defaults below); ``flight_time_s = inf`` means no battery limit.
+A table may also give the drone's own depot (take-off, recharge and landing point),
+``depot = [lat, lon]`` in degrees for WGS84 waypoints (``[x, y]`` metres for planar
+ones); drones without one use the shared depot. :func:`parse_drone_file` reads specs and
+depots; :func:`parse_drone_config` only the specs.
 """
 
 from __future__ import annotations
@@ -28,10 +32,13 @@ from pathlib import Path
 
 __all__ = [
     "BATTERY_RESERVE",
+    "DroneFile",
     "DroneSpec",
     "identical_drones",
     "load_drone_config",
+    "load_drone_file",
     "parse_drone_config",
+    "parse_drone_file",
 ]
 
 #: Charge fraction below which a drone must be at a depot (SPEC section 10).
@@ -113,8 +120,41 @@ def identical_drones(count: int, spec: DroneSpec | None = None) -> tuple[DroneSp
     return (spec if spec is not None else DroneSpec(),) * count
 
 
-def parse_drone_config(text: str, source: str = "drone config") -> tuple[DroneSpec, ...]:
-    """Drone specs from TOML text with ``[[drone]]`` tables (see the module docstring).
+@dataclass(frozen=True)
+class DroneFile:
+    """The contents of a drone file.
+
+    Attributes
+    ----------
+    drones:
+        One spec per ``[[drone]]`` table, in file order.
+    depots:
+        Per drone, its ``depot`` as given (``(lat, lon)`` degrees, or ``(x, y)`` metres
+        for planar waypoints), or ``None`` for the shared depot.
+    """
+
+    drones: tuple[DroneSpec, ...]
+    depots: tuple[tuple[float, float] | None, ...]
+
+
+def _parse_depot(value: object, where: str) -> tuple[float, float]:
+    if (
+        not isinstance(value, list)
+        or len(value) != 2
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        or not all(math.isfinite(v) for v in value)
+    ):
+        raise ValueError(f"{where}: depot must be two finite numbers [lat, lon], got {value!r}")
+    a, b = float(value[0]), float(value[1])
+    return a, b
+
+
+def parse_drone_file(text: str, source: str = "drone config") -> DroneFile:
+    """Drone specs and optional per-drone depots from TOML text (see the module docstring).
+
+    Only the shape of ``depot`` is checked here (two finite numbers); whether it is a
+    latitude/longitude in range depends on the waypoints' frame and is checked by the
+    caller (``rocsafe-dbn plan``).
 
     Raises
     ------
@@ -134,20 +174,41 @@ def parse_drone_config(text: str, source: str = "drone config") -> tuple[DroneSp
     if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
         raise ValueError(f"{source}: expected one or more [[drone]] tables")
     specs = []
+    depots: list[tuple[float, float] | None] = []
     for number, table in enumerate(tables):
-        unknown = sorted(set(table) - set(_KEYS))
+        unknown = sorted(set(table) - set(_KEYS) - {"depot"})
         if unknown:
             raise ValueError(
-                f"{source}: drone {number}: unknown key {unknown[0]!r}; allowed keys: {', '.join(_KEYS)}"
+                f"{source}: drone {number}: unknown key {unknown[0]!r}; "
+                f"allowed keys: {', '.join(_KEYS)}, depot"
             )
+        params = {k: v for k, v in table.items() if k != "depot"}
         try:
-            specs.append(DroneSpec(**table))
+            specs.append(DroneSpec(**params))
         except ValueError as error:
             raise ValueError(f"{source}: drone {number}: {error}") from None
-    return tuple(specs)
+        depots.append(_parse_depot(table["depot"], f"{source}: drone {number}") if "depot" in table else None)
+    return DroneFile(tuple(specs), tuple(depots))
+
+
+def parse_drone_config(text: str, source: str = "drone config") -> tuple[DroneSpec, ...]:
+    """Drone specs from TOML text with ``[[drone]]`` tables (:func:`parse_drone_file`'s
+    ``drones``; any ``depot`` keys are validated but not returned).
+
+    Raises
+    ------
+    ValueError
+        As :func:`parse_drone_file`.
+    """
+    return parse_drone_file(text, source).drones
+
+
+def load_drone_file(path: str | Path) -> DroneFile:
+    """Drone specs and depots from a TOML file (see :func:`parse_drone_file`)."""
+    path = Path(path)
+    return parse_drone_file(path.read_text(encoding="utf-8"), source=str(path))
 
 
 def load_drone_config(path: str | Path) -> tuple[DroneSpec, ...]:
     """Drone specs from a TOML file (see :func:`parse_drone_config`)."""
-    path = Path(path)
-    return parse_drone_config(path.read_text(encoding="utf-8"), source=str(path))
+    return load_drone_file(path).drones

@@ -1,7 +1,8 @@
 """Maps of a route plan: a static PNG (matplotlib) and an interactive HTML page (folium/Leaflet).
 
 Both show the same layers: the survey polygon (if given), the waypoints, one route per
-drone in its own colour (every sortie, depot legs included) and the depot. The PNG is
+drone in its own colour (every sortie, depot legs included) and the depots (one per drone,
+possibly shared). The PNG is
 drawn in the grid's output frame (``lon``/``lat`` degrees with the aspect set for the
 latitude, or planar metres); the HTML map needs a WGS84 grid.
 """
@@ -30,9 +31,10 @@ def drone_colours(count: int) -> list[str]:
     return [to_hex(cmap(i % cmap.N)) for i in range(count)]
 
 
-def _paths(plan: RoutePlan, out: np.ndarray, depot: tuple[float, float]) -> list[np.ndarray]:
+def _paths(plan: RoutePlan, out: np.ndarray, depots: list[tuple[float, float]]) -> list[np.ndarray]:
     paths = []
     for route in plan.routes:
+        depot = depots[route.drone]
         pts = [depot]
         for sortie in route.sorties:
             pts.extend(map(tuple, out[sortie].tolist()))
@@ -56,19 +58,19 @@ def plan_figure(
     import matplotlib.pyplot as plt
 
     out = grid.lonlat if grid.lonlat is not None else grid.xy
-    depot = depot_output_coordinates(grid, problem)
+    depots = [depot_output_coordinates(grid, problem, k) for k in range(problem.k)]
     fig, ax = plt.subplots(figsize=(7, 6))
     if polygon is not None:
         for ring in (polygon.exterior, *polygon.holes):
             closed = np.vstack([ring, ring[:1]])
             ax.plot(closed[:, 0], closed[:, 1], color="0.3", lw=1.2)
     ax.scatter(out[:, 0], out[:, 1], s=6, color="0.55", zorder=2, label="waypoints")
-    for route, path, colour in zip(plan.routes, _paths(plan, out, depot), drone_colours(problem.k)):
+    for route, path, colour in zip(plan.routes, _paths(plan, out, depots), drone_colours(problem.k)):
         label = f"drone {route.drone}: {route.length_m:.0f} m, {route.time_s:.0f} s"
         if len(route.sorties) > 1:
             label += f", {len(route.sorties)} sorties"
         ax.plot(path[:, 0], path[:, 1], color=colour, lw=1.3, zorder=3, label=label)
-    ax.scatter([depot[0]], [depot[1]], marker="*", s=220, color="k", zorder=4, label="depot")
+    ax.scatter([d[0] for d in depots], [d[1] for d in depots], marker="*", s=220, color="k", zorder=4, label="depot")
     if grid.lonlat is not None:
         ax.set_aspect(1.0 / math.cos(math.radians(float(np.mean(out[:, 1])))))
         ax.set_xlabel("longitude (deg)")
@@ -124,7 +126,7 @@ def write_plan_html(
 
     if grid.lonlat is None:
         raise ValueError("an HTML map needs a WGS84 (lat/lon) grid, got a planar one")
-    lon0, lat0 = depot_output_coordinates(grid, problem)
+    depots = [depot_output_coordinates(grid, problem, k) for k in range(problem.k)]
     latlon = grid.lonlat[:, ::-1]
     fmap = folium.Map(location=[float(latlon[:, 0].mean()), float(latlon[:, 1].mean())], zoom_start=17,
                       max_zoom=22, tiles="OpenStreetMap")
@@ -137,7 +139,7 @@ def write_plan_html(
     for i, (lat, lon) in enumerate(latlon.tolist()):
         folium.CircleMarker([lat, lon], radius=2, color="#777777", fill=True, tooltip=f"waypoint {i}").add_to(points)
     points.add_to(fmap)
-    paths = _paths(plan, grid.lonlat, (lon0, lat0))
+    paths = _paths(plan, grid.lonlat, depots)
     for route, path_, colour in zip(plan.routes, paths, drone_colours(problem.k)):
         layer = folium.FeatureGroup(name=f"drone {route.drone}")
         folium.PolyLine(
@@ -146,6 +148,9 @@ def write_plan_html(
             f"{len(route.sorties)} sortie(s)",
         ).add_to(layer)
         layer.add_to(fmap)
-    folium.Marker([lat0, lon0], tooltip="depot", icon=folium.Icon(color="black", icon="home")).add_to(fmap)
+    for lon0, lat0 in dict.fromkeys(depots):
+        drones = ", ".join(str(k) for k, d in enumerate(depots) if d == (lon0, lat0))
+        folium.Marker([lat0, lon0], tooltip=f"depot (drone {drones})",
+                      icon=folium.Icon(color="black", icon="home")).add_to(fmap)
     folium.LayerControl().add_to(fmap)
     fmap.save(str(path))

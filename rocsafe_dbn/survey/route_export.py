@@ -6,9 +6,13 @@ columns (GeoJSON consumers then need to be told the frame: the collection carrie
 ``"crs": "planar"``). QGroundControl missions need latitude/longitude, so they are
 refused for planar grids.
 
+Each drone flies from its own depot (``SurveyProblem.depots``; the shared depot unless
+given per drone): routes, CSV rows and missions start and end there, and the GeoJSON
+has one depot Point per distinct depot (``drones``: who flies from it).
+
 QGroundControl plan (``fileType: "Plan"``, ``version: 1``): one mission per sortie,
 since batteries are swapped on the ground. Items, all ``SimpleItem``:
-``MAV_CMD_NAV_TAKEOFF`` (22) at the depot, ``MAV_CMD_NAV_WAYPOINT`` (16) at every
+``MAV_CMD_NAV_TAKEOFF`` (22) at the drone's depot (also its ``plannedHomePosition``), ``MAV_CMD_NAV_WAYPOINT`` (16) at every
 waypoint with the sample time as hold time (param 1), ``MAV_CMD_NAV_RETURN_TO_LAUNCH``
 (20). Altitudes are relative to home (``frame`` 3, ``MAV_FRAME_GLOBAL_RELATIVE_ALT``).
 A drone with one sortie gets ``drone{k}.plan``; with several, ``drone{k}_sortie{j}.plan``.
@@ -57,12 +61,29 @@ def _waypoint_output(grid: WaypointGrid) -> np.ndarray:
     return grid.lonlat if grid.lonlat is not None else grid.xy
 
 
-def depot_output_coordinates(grid: WaypointGrid, problem: SurveyProblem) -> tuple[float, float]:
-    """The depot as ``(lon, lat)`` for a WGS84 grid, ``(x, y)`` metres for a planar one."""
+def depot_output_coordinates(
+    grid: WaypointGrid, problem: SurveyProblem, drone: int | None = None
+) -> tuple[float, float]:
+    """Drone ``drone``'s depot (the shared depot for ``None``) as ``(lon, lat)`` for a
+    WGS84 grid, ``(x, y)`` metres for a planar one."""
+    x, y = problem.depot if drone is None else problem.depots[drone]
     if grid.projection is None:
-        return float(problem.depot[0]), float(problem.depot[1])
-    lon, lat = grid.projection.to_lonlat(problem.depot[0], problem.depot[1])
+        return float(x), float(y)
+    lon, lat = grid.projection.to_lonlat(x, y)
     return float(lon), float(lat)
+
+
+def _depot_groups(problem: SurveyProblem) -> list[tuple[int, list[int]]]:
+    """Distinct depots as (first drone there, all drones there), in drone order."""
+    groups: list[tuple[int, list[int]]] = []
+    for k in range(problem.k):
+        for first, members in groups:
+            if (problem.depots[first] == problem.depots[k]).all():
+                members.append(k)
+                break
+        else:
+            groups.append((k, [k]))
+    return groups
 
 
 def _drone_path(route, out: np.ndarray, depot: tuple[float, float]) -> list[list[float]]:
@@ -76,12 +97,11 @@ def _drone_path(route, out: np.ndarray, depot: tuple[float, float]) -> list[list
 
 def routes_to_geojson(plan: RoutePlan, problem: SurveyProblem, grid: WaypointGrid) -> dict[str, Any]:
     """A ``FeatureCollection``: a Point per waypoint (``index``, ``row``, ``col``, ``drone``,
-    ``order``), a Point for the depot (``role: "depot"``), a LineString per drone through
+    ``order``), a Point per distinct depot (``role: "depot"``, ``drones``), a LineString per drone through
     all its sorties (``drone``, ``length_m``, ``time_s``, ``sorties``, ``recharges``), and
     the plan summary (``longest_time_s``, ``lower_bound_time_s``, ...) as foreign members."""
     _check(grid, problem)
     out = _waypoint_output(grid)
-    depot = depot_output_coordinates(grid, problem)
     owner = np.full(problem.n, -1)
     order = np.full(problem.n, -1)
     for route in plan.routes:
@@ -102,14 +122,16 @@ def routes_to_geojson(plan: RoutePlan, problem: SurveyProblem, grid: WaypointGri
         }
         for i in range(problem.n)
     ]
-    features.append(
-        {
-            "type": "Feature",
-            "geometry": {"type": "Point", "coordinates": list(depot)},
-            "properties": {"role": "depot"},
-        }
-    )
+    for first, members in _depot_groups(problem):
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": list(depot_output_coordinates(grid, problem, first))},
+                "properties": {"role": "depot", "drones": members},
+            }
+        )
     for route in plan.routes:
+        depot = depot_output_coordinates(grid, problem, route.drone)
         features.append(
             {
                 "type": "Feature",
@@ -149,15 +171,15 @@ def write_routes_csv(
 ) -> None:
     """One row per stop: ``drone, sortie, step, kind (depot|waypoint), waypoint, row, col``
     and the coordinates (``lon, lat`` or ``x, y``); ``waypoint``, ``row``, ``col`` are empty
-    at the depot."""
+    at the depot (the drone's own)."""
     _check(grid, problem)
     out = _waypoint_output(grid)
-    depot = depot_output_coordinates(grid, problem)
     names = ("lon", "lat") if grid.lonlat is not None else ("x", "y")
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
         writer.writerow(["drone", "sortie", "step", "kind", "waypoint", "row", "col", *names])
         for route in plan.routes:
+            depot = depot_output_coordinates(grid, problem, route.drone)
             for j, sortie in enumerate(route.sorties):
                 rows = [("depot", None)] + [("waypoint", int(w)) for w in sortie] + [("depot", None)]
                 for step, (kind, w) in enumerate(rows):
@@ -244,7 +266,8 @@ def write_qgc_plans(
     grid: WaypointGrid,
     altitude_m: float = 30.0,
 ) -> list[Path]:
-    """Write one QGroundControl ``.plan`` per drone sortie into ``directory`` (created).
+    """Write one QGroundControl ``.plan`` per drone sortie into ``directory`` (created);
+    each mission's home, take-off and return point is that drone's depot.
 
     Returns the paths written, in drone then sortie order.
 
@@ -258,10 +281,10 @@ def write_qgc_plans(
         raise ValueError("QGroundControl plans need a WGS84 (lat/lon) grid, got a planar one")
     folder = Path(directory)
     folder.mkdir(parents=True, exist_ok=True)
-    home = depot_output_coordinates(grid, problem)
     written = []
     for route in plan.routes:
         spec = problem.drones[route.drone]
+        home = depot_output_coordinates(grid, problem, route.drone)
         for j, sortie in enumerate(route.sorties):
             name = f"drone{route.drone}.plan" if len(route.sorties) == 1 else f"drone{route.drone}_sortie{j}.plan"
             doc = qgc_mission(grid.lonlat[sortie], home, altitude_m, spec.speed_m_s, spec.sample_time_s)

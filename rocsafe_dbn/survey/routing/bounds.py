@@ -1,22 +1,34 @@
 """Lower bounds on the longest route time of any plan (SPEC section 10).
 
-Notation: waypoints ``w_1..w_n``, depot ``o``, drone ``k`` with speed ``v_k``, sample time
-``s_k``, recharge time ``R_k``, usable air time ``u0_k`` from its initial charge and ``u_k``
-from full (down to the reserve). A plan with longest route time ``T`` gives every drone
-at most ``T`` seconds.
+Notation: waypoints ``w_1..w_n``, drone ``k`` with depot ``o_k`` (all ``o_k`` equal for a
+shared depot; ``O`` = the set of distinct depots), speed ``v_k``, sample time ``s_k``,
+recharge time ``R_k``, usable air time ``u0_k`` from its initial charge and ``u_k`` from
+full (down to the reserve). A plan with longest route time ``T`` gives every drone at
+most ``T`` seconds.
 
 *Air time available.* With ``r`` recharges drone ``k`` spends ``r R_k`` seconds charging
 and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
 ``A_k(T) = max_r min(T - r R_k, u0_k + r u_k)`` (``A_k(T) = T`` without a battery limit).
 
-1. *Farthest waypoint.* Whoever visits ``w_i`` flies ``o -> w_i -> o`` at least
-   (triangle inequality), so needs ``2 d(o, w_i) / v_k + s_k`` seconds of air time in one
-   sortie, plus ``R_k`` if that exceeds ``u0_k`` (it must recharge first); drones with
-   ``u_k`` below it cannot visit ``w_i`` at all. ``T >= max_i min_k (that time)``.
+1. *Farthest waypoint* (the least round trip). If drone ``k`` visits ``w_i``, the sortie
+   holding ``w_i`` is a closed walk ``o_k -> ... -> w_i -> ... -> o_k``, at least
+   ``2 d(o_k, w_i)`` long (triangle inequality on each half), so it needs
+   ``t_k(i) = 2 d(o_k, w_i) / v_k + s_k`` seconds of air time in one sortie, plus ``R_k``
+   if that exceeds ``u0_k`` (it must recharge first); ``t_k(i) = inf`` if it exceeds
+   ``u_k`` (out of range). Some drone visits ``w_i`` and its route takes at least
+   ``t_k(i)``, so ``T >= min_k t_k(i)`` for every ``i``: ``T >= max_i min_k t_k(i)``. With
+   a shared depot this is twice the farthest waypoint's distance; with distinct depots
+   each waypoint counts with the drone whose round trip to it is cheapest.
 
-2. *Spanning tree.* The union of all routes is a connected multigraph through the depot
-   and every waypoint (every sortie is a closed walk through ``o``), so it contains a
-   spanning tree of ``{o, w_1..w_n}``: total flown length ``sum_k l_k >= MST``. With
+2. *Spanning forest rooted at the depots.* Each drone's route is a closed walk through
+   its own depot ``o_k``, so the union of all routes is a multigraph on the depots and
+   the waypoints in which every connected component contains a depot; hence it contains
+   a forest spanning ``{w_1..w_n}`` whose every tree holds a depot (the routes need
+   *not* join the depots to one another: a tree through all depots would overestimate).
+   Such a forest is exactly a spanning tree of the waypoints plus one node ``O*`` in
+   which all depots are merged (edge ``O*-w_i`` of length ``min_k d(o_k, w_i)``), so the
+   total flown length ``sum_k l_k >= MST*``, that tree's minimum length; for a shared
+   depot ``MST*`` is the MST of ``{o, w_1..w_n}``. With
    ``m_k`` waypoints for drone ``k``, ``l_k / v_k + m_k s_k <= A_k(T)``, ``sum m_k = n``.
    ``T`` is feasible only if this linear programme in ``(l_k, m_k) >= 0`` is; ``T >=`` the
    least such ``T`` (bisection; feasibility is monotone in ``T`` since ``A_k`` is
@@ -25,12 +37,13 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
 
 3. *Every leg at least the spacing* (the lattice bound; ``delta`` = smallest distance
    between two waypoints, the lattice spacing on a lattice, and ``d0`` = smallest
-   depot-waypoint distance). A drone visiting ``m_k >= 1`` waypoints in ``q`` sorties flies
-   ``m_k - q`` waypoint-to-waypoint legs (``>= delta`` each) and ``2q`` depot legs; the two
-   depot legs at each of the ``q - 1`` sortie changes together are ``>= delta`` (triangle
-   inequality) and the first and last are ``>= d0``, so
-   ``l_k >= (m_k - 1) delta + 2 d0`` and its air time is ``>= m_k r_k + c_k`` with
-   ``r_k = delta / v_k + s_k``, ``c_k = (2 d0 - delta) / v_k``. Hence
+   distance from drone ``k``'s depot to a waypoint, ``d0_k``). A drone visiting ``m_k >= 1``
+   waypoints in ``q`` sorties flies ``m_k - q`` waypoint-to-waypoint legs (``>= delta``
+   each) and ``2q`` depot legs; the two depot legs at each of the ``q - 1`` sortie
+   changes together are ``>= delta`` (triangle inequality through ``o_k``) and the first
+   and last are ``>= d0_k``, so
+   ``l_k >= (m_k - 1) delta + 2 d0_k`` and its air time is ``>= m_k r_k + c_k`` with
+   ``r_k = delta / v_k + s_k``, ``c_k = (2 d0_k - delta) / v_k``. Hence
    ``m_k <= floor((A_k(T) - c_k) / r_k)`` (or 0), and ``T`` is feasible only if these
    capacities sum to at least ``n``.
 
@@ -47,14 +60,16 @@ from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial import Delaunay, QhullError, cKDTree
-from scipy.spatial.distance import pdist, squareform
+from scipy.spatial.distance import cdist, pdist, squareform
 
 from rocsafe_dbn.survey.routing.plan import SurveyProblem
 
-__all__ = ["Bounds", "euclidean_mst_length", "lower_bound"]
+__all__ = ["Bounds", "euclidean_mst_length", "lower_bound", "rooted_mst_length"]
 
 # Dense distance matrices up to this many points; Delaunay edges beyond.
 _DENSE_MST_MAX = 2500
+# Added to every edge of the merged-depot graph so that zero lengths survive (metres).
+_EPS = 1e-6  # scipy drops dense entries within 1e-8 of zero
 
 
 @dataclass(frozen=True)
@@ -66,7 +81,8 @@ class Bounds:
     farthest_s, spanning_tree_s, spacing_s:
         Bounds 1, 2 and 3.
     mst_m:
-        Euclidean minimum spanning tree length of the depot and waypoints, metres.
+        ``MST*``: minimum spanning forest of the waypoints with every tree rooted at a
+        depot (the Euclidean MST of the depot and waypoints for a shared depot), metres.
     min_spacing_m:
         Smallest distance between two waypoints.
     """
@@ -109,6 +125,52 @@ def euclidean_mst_length(points: np.ndarray) -> float:
     return float(minimum_spanning_tree(graph).sum())
 
 
+def rooted_mst_length(depots: np.ndarray, waypoints: np.ndarray) -> float:
+    """``MST*``: least total length of a forest spanning ``waypoints`` in which every tree
+    holds one of ``depots`` (``(p, 2)`` and ``(n, 2)`` points).
+
+    Equal to the MST of the waypoints plus one node standing for all depots merged. With
+    one distinct depot it is :func:`euclidean_mst_length` of the depot and waypoints.
+    Beyond 2500 points the candidate edges are those of the Delaunay triangulation of
+    depots and waypoints: an edge Kruskal takes in the merged graph has no point in its
+    lune (else two shorter edges, or a zero-length depot merge, would already join its
+    ends), so it is a relative-neighbourhood, hence Delaunay, edge.
+    """
+    homes = np.unique(np.asarray(depots, dtype=float).reshape(-1, 2), axis=0)
+    pts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    if len(homes) == 1:
+        return euclidean_mst_length(np.vstack([homes, pts]))
+    pts = np.unique(pts, axis=0)
+    n = len(pts)
+    if n == 0:
+        return 0.0
+    # Node 0 is the merged depot; waypoint i is node i + 1. Zero lengths (a waypoint on a
+    # depot, a duplicate point) would vanish from a sparse graph, so every edge gets
+    # _EPS added and the n * _EPS total taken off again: the result stays a lower bound.
+    if n + len(homes) <= _DENSE_MST_MAX:
+        graph = np.empty((n + 1, n + 1))
+        graph[1:, 1:] = squareform(pdist(pts))
+        graph[0, 1:] = graph[1:, 0] = cdist(homes, pts).min(axis=0)
+        graph += _EPS
+        np.fill_diagonal(graph, 0.0)
+    else:
+        both = np.vstack([homes, pts])
+        tri = Delaunay(both)
+        s = tri.simplices
+        edges = np.vstack([s[:, [0, 1]], s[:, [1, 2]], s[:, [0, 2]]])
+        w = np.linalg.norm(both[edges[:, 0]] - both[edges[:, 1]], axis=1)
+        # Depot vertices 0..p-1 become node 0; waypoint vertex p + i becomes node i + 1.
+        ids = np.maximum(edges - len(homes) + 1, 0)
+        keep = ids[:, 0] != ids[:, 1]
+        ids, w = np.sort(ids[keep], axis=1), w[keep]
+        order = np.lexsort((w, ids[:, 1], ids[:, 0]))
+        ids, w = ids[order], w[order]
+        first = np.ones(len(ids), dtype=bool)
+        first[1:] = (ids[1:] != ids[:-1]).any(axis=1)
+        graph = coo_matrix((w[first] + _EPS, (ids[first, 0], ids[first, 1])), shape=(n + 1, n + 1))
+    return max(0.0, float(minimum_spanning_tree(graph).sum()) - n * _EPS)
+
+
 def _air_available(problem: SurveyProblem, T: float) -> np.ndarray:
     """``A_k(T)`` for every drone, ``(K,)``."""
     out = np.empty(problem.k)
@@ -131,25 +193,23 @@ def _air_available(problem: SurveyProblem, T: float) -> np.ndarray:
 
 
 def _farthest_bound(problem: SurveyProblem) -> float:
-    worst = 0.0
-    for i in np.argsort(problem.depot_distance)[::-1][: max(1, min(problem.n, 64))]:
-        # The farthest waypoint decides unless battery reachability differs by drone;
-        # checking the few farthest keeps it exact in practice and cheap.
-        d = problem.depot_distance[i]
-        options = []
-        for spec in problem.drones:
-            need = 2 * d / spec.speed_m_s + spec.sample_time_s
-            if need > spec.usable_s(1.0, problem.reserve) + 1e-9:
-                continue
-            extra = spec.recharge_time_s if need > spec.usable_s(spec.initial_charge, problem.reserve) + 1e-9 else 0.0
-            options.append(need + extra)
-        if not options:
-            raise ValueError(
-                f"waypoint {int(i)} is {d:.1f} m from the depot: no drone can fly there and back "
-                f"on a full battery (down to the {problem.reserve:.0%} reserve)"
-            )
-        worst = max(worst, min(options))
-    return worst
+    # t_k(i) for every drone and waypoint at once, (K, n); exact (no candidate pruning).
+    v = np.array([d.speed_m_s for d in problem.drones])[:, None]
+    s = np.array([d.sample_time_s for d in problem.drones])[:, None]
+    u0 = np.array([d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones])[:, None]
+    u = np.array([d.usable_s(1.0, problem.reserve) for d in problem.drones])[:, None]
+    R = np.array([d.recharge_time_s for d in problem.drones])[:, None]
+    need = 2 * problem.home_distance / v + s
+    t = np.where(need > u0 + 1e-9, need + R, need)
+    t = np.where(need > u + 1e-9, np.inf, t)
+    best = t.min(axis=0)
+    if not np.isfinite(best).all():
+        i = int(np.flatnonzero(~np.isfinite(best))[0])
+        raise ValueError(
+            f"waypoint {i} is {problem.home_distance[:, i].min():.1f} m from the nearest depot: no drone "
+            f"can fly there and back on a full battery (down to the {problem.reserve:.0%} reserve)"
+        )
+    return float(best.max())
 
 
 def _bisect(feasible, hi: float) -> float:
@@ -189,7 +249,7 @@ def _spanning_tree_bound(problem: SurveyProblem, mst: float, hi: float) -> float
 
 
 def _spacing_bound(problem: SurveyProblem, delta: float, hi: float) -> float:
-    d0 = float(problem.depot_distance.min())
+    d0 = problem.home_distance.min(axis=1)
     v = np.array([d.speed_m_s for d in problem.drones])
     s = np.array([d.sample_time_s for d in problem.drones])
     r = delta / v + s
@@ -219,8 +279,7 @@ def lower_bound(problem: SurveyProblem) -> Bounds:
         If some waypoint is out of every drone's battery range.
     """
     far = _farthest_bound(problem)
-    pts = np.vstack([problem.depot, problem.xy])
-    mst = euclidean_mst_length(pts)
+    mst = rooted_mst_length(problem.depots, problem.xy)
     if problem.n >= 2:
         dist, _ = cKDTree(problem.xy).query(problem.xy, k=2)
         delta = float(dist[:, 1].min())

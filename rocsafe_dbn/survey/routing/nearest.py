@@ -143,11 +143,11 @@ def nearest_neighbour_path(xy: np.ndarray, start: int = 0) -> np.ndarray:
     return np.asarray(order, dtype=np.int64)
 
 
-def round_robin_routes(xy: np.ndarray, depot: Sequence[float], drones: int) -> list[np.ndarray]:
+def round_robin_routes(xy: np.ndarray, depot: Sequence[float] | np.ndarray, drones: int) -> list[np.ndarray]:
     """The source's nearest-neighbour round robin, without battery limits.
 
     Drones take turns in the order ``0, 1, ..., K-1, 0, ...``; on its turn a drone appends
-    to its own route the unvisited waypoint nearest to its current position (the depot
+    to its own route the unvisited waypoint nearest to its current position (its depot
     before its first waypoint).
 
     Parameters
@@ -155,7 +155,8 @@ def round_robin_routes(xy: np.ndarray, depot: Sequence[float], drones: int) -> l
     xy:
         ``(n, 2)`` planar coordinates in metres.
     depot:
-        ``(2,)`` depot coordinates in the same frame.
+        ``(2,)`` depot coordinates in the same frame, shared by every drone, or ``(K, 2)``:
+        one depot per drone.
     drones:
         Number of drones ``K >= 1``.
 
@@ -175,7 +176,12 @@ def round_robin_routes(xy: np.ndarray, depot: Sequence[float], drones: int) -> l
     if not isinstance(drones, (int, np.integer)) or drones < 1:
         raise ValueError(f"drones must be a positive integer, got {drones!r}")
     points = np.asarray(xy, dtype=float)
-    here = [np.asarray(depot, dtype=float)] * drones
+    homes = np.asarray(depot, dtype=float)
+    if homes.shape == (2,):
+        homes = np.repeat(homes[None], drones, axis=0)
+    if homes.shape != (drones, 2):
+        raise ValueError(f"depot must be (2,) or ({drones}, 2), got shape {homes.shape}")
+    here = list(homes)
     routes: list[list[int]] = [[] for _ in range(drones)]
     if len(points) == 0:
         return [np.zeros(0, dtype=np.int64) for _ in range(drones)]
@@ -201,9 +207,9 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
     a better start for solvers when drones differ.
 
     As :func:`round_robin_routes`, but on its turn a drone first checks it can fly to its
-    nearest unvisited waypoint, sample it and fly back to the depot without its charge
+    nearest unvisited waypoint, sample it and fly back to its own depot without its charge
     falling below the reserve; if not, it flies home, recharges to full and takes the
-    nearest unvisited waypoint from the depot instead. A drone that cannot reach that
+    nearest unvisited waypoint from its depot instead. A drone that cannot reach that
     waypoint even on a full battery sits the turn out.
 
     Returns
@@ -216,9 +222,9 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
     ValueError
         If some waypoint cannot be reached and returned from by any drone.
     """
-    xy, depot = problem.xy, problem.depot
+    xy, homes, home_dist = problem.xy, problem.depots, problem.home_distance
     K = problem.k
-    here = [depot] * K
+    here = list(homes)
     at_depot = [True] * K
     left = [d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones]
     sorties: list[list[list[int]]] = [[[]] for _ in range(K)]
@@ -232,15 +238,15 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
             turn = min((k for k in range(K) if not out_of_range[k]), key=lambda k: (clock[k], k))
         spec = problem.drones[turn]
         w, d = index.nearest(here[turn])
-        need = _air_s(spec, d + problem.depot_distance[w], 1)
+        need = _air_s(spec, d + home_dist[turn, w], 1)
         if need > left[turn] and not at_depot[turn]:
             # Fly home and recharge; then take the nearest waypoint from the depot.
             sorties[turn].append([])
-            clock[turn] += _air_s(spec, problem.depot_distance[sorties[turn][-2][-1]], 0)
+            clock[turn] += _air_s(spec, home_dist[turn, sorties[turn][-2][-1]], 0)
             clock[turn] += spec.recharge_time_s
-            here[turn], at_depot[turn] = depot, True
+            here[turn], at_depot[turn] = homes[turn], True
             left[turn] = spec.usable_s(1.0, problem.reserve)
-            w, d = index.nearest(depot)
+            w, d = index.nearest(homes[turn])
             need = _air_s(spec, 2 * d, 1)
         if need > left[turn] and at_depot[turn]:
             full = spec.usable_s(1.0, problem.reserve)
@@ -254,7 +260,7 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
                 out_of_range[turn] = True
                 if idle >= K or all(out_of_range):
                     raise ValueError(
-                        f"waypoint {w} is {problem.depot_distance[w]:.1f} m from the depot: "
+                        f"waypoint {w} is {home_dist[:, w].min():.1f} m from the nearest depot: "
                         "no drone can reach it and return within its battery"
                     )
                 turn = (turn + 1) % K
@@ -273,7 +279,7 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
 def split_into_sorties(problem: SurveyProblem, drone: int, order: Sequence[int]) -> list[list[int]]:
     """Cut a fixed visiting order into sorties that respect drone ``drone``'s battery.
 
-    Greedy: keep appending the next waypoint while the drone could still return to the
+    Greedy: keep appending the next waypoint while the drone could still return to its
     depot above the reserve; otherwise return, recharge and start a new sortie. A first
     sortie that the initial charge cannot even begin starts after a recharge (which
     :func:`~rocsafe_dbn.survey.routing.plan.evaluate_route` accounts for).
@@ -284,7 +290,7 @@ def split_into_sorties(problem: SurveyProblem, drone: int, order: Sequence[int])
         If a waypoint is out of range on a full battery.
     """
     spec = problem.drones[drone]
-    xy, dist0 = problem.xy, problem.depot_distance
+    xy, dist0 = problem.xy, problem.home_distance[drone]
     full = spec.usable_s(1.0, problem.reserve)
     left = spec.usable_s(spec.initial_charge, problem.reserve)
     sorties: list[list[int]] = [[]]
@@ -294,7 +300,7 @@ def split_into_sorties(problem: SurveyProblem, drone: int, order: Sequence[int])
         if _air_s(spec, leg + dist0[w], 1) > left:
             if _air_s(spec, 2 * dist0[w], 1) > full:
                 raise ValueError(
-                    f"waypoint {w} is {dist0[w]:.1f} m from the depot: drone {drone} cannot "
+                    f"waypoint {w} is {dist0[w]:.1f} m from its depot: drone {drone} cannot "
                     "reach it and return within its battery"
                 )
             if sorties[-1]:

@@ -1,10 +1,12 @@
 """Route-planning problem and result types, and the evaluation of routes against them.
 
-Frames: waypoints and the depot are planar metres (for WGS84 input, a local
+Frames: waypoints and depots are planar metres (for WGS84 input, a local
 azimuthal-equidistant projection; see :mod:`rocsafe_dbn.survey.geodesy`).
 
-A drone's route is a sequence of *sorties*; each sortie leaves the depot, visits its
-waypoints in order and returns. Between consecutive sorties the drone recharges to full
+Every drone has a *depot* (its home: launch, recharge and landing point); by default all
+drones share ``SurveyProblem.depot``, and ``SurveyProblem.depots`` gives each its own.
+A drone's route is a sequence of *sorties*; each sortie leaves the drone's depot, visits
+its waypoints in order and returns there. Between consecutive sorties the drone recharges to full
 (``recharge_time_s``); before the first sortie it recharges only if its initial charge
 cannot cover that sortie. Route time = flight at speed + ``sample_time_s`` at every
 waypoint + recharge time. Charge is spent by flying and hovering alike
@@ -35,25 +37,37 @@ class Method(enum.Enum):
 
 @dataclass(frozen=True, eq=False)
 class SurveyProblem:
-    """Waypoints, a depot and a team of drones.
+    """Waypoints, depots and a team of drones.
 
     Attributes
     ----------
     xy:
         ``(n, 2)`` float waypoint coordinates, planar metres (read-only copy).
     depot:
-        ``(2,)`` float depot coordinates in the same frame.
+        ``(2,)`` float coordinates of the shared (default) depot, same frame.
     drones:
         One :class:`~rocsafe_dbn.survey.drones.DroneSpec` per drone (``K >= 1``).
     reserve:
-        Charge fraction below which a drone must be at the depot.
+        Charge fraction below which a drone must be at its depot.
+    depots:
+        ``(K, 2)`` float per-drone depot (start, recharge and finish) coordinates; given
+        as ``None`` (every drone at ``depot``) or a length-``K`` sequence whose entries
+        are a point or ``None`` (that drone at ``depot``). Always ``(K, 2)`` after
+        construction.
+    depot_distance:
+        ``(n,)`` distance from ``depot`` to every waypoint.
+    home_distance:
+        ``(K, n)`` distance from drone ``k``'s depot to every waypoint.
     """
 
     xy: np.ndarray
     depot: np.ndarray
     drones: tuple[DroneSpec, ...]
     reserve: float = BATTERY_RESERVE
+    # Given as None or a sequence (see above), stored as a (K, 2) array: typed as stored.
+    depots: np.ndarray = None  # type: ignore[assignment]
     depot_distance: np.ndarray = field(init=False, repr=False)
+    home_distance: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         xy = np.array(self.xy, dtype=float)
@@ -69,13 +83,29 @@ class SurveyProblem:
             raise ValueError(f"drones must be a non-empty sequence of DroneSpec, got {self.drones!r}")
         if not (0 <= self.reserve < 1):
             raise ValueError(f"reserve must be a fraction in [0, 1), got {self.reserve!r}")
+        if self.depots is None:
+            depots = np.repeat(depot[None], len(drones), axis=0)
+        else:
+            given = list(self.depots)
+            if len(given) != len(drones):
+                raise ValueError(f"depots must give one entry per drone ({len(drones)}), got {len(given)}")
+            rows = []
+            for k, point in enumerate(given):
+                row = depot if point is None else np.array(point, dtype=float).reshape(-1)
+                if row.shape != (2,) or not np.isfinite(row).all():
+                    raise ValueError(f"depot of drone {k} must be two finite coordinates, got {point!r}")
+                rows.append(row)
+            depots = np.array(rows, dtype=float)
         dist = np.linalg.norm(xy - depot, axis=1)
-        for array in (xy, depot, dist):
+        home = np.linalg.norm(xy[None, :, :] - depots[:, None, :], axis=2)
+        for array in (xy, depot, dist, depots, home):
             array.setflags(write=False)
         object.__setattr__(self, "xy", xy)
         object.__setattr__(self, "depot", depot)
         object.__setattr__(self, "drones", drones)
+        object.__setattr__(self, "depots", depots)
         object.__setattr__(self, "depot_distance", dist)
+        object.__setattr__(self, "home_distance", home)
 
     @property
     def n(self) -> int:
@@ -86,6 +116,18 @@ class SurveyProblem:
     def k(self) -> int:
         """Number of drones."""
         return len(self.drones)
+
+    @property
+    def shared_depot(self) -> bool:
+        """Whether every drone's depot is at the same point."""
+        return bool((self.depots == self.depots[0]).all())
+
+    def subset(self, drones: Sequence[int]) -> SurveyProblem:
+        """The same waypoints with only the listed drones (and their depots)."""
+        ids = list(drones)
+        return SurveyProblem(
+            self.xy, self.depot, tuple(self.drones[k] for k in ids), self.reserve, self.depots[ids]
+        )
 
     @property
     def has_battery_limits(self) -> bool:
@@ -102,7 +144,7 @@ class DroneRoute:
     drone:
         Drone number (position in :attr:`SurveyProblem.drones`).
     sorties:
-        Tuple of int64 arrays of waypoint indices, one per flight from the depot and back;
+        Tuple of int64 arrays of waypoint indices, one per flight from the drone's depot and back;
         no empty sortie.
     recharges:
         Number of recharges (between sorties, and possibly one before the first).
@@ -153,7 +195,7 @@ class RoutePlan:
         A proven lower bound on the longest route time of any plan
         (:func:`rocsafe_dbn.survey.routing.bounds.lower_bound`).
     even_split_time_s:
-        Time of a single-drone route (drone 0 alone) divided by ``K``.
+        Time of a single-drone route (drone 0 alone, from its own depot) divided by ``K``.
     """
 
     routes: tuple[DroneRoute, ...]
@@ -198,7 +240,7 @@ def evaluate_route(problem: SurveyProblem, drone: int, sorties: Sequence[Sequenc
     before the first sortie when the initial charge would fall below the reserve.
     """
     spec = problem.drones[drone]
-    xy, depot = problem.xy, problem.depot
+    xy, depot = problem.xy, problem.depots[drone]
     clean = tuple(np.asarray(s, dtype=np.int64) for s in sorties if len(s))
     length = 0.0
     air = 0.0

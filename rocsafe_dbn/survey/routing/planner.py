@@ -73,7 +73,7 @@ def plan_routes(
         raise ValueError("the PyVRP backend does not model battery limits; use Backend.ORTOOLS")
     clock = time.perf_counter()
     bound = lower_bound(problem).time_s
-    single = SurveyProblem(problem.xy, problem.depot, problem.drones[:1], problem.reserve)
+    single = problem.subset([0])
     single_plan = make_plan(single, round_robin_sorties(single), Method.NEAREST, "nearest", 0.0, 0.0)
     even = single_plan.longest_time_s / problem.k
 

@@ -10,9 +10,11 @@ with 3 drones this way, against about 3x for OR-Tools' global-span objective.
 
 Times are integer centiseconds inside PyVRP (``_SCALE``); every plan is re-evaluated
 in floating point by :func:`~rocsafe_dbn.survey.routing.plan.evaluate_route`.
-Heterogeneous drones become one vehicle type per distinct spec, each with its own
-duration matrix (``profile``): leg time at its speed plus its sample time on arrival at
-a waypoint.
+Heterogeneous drones become one vehicle type per distinct (spec, depot) pair: its own
+duration matrix (``profile``, one per distinct spec: leg time at its speed plus its
+sample time on arrival at a waypoint) and its own start and end depot (PyVRP's
+multi-depot ``start_depot``/``end_depot``), so drones at distinct depots are modelled
+natively.
 """
 
 from __future__ import annotations
@@ -42,27 +44,38 @@ def _params():
 def _build(problem: SurveyProblem):
     import pyvrp
 
-    pts = np.vstack([problem.depot, problem.xy])
+    homes, home_of = np.unique(problem.depots, axis=0, return_inverse=True)
+    home_of = np.asarray(home_of).reshape(-1)
+    P = len(homes)
+    pts = np.vstack([homes, problem.xy])
     dist = cdist(pts, pts)
     specs: list = []
-    groups: list[list[int]] = []
-    for k, spec in enumerate(problem.drones):
-        if spec in specs:
-            groups[specs.index(spec)].append(k)
-        else:
+    profile_of: list[int] = []
+    for spec in problem.drones:
+        if spec not in specs:
             specs.append(spec)
+        profile_of.append(specs.index(spec))
+    # One vehicle type per distinct (profile, depot): groups[t] lists its drones.
+    keys: list[tuple[int, int]] = []
+    groups: list[list[int]] = []
+    for k in range(problem.k):
+        key = (profile_of[k], int(home_of[k]))
+        if key in keys:
+            groups[keys.index(key)].append(k)
+        else:
+            keys.append(key)
             groups.append([k])
     matrices = []
     for spec in specs:
         dur = dist / spec.speed_m_s
-        dur[:, 1:] += spec.sample_time_s
+        dur[:, P:] += spec.sample_time_s
         np.fill_diagonal(dur, 0.0)
         matrices.append(np.rint(dur * _SCALE).astype(np.int64))
     locations = [pyvrp.Location(x=float(x), y=float(y)) for x, y in pts]
-    # Client i (0-based, as in routes) sits at location i + 1; location 0 is the depot.
-    clients = [pyvrp.Client(location=i + 1) for i in range(problem.n)]
-    depots = [pyvrp.Depot(location=0)]
-    return pyvrp, locations, clients, depots, specs, groups, matrices
+    # Client i (0-based, as in routes) sits at location P + i; locations 0..P-1 are depots.
+    clients = [pyvrp.Client(location=P + i) for i in range(problem.n)]
+    depots = [pyvrp.Depot(location=j) for j in range(P)]
+    return locations, clients, depots, keys, groups, matrices, P
 
 
 def cap_search(
@@ -99,12 +112,13 @@ def cap_search(
     from pyvrp.stop import MaxRuntime
 
     start = time.perf_counter()
-    _, locations, clients, depots, specs, groups, matrices = _build(problem)
+    locations, clients, depots, keys, groups, matrices, P = _build(problem)
     drone_type = {k: t for t, ks in enumerate(groups) for k in ks}
 
     def route_time(k: int, route: Sequence[int]) -> float:
-        m = matrices[drone_type[k]]
-        nodes = [0, *[w + 1 for w in route], 0]
+        profile, home = keys[drone_type[k]]
+        m = matrices[profile]
+        nodes = [home, *[w + P for w in route], home]
         return float(sum(m[a, b] for a, b in zip(nodes[:-1], nodes[1:]))) if route else 0.0
 
     def longest(routes: Sequence[Sequence[int]]) -> float:
@@ -131,9 +145,11 @@ def cap_search(
                 shift_duration=cap,
                 unit_distance_cost=0,
                 unit_duration_cost=1,
-                profile=t,
+                profile=keys[t][0],
+                start_depot=keys[t][1],
+                end_depot=keys[t][1],
             )
-            for t in range(len(specs))
+            for t in range(len(groups))
         ]
         data = pyvrp.ProblemData(
             locations=locations,

@@ -1,8 +1,10 @@
 """OR-Tools routing backend: battery limits with recharges at the depot.
 
-Model (SPEC section 10). Node 0 is the depot, where every vehicle starts and ends;
-nodes ``1..n`` are the waypoints; then, for every drone with a finite flight time, a few
-optional *recharge nodes* (duplicates of the depot) only that drone may use.
+Model (SPEC section 10). Nodes ``0..K-1`` are the drones' depots (drone ``k`` starts and
+ends at node ``k``, through ``RoutingIndexManager``'s per-vehicle starts and ends, so
+drones may have distinct depots); nodes ``K..K+n-1`` are the waypoints; then, for every
+drone with a finite flight time, a few optional *recharge nodes* (duplicates of that
+drone's depot) only that drone may use.
 
 * ``Time`` dimension, per-vehicle transits in centiseconds: flight at the drone's speed
   plus its sample time when leaving a waypoint, plus its recharge time when leaving one
@@ -53,28 +55,30 @@ def solve_ortools(
 
     start_clock = time.perf_counter()
     n, K = problem.n, problem.k
+    W = K  # node of waypoint 0
     # Recharge nodes per battery drone: what the warm start uses plus slack for the search.
     extra = [0] * K
     for k, spec in enumerate(problem.drones):
         if spec.has_battery_limit:
             extra[k] = len(initial[k]) + 2
     owner = [k for k in range(K) for _ in range(extra[k])]
-    nodes = 1 + n + len(owner)
-    pts = np.vstack([problem.depot, problem.xy, np.repeat(problem.depot[None], len(owner), axis=0)])
+    R = W + n  # node of the first recharge node
+    nodes = R + len(owner)
+    pts = np.vstack([problem.depots, problem.xy, problem.depots[owner].reshape(-1, 2)])
     dist = cdist(pts, pts)
 
-    manager = pywrapcp.RoutingIndexManager(nodes, K, 0)
+    manager = pywrapcp.RoutingIndexManager(nodes, K, list(range(K)), list(range(K)))
     routing = pywrapcp.RoutingModel(manager)
 
     time_cb, charge_cb = [], []
     for k, spec in enumerate(problem.drones):
         leave = np.zeros(nodes)
-        leave[1 : 1 + n] = spec.sample_time_s
+        leave[W:R] = spec.sample_time_s
         air = dist / spec.speed_m_s + leave[:, None]
         service = np.zeros(nodes)
         for j, o in enumerate(owner):
             if o == k:
-                service[1 + n + j] = spec.recharge_time_s
+                service[R + j] = spec.recharge_time_s
         t = np.rint((air + service[:, None]) * _SCALE).astype(np.int64)
         np.fill_diagonal(t, 0)
         time_cb.append(routing.RegisterTransitMatrix(t.tolist()))
@@ -86,7 +90,7 @@ def solve_ortools(
             charge_cb.append(routing.RegisterTransitMatrix(np.zeros((nodes, nodes), np.int64).tolist()))
         routing.SetArcCostEvaluatorOfVehicle(time_cb[k], k)
 
-    horizon = int(sum(dist[0, 1 : 1 + n]) * 2 / min(d.speed_m_s for d in problem.drones) * _SCALE)
+    horizon = int(dist[:K, W:R].max(axis=0).sum() * 2 / min(d.speed_m_s for d in problem.drones) * _SCALE)
     horizon += int(
         sum((d.sample_time_s * n + d.recharge_time_s * (extra[k] + 1)) for k, d in enumerate(problem.drones))
         * _SCALE
@@ -101,14 +105,14 @@ def solve_ortools(
         )
         charge = routing.GetDimensionOrDie("Charge")
         floor = math.ceil(problem.reserve * _CHARGE_UNITS)
-        recharge_nodes = set(range(1 + n, nodes))
-        for node in range(1, nodes):
+        recharge_nodes = set(range(R, nodes))
+        for node in range(W, nodes):
             index = manager.NodeToIndex(node)
             if node not in recharge_nodes:
                 charge.SlackVar(index).SetValue(0)
             charge.CumulVar(index).SetMin(floor)
         for j, o in enumerate(owner):
-            index = manager.NodeToIndex(1 + n + j)
+            index = manager.NodeToIndex(R + j)
             # Only its owner may use a recharge node (-1: the node is left out).
             routing.VehicleVar(index).SetValues([-1, o])
             routing.AddDisjunction([index], 0)
@@ -136,22 +140,22 @@ def solve_ortools(
 
     warm = []
     for k in range(K):
-        mine = [1 + n + j for j, o in enumerate(owner) if o == k]
+        mine = [R + j for j, o in enumerate(owner) if o == k]
         route: list[int] = []
         for number, sortie in enumerate(initial[k]):
             if number > 0 and mine:
                 route.append(mine.pop(0))
-            route.extend(int(w) + 1 for w in sortie)
+            route.extend(int(w) + W for w in sortie)
         warm.append(route)
     # A first sortie the initial charge cannot cover needs a recharge node first.
     for k, spec in enumerate(problem.drones):
         if spec.has_battery_limit and initial[k]:
-            first = [0, *[w + 1 for w in initial[k][0]], 0]
+            first = [k, *[w + W for w in initial[k][0]], k]
             air = sum(dist[a, b] for a, b in zip(first[:-1], first[1:])) / spec.speed_m_s
             air += len(initial[k][0]) * spec.sample_time_s
             if air > spec.usable_s(spec.initial_charge, problem.reserve):
                 used = set(warm[k])
-                spare = [1 + n + j for j, o in enumerate(owner) if o == k and 1 + n + j not in used]
+                spare = [R + j for j, o in enumerate(owner) if o == k and R + j not in used]
                 if spare:
                     warm[k].insert(0, spare[0])
     assignment = routing.ReadAssignmentFromRoutes(warm, True)
@@ -169,9 +173,9 @@ def solve_ortools(
         while not routing.IsEnd(index):
             index = solution.Value(routing.NextVar(index))
             node = manager.IndexToNode(index)
-            if 1 <= node <= n:
-                sorties[-1].append(node - 1)
-            elif node > n:
+            if W <= node < R:
+                sorties[-1].append(node - W)
+            elif node >= R:
                 sorties.append([])
         out.append([s for s in sorties if s])
     return out
