@@ -6,9 +6,10 @@ Cases: the rectangle with 1-4 drones, the triangle with 1-3, the hexagon with 1,
 4 (default drones: 5 m/s, 2 s sampling, no battery limit), each planned by the
 nearest-neighbour round robin and by the solver; and the three-drone battery case
 (flight times 1200 s, 1200 s, 2400 s; initial charge 17.5 %, 33.3 %, 100 %; 600 s to
-recharge) on the rectangle. Every drone starts and ends at one depot, the region's
-first polygon corner (the source put drones at different corners; this planner has one
-depot, so the rectangle's corners are not reproduced drone by drone).
+recharge) on the rectangle. As in the source, the rectangle's drones sit at distinct
+corners: drone ``k`` starts and ends at the polygon's corner ``k`` (in the order of
+SPEC section 10). The triangle, the hexagon and the battery case (whose SPEC text says
+"start and finish at one depot") use one depot, the region's first polygon corner.
 """
 
 from __future__ import annotations
@@ -50,9 +51,11 @@ def run(out: Path, time_limit_s: float) -> list[dict]:
     for name, k, variant in cases:
         polygon = read_polygon_geojson(REGIONS / f"{name}.geojson")
         grid = waypoint_grid(polygon, *SPACING[name])
-        corner = polygon.projection.to_local(*polygon.exterior[0])
+        corners = [polygon.projection.to_local(*c) for c in polygon.exterior]
         drones = _battery_drones() if variant else identical_drones(k)
-        problem = SurveyProblem(grid.xy, np.array(corner, dtype=float), drones)
+        at_corners = name == "rectangle" and not variant
+        depots = [corners[j] for j in range(k)] if at_corners else None
+        problem = SurveyProblem(grid.xy, np.array(corners[0], dtype=float), drones, depots=depots)
         for method in (Method.NEAREST, Method.SOLVER):
             clock = time.perf_counter()
             plan = plan_routes(problem, method, time_limit_s=time_limit_s)
@@ -61,7 +64,7 @@ def run(out: Path, time_limit_s: float) -> list[dict]:
             write_plan_png(out / f"{label}.png", plan, problem, grid, polygon, title=label)
             rows.append(
                 {
-                    "region": name + (" (battery)" if variant else ""),
+                    "region": name + (" (battery)" if variant else " (corners)" if at_corners else ""),
                     "waypoints": problem.n,
                     "drones": k,
                     "method": f"{method.value} ({plan.backend})",

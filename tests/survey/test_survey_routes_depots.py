@@ -211,3 +211,34 @@ def test_drone_file_depots_and_cli(corners, tmp_path, capsys):
     config.write_text("[[drone]]\ndepot = [-9.0671, 53.2782]\n")
     assert main(["plan", str(tmp_path / "pts.geojson"), "--drone-config", str(config), "--method", "nearest"]) == 2
     assert "latitude first" in capsys.readouterr().err
+
+
+def test_tour_split_keeps_the_low_battery_drone_off_a_recharge():
+    from rocsafe_dbn.survey.routing.nearest import tour_split_sorties
+
+    # Drone 0: 100 s battery at 8 %: 3 s usable above the 5 % reserve, enough for x = 1
+    # only (0.2 s out, 2 s sampling, 0.2 s back = 2.4 s); a recharge costs 600 s.
+    # Drone 1: no limit. Best cut of the tour x = 1..6: drone 0 takes x = 1 (2.4 s),
+    # drone 1 flies 0 -> 2 -> ... -> 6 -> 0: 12 m at 5 m/s + 5 x 2 s = 12.4 s.
+    low = DroneSpec(flight_time_s=100.0, initial_charge=0.08, recharge_time_s=600.0)
+    problem = SurveyProblem(LINE, (0.0, 0.0), (low, DroneSpec()))
+    sorties = tour_split_sorties(problem, upper_s=1000.0)
+    assert sorties == [[[0]], [[1, 2, 3, 4, 5]]]
+    plan = make_plan(problem, sorties, M.SOLVER, "nearest", 0.0, 0.0)
+    assert plan.longest_time_s == pytest.approx(12.4)
+    assert plan.routes[0].recharges == 0 and plan.routes[0].battery_ok
+
+
+def test_auto_with_batteries_keeps_routes_within_the_initial_charge():
+    from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
+
+    low = DroneSpec(flight_time_s=100.0, initial_charge=0.08, recharge_time_s=600.0)
+    problem = SurveyProblem(LINE, (0.0, 0.0), (low, DroneSpec()))
+    # From a start with drone 1 doing everything (14.4 s), the limited search may give
+    # drone 0 only what fits 3 s: x = 1 (2.4 s); the optimum of the test above, 12.4 s.
+    routes = cap_search(problem, [[], [0, 1, 2, 3, 4, 5]], 0.0, 2.0, air_limit_s=[3.0, np.inf])
+    plan = make_plan(problem, [[r] if r else [] for r in routes], M.SOLVER, "pyvrp", 0.0, 0.0)
+    assert plan.routes[0].air_time_s <= 3.0 and plan.longest_time_s == pytest.approx(12.4)
+    auto = plan_routes(problem, Method.SOLVER, time_limit_s=2.0)
+    _exactly_once(problem, auto)
+    assert all(r.battery_ok for r in auto.routes) and auto.longest_time_s == pytest.approx(12.4)

@@ -27,6 +27,7 @@ __all__ = [
     "round_robin_routes",
     "round_robin_sorties",
     "split_into_sorties",
+    "tour_split_sorties",
 ]
 
 # Distances closer than this (relative to the distance itself) count as ties.
@@ -310,3 +311,103 @@ def split_into_sorties(problem: SurveyProblem, drone: int, order: Sequence[int])
         left -= _air_s(spec, leg, 1)
         prev = w
     return [s for s in sorties if s]
+
+
+def tour_split_sorties(problem: SurveyProblem, upper_s: float, lower_s: float = 0.0) -> list[list[list[int]]]:
+    """Cut one nearest-neighbour tour into consecutive stretches, one per drone.
+
+    A start for the solvers when batteries differ: the round robin hands work to every
+    drone in turn, so a drone with little charge soon needs a recharge (``R`` seconds
+    that local search rarely removes again, since the longest route only shrinks once
+    the whole extra sortie is gone). Here the tour (nearest neighbour from the waypoint
+    nearest drone 0's depot) is cut so that each drone's stretch, split into sorties by
+    the same greedy rule as :func:`split_into_sorties`, fits a target ``T``; ``T`` is
+    bisected between ``lower_s`` and ``upper_s`` over every order of the drones
+    (``K <= 4``; otherwise the ``K`` rotations) and both directions of the tour. A
+    stretch's time grows with every waypoint added (triangle inequality), so each drone
+    takes the longest stretch that fits.
+
+    Returns
+    -------
+    list
+        Per drone, a list of sorties (waypoint indices); the plan whose longest route is
+        at most the least feasible ``T`` found, or the round robin's if none is
+        feasible below ``upper_s``.
+    """
+    import itertools
+
+    xy = problem.xy
+    K = problem.k
+    first = int(np.argmin(problem.home_distance[0]))
+    tour = nearest_neighbour_path(xy, first)
+    homes = problem.home_distance.tolist()
+    specs = problem.drones
+    full = [d.usable_s(1.0, problem.reserve) for d in specs]
+    start_left = [d.usable_s(d.initial_charge, problem.reserve) for d in specs]
+    if K <= 4:
+        orders = list(itertools.permutations(range(K)))
+    else:
+        orders = [tuple((j + r) % K for j in range(K)) for r in range(K)]
+
+    def stretch(k: int, order: list[int], legs: list[float], i: int, T: float) -> tuple[int, list[list[int]]]:
+        """Longest stretch ``order[i:j]`` drone ``k`` flies within ``T``: (j, sorties)."""
+        spec, home = specs[k], homes[k]
+        v, s, R = spec.speed_m_s, spec.sample_time_s, spec.recharge_time_s
+        left, t, prev = start_left[k], 0.0, -1
+        sorties: list[list[int]] = []
+        j = i
+        while j < len(order):
+            w = order[j]
+            if prev < 0:
+                leg = home[w]
+                if (2 * home[w]) / v + s > left:  # first sortie needs a recharge first
+                    if 2 * home[w] / v + s > full[k]:
+                        break
+                    t, left = t + R, full[k]
+            else:
+                leg = legs[j - 1]
+            new_t, new_left = t + leg / v + s, left - leg / v - s
+            if new_left < home[w] / v - 1e-12:  # cannot get home from w: recharge first
+                if prev < 0 or 2 * home[w] / v + s > full[k]:
+                    break
+                t = t + home[prev] / v + R
+                new_t, new_left = t + home[w] / v + s, full[k] - home[w] / v - s
+                if new_t + home[w] / v > T:
+                    break
+                sorties.append([])
+            elif new_t + home[w] / v > T:
+                break
+            if not sorties:
+                sorties.append([])
+            sorties[-1].append(w)
+            t, left, prev = new_t, new_left, w
+            j += 1
+        return j, sorties
+
+    def attempt(T: float):
+        for direction in (tour, tour[::-1]):
+            order = direction.tolist()
+            legs = np.linalg.norm(np.diff(xy[direction], axis=0), axis=1).tolist()
+            for drones in orders:
+                i = 0
+                out: list[list[list[int]]] = [[] for _ in range(K)]
+                for k in drones:
+                    i, out[k] = stretch(k, order, legs, i, T)
+                if i == len(order):
+                    return out
+        return None
+
+    best = attempt(upper_s)
+    if best is None:
+        return round_robin_sorties(problem)
+    lo, hi = lower_s, upper_s
+    for _ in range(40):
+        if hi - lo <= 1e-4 * hi:
+            break
+        mid = 0.5 * (lo + hi)
+        found = attempt(mid)
+        if found is None:
+            lo = mid
+        else:
+            hi, best = mid, found
+    return best

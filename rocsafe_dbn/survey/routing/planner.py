@@ -9,7 +9,7 @@ import time
 from tqdm import tqdm
 
 from rocsafe_dbn.survey.routing.bounds import lower_bound
-from rocsafe_dbn.survey.routing.nearest import round_robin_sorties
+from rocsafe_dbn.survey.routing.nearest import round_robin_sorties, tour_split_sorties
 from rocsafe_dbn.survey.routing.plan import Method, RoutePlan, SurveyProblem, make_plan
 
 __all__ = ["Backend", "plan_routes"]
@@ -39,15 +39,20 @@ def plan_routes(
         Waypoints, depot and drones.
     method:
         :attr:`Method.NEAREST`: the round robin of SPEC section 10 (instant).
-        :attr:`Method.SOLVER`: start from the better of the round robin and its
-        earliest-finish variant, then improve with ``backend`` until ``time_limit_s``.
+        :attr:`Method.SOLVER`: start from the best of the round robin, its
+        earliest-finish variant and a nearest-neighbour tour cut into one stretch per
+        drone (:func:`~rocsafe_dbn.survey.routing.nearest.tour_split_sorties`), then
+        improve with ``backend`` until ``time_limit_s``.
     time_limit_s:
         Wall-clock budget of the solver, seconds (> 0). The best plan found so far is
         returned when it runs out; never worse than the nearest-neighbour start.
     backend:
-        :attr:`Backend.PYVRP` cannot model batteries and is refused when a drone has a
+        :attr:`Backend.PYVRP` cannot model recharges and is refused when a drone has a
         finite flight time; :attr:`Backend.AUTO` picks PyVRP without battery limits
-        (measured better on large lattices) and OR-Tools with them.
+        (measured better on large lattices) and OR-Tools with them, after half the budget
+        of PyVRP on single-sortie plans within each drone's initial charge when the start
+        needs no recharge (backend ``"pyvrp"`` if that plan is kept, ``"pyvrp+ortools"`` if
+        OR-Tools then improved it).
     progress:
         Show a tqdm bar on stderr with the best longest route so far.
     seed:
@@ -85,6 +90,9 @@ def plan_routes(
         return nearest
     balanced = build(round_robin_sorties(problem, earliest_first=True), Method.SOLVER, "nearest")
     best = min((nearest, balanced), key=lambda p: p.longest_time_s)
+    split = build(tour_split_sorties(problem, best.longest_time_s, bound), Method.SOLVER, "nearest")
+    if split.longest_time_s < best.longest_time_s and all(r.battery_ok for r in split.routes):
+        best = split
     start = [[s.tolist() for s in r.sorties] for r in best.routes]
     budget = time_limit_s - (time.perf_counter() - clock)
     if budget <= 0.5:
@@ -102,6 +110,15 @@ def plan_routes(
         bar.update(max(0.0, min(round(elapsed, 1), bar.total) - bar.n))  # redraws at most every 0.1 s
 
     use_pyvrp = backend is Backend.PYVRP or (backend is Backend.AUTO and not problem.has_battery_limits)
+    # With batteries and a start that needs no recharge, AUTO first lets PyVRP search
+    # single-sortie plans within each drone's initial charge (it balances the longest
+    # route far better than OR-Tools' span), then OR-Tools, which may add recharges,
+    # continues from the better plan for the rest of the budget.
+    no_recharge_first = (
+        backend is Backend.AUTO
+        and problem.has_battery_limits
+        and all(r.recharges == 0 and len(r.sorties) <= 1 for r in best.routes)
+    )
     try:
         if use_pyvrp:
             from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
@@ -113,8 +130,19 @@ def plan_routes(
         else:
             from rocsafe_dbn.survey.routing.solver import solve_ortools
 
-            sorties = solve_ortools(problem, start, budget, report)
             name = "ortools"
+            if no_recharge_first:
+                from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
+
+                limits = [d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones]
+                flat = [[w for sortie in r for w in sortie] for r in start]
+                routes = cap_search(problem, flat, bound, budget / 2, seed, report, air_limit_s=limits)
+                candidate = build([[r] if r else [] for r in routes], Method.SOLVER, "pyvrp")
+                if all(r.battery_ok for r in candidate.routes) and candidate.longest_time_s < best.longest_time_s:
+                    best = candidate
+                    start = [[s.tolist() for s in r.sorties] for r in best.routes]
+                    name = "pyvrp+ortools"
+            sorties = solve_ortools(problem, start, budget - (time.perf_counter() - clock), report)
     finally:
         bar.close()
     if sorties is None:

@@ -19,6 +19,7 @@ natively.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 
@@ -85,6 +86,7 @@ def cap_search(
     time_limit_s: float,
     seed: int = 0,
     on_progress: Callable[[float, float], None] | None = None,
+    air_limit_s: Sequence[float] | None = None,
 ) -> list[list[int]]:
     """Single-sortie routes minimising the longest route time within ``time_limit_s``.
 
@@ -102,6 +104,12 @@ def cap_search(
         PyVRP's random seed.
     on_progress:
         Called as ``on_progress(elapsed_s, best_longest_s)`` after every trial.
+    air_limit_s:
+        Optional per-drone hard limit on the route time, seconds (``inf`` for none): with
+        battery drones, the air time their *initial* charge allows, so that the routes
+        need no recharge (single sorties). A drone's shift is the smaller of the cap and
+        its limit, and a result is kept only if every route is within its limit (minus
+        the worst-case centisecond rounding of its legs). ``initial`` must satisfy it.
 
     Returns
     -------
@@ -124,6 +132,13 @@ def cap_search(
     def longest(routes: Sequence[Sequence[int]]) -> float:
         return max(route_time(k, r) for k, r in enumerate(routes))
 
+    limits = [math.inf] * problem.k if air_limit_s is None else [float(a) for a in air_limit_s]
+    # Each leg's duration is rounded to the nearest centisecond: at most 0.5 per leg.
+    limit_cs = [a * _SCALE - 0.5 * (problem.n + 1) for a in limits]
+
+    def within(routes: Sequence[Sequence[int]]) -> bool:
+        return all(route_time(k, r) <= limit_cs[k] for k, r in enumerate(routes))
+
     best = [list(map(int, r)) for r in initial]
     hi = longest(best)
     floor = lower_s * _SCALE
@@ -142,7 +157,7 @@ def cap_search(
         vehicle_types = [
             pyvrp.VehicleType(
                 num_available=len(groups[t]),
-                shift_duration=cap,
+                shift_duration=int(min(cap, max(0.0, limit_cs[groups[t][0]]))),
                 unit_distance_cost=0,
                 unit_duration_cost=1,
                 profile=keys[t][0],
@@ -177,7 +192,7 @@ def cap_search(
         if sol.is_complete():
             routes = _from_solution(sol, groups, problem.k)
             value = longest(routes)
-            if value < hi:
+            if value < hi and within(routes):
                 best, hi, improved = routes, value, True
         if not (sol.is_feasible() or improved):
             step /= 2
