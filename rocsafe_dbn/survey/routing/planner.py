@@ -142,7 +142,12 @@ def plan_routes(
                     best = candidate
                     start = [[s.tolist() for s in r.sorties] for r in best.routes]
                     name = "pyvrp+ortools"
-            sorties = solve_ortools(problem, start, budget - (time.perf_counter() - clock), report)
+            offset = time.perf_counter() - clock - (time_limit_s - budget)  # seconds already spent
+
+            def report_after(elapsed: float, longest: float) -> None:
+                report(offset + elapsed, longest)
+
+            sorties = solve_ortools(problem, start, budget - offset, report_after)
     finally:
         bar.close()
     if sorties is None:
