@@ -86,8 +86,11 @@ def belief_maps(beliefs: np.ndarray, rows: int, cols: int, steps: Sequence[int],
 
 
 def save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as PNG (whole: a temporary file, then renamed) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    temporary = path.with_name(path.name + ".tmp")
+    fig.savefig(temporary, dpi=110, format="png")
     plt.close(fig)
+    temporary.replace(path)
     return path

@@ -104,7 +104,9 @@ class SearchConfig:
 
     @property
     def target_limit(self) -> int:
-        return self.targets if self.max_targets is None else self.max_targets
+        """How many cells a search may return: ``max_targets``, by default the number of targets
+        present (at least 1, so a run with no target can still raise a false alarm)."""
+        return max(1, self.targets) if self.max_targets is None else self.max_targets
 
 
 @dataclass(frozen=True)
@@ -316,7 +318,11 @@ def _check(config: ExperimentConfig) -> None:
     probability("sprt.alpha", config.sprt.alpha, open_interval=True)
     probability("sprt.beta", config.sprt.beta, open_interval=True)
     if config.sprt.alpha + config.sprt.beta >= 1:
-        raise ValueError("sprt.alpha + sprt.beta must be < 1")
+        raise ValueError(f"sprt.alpha + sprt.beta must be < 1, got {config.sprt.alpha} + "
+                         f"{config.sprt.beta}")
+    if config.model.prior is PriorShape.GAUSSIAN and config.search.targets == 0:
+        raise ValueError("model.prior = 'gaussian' is centred on the true target, but "
+                         "search.targets = 0; use prior = 'uniform' for runs without a target")
     probability("search.epsilon", config.search.epsilon)
     if not config.search.radius > 0:
         raise ValueError(f"search.radius must be positive, got {config.search.radius!r}")

@@ -50,7 +50,8 @@ class BlockResult:
     ``targets`` (R, T) true target cells; ``distance`` (R,) total travel of the team in cell
     units; ``agent_ttd`` (R, A); ``agent_found`` (R, A, K); ``agent_n_found`` (R, A);
     ``truncated`` (R,) runs stopped by ``max_steps`` undecided; ``trace`` (steps, TRACE_RUNS)
-    belief in presence of agent 0 (block 0 only, NaN after a run stops); ``snapshots``
+    agent 0's belief in presence as its SPRT tested it (after its own reading, before any
+    exclusion or exchange; block 0 only, NaN once it has stopped); ``snapshots``
     (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped).
     """
 
@@ -199,7 +200,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         else:
             belief = np.broadcast_to(np.zeros(()), (len(act), A, n + 1))
         moves = positions[act].copy()
-        for (strategy, agents), g in zip(groups, range(len(groups))):
+        for g, (strategy, agents) in enumerate(groups):
             chosen, memories[g][act] = strategy.select(
                 belief[:, agents], positions[act][:, agents], memories[g][act], rng)
             moves[:, agents] = chosen
@@ -229,6 +230,13 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         own_rows = runs_m * A + a_idx
         filt.update(own_rows, moves[r_idx, a_idx], values[r_idx, a_idx],
                     team.model_fpr[a_idx], team.model_fnr[a_idx])
+        if record_trace:
+            # Agent 0's belief as its test sees it: after its own reading, before any exclusion.
+            present_log, absent_log = filt.log_joints(np.arange(trace_rows) * A)
+            trace.append(np.where(agent_active[:trace_rows, 0], 1.0 / (1.0 + np.exp(
+                np.minimum(absent_log - present_log, 700.0))), np.nan))
+            if step in SNAPSHOT_STEPS and agent_active[0, 0]:
+                snapshots[SNAPSHOT_STEPS.index(step)] = filt.belief(np.array([0]))[0]
         _test(sprt, filt, prior_log_odds, own_rows, runs_m, a_idx, K, step, n,
               agent_active, agent_ttd, agent_found, agent_n_found)
         if A > 1:
@@ -241,13 +249,6 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         if observer is not None:
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
                               agent_found, agent_n_found, filt))
-        if record_trace:
-            present_log, absent_log = filt.log_joints(np.arange(trace_rows) * A)
-            present = np.where(agent_active[:trace_rows, 0] | (agent_ttd[:trace_rows, 0] == step),
-                               1.0 / (1.0 + np.exp(np.minimum(absent_log - present_log, 700.0))), np.nan)
-            trace.append(present)
-            if step in SNAPSHOT_STEPS and (agent_active[0, 0] or agent_ttd[0, 0] == step):
-                snapshots[SNAPSHOT_STEPS.index(step)] = filt.belief(np.array([0]))[0]
 
     truncated = agent_active.any(axis=1)
     agent_ttd[agent_active] = step

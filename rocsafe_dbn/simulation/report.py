@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
 
 from rocsafe_dbn.simulation.engine import SNAPSHOT_STEPS
@@ -49,12 +50,15 @@ def markdown_table(result: ExperimentResult, title: str = "") -> str:
 
 
 def write_csv(result: ExperimentResult, path: Path, extra: dict | None = None) -> None:
+    """The summary table as CSV (written whole: a temporary file, then renamed)."""
     extra = extra or {}
-    with open(path, "w", newline="") as handle:
+    temporary = path.with_name(path.name + ".tmp")
+    with open(temporary, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=[*extra, *COLUMNS])
         writer.writeheader()
         for row in rows(result):
             writer.writerow({**extra, **row})
+    temporary.replace(path)
 
 
 def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -> list[Path]:
@@ -63,9 +67,7 @@ def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -
 
     config = result.config
     sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
-    p = config.model.p_present
-    import math
-
+    p = config.model.p_present  # validated to lie strictly inside (0, 1)
     prior_log_odds = math.log(p / (1 - p))
     written = [save(ttd_histograms(result.records), directory / f"{prefix}ttd_histograms.png")]
     for rec in result.records:

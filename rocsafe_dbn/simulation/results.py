@@ -42,9 +42,10 @@ class Records:
 class Summary:
     """What SPEC section 9 reports per configuration and strategy.
 
-    ``false_negative_rate``: runs that returned no cell (concluded ``absent``; a target is
-    always present in these experiments). ``wrong_location_rate``: runs that returned at least
-    one cell holding no target. ``decision_matrix[i, j]``: proportion of runs that returned
+    ``false_negative_rate``: runs that returned no cell (concluded ``absent``) although a
+    target was present (NaN when the experiment places no target). ``wrong_location_rate``:
+    runs that returned at least one cell holding no target (with no target present, the
+    false-alarm rate). ``decision_matrix[i, j]``: proportion of runs that returned
     ``i`` cells of which ``j`` hold a target (rows 0..K, columns 0..K; it sums to 1).
     ``disagreement_rate``: runs whose agents did not all return the same cells.
     """
@@ -77,6 +78,7 @@ def correct_counts(found: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 
 def summarise(records: Records, max_targets: int) -> Summary:
+    """The SPEC section 9 summary of one team's runs (``max_targets``: the decision matrix's K)."""
     a = records.arrays
     ttd = a["ttd"].astype(float)
     n_found = a["n_found"]
@@ -92,7 +94,8 @@ def summarise(records: Records, max_targets: int) -> Summary:
         runs=runs,
         mean_ttd=float(ttd.mean()),
         sd_ttd=float(ttd.std(ddof=1)) if runs > 1 else float("nan"),
-        false_negative_rate=float(((n_found == 0) & ~a["truncated"]).mean()),
+        false_negative_rate=(float(((n_found == 0) & ~a["truncated"]).mean())
+                             if a["targets"].shape[1] else float("nan")),
         wrong_location_rate=float((n_found > correct).mean()),
         mean_distance=float(a["distance"].mean()),
         undecided_rate=float(a["truncated"].mean()),

@@ -18,7 +18,7 @@ from rocsafe_dbn.cli.main import main
 from rocsafe_dbn.simulation import run_experiment
 from rocsafe_dbn.study import StudyResult, run_study, study_from_dict
 
-distributed = pytest.importorskip("distributed")
+import distributed  # noqa: E402  (a hard dependency: dask[distributed])
 
 # 2 x 2 points, 2 strategies, 200 runs in blocks of 50: 32 blocks, about 2 s of CPU.
 STUDY = {
