@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
             None if d is None else _to_local(d[0], d[1], grid, f"{args.drone_config}: drone {k}: depot")
             for k, d in enumerate(own_depots)
         ]
-    problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)
+    problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)  # type: ignore[arg-type]
     plan = plan_routes(
         problem,
         Method(args.method),

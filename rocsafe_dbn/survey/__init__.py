@@ -1,7 +1,7 @@
 """Survey planning: waypoint grids over map polygons and routes for several drones."""
 
 from rocsafe_dbn.survey.coverage import coverage_path
-from rocsafe_dbn.survey.drones import DroneSpec, identical_drones, load_drone_config
+from rocsafe_dbn.survey.drones import DroneFile, DroneSpec, identical_drones, load_drone_config, load_drone_file
 from rocsafe_dbn.survey.geodesy import LocalProjection, geodesic_distance
 from rocsafe_dbn.survey.grid import WaypointGrid, waypoint_grid
 from rocsafe_dbn.survey.points_io import (
@@ -23,6 +23,7 @@ from rocsafe_dbn.survey.routing import Backend, Method, RoutePlan, SurveyProblem
 
 __all__ = [
     "Backend",
+    "DroneFile",
     "DroneSpec",
     "Method",
     "RoutePlan",
@@ -30,6 +31,7 @@ __all__ = [
     "coverage_path",
     "identical_drones",
     "load_drone_config",
+    "load_drone_file",
     "plan_routes",
     "CRS",
     "LocalProjection",

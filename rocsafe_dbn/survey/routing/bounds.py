@@ -25,19 +25,20 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
    the waypoints in which every connected component contains a depot; hence it contains
    a forest spanning ``{w_1..w_n}`` whose every tree holds a depot (the routes need
    *not* join the depots to one another: a tree through all depots would overestimate).
-   Such a forest is exactly a spanning tree of the waypoints plus one node ``O*`` in
-   which all depots are merged (edge ``O*-w_i`` of length ``min_k d(o_k, w_i)``), so the
-   total flown length ``sum_k l_k >= MST*``, that tree's minimum length; for a shared
-   depot ``MST*`` is the MST of ``{o, w_1..w_n}``. With
+   Merging all depots into one node ``O*`` (edge ``O*-w_i`` of length
+   ``min_k d(o_k, w_i)``) turns that forest into a connected graph on
+   ``{O*, w_1..w_n}`` no longer than the forest, so the total flown length
+   ``sum_k l_k >= MST*``, the MST of the merged graph (:func:`rooted_mst_length`); for a
+   shared depot ``MST*`` is the MST of ``{o, w_1..w_n}``. With
    ``m_k`` waypoints for drone ``k``, ``l_k / v_k + m_k s_k <= A_k(T)``, ``sum m_k = n``.
    ``T`` is feasible only if this linear programme in ``(l_k, m_k) >= 0`` is; ``T >=`` the
    least such ``T`` (bisection; feasibility is monotone in ``T`` since ``A_k`` is
    non-decreasing). For identical drones without battery limits this is
-   ``(MST / v + n s) / K``.
+   ``(MST* / v + n s) / K``.
 
 3. *Every leg at least the spacing* (the lattice bound; ``delta`` = smallest distance
-   between two waypoints, the lattice spacing on a lattice, and ``d0`` = smallest
-   distance from drone ``k``'s depot to a waypoint, ``d0_k``). A drone visiting ``m_k >= 1``
+   between two waypoints, the lattice spacing on a lattice, and ``d0_k`` = smallest
+   distance from drone ``k``'s depot to a waypoint). A drone visiting ``m_k >= 1``
    waypoints in ``q`` sorties flies ``m_k - q`` waypoint-to-waypoint legs (``>= delta``
    each) and ``2q`` depot legs; the two depot legs at each of the ``q - 1`` sortie
    changes together are ``>= delta`` (triangle inequality through ``o_k``) and the first
