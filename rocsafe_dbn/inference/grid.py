@@ -242,8 +242,11 @@ class BatchGridFilter:
         prior = np.asarray(prior, dtype=float)
         if prior.ndim != 2 or prior.shape[1] < 2:
             raise ValueError(f"prior must be an (R, n+1) array, got shape {prior.shape}")
-        if (prior < 0).any() or not np.allclose(prior.sum(axis=1), 1.0, rtol=0, atol=1e-9):
-            raise ValueError("every prior row must be a probability vector (>= 0, summing to 1)")
+        bad = (prior < 0).any(axis=1) | ~np.isclose(prior.sum(axis=1), 1.0, rtol=0, atol=1e-9)
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise ValueError(f"prior row {row} is not a probability vector (>= 0, summing to 1 "
+                             f"within 1e-9): it sums to {prior[row].sum()!r}, minimum {prior[row].min()!r}")
         self.runs, width = prior.shape
         self.n = width - 1
         with np.errstate(divide="ignore"):
@@ -280,8 +283,12 @@ class BatchGridFilter:
         rows = np.asarray(rows, dtype=np.int64)
         readings = np.asarray(readings, dtype=bool)
         fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
-        if ((fpr <= 0) | (fpr >= 1) | (fnr <= 0) | (fnr >= 1)).any():
-            raise ValueError("the batched fast path needs rates strictly inside (0, 1)")
+        outside = (fpr <= 0) | (fpr >= 1) | (fnr <= 0) | (fnr >= 1)
+        if outside.any():
+            bad_fpr = np.broadcast_to(fpr, outside.shape)[outside].flat[0]
+            bad_fnr = np.broadcast_to(fnr, outside.shape)[outside].flat[0]
+            raise ValueError(f"the batched fast path needs rates strictly inside (0, 1), got fpr "
+                             f"{float(bad_fpr)!r}, fnr {float(bad_fnr)!r}")
         # log(hit / miss) and log(miss) for a reading of 1 and of 0 (scalars or per row).
         log_miss = np.where(readings, np.log(fpr), np.log1p(-fpr))
         delta = np.where(readings, np.log1p(-fnr), np.log(fnr)) - log_miss
