@@ -6,8 +6,8 @@ The study: the default 10 x 10 experiment (SPEC section 9) with the epsilon-gree
 ``model.p_present`` swept over ``--points`` values, ``--runs`` runs per point. It is run
 
 * serially in this process (``workers=1``, the default of ``rocsafe-dbn study``);
-* on ``workers=2``: a LocalCluster of 2 single-threaded processes started and stopped by
-  ``run_study`` (what ``rocsafe-dbn study --workers 2`` does, start-up included);
+* on ``workers=2``: 2 local worker processes started and stopped by ``run_study`` (what
+  ``rocsafe-dbn study --workers 2`` does, start-up included);
 * on an already running LocalCluster of 1 and of 2 workers (``--scheduler``; no start-up),
 
 and the table gives each wall time and its ratio to the serial run. All four results are checked
@@ -58,7 +58,7 @@ def main() -> None:
             raise SystemExit(f"{name}: results differ from the serial run")
 
     measure("serial (workers=1)")
-    measure("workers=2 (cluster start-up included)", workers=2)
+    measure("workers=2 (local processes, start-up included)", workers=2)
     for n in (1, 2):
         with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster:

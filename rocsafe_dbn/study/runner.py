@@ -114,8 +114,10 @@ def run_study(
         Root of the result store (see the module docstring), or ``None`` to keep nothing.
         Blocks already there are loaded, not simulated.
     workers
-        1: simulate in this process. ``N > 1``: on a ``dask.distributed.LocalCluster`` of ``N``
-        single-threaded worker processes started (and stopped) here.
+        1: simulate in this process. ``N > 1``: on ``N`` local worker processes
+        (``concurrent.futures``; nothing to start). A block ran about 1.7x slower inside a Dask
+        worker process than in a plain one on these machines (measured; not the profiler, the
+        GC hooks or threading), so Dask is used where it is needed: for a ``scheduler``.
     scheduler
         Address of a running Dask scheduler (``tcp://host:8786``) or a connected ``Client``;
         excludes ``workers > 1``.
@@ -131,7 +133,7 @@ def run_study(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
     if scheduler is not None and workers > 1:
-        raise ValueError("give either workers > 1 (a local cluster) or a scheduler, not both")
+        raise ValueError("give either workers > 1 (local processes) or a scheduler, not both")
     if blocks_per_task < 1:
         raise ValueError(f"blocks_per_task must be >= 1, got {blocks_per_task!r}")
 
@@ -182,8 +184,11 @@ def run_study(
             for task in tasks:
                 finish(task, simulate_blocks(configs[task.point], task.team, task.blocks,
                                              (task.point,)))
+        elif tasks and scheduler is None:
+            for task, results in _run_on_processes(tasks, configs, workers):
+                finish(task, results)
         elif tasks:
-            for task, results in _run_on_dask(tasks, configs, workers, scheduler, retries):
+            for task, results in _run_on_dask(tasks, configs, scheduler, retries):
                 finish(task, results)
     finally:
         bar.close()
@@ -202,22 +207,29 @@ def run_study(
     return StudyResult(study, tuple(points), simulated, loaded)
 
 
-def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], workers: int,
-                 scheduler: str | Client | None,
+def _run_on_processes(tasks: list[_Task], configs: dict[int, ExperimentConfig],
+                      workers: int) -> Iterator[tuple[_Task, list[BlockResult]]]:
+    """Run every task on local worker processes; yield ``(task, results)`` as they finish."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(simulate_blocks, configs[t.point], t.team, t.blocks, (t.point,)): t
+                   for t in tasks}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig],
+                 scheduler: str | Client,
                  retries: int) -> Iterator[tuple[_Task, list[BlockResult]]]:
     """Submit every task and yield ``(task, results)`` as they finish, in any order."""
     from dask.base import tokenize
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
-    cluster = None
     if isinstance(scheduler, Client):
         client, owned = scheduler, False
-    elif scheduler is not None:
-        client, owned = Client(scheduler, set_as_default=False), True
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client, owned = Client(cluster, set_as_default=False), True
+        client, owned = Client(scheduler, set_as_default=False), True
     try:
         _check_versions(client)
         futures = {}
@@ -240,8 +252,6 @@ def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig], worke
     finally:
         if owned:
             client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _versions() -> dict[str, str]:
