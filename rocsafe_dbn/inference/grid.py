@@ -309,6 +309,12 @@ class BatchGridFilter:
         needs = bad | (self._error[rows] > RECOMPUTE_TOLERANCE * safe_total) | (new > REBASE_GAP)
         self._recompute(rows[needs])
 
+    def state_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The filter's own state ``(log_weights (R, n+1), offset, total, error)`` (each
+        ``(R,)``), for a compiled loop that replays :meth:`update` and :meth:`exclude` in place
+        (the simulator's single-agent kernel). Anything else should use the methods."""
+        return self._w, self._offset, self._total, self._error
+
     def exclude(self, rows: np.ndarray, states: np.ndarray) -> None:
         """Condition runs ``rows`` on "no target at ``states``" (O(n) per row)."""
         rows = np.asarray(rows, dtype=np.int64)

@@ -151,11 +151,15 @@ def read_world(config: ExperimentConfig, team: Team, grid: Grid, cells: np.ndarr
 
 def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
               stream: tuple[int, ...] = (),
-              observer: Callable[[StepView], None] | None = None) -> BlockResult:
+              observer: Callable[[StepView], None] | None = None,
+              compiled: bool = True) -> BlockResult:
     """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment).
 
     ``observer``, if given, is called with a :class:`StepView` after every step (it draws no
-    random numbers, so results are the same with or without it).
+    random numbers, so results are the same with or without it). A one-agent team with the
+    binary sensor and no observer runs on the compiled kernel of
+    :mod:`~rocsafe_dbn.simulation.compiled_engine` unless ``compiled`` is false; it gives the
+    same results as the vectorised loop below, which is the reference.
     """
     if config.search.method is TargetMethod.OCCUPANCY:
         from rocsafe_dbn.simulation.occupancy_engine import run_occupancy_block  # imports this module
@@ -172,6 +176,10 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     prior_log_odds = filt.prior_log_odds.copy()
     groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
     memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
+
+    if compiled and A == 1 and config.sensor.kind is SensorKind.BINARY and observer is None:
+        return _compiled_block(config, grid, team, groups[0][0], sprt, filt, prior_log_odds,
+                               block, targets, positions, memories[0], K, rng)
 
     agent_active = np.ones((runs, A), dtype=bool)
     agent_ttd = np.zeros((runs, A), dtype=np.int64)
@@ -271,6 +279,43 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         truncated=truncated,
         readings=n_read.sum(axis=1),
         trace=np.array(trace) if trace else np.zeros((0, trace_rows)),
+        snapshots=snapshots,
+    )
+
+
+def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy, sprt: SPRT,
+                    filt: BatchGridFilter, prior_log_odds: np.ndarray, block: int,
+                    targets: np.ndarray, positions: np.ndarray, memory: np.ndarray, K: int,
+                    rng: np.random.Generator) -> BlockResult:
+    """run_block's loop for a one-agent team, on the compiled kernel."""
+    from rocsafe_dbn.simulation.compiled_engine import run_single_agent  # numba: import when used
+
+    runs = len(targets)
+    # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
+    # prior); the kernel does not, so check once here with the same routine.
+    sprt.log_statistic(*filt.log_joints(np.arange(runs)), prior_log_odds)
+    out = run_single_agent(filt, prior_log_odds, targets, np.array(positions[:, 0], dtype=np.int64),
+                           np.array(memory[:, 0, 0] if memory.shape[2] else np.zeros(runs),
+                                    dtype=np.int64),
+                           grid, strategy, team, sprt, K, config.run.max_steps,
+                           min(TRACE_RUNS, runs) if block == 0 else 0, SNAPSHOT_STEPS, rng)
+    trace_rows = min(TRACE_RUNS, runs)
+    trace = out["trace"] if block == 0 else np.zeros((0, trace_rows))
+    snapshots = out["snapshots"] if block == 0 else np.full_like(out["snapshots"], np.nan)
+    ttd = out["ttd"]
+    return BlockResult(
+        block=block,
+        ttd=ttd,
+        found=out["found"],
+        n_found=out["n_found"],
+        targets=targets,
+        distance=out["distance"],
+        agent_ttd=ttd[:, None],
+        agent_found=out["found"][:, None, :],
+        agent_n_found=out["n_found"][:, None],
+        truncated=out["truncated"],
+        readings=out["readings"],
+        trace=trace,
         snapshots=snapshots,
     )
 

@@ -18,7 +18,9 @@ class RandomStrategy:
     """A cell uniformly at random from all ``n`` cells, the agent's own cell included.
 
     The baseline of the source's experiments: it ignores the belief entirely. Draws ``(R, A)``
-    integers per call. Memory: none (``m = 0``).
+    uniforms per call, cell ``floor(u n)`` (uniforms rather than ``Generator.integers``, whose
+    buffered bounded draws a compiled per-run loop could not replay variate for variate).
+    Memory: none (``m = 0``).
 
     Examples
     --------
@@ -44,5 +46,7 @@ class RandomStrategy:
         rng: np.random.Generator,
     ) -> tuple[np.ndarray, np.ndarray]:
         check_batch(self.grid, belief, positions, memory)
-        cells = rng.integers(0, self.grid.n_cells, size=positions.shape, dtype=np.int64)
+        n = self.grid.n_cells
+        # The minimum guards u * n rounding up to n for u just below 1.
+        cells = np.minimum((rng.random(positions.shape) * n).astype(np.int64), n - 1)
         return cells, memory

@@ -98,7 +98,9 @@ def test_the_observer_does_not_change_results():
     config = small_experiment()
     team = teams(config)[1]
     steps = []
-    plain = run_block(config, team, 0, 40)
+    # The vectorised loop on both sides (an observer always runs there; without one a
+    # one-agent team would run on the compiled kernel, compared in its own test file).
+    plain = run_block(config, team, 0, 40, compiled=False)
     observed = run_block(config, team, 0, 40, observer=lambda view: steps.append(view.step))
     for key, value in plain.arrays().items():
         np.testing.assert_array_equal(value, observed.arrays()[key], err_msg=key)

@@ -1,0 +1,300 @@
+"""The single-agent search loop compiled with numba: the engine's fast path (SPEC sections 5-7).
+
+:func:`~rocsafe_dbn.simulation.engine.run_block` advances all runs of a block at once with
+numpy, which costs a few dozen array operations per step whatever the number of runs: the
+interpreter's overhead and numpy's fancy indexing dominate. For the commonest experiment, one
+agent with the binary sensor, this kernel runs the same loop compiled: per step it visits the
+runs still searching in the same order and draws the same variates from the same
+:class:`numpy.random.Generator` in the same order as the vectorised loop (numba's ``Generator``
+shares the bit generator's state), so the two implementations give the same per-run results;
+``tests/simulation/test_simulation_compiled_engine.py`` proves it for every strategy.
+
+What differs is arithmetic, not semantics. The vectorised strategies compare normalised beliefs
+``b_i = exp(w_i) / Z``; the kernel compares the log-weights ``w_i`` (the ties rule
+``b_i >= b_top (1 - TIE_RTOL)`` becomes ``w_i >= w_top + log(1 - TIE_RTOL)``), which skips
+``n`` exponentials per step. The two agree unless a score lies within rounding (~1e-16) of a
+tie or SPRT threshold, which the tolerances make practically impossible.
+
+The strategies' rules are restated here (a compiled kernel cannot call the numpy strategies);
+``strategies/`` holds the reference definitions and their documentation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from rocsafe_dbn.inference.grid import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE
+from rocsafe_dbn.sprt import Statistic
+from rocsafe_dbn.strategies import StrategyName
+from rocsafe_dbn.strategies.ties import TIE_RTOL
+
+# Strategy codes of the kernel (numba cannot dispatch on enums).
+STRATEGY_CODES = {
+    StrategyName.RANDOM: 0,
+    StrategyName.SWEEP: 1,
+    StrategyName.EPSILON_GREEDY: 2,
+    StrategyName.SACCADIC: 3,
+    StrategyName.COST_WEIGHTED: 4,
+}
+LOG_TIE = math.log1p(-TIE_RTOL)
+
+
+@njit(cache=True)
+def _recompute(w, offset, total, error, r, n):
+    """BatchGridFilter._recompute for one row: rebase on the best cell, re-sum exactly."""
+    top = -np.inf
+    for i in range(n):
+        top = max(top, w[r, i])
+    if not np.isfinite(top):
+        top = 0.0
+    for i in range(n + 1):
+        w[r, i] -= top
+    offset[r] += top
+    s = 0.0
+    for i in range(n):
+        s += math.exp(w[r, i])
+    total[r] = s
+    error[r] = 0.0
+
+
+@njit(cache=True)
+def _update(w, offset, total, error, r, cell, value, log_miss, delta, n):
+    """BatchGridFilter.update for one row: O(1) unless the running total needs renewing."""
+    lm = log_miss[1] if value else log_miss[0]
+    old = w[r, cell]
+    new = old + (delta[1] if value else delta[0])
+    offset[r] += lm
+    w[r, cell] = new
+    removed, added = math.exp(old), math.exp(new)
+    before = total[r]
+    t = before - removed + added
+    bad = not (t > 0.0) or not np.isfinite(t)
+    safe = 1.0 if bad else t
+    error[r] += EPS * (before + removed + added)
+    total[r] = safe
+    if bad or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
+        _recompute(w, offset, total, error, r, n)
+
+
+@njit(cache=True)
+def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u):
+    """CandidateTable.choose for one agent: the best-scoring candidate, nearest, then at random.
+
+    ``scores`` are log-space; ``top`` the best score over the candidates.
+    """
+    threshold = top + LOG_TIE
+    first = -1
+    for j in range(cand_count[origin]):  # candidates are listed nearest first
+        if scores[cand_cells[origin, j]] >= threshold:
+            first = j
+            break
+    if first < 0:
+        return -1
+    if max_shell == 1:
+        return cand_cells[origin, first]
+    end = shell_end[origin, first]
+    count = 0
+    for j in range(first, end + 1):
+        if scores[cand_cells[origin, j]] >= threshold:
+            count += 1
+    pick = min(int(u * count), max(count - 1, 0))
+    for j in range(first, end + 1):
+        if scores[cand_cells[origin, j]] >= threshold:
+            if pick == 0:
+                return cand_cells[origin, j]
+            pick -= 1
+    return -1
+
+
+@njit(cache=True)
+def search_block(w, offset, total, error, prior_log_odds, targets, positions, memory,
+                 coordinates, strategy, cand_cells, cand_count, shell_end, max_shell, cycle,
+                 epsilon, log_inverse_costs, true_fpr, true_fnr, log_miss, delta, likelihood,
+                 log_upper, log_lower, max_targets, max_steps, trace_rows, snapshot_steps,
+                 snapshots, rng):
+    """Run every search of a block to its end; the filter arrays are updated in place.
+
+    Shapes: ``w`` (R, n+1) and ``offset``/``total``/``error``/``prior_log_odds`` (R,) are a
+    BatchGridFilter's state; ``targets`` (R, T); ``positions`` (R,) start cells, then the
+    final ones; ``memory`` (R,) the sweep's cycle index; ``log_miss``/``delta`` (2,) the
+    update's log terms for a reading of 0 and of 1; ``snapshots`` (len(snapshot_steps), n+1)
+    filled at those steps if run 0 is still searching.
+
+    Returns ``(ttd, found, n_found, distance, readings, truncated, trace)``: ``trace`` (steps,
+    trace_rows) is the belief in presence of the first ``trace_rows`` runs after each reading
+    (NaN once a run has stopped), its length the number of steps the block took.
+    """
+    runs, width = w.shape
+    n = width - 1
+    ttd = np.zeros(runs, dtype=np.int64)
+    found = np.full((runs, max_targets), -1, dtype=np.int64)
+    n_found = np.zeros(runs, dtype=np.int64)
+    distance = np.zeros(runs)
+    readings = np.zeros(runs, dtype=np.int64)
+    active = np.arange(runs)
+    n_active = runs
+    moves = np.empty(runs, dtype=np.int64)
+    u_explore = np.empty(runs)
+    u_uniform = np.empty(runs)
+    u_tie = np.empty(runs)
+    scores = np.empty(n)
+    trace = np.full((64 if trace_rows else 0, trace_rows), np.nan)
+    step = 0
+    while n_active > 0 and step < max_steps:
+        step += 1
+        if trace_rows and step > trace.shape[0]:
+            grown = np.full((2 * trace.shape[0], trace_rows), np.nan)
+            grown[: trace.shape[0]] = trace
+            trace = grown
+        # Moves, with the variates drawn as the vectorised strategy draws them: one array
+        # (over the active runs, in order) per kind of variate.
+        if strategy == 0 or strategy == 3 or strategy == 4:
+            for i in range(n_active):
+                u_tie[i] = rng.random()
+        elif strategy == 2:
+            for i in range(n_active):
+                u_explore[i] = rng.random()
+            for i in range(n_active):
+                u_uniform[i] = rng.random()
+            for i in range(n_active):
+                u_tie[i] = rng.random()
+        for i in range(n_active):
+            r = active[i]
+            origin = positions[r]
+            if strategy == 0:
+                moves[i] = min(int(u_tie[i] * n), n - 1)
+            elif strategy == 1:
+                index = memory[r] % cycle.shape[0]
+                moves[i] = cycle[index]
+                memory[r] = (index + 1) % cycle.shape[0]
+            elif strategy == 2:
+                count = cand_count[origin]
+                top = -np.inf
+                for j in range(count):
+                    c = cand_cells[origin, j]
+                    scores[c] = w[r, c]
+                    top = max(top, scores[c])
+                if count == 0:
+                    moves[i] = origin
+                elif u_explore[i] < epsilon:
+                    moves[i] = cand_cells[origin, min(int(u_uniform[i] * count), count - 1)]
+                else:
+                    moves[i] = _choose(scores, origin, cand_cells, cand_count, shell_end,
+                                       max_shell, top, u_tie[i])
+            else:
+                top = -np.inf
+                for c in range(n):
+                    scores[c] = w[r, c] if strategy == 3 else w[r, c] + log_inverse_costs[origin, c]
+                    top = max(top, scores[c])
+                moves[i] = _choose(scores, origin, cand_cells, cand_count, shell_end,
+                                   max_shell, top, u_tie[i])
+        for i in range(n_active):
+            r = active[i]
+            a, b = positions[r], moves[i]
+            distance[r] += math.hypot(coordinates[a, 0] - coordinates[b, 0],
+                                      coordinates[a, 1] - coordinates[b, 1])
+            positions[r] = b
+        # The world answers (one uniform per active run), then each run updates and tests.
+        for i in range(n_active):
+            u_tie[i] = rng.random()
+        kept = 0
+        for i in range(n_active):
+            r = active[i]
+            cell = moves[i]
+            hit = False
+            for t in range(targets.shape[1]):
+                if targets[r, t] == cell:
+                    hit = True
+            value = u_tie[i] < ((1.0 - true_fnr) if hit else true_fpr)
+            readings[r] += 1
+            _update(w, offset, total, error, r, cell, value, log_miss, delta, n)
+            present = offset[r] + math.log(total[r])
+            absent = offset[r] + w[r, n]
+            if r < trace_rows:
+                trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
+            if r == 0:
+                for s in range(snapshot_steps.shape[0]):
+                    if snapshot_steps[s] == step:
+                        shift = max(w[0, n], 0.0)
+                        norm = total[0] * math.exp(-shift) + math.exp(w[0, n] - shift)
+                        for c in range(n + 1):
+                            snapshots[s, c] = math.exp(w[0, c] - shift) / norm
+            statistic = present - absent
+            if likelihood:
+                statistic -= prior_log_odds[r]
+            searching = True
+            if statistic >= log_upper:
+                best = 0
+                for c in range(1, n):
+                    if w[r, c] > w[r, best]:
+                        best = c
+                found[r, n_found[r]] = best
+                n_found[r] += 1
+                if n_found[r] >= max_targets:
+                    searching = False
+                else:  # condition on "no target at the recorded cell" and search on (SPEC 7)
+                    w[r, best] = -np.inf
+                    _recompute(w, offset, total, error, r, n)
+            elif statistic <= log_lower:
+                searching = False
+            if searching:
+                active[kept] = r
+                kept += 1
+            else:
+                ttd[r] = step
+        n_active = kept
+    truncated = np.zeros(runs, dtype=np.bool_)
+    for i in range(n_active):  # stopped by max_steps undecided
+        ttd[active[i]] = step
+        truncated[active[i]] = True
+    return ttd, found, n_found, distance, readings, truncated, trace[:step]
+
+
+def run_single_agent(filt, prior_log_odds: np.ndarray, targets: np.ndarray, positions: np.ndarray,
+                     memory: np.ndarray, grid, strategy, team, sprt, max_targets: int,
+                     max_steps: int, trace_rows: int, snapshot_steps: tuple[int, ...],
+                     rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """:func:`search_block` on the engine's objects: a one-agent team, its strategy (built by
+    the engine), a :class:`~rocsafe_dbn.inference.BatchGridFilter` ``filt`` updated in place.
+
+    Returns the per-run arrays ``ttd``, ``found`` (R, K), ``n_found``, ``distance``,
+    ``readings``, ``truncated``, and ``trace``/``snapshots`` as :class:`BlockResult` has them.
+    """
+    n = grid.n_cells
+    code = STRATEGY_CODES[strategy.name]
+
+    # Writable C-contiguous copies of fixed dtypes: numba compiles one specialisation per
+    # argument type (read-only arrays are a type of their own), so every strategy shares one.
+    def ints(a) -> np.ndarray:
+        return np.array(a, dtype=np.int64, order="C")
+
+    def floats(a) -> np.ndarray:
+        return np.array(a, dtype=np.float64, order="C")
+
+    table = getattr(strategy, "candidates", None)
+    no_table = np.zeros((n, 0), dtype=np.int64)
+    with np.errstate(divide="ignore"):
+        log_inverse_costs = np.log(strategy._inverse_costs) if code == 4 else np.zeros((1, 1))
+        fpr, fnr = float(team.model_fpr[0]), float(team.model_fnr[0])
+        log_miss = np.array([np.log1p(-fpr), np.log(fpr)])
+        delta = np.array([np.log(fnr), np.log1p(-fnr)]) - log_miss
+    snapshots = np.full((len(snapshot_steps), n + 1), np.nan)
+    ttd, found, n_found, distance, readings, truncated, trace = search_block(
+        *filt.state_arrays(), floats(prior_log_odds), ints(targets), positions, memory,
+        floats(grid.coordinates), code,
+        no_table if table is None else ints(table.cells),
+        np.zeros(n, dtype=np.int64) if table is None else ints(table.counts),
+        no_table if table is None else ints(table.shell_end),
+        1 if table is None else int(table.max_shell),
+        ints(strategy.cycle) if code == 1 else np.zeros(1, dtype=np.int64),
+        float(getattr(strategy, "epsilon", 0.0)), floats(log_inverse_costs),
+        float(team.true_fpr[0]), float(team.true_fnr[0]), log_miss, delta,
+        sprt.statistic is Statistic.LIKELIHOOD, float(sprt.log_upper), float(sprt.log_lower),
+        int(max_targets), int(max_steps), int(trace_rows), ints(snapshot_steps),
+        snapshots, rng)
+    return {"ttd": ttd, "found": found, "n_found": n_found, "distance": distance,
+            "readings": readings, "truncated": truncated,
+            "trace": trace if trace_rows else np.zeros((0, 0)), "snapshots": snapshots}
