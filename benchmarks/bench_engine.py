@@ -10,7 +10,10 @@ modelled sensor fpr 0.2, fnr 0.15, uniform prior, p_present 0.5, posterior SPRT 
 alpha 0.1, beta 0.15) and report readings per second (CPU time of this process), since the
 strategies differ in readings per run. The mean TTD of both is printed as a sanity check.
 
-A third row times the package's own per-run reference loop,
+The engine is timed twice: on its compiled one-agent kernel (the default, numba) and on the
+vectorised numpy loop that is its reference (``compiled=False``). The kernel is compiled (or
+loaded from numba's on-disk cache) once per process before timing; that one-off cost is
+printed first. A further row times the package's own per-run reference loop,
 :func:`rocsafe_dbn.simulation.agent.search_once` (validated strategy and SPRT calls, the O(1)
 grid filter), for users choosing between it and the engine.
 """
@@ -24,6 +27,7 @@ import numpy as np
 
 from rocsafe_dbn.models import Grid
 from rocsafe_dbn.simulation import config_from_dict, run_block, teams
+from rocsafe_dbn.simulation.engine import block_sizes
 from rocsafe_dbn.simulation.agent import World, agent_from_config, search_once
 from rocsafe_dbn.sprt import SPRT
 
@@ -63,43 +67,49 @@ def main() -> None:
     parser.add_argument("--engine-runs", type=int, default=5000)
     parser.add_argument("--loop-runs", type=int, default=50)
     parser.add_argument("--agent-runs", type=int, default=10)
+    parser.add_argument("--block-size", type=int, default=1000, help="runs per block (the default of [run])")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
     config = config_from_dict({
         "grid": {"rows": args.rows, "cols": args.cols},
         "search": {"strategy": ["random", "saccadic"]},
-        "run": {"runs": args.engine_runs, "block_size": args.engine_runs, "seed": args.seed},
+        "run": {"runs": args.engine_runs, "block_size": args.block_size, "seed": args.seed},
     })
     grid = Grid.lattice(args.rows, args.cols)
     sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
     upper, lower = sprt.presence_thresholds()
     rng = np.random.default_rng(args.seed)
 
+    warm = config_from_dict({"grid": {"rows": 2, "cols": 2}, "run": {"runs": 2, "block_size": 2}})
+    start = time.perf_counter()
+    run_block(warm, teams(warm)[0], 0, 2)
+    print(f"compiled kernel: {time.perf_counter() - start:.1f} s to compile or load (once per process)")
     print(f"{args.rows} x {args.cols} grid, fpr {config.sensor.fpr}, fnr {config.sensor.fnr}, "
           f"posterior SPRT (stop at P(present) >= {upper:.3f} or <= {lower:.3f})")
-    header = (f"{'strategy':<10}{'impl':<8}{'runs':>6}{'readings':>10}{'mean TTD':>10}"
+    header = (f"{'strategy':<10}{'impl':<12}{'runs':>6}{'readings':>10}{'mean TTD':>10}"
               f"{'CPU s':>8}{'readings/s':>12}{'ratio':>8}")
     print(header)
     print("-" * len(header))
     for team in teams(config):
         start = time.process_time()
-        block = run_block(config, team, 0, args.engine_runs)
-        engine_time = time.process_time() - start
-        engine_readings = int(block.readings.sum())
-
-        start = time.process_time()
         ttd = [baseline_run(grid, team.label, config.model.fpr, config.model.fnr, upper, lower, rng)
                for _ in range(args.loop_runs)]
         loop_time = time.process_time() - start
-        loop_readings = int(sum(ttd))
+        loop_rate = sum(ttd) / loop_time
 
-        engine_rate = engine_readings / engine_time
-        loop_rate = loop_readings / loop_time
-        print(f"{team.label:<10}{'engine':<8}{args.engine_runs:>6}{engine_readings:>10}"
-              f"{block.ttd.mean():>10.1f}{engine_time:>8.2f}{engine_rate:>12.0f}"
-              f"{engine_rate / loop_rate:>7.0f}x")
-        print(f"{'':<10}{'loop':<8}{args.loop_runs:>6}{loop_readings:>10}{np.mean(ttd):>10.1f}"
+        for impl, compiled in (("compiled", True), ("vectorised", False)):
+            start = time.process_time()
+            blocks = [run_block(config, team, b, size, compiled=compiled)
+                      for b, size in enumerate(block_sizes(args.engine_runs, args.block_size))]
+            engine_time = time.process_time() - start
+            engine_readings = sum(int(block.readings.sum()) for block in blocks)
+            mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
+            engine_rate = engine_readings / engine_time
+            print(f"{team.label if compiled else '':<10}{impl:<12}{args.engine_runs:>6}"
+                  f"{engine_readings:>10}{mean_ttd:>10.1f}{engine_time:>8.2f}"
+                  f"{engine_rate:>12.0f}{engine_rate / loop_rate:>7.0f}x")
+        print(f"{'':<10}{'loop':<12}{args.loop_runs:>6}{sum(ttd):>10}{np.mean(ttd):>10.1f}"
               f"{loop_time:>8.2f}{loop_rate:>12.0f}{1:>7}x")
 
         agent = agent_from_config(config, team.label)
@@ -110,7 +120,7 @@ def main() -> None:
             agent_ttd.append(search_once(world, agent, int(rng.integers(grid.n_cells)), rng).ttd)
         agent_time = time.process_time() - start
         agent_rate = sum(agent_ttd) / agent_time
-        print(f"{'':<10}{'agent':<8}{args.agent_runs:>6}{sum(agent_ttd):>10}{np.mean(agent_ttd):>10.1f}"
+        print(f"{'':<10}{'agent':<12}{args.agent_runs:>6}{sum(agent_ttd):>10}{np.mean(agent_ttd):>10.1f}"
               f"{agent_time:>8.2f}{agent_rate:>12.0f}{agent_rate / loop_rate:>8.2f}x")
 
 

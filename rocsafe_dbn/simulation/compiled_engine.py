@@ -42,7 +42,7 @@ STRATEGY_CODES = {
 LOG_TIE = math.log1p(-TIE_RTOL)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _recompute(w, offset, total, error, r, n):
     """BatchGridFilter._recompute for one row: rebase on the best cell, re-sum exactly."""
     top = -np.inf
@@ -60,15 +60,21 @@ def _recompute(w, offset, total, error, r, n):
     error[r] = 0.0
 
 
-@njit(cache=True)
-def _update(w, offset, total, error, r, cell, value, log_miss, delta, n):
-    """BatchGridFilter.update for one row: O(1) unless the running total needs renewing."""
+@njit(cache=True, error_model="numpy")
+def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
+    """BatchGridFilter.update for one row: O(1) unless the running total needs renewing
+    (then the row is rebased and ``True`` returned).
+
+    ``ratio = exp(delta)``: the new weight's exponential is the old one's times it (one exp
+    per reading instead of two; equal to rounding).
+    """
     lm = log_miss[1] if value else log_miss[0]
     old = w[r, cell]
     new = old + (delta[1] if value else delta[0])
     offset[r] += lm
     w[r, cell] = new
-    removed, added = math.exp(old), math.exp(new)
+    removed = math.exp(old)
+    added = removed * (ratio[1] if value else ratio[0])
     before = total[r]
     t = before - removed + added
     bad = not (t > 0.0) or not np.isfinite(t)
@@ -77,9 +83,11 @@ def _update(w, offset, total, error, r, cell, value, log_miss, delta, n):
     total[r] = safe
     if bad or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
         _recompute(w, offset, total, error, r, n)
+        return True
+    return False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u):
     """CandidateTable.choose for one agent: the best-scoring candidate, nearest, then at random.
 
@@ -109,7 +117,32 @@ def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", fastmath={"nnan", "nsz", "reassoc"})
+def _top(scores, n):
+    """The largest of ``scores[:n]`` (no NaNs; the flags let LLVM vectorise the reduction)."""
+    top = -np.inf
+    for c in range(n):
+        top = max(top, scores[c])
+    return top
+
+
+@njit(cache=True, error_model="numpy")
+def _best_of_all(scores, n, origin, cand_cells, cand_count, shell_end, max_shell, u):
+    """_choose over every cell, with a shortcut when the best score has no ties (the usual
+    case once readings have separated the cells): then it is the answer."""
+    top = _top(scores, n)
+    threshold = top + LOG_TIE
+    tied = 0
+    for c in range(n):
+        tied += scores[c] >= threshold
+    if tied == 1:
+        for c in range(n):
+            if scores[c] >= threshold:
+                return c
+    return _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u)
+
+
+@njit(cache=True, error_model="numpy")
 def search_block(w, offset, total, error, prior_log_odds, targets, positions, memory,
                  coordinates, strategy, cand_cells, cand_count, shell_end, max_shell, cycle,
                  epsilon, log_inverse_costs, true_fpr, true_fnr, log_miss, delta, likelihood,
@@ -136,11 +169,14 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
     readings = np.zeros(runs, dtype=np.int64)
     active = np.arange(runs)
     n_active = runs
-    moves = np.empty(runs, dtype=np.int64)
     u_explore = np.empty(runs)
     u_uniform = np.empty(runs)
     u_tie = np.empty(runs)
     scores = np.empty(n)
+    ratio = np.exp(delta)
+    bounds_stale = np.ones(runs, dtype=np.bool_)  # w_absent moved since upper/lower were set
+    upper = np.empty(runs)
+    lower = np.empty(runs)
     trace = np.full((64 if trace_rows else 0, trace_rows), np.nan)
     step = 0
     while n_active > 0 and step < max_steps:
@@ -161,14 +197,16 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                 u_uniform[i] = rng.random()
             for i in range(n_active):
                 u_tie[i] = rng.random()
+        # Each run in turn: move, read, update, test (runs are independent, so one pass).
+        kept = 0
         for i in range(n_active):
             r = active[i]
             origin = positions[r]
             if strategy == 0:
-                moves[i] = min(int(u_tie[i] * n), n - 1)
+                cell = min(int(u_tie[i] * n), n - 1)
             elif strategy == 1:
                 index = memory[r] % cycle.shape[0]
-                moves[i] = cycle[index]
+                cell = cycle[index]
                 memory[r] = (index + 1) % cycle.shape[0]
             elif strategy == 2:
                 count = cand_count[origin]
@@ -178,42 +216,37 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                     scores[c] = w[r, c]
                     top = max(top, scores[c])
                 if count == 0:
-                    moves[i] = origin
+                    cell = origin
                 elif u_explore[i] < epsilon:
-                    moves[i] = cand_cells[origin, min(int(u_uniform[i] * count), count - 1)]
+                    cell = cand_cells[origin, min(int(u_uniform[i] * count), count - 1)]
                 else:
-                    moves[i] = _choose(scores, origin, cand_cells, cand_count, shell_end,
+                    cell = _choose(scores, origin, cand_cells, cand_count, shell_end,
                                        max_shell, top, u_tie[i])
+            elif strategy == 3:
+                cell = _best_of_all(w[r], n, origin, cand_cells, cand_count, shell_end,
+                                        max_shell, u_tie[i])
             else:
-                top = -np.inf
                 for c in range(n):
-                    scores[c] = w[r, c] if strategy == 3 else w[r, c] + log_inverse_costs[origin, c]
-                    top = max(top, scores[c])
-                moves[i] = _choose(scores, origin, cand_cells, cand_count, shell_end,
-                                   max_shell, top, u_tie[i])
-        for i in range(n_active):
-            r = active[i]
-            a, b = positions[r], moves[i]
-            distance[r] += math.hypot(coordinates[a, 0] - coordinates[b, 0],
-                                      coordinates[a, 1] - coordinates[b, 1])
-            positions[r] = b
-        # The world answers (one uniform per active run), then each run updates and tests.
-        for i in range(n_active):
-            u_tie[i] = rng.random()
-        kept = 0
-        for i in range(n_active):
-            r = active[i]
-            cell = moves[i]
+                    scores[c] = w[r, c] + log_inverse_costs[origin, c]
+                cell = _best_of_all(scores, n, origin, cand_cells, cand_count, shell_end,
+                                        max_shell, u_tie[i])
+            # Fly there. The world answers: the readings' uniforms follow all the moves'
+            # uniforms in the stream, one per active run in order, as in the vectorised loop.
+            dy = coordinates[origin, 0] - coordinates[cell, 0]
+            dx = coordinates[origin, 1] - coordinates[cell, 1]
+            distance[r] += math.sqrt(dy * dy + dx * dx)
+            positions[r] = cell
             hit = False
             for t in range(targets.shape[1]):
                 if targets[r, t] == cell:
                     hit = True
-            value = u_tie[i] < ((1.0 - true_fnr) if hit else true_fpr)
+            value = rng.random() < ((1.0 - true_fnr) if hit else true_fpr)
             readings[r] += 1
-            _update(w, offset, total, error, r, cell, value, log_miss, delta, n)
-            present = offset[r] + math.log(total[r])
-            absent = offset[r] + w[r, n]
+            if _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
+                bounds_stale[r] = True
             if r < trace_rows:
+                present = offset[r] + math.log(total[r])
+                absent = offset[r] + w[r, n]
                 trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
             if r == 0:
                 for s in range(snapshot_steps.shape[0]):
@@ -222,11 +255,15 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                         norm = total[0] * math.exp(-shift) + math.exp(w[0, n] - shift)
                         for c in range(n + 1):
                             snapshots[s, c] = math.exp(w[0, c] - shift) / norm
-            statistic = present - absent
-            if likelihood:
-                statistic -= prior_log_odds[r]
+            # The log statistic is log(total) - w_absent (- prior log-odds), so the test
+            # compares the running total with exp(threshold + w_absent (+ prior)), renewed
+            # only when w_absent moves (rebasing, exclusion): no log per reading.
+            if bounds_stale[r]:
+                shift = w[r, n] + (prior_log_odds[r] if likelihood else 0.0)
+                upper[r], lower[r] = math.exp(log_upper + shift), math.exp(log_lower + shift)
+                bounds_stale[r] = False
             searching = True
-            if statistic >= log_upper:
+            if total[r] >= upper[r]:
                 best = 0
                 for c in range(1, n):
                     if w[r, c] > w[r, best]:
@@ -238,7 +275,8 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                 else:  # condition on "no target at the recorded cell" and search on (SPEC 7)
                     w[r, best] = -np.inf
                     _recompute(w, offset, total, error, r, n)
-            elif statistic <= log_lower:
+                    bounds_stale[r] = True
+            elif total[r] <= lower[r]:
                 searching = False
             if searching:
                 active[kept] = r
