@@ -117,28 +117,26 @@ def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u
     return -1
 
 
-@njit(cache=True, error_model="numpy", fastmath={"nnan", "nsz", "reassoc"})
+@njit(cache=True, error_model="numpy")
 def _top(scores, n):
-    """The largest of ``scores[:n]`` (no NaNs; the flags let LLVM vectorise the reduction)."""
-    top = -np.inf
-    for c in range(n):
-        top = max(top, scores[c])
-    return top
+    """The largest of ``scores[:n]``, with four running maxima so that the comparisons do not
+    wait on each other (no NaNs here, so the order of comparisons cannot change the result)."""
+    a = b = c = d = -np.inf
+    m = n - n % 4
+    for i in range(0, m, 4):
+        a = max(a, scores[i])
+        b = max(b, scores[i + 1])
+        c = max(c, scores[i + 2])
+        d = max(d, scores[i + 3])
+    for i in range(m, n):
+        a = max(a, scores[i])
+    return max(max(a, b), max(c, d))
 
 
 @njit(cache=True, error_model="numpy")
 def _best_of_all(scores, n, origin, cand_cells, cand_count, shell_end, max_shell, u):
-    """_choose over every cell, with a shortcut when the best score has no ties (the usual
-    case once readings have separated the cells): then it is the answer."""
+    """_choose over every cell."""
     top = _top(scores, n)
-    threshold = top + LOG_TIE
-    tied = 0
-    for c in range(n):
-        tied += scores[c] >= threshold
-    if tied == 1:
-        for c in range(n):
-            if scores[c] >= threshold:
-                return c
     return _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u)
 
 
