@@ -29,6 +29,7 @@ from numba import njit
 from rocsafe_dbn.inference.grid import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE
 from rocsafe_dbn.sprt import Statistic
 from rocsafe_dbn.strategies import StrategyName
+from rocsafe_dbn.strategies.greedy import pairwise_distances
 from rocsafe_dbn.strategies.ties import TIE_RTOL
 
 # Strategy codes of the kernel (numba cannot dispatch on enums).
@@ -313,7 +314,8 @@ def run_single_agent(filt, prior_log_odds: np.ndarray, targets: np.ndarray, posi
     table = getattr(strategy, "candidates", None)
     no_table = np.zeros((n, 0), dtype=np.int64)
     with np.errstate(divide="ignore"):
-        log_inverse_costs = np.log(strategy._inverse_costs) if code == 4 else np.zeros((1, 1))
+        log_inverse_costs = (-np.log(strategy.look_cost + strategy.travel_cost * pairwise_distances(grid))
+                             if code == 4 else np.zeros((1, 1)))
         fpr, fnr = float(team.model_fpr[0]), float(team.model_fnr[0])
         log_miss = np.array([np.log1p(-fpr), np.log(fpr)])
         delta = np.array([np.log(fnr), np.log1p(-fnr)]) - log_miss
