@@ -1,9 +1,11 @@
 """Speed-up of a study on 2 local worker processes over 1.
 
-    .venv/bin/python benchmarks/bench_study.py [--runs 2000] [--points 3] [--block-size 250]
+    .venv/bin/python benchmarks/bench_study.py [--runs 2000] [--points 3] [--block-size 250] [--agents 2]
 
-The study: the default 10 x 10 experiment (SPEC section 9) with the epsilon-greedy strategy,
-``model.p_present`` swept over ``--points`` values, ``--runs`` runs per point. It is run
+The study: the default 10 x 10 experiment (SPEC section 9) with a team of ``--agents``
+epsilon-greedy agents, ``model.p_present`` swept over ``--points`` values, ``--runs`` runs per
+point. (Two agents by default: one-agent blocks run on the compiled kernel and are so quick
+that a study of this size would measure process start-up, not parallel work.) It is run
 
 * serially in this process (``workers=1``, the default of ``rocsafe-dbn study``);
 * on ``workers=2``: 2 local worker processes started and stopped by ``run_study`` (what
@@ -31,15 +33,16 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=2000)
     parser.add_argument("--points", type=int, default=3)
     parser.add_argument("--block-size", type=int, default=250)
+    parser.add_argument("--agents", type=int, default=2)
     args = parser.parse_args()
     values = [round(0.2 + 0.6 * i / max(args.points - 1, 1), 4) for i in range(args.points)]
     study = study_from_dict({
-        "search": {"strategy": ["epsilon_greedy"]},
+        "search": {"strategy": ["epsilon_greedy"], "agents": args.agents},
         "run": {"runs": args.runs, "block_size": args.block_size, "seed": 1},
         "sweep": {"model.p_present": values},
     })
     blocks = args.points * -(-args.runs // args.block_size)
-    print(f"study: 10 x 10 grid, epsilon_greedy, model.p_present = {values}, {args.runs} runs "
+    print(f"study: 10 x 10 grid, {args.agents} epsilon_greedy agents, model.p_present = {values}, {args.runs} runs "
           f"per point, blocks of {args.block_size}: {blocks} tasks; {os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.2f}")
 

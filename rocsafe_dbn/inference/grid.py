@@ -254,7 +254,7 @@ class BatchGridFilter:
         self._offset = np.zeros(self.runs)
         self._total = np.zeros(self.runs)
         self._error = np.zeros(self.runs)
-        self._recompute(np.arange(self.runs))
+        self._recompute(slice(None))
         self.prior_log_odds = self.log_joint_present - self.log_joint_absent
 
     @classmethod
@@ -262,8 +262,9 @@ class BatchGridFilter:
         compiled, _ = grid_sensors(model)
         return cls(np.broadcast_to(compiled.prior(), (runs, compiled.shape[0])))
 
-    def _recompute(self, rows: np.ndarray) -> None:
-        if rows.size == 0:
+    def _recompute(self, rows: np.ndarray | slice) -> None:
+        # A slice (all rows, at construction) indexes views instead of copying rows.
+        if isinstance(rows, np.ndarray) and rows.size == 0:
             return
         cells = self._w[rows, : self.n]
         top = cells.max(axis=1)

@@ -173,6 +173,9 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
     u_tie = np.empty(runs)
     scores = np.empty(n)
     ratio = np.exp(delta)
+    top_valid = np.zeros(runs, dtype=np.bool_)  # top_w, top_count hold for this run's cells
+    top_w = np.empty(runs)
+    top_count = np.zeros(runs, dtype=np.int64)
     bounds_stale = np.ones(runs, dtype=np.bool_)  # w_absent moved since upper/lower were set
     upper = np.empty(runs)
     lower = np.empty(runs)
@@ -222,8 +225,14 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                     cell = _choose(scores, origin, cand_cells, cand_count, shell_end,
                                        max_shell, top, u_tie[i])
             elif strategy == 3:
-                cell = _best_of_all(w[r], n, origin, cand_cells, cand_count, shell_end,
-                                        max_shell, u_tie[i])
+                if not top_valid[r]:
+                    top_w[r] = _top(w[r], n)
+                    top_count[r] = 0
+                    for c in range(n):
+                        top_count[r] += w[r, c] == top_w[r]
+                    top_valid[r] = True
+                cell = _choose(w[r], origin, cand_cells, cand_count, shell_end, max_shell,
+                               top_w[r], u_tie[i])
             else:
                 for c in range(n):
                     scores[c] = w[r, c] + log_inverse_costs[origin, c]
@@ -241,8 +250,24 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                     hit = True
             value = rng.random() < ((1.0 - true_fnr) if hit else true_fpr)
             readings[r] += 1
+            old = w[r, cell]
             if _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
                 bounds_stale[r] = True
+                top_valid[r] = False
+            elif top_valid[r]:
+                # Keep the exact maximum of the cells and how many cells equal it, so that
+                # saccadic needs no O(n) scan while the maximum stays put (cells never read
+                # keep bit-identical weights, so equality is the common case).
+                new = w[r, cell]
+                if new > top_w[r]:
+                    top_w[r], top_count[r] = new, 1
+                elif new == top_w[r]:
+                    if old != new:
+                        top_count[r] += 1
+                elif old == top_w[r]:
+                    top_count[r] -= 1
+                    if top_count[r] == 0:
+                        top_valid[r] = False
             if r < trace_rows:
                 present = offset[r] + math.log(total[r])
                 absent = offset[r] + w[r, n]
@@ -275,6 +300,7 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                     w[r, best] = -np.inf
                     _recompute(w, offset, total, error, r, n)
                     bounds_stale[r] = True
+                    top_valid[r] = False
             elif total[r] <= lower[r]:
                 searching = False
             if searching:

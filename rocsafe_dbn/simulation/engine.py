@@ -117,8 +117,11 @@ def block_rngs(seed: int, stream: tuple[int, ...], block: int, label: str) -> tu
 def draw_world(config: ExperimentConfig, team: Team, runs: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """True target cells ``(R, T)`` (distinct per run) and start cells ``(R, A)``."""
     n = config.grid.rows * config.grid.cols
-    keys = rng.random((runs, n))
-    targets = np.argsort(keys, axis=1)[:, : config.search.targets].astype(np.int64)
+    keys = rng.random((runs, n))  # distinct targets: the cells of the T smallest keys
+    if config.search.targets == 1:  # the same cells as argsort's first column, in O(n)
+        targets = np.argmin(keys, axis=1)[:, None].astype(np.int64)
+    else:
+        targets = np.argsort(keys, axis=1)[:, : config.search.targets].astype(np.int64)
     random_starts = rng.integers(0, n, size=(runs, team.size), dtype=np.int64)
     starts = np.where(team.starts >= 0, team.starts, random_starts)
     return targets, starts
