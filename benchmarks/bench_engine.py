@@ -1,6 +1,6 @@
 """The Monte Carlo engine against a straightforward per-run loop, on the same configuration.
 
-    python benchmarks/bench_engine.py [--rows 10 --cols 10] [--engine-runs 5000] [--loop-runs 50]
+    python benchmarks/bench_engine.py [--rows 10 --cols 10] [--engine-runs 5000] [--loop-runs 200] [--block-size 1000]
 
 The baseline is what the source did: one run at a time, the belief a numpy vector over the
 ``n`` cells and ``absent``, every reading an O(n) multiply-and-renormalise, the strategy and
@@ -65,7 +65,7 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=10)
     parser.add_argument("--cols", type=int, default=10)
     parser.add_argument("--engine-runs", type=int, default=5000)
-    parser.add_argument("--loop-runs", type=int, default=50)
+    parser.add_argument("--loop-runs", type=int, default=200)
     parser.add_argument("--agent-runs", type=int, default=10)
     parser.add_argument("--block-size", type=int, default=1000, help="runs per block (the default of [run])")
     parser.add_argument("--seed", type=int, default=0)
