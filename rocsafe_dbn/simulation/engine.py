@@ -9,7 +9,9 @@ grouped into batches or spread over processes.
 Within a block every step advances all runs that are still searching, vectorised with numpy:
 each agent's belief is one row of a :class:`~rocsafe_dbn.inference.BatchGridFilter`, each
 strategy chooses for all runs at once, and the SPRT tests all rows at once. The agents never
-see the world's targets; the world only answers readings.
+see the world's targets; the world only answers readings. One-agent teams with the binary
+sensor run the same loop compiled (:mod:`~rocsafe_dbn.simulation.compiled_engine`), drawing
+the same variates in the same order, so this loop is their reference.
 
 Per step (SPEC section 8): every active agent moves, reads, updates its own belief and tests;
 then agents exchange logs. Knowledge is kept as ``known[r, j, k]``, the number of reader
