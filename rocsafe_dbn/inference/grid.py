@@ -227,6 +227,18 @@ class GridFilter:
         raise ValueError("every cell has zero probability")
 
 
+def check_open_rates(fpr: float | np.ndarray, fnr: float | np.ndarray) -> None:
+    """Raise ``ValueError`` naming the first rate pair not strictly inside (0, 1): the batched
+    fast path (and the simulator's compiled kernel, which replays it) works in log space."""
+    fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
+    outside = (fpr <= 0) | (fpr >= 1) | (fnr <= 0) | (fnr >= 1)
+    if outside.any():
+        bad_fpr = np.broadcast_to(fpr, outside.shape)[outside].flat[0]
+        bad_fnr = np.broadcast_to(fnr, outside.shape)[outside].flat[0]
+        raise ValueError(f"the batched fast path needs rates strictly inside (0, 1), got fpr "
+                         f"{float(bad_fpr)!r}, fnr {float(bad_fnr)!r}")
+
+
 class BatchGridFilter:
     """Many independent static-target grid beliefs advanced at once (one per Monte Carlo run).
 
@@ -284,12 +296,7 @@ class BatchGridFilter:
         rows = np.asarray(rows, dtype=np.int64)
         readings = np.asarray(readings, dtype=bool)
         fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
-        outside = (fpr <= 0) | (fpr >= 1) | (fnr <= 0) | (fnr >= 1)
-        if outside.any():
-            bad_fpr = np.broadcast_to(fpr, outside.shape)[outside].flat[0]
-            bad_fnr = np.broadcast_to(fnr, outside.shape)[outside].flat[0]
-            raise ValueError(f"the batched fast path needs rates strictly inside (0, 1), got fpr "
-                             f"{float(bad_fpr)!r}, fnr {float(bad_fnr)!r}")
+        check_open_rates(fpr, fnr)
         # log(hit / miss) and log(miss) for a reading of 1 and of 0 (scalars or per row).
         log_miss = np.where(readings, np.log(fpr), np.log1p(-fpr))
         delta = np.where(readings, np.log1p(-fnr), np.log(fnr)) - log_miss

@@ -26,19 +26,25 @@ import math
 import numpy as np
 from numba import njit
 
-from rocsafe_dbn.inference.grid import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE
-from rocsafe_dbn.sprt import Statistic
-from rocsafe_dbn.strategies import StrategyName
+from rocsafe_dbn.inference import BatchGridFilter
+from rocsafe_dbn.inference.grid import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE, check_open_rates
+from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.simulation.team import Team
+from rocsafe_dbn.sprt import SPRT, Statistic
+from rocsafe_dbn.sprt.wald import THRESHOLD_TOLERANCE
+from rocsafe_dbn.strategies import Strategy, StrategyName
 from rocsafe_dbn.strategies.greedy import pairwise_distances
 from rocsafe_dbn.strategies.ties import TIE_RTOL
 
-# Strategy codes of the kernel (numba cannot dispatch on enums).
+# Strategy codes of the kernel (numba cannot dispatch on enums; module-level ints are
+# compile-time constants to it).
+RANDOM, SWEEP, EPSILON_GREEDY, SACCADIC, COST_WEIGHTED = range(5)
 STRATEGY_CODES = {
-    StrategyName.RANDOM: 0,
-    StrategyName.SWEEP: 1,
-    StrategyName.EPSILON_GREEDY: 2,
-    StrategyName.SACCADIC: 3,
-    StrategyName.COST_WEIGHTED: 4,
+    StrategyName.RANDOM: RANDOM,
+    StrategyName.SWEEP: SWEEP,
+    StrategyName.EPSILON_GREEDY: EPSILON_GREEDY,
+    StrategyName.SACCADIC: SACCADIC,
+    StrategyName.COST_WEIGHTED: COST_WEIGHTED,
 }
 LOG_TIE = math.log1p(-TIE_RTOL)
 
@@ -135,13 +141,6 @@ def _top(scores, n):
 
 
 @njit(cache=True, error_model="numpy")
-def _best_of_all(scores, n, origin, cand_cells, cand_count, shell_end, max_shell, u):
-    """_choose over every cell."""
-    top = _top(scores, n)
-    return _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u)
-
-
-@njit(cache=True, error_model="numpy")
 def search_block(w, offset, total, error, prior_log_odds, targets, positions, memory,
                  coordinates, strategy, cand_cells, cand_count, shell_end, max_shell, cycle,
                  epsilon, log_inverse_costs, true_fpr, true_fnr, log_miss, delta, likelihood,
@@ -152,8 +151,9 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
     Shapes: ``w`` (R, n+1) and ``offset``/``total``/``error``/``prior_log_odds`` (R,) are a
     BatchGridFilter's state; ``targets`` (R, T); ``positions`` (R,) start cells, then the
     final ones; ``memory`` (R,) the sweep's cycle index; ``log_miss``/``delta`` (2,) the
-    update's log terms for a reading of 0 and of 1; ``snapshots`` (len(snapshot_steps), n+1)
-    filled at those steps if run 0 is still searching.
+    update's log terms for a reading of 0 and of 1; ``log_upper``/``log_lower`` the SPRT's
+    stopping points for the log statistic (tolerance included); ``snapshots``
+    (len(snapshot_steps), n+1) filled at those steps if run 0 is still searching.
 
     Returns ``(ttd, found, n_found, distance, readings, truncated, trace)``: ``trace`` (steps,
     trace_rows) is the belief in presence of the first ``trace_rows`` runs after each reading
@@ -170,7 +170,7 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
     n_active = runs
     u_explore = np.empty(runs)
     u_uniform = np.empty(runs)
-    u_tie = np.empty(runs)
+    u_choice = np.empty(runs)  # the random cell, or the tie-break among the best cells
     scores = np.empty(n)
     ratio = np.exp(delta)
     top_valid = np.zeros(runs, dtype=np.bool_)  # top_w, top_count hold for this run's cells
@@ -189,28 +189,28 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
             trace = grown
         # Moves, with the variates drawn as the vectorised strategy draws them: one array
         # (over the active runs, in order) per kind of variate.
-        if strategy == 0 or strategy == 3 or strategy == 4:
+        if strategy == RANDOM or strategy == SACCADIC or strategy == COST_WEIGHTED:
             for i in range(n_active):
-                u_tie[i] = rng.random()
-        elif strategy == 2:
+                u_choice[i] = rng.random()
+        elif strategy == EPSILON_GREEDY:
             for i in range(n_active):
                 u_explore[i] = rng.random()
             for i in range(n_active):
                 u_uniform[i] = rng.random()
             for i in range(n_active):
-                u_tie[i] = rng.random()
+                u_choice[i] = rng.random()
         # Each run in turn: move, read, update, test (runs are independent, so one pass).
         kept = 0
         for i in range(n_active):
             r = active[i]
             origin = positions[r]
-            if strategy == 0:
-                cell = min(int(u_tie[i] * n), n - 1)
-            elif strategy == 1:
+            if strategy == RANDOM:
+                cell = min(int(u_choice[i] * n), n - 1)
+            elif strategy == SWEEP:
                 index = memory[r] % cycle.shape[0]
                 cell = cycle[index]
                 memory[r] = (index + 1) % cycle.shape[0]
-            elif strategy == 2:
+            elif strategy == EPSILON_GREEDY:
                 count = cand_count[origin]
                 top = -np.inf
                 for j in range(count):
@@ -222,9 +222,9 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                 elif u_explore[i] < epsilon:
                     cell = cand_cells[origin, min(int(u_uniform[i] * count), count - 1)]
                 else:
-                    cell = _choose(scores, origin, cand_cells, cand_count, shell_end,
-                                       max_shell, top, u_tie[i])
-            elif strategy == 3:
+                    cell = _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell,
+                                   top, u_choice[i])
+            elif strategy == SACCADIC:
                 if not top_valid[r]:
                     top_w[r] = _top(w[r], n)
                     top_count[r] = 0
@@ -232,12 +232,12 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                         top_count[r] += w[r, c] == top_w[r]
                     top_valid[r] = True
                 cell = _choose(w[r], origin, cand_cells, cand_count, shell_end, max_shell,
-                               top_w[r], u_tie[i])
-            else:
+                               top_w[r], u_choice[i])
+            else:  # COST_WEIGHTED
                 for c in range(n):
                     scores[c] = w[r, c] + log_inverse_costs[origin, c]
-                cell = _best_of_all(scores, n, origin, cand_cells, cand_count, shell_end,
-                                        max_shell, u_tie[i])
+                cell = _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell,
+                               _top(scores, n), u_choice[i])
             # Fly there. The world answers: the readings' uniforms follow all the moves'
             # uniforms in the stream, one per active run in order, as in the vectorised loop.
             dy = coordinates[origin, 0] - coordinates[cell, 0]
@@ -275,16 +275,18 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
             if r == 0:
                 for s in range(snapshot_steps.shape[0]):
                     if snapshot_steps[s] == step:
-                        shift = max(w[0, n], 0.0)
-                        norm = total[0] * math.exp(-shift) + math.exp(w[0, n] - shift)
+                        # As BatchGridFilter.belief: shift by a positive absent weight.
+                        scale = max(w[0, n], 0.0)
+                        norm = total[0] * math.exp(-scale) + math.exp(w[0, n] - scale)
                         for c in range(n + 1):
-                            snapshots[s, c] = math.exp(w[0, c] - shift) / norm
+                            snapshots[s, c] = math.exp(w[0, c] - scale) / norm
             # The log statistic is log(total) - w_absent (- prior log-odds), so the test
-            # compares the running total with exp(threshold + w_absent (+ prior)), renewed
-            # only when w_absent moves (rebasing, exclusion): no log per reading.
+            # compares the running total with exp(threshold + w_absent (+ prior log-odds)),
+            # renewed only when w_absent moves (rebasing, exclusion): no log per reading.
+            # The thresholds passed in already include SPRT.decide's tolerance.
             if bounds_stale[r]:
-                shift = w[r, n] + (prior_log_odds[r] if likelihood else 0.0)
-                upper[r], lower[r] = math.exp(log_upper + shift), math.exp(log_lower + shift)
+                base = w[r, n] + (prior_log_odds[r] if likelihood else 0.0)
+                upper[r], lower[r] = math.exp(log_upper + base), math.exp(log_lower + base)
                 bounds_stale[r] = False
             searching = True
             if total[r] >= upper[r]:
@@ -316,49 +318,60 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
     return ttd, found, n_found, distance, readings, truncated, trace[:step]
 
 
-def run_single_agent(filt, prior_log_odds: np.ndarray, targets: np.ndarray, positions: np.ndarray,
-                     memory: np.ndarray, grid, strategy, team, sprt, max_targets: int,
-                     max_steps: int, trace_rows: int, snapshot_steps: tuple[int, ...],
+def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets: np.ndarray,
+                     positions: np.ndarray, memory: np.ndarray, grid: Grid, strategy: Strategy,
+                     team: Team, sprt: SPRT, max_targets: int, max_steps: int, trace_rows: int,
+                     snapshot_steps: tuple[int, ...],
                      rng: np.random.Generator) -> dict[str, np.ndarray]:
     """:func:`search_block` on the engine's objects: a one-agent team, its strategy (built by
-    the engine), a :class:`~rocsafe_dbn.inference.BatchGridFilter` ``filt`` updated in place.
+    the engine, one of :data:`STRATEGY_CODES`), a
+    :class:`~rocsafe_dbn.inference.BatchGridFilter` ``filt`` updated in place.
 
     Returns the per-run arrays ``ttd``, ``found`` (R, K), ``n_found``, ``distance``,
-    ``readings``, ``truncated``, and ``trace``/``snapshots`` as :class:`BlockResult` has them.
+    ``readings``, ``truncated``, and ``trace`` (steps, trace_rows) and ``snapshots``
+    (len(snapshot_steps), n+1).
     """
     n = grid.n_cells
     code = STRATEGY_CODES[strategy.name]
+    fpr, fnr = float(team.model_fpr[0]), float(team.model_fnr[0])
+    check_open_rates(fpr, fnr)
 
     # Writable C-contiguous copies of fixed dtypes: numba compiles one specialisation per
     # argument type (read-only arrays are a type of their own), so every strategy shares one.
-    def ints(a) -> np.ndarray:
+    def ints(a: object) -> np.ndarray:
         return np.array(a, dtype=np.int64, order="C")
 
-    def floats(a) -> np.ndarray:
+    def floats(a: object) -> np.ndarray:
         return np.array(a, dtype=np.float64, order="C")
 
     table = getattr(strategy, "candidates", None)
     no_table = np.zeros((n, 0), dtype=np.int64)
-    with np.errstate(divide="ignore"):
-        log_inverse_costs = (-np.log(strategy.look_cost + strategy.travel_cost * pairwise_distances(grid))
-                             if code == 4 else np.zeros((1, 1)))
-        fpr, fnr = float(team.model_fpr[0]), float(team.model_fnr[0])
-        log_miss = np.array([np.log1p(-fpr), np.log(fpr)])
-        delta = np.array([np.log(fnr), np.log1p(-fnr)]) - log_miss
+    if code == COST_WEIGHTED:
+        costs = strategy.look_cost + strategy.travel_cost * pairwise_distances(grid)
+        log_inverse_costs = -np.log(costs)
+    else:
+        log_inverse_costs = np.zeros((1, 1))
+    log_miss = np.array([np.log1p(-fpr), np.log(fpr)])  # reading 0, reading 1
+    delta = np.array([np.log(fnr), np.log1p(-fnr)]) - log_miss
     snapshots = np.full((len(snapshot_steps), n + 1), np.nan)
+    w, offset, total, error = filt.state_arrays()
     ttd, found, n_found, distance, readings, truncated, trace = search_block(
-        *filt.state_arrays(), floats(prior_log_odds), ints(targets), positions, memory,
-        floats(grid.coordinates), code,
-        no_table if table is None else ints(table.cells),
-        np.zeros(n, dtype=np.int64) if table is None else ints(table.counts),
-        no_table if table is None else ints(table.shell_end),
-        1 if table is None else int(table.max_shell),
-        ints(strategy.cycle) if code == 1 else np.zeros(1, dtype=np.int64),
-        float(getattr(strategy, "epsilon", 0.0)), floats(log_inverse_costs),
-        float(team.true_fpr[0]), float(team.true_fnr[0]), log_miss, delta,
-        sprt.statistic is Statistic.LIKELIHOOD, float(sprt.log_upper), float(sprt.log_lower),
-        int(max_targets), int(max_steps), int(trace_rows), ints(snapshot_steps),
-        snapshots, rng)
+        w=w, offset=offset, total=total, error=error, prior_log_odds=floats(prior_log_odds),
+        targets=ints(targets), positions=positions, memory=memory,
+        coordinates=floats(grid.coordinates), strategy=code,
+        cand_cells=no_table if table is None else ints(table.cells),
+        cand_count=np.zeros(n, dtype=np.int64) if table is None else ints(table.counts),
+        shell_end=no_table if table is None else ints(table.shell_end),
+        max_shell=1 if table is None else int(table.max_shell),
+        cycle=ints(strategy.cycle) if code == SWEEP else np.zeros(1, dtype=np.int64),
+        epsilon=float(getattr(strategy, "epsilon", 0.0)),
+        log_inverse_costs=floats(log_inverse_costs),
+        true_fpr=float(team.true_fpr[0]), true_fnr=float(team.true_fnr[0]),
+        log_miss=log_miss, delta=delta, likelihood=sprt.statistic is Statistic.LIKELIHOOD,
+        log_upper=float(sprt.log_upper - THRESHOLD_TOLERANCE),
+        log_lower=float(sprt.log_lower + THRESHOLD_TOLERANCE),
+        max_targets=int(max_targets), max_steps=int(max_steps), trace_rows=int(trace_rows),
+        snapshot_steps=ints(snapshot_steps).reshape(-1), snapshots=snapshots, rng=rng)
     return {"ttd": ttd, "found": found, "n_found": n_found, "distance": distance,
-            "readings": readings, "truncated": truncated,
-            "trace": trace if trace_rows else np.zeros((0, 0)), "snapshots": snapshots}
+            "readings": readings, "truncated": truncated, "trace": trace,
+            "snapshots": snapshots}

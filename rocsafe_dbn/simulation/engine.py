@@ -35,10 +35,14 @@ from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, SensorKind, TargetMethod
 from rocsafe_dbn.simulation.team import Team, build_strategy, radiation_sensor
 from rocsafe_dbn.sprt import SPRT, Decision
-from rocsafe_dbn.strategies import StrategyName
+from rocsafe_dbn.strategies import Strategy, StrategyName
 
 # Strategies that never read the belief: the engine skips computing it for them.
 BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
+# The strategies the compiled one-agent kernel implements (compiled_engine.STRATEGY_CODES;
+# a test keeps the two equal). A team with another strategy runs on the vectorised loop.
+COMPILED_STRATEGIES = frozenset({StrategyName.RANDOM, StrategyName.SWEEP, StrategyName.EPSILON_GREEDY,
+                                 StrategyName.SACCADIC, StrategyName.COST_WEIGHTED})
 TRACE_RUNS = 64  # runs of block 0 whose belief in presence is recorded step by step
 SNAPSHOT_STEPS = (1, 5, 20, 50, 100)
 
@@ -182,7 +186,8 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
     memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
 
-    if compiled and A == 1 and config.sensor.kind is SensorKind.BINARY and observer is None:
+    if (compiled and A == 1 and config.sensor.kind is SensorKind.BINARY and observer is None
+            and team.strategies[0] in COMPILED_STRATEGIES):
         return _compiled_block(config, grid, team, groups[0][0], sprt, filt, prior_log_odds,
                                block, targets, positions, memories[0], K, rng)
 
@@ -288,8 +293,8 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     )
 
 
-def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy, sprt: SPRT,
-                    filt: BatchGridFilter, prior_log_odds: np.ndarray, block: int,
+def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy: Strategy,
+                    sprt: SPRT, filt: BatchGridFilter, prior_log_odds: np.ndarray, block: int,
                     targets: np.ndarray, positions: np.ndarray, memory: np.ndarray, K: int,
                     rng: np.random.Generator) -> BlockResult:
     """run_block's loop for a one-agent team, on the compiled kernel."""
@@ -299,14 +304,13 @@ def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy, 
     # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
     # prior); the kernel does not, so check once here with the same routine.
     sprt.log_statistic(*filt.log_joints(np.arange(runs)), prior_log_odds)
-    out = run_single_agent(filt, prior_log_odds, targets, np.array(positions[:, 0], dtype=np.int64),
-                           np.array(memory[:, 0, 0] if memory.shape[2] else np.zeros(runs),
-                                    dtype=np.int64),
-                           grid, strategy, team, sprt, K, config.run.max_steps,
-                           min(TRACE_RUNS, runs) if block == 0 else 0, SNAPSHOT_STEPS, rng)
+    record = block == 0  # traces and snapshots are kept for block 0 only
     trace_rows = min(TRACE_RUNS, runs)
-    trace = out["trace"] if block == 0 else np.zeros((0, trace_rows))
-    snapshots = out["snapshots"] if block == 0 else np.full_like(out["snapshots"], np.nan)
+    out = run_single_agent(
+        filt, prior_log_odds, targets, np.array(positions[:, 0], dtype=np.int64),
+        np.array(memory[:, 0, 0] if memory.shape[2] else np.zeros(runs), dtype=np.int64),
+        grid, strategy, team, sprt, K, config.run.max_steps, trace_rows if record else 0,
+        SNAPSHOT_STEPS if record else (), rng)
     ttd = out["ttd"]
     return BlockResult(
         block=block,
@@ -320,8 +324,8 @@ def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy, 
         agent_n_found=out["n_found"][:, None],
         truncated=out["truncated"],
         readings=out["readings"],
-        trace=trace,
-        snapshots=snapshots,
+        trace=out["trace"] if record else np.zeros((0, trace_rows)),
+        snapshots=out["snapshots"] if record else np.full((len(SNAPSHOT_STEPS), grid.n_cells + 1), np.nan),
     )
 
 

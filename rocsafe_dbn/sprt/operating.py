@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq  # type: ignore[import-untyped]
 
-from rocsafe_dbn.sprt.wald import SPRT
+from rocsafe_dbn.sprt.wald import SPRT, THRESHOLD_TOLERANCE
 
 __all__ = [
     "ExactOperatingCharacteristic",
@@ -53,7 +53,7 @@ __all__ = [
 # multiples of the step, say) land a few ulps either side of it in floating point; a decision
 # that flips on rounding would make the exact answer arbitrary. Within this distance (in log
 # units) of a threshold a position counts as on it, and ">=" / "<=" then stop the test.
-_TIE_TOL = 1e-9
+_TIE_TOL = THRESHOLD_TOLERANCE  # the same tolerance as SPRT.decide
 
 
 def _check_rate(name: str, value: float) -> float:

@@ -32,12 +32,16 @@ from typing import Any, NamedTuple, Protocol, overload
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+# How close (log units) to a threshold a statistic must be to count as on it (see decide).
+THRESHOLD_TOLERANCE = 1e-9
+
 __all__ = [
     "SPRT",
     "Decision",
     "FilterLike",
     "PresenceThresholds",
     "Statistic",
+    "THRESHOLD_TOLERANCE",
 ]
 
 
@@ -329,6 +333,12 @@ class SPRT:
     def decide(self, log_stat: ArrayLike) -> Decision | NDArray[np.int8]:
         """Wald's decision for a log-statistic: PRESENT if ``>= log A``, ABSENT if ``<= log B``.
 
+        A statistic within :data:`THRESHOLD_TOLERANCE` (1e-9, in log units) of a threshold
+        counts as on it. Binary readings move the statistic on a lattice of steps, and for some
+        rates and error bounds a lattice point is the threshold itself; in floating point it
+        then lands a few ulps either side, and whether the test stops would be decided by
+        rounding (and differ between two correct implementations of the same filter).
+
         Parameters
         ----------
         log_stat:
@@ -352,9 +362,9 @@ class SPRT:
         if np.isnan(stat).any():
             raise ValueError(f"SPRT log statistic is NaN: {log_stat!r}")
         out = np.full(stat.shape, Decision.CONTINUE, dtype=np.int8)
-        # log B < 0 < log A, so the two masks are disjoint.
-        out[stat >= self.log_upper] = Decision.PRESENT
-        out[stat <= self.log_lower] = Decision.ABSENT
+        # log B < 0 < log A (each further than the tolerance), so the two masks are disjoint.
+        out[stat >= self.log_upper - THRESHOLD_TOLERANCE] = Decision.PRESENT
+        out[stat <= self.log_lower + THRESHOLD_TOLERANCE] = Decision.ABSENT
         if stat.ndim == 0:
             return Decision(int(out))
         return out

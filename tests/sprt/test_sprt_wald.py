@@ -212,9 +212,14 @@ def test_posterior_is_likelihood_plus_prior_log_odds(log_lik_h1, log_lik_h0, p):
 def test_decide_at_and_around_the_thresholds():
     up, lo = DEFAULT.log_upper, DEFAULT.log_lower
     assert DEFAULT.decide(up) is Decision.PRESENT  # ">= A" includes A itself
-    assert DEFAULT.decide(np.nextafter(up, 0.0)) is Decision.CONTINUE
+    # Within 1e-9 (log units) of a threshold counts as on it; further away does not.
+    assert DEFAULT.decide(np.nextafter(up, 0.0)) is Decision.PRESENT
+    assert DEFAULT.decide(up - 0.9e-9) is Decision.PRESENT
+    assert DEFAULT.decide(up - 1.1e-9) is Decision.CONTINUE
     assert DEFAULT.decide(lo) is Decision.ABSENT  # "<= B" includes B itself
-    assert DEFAULT.decide(np.nextafter(lo, 0.0)) is Decision.CONTINUE
+    assert DEFAULT.decide(np.nextafter(lo, 0.0)) is Decision.ABSENT
+    assert DEFAULT.decide(lo + 0.9e-9) is Decision.ABSENT
+    assert DEFAULT.decide(lo + 1.1e-9) is Decision.CONTINUE
     assert DEFAULT.decide(0.0) is Decision.CONTINUE
     assert DEFAULT.decide(math.inf) is Decision.PRESENT
     assert DEFAULT.decide(-math.inf) is Decision.ABSENT
