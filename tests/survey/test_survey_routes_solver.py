@@ -110,3 +110,48 @@ def test_bad_arguments():
         SurveyProblem(np.zeros((3, 3)), (0.0, 0.0), (DroneSpec(),))
     with pytest.raises(ValueError, match="depot"):
         SurveyProblem(np.zeros((3, 2)), (0.0,), (DroneSpec(),))
+
+
+def test_pyvrp_cap_search_finds_the_brute_force_min_max():
+    from itertools import permutations
+
+    from rocsafe_dbn.survey.routing import lower_bound, make_plan
+    from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
+
+    # Seven scattered waypoints, a slow drone that samples fast and a fast one that samples
+    # slowly (two PyVRP vehicle types). Reference: every split of the waypoints between
+    # the two drones, each part flown in its best order (all permutations), no solver.
+    xy = np.random.default_rng(5).uniform(0, 200, size=(7, 2))
+    depot = np.array([100.0, -20.0])
+    drones = (
+        DroneSpec(speed_m_s=3.0, sample_time_s=1.0),
+        DroneSpec(speed_m_s=8.0, sample_time_s=6.0),
+    )
+    problem = SurveyProblem(xy, depot, drones)
+
+    def shortest_loop(part):
+        if not part:
+            return 0.0
+        best = np.inf
+        for order in permutations(part):
+            stops = np.vstack([depot, xy[list(order)], depot])
+            best = min(best, np.linalg.norm(np.diff(stops, axis=0), axis=1).sum())
+        return best
+
+    def route_time(k, part):
+        return shortest_loop(part) / drones[k].speed_m_s + len(part) * drones[k].sample_time_s
+
+    optimum = np.inf
+    for mask in range(2 ** 7):
+        mine = [i for i in range(7) if mask >> i & 1]
+        theirs = [i for i in range(7) if not mask >> i & 1]
+        optimum = min(optimum, max(route_time(0, mine), route_time(1, theirs)))
+
+    bound = lower_bound(problem).time_s
+    routes = cap_search(problem, [list(range(7)), []], bound, 3.0)
+    sorties = [[r] if r else [] for r in routes]
+    plan = make_plan(problem, sorties, Method.SOLVER, "pyvrp", bound, 0.0)
+    assert sorted(w for r in routes for w in r) == list(range(7))
+    # Centisecond leg times inside PyVRP: a plan within 8 legs x 0.005 s of the optimum
+    # may look as good as the optimum to it.
+    assert optimum - 1e-9 <= plan.longest_time_s <= optimum + 0.04

@@ -4,9 +4,16 @@ PyVRP minimises a sum of costs, not the longest route, so the longest route is r
 by a search on a cap ``C``: every vehicle gets ``shift_duration = C`` (violations are
 penalised inside PyVRP's search and reported as infeasible), the objective is the total
 duration, and each trial starts from the best plan so far. Each trial asks for a cap a
-step below the incumbent's longest route (never below the proven lower bound); a trial
-that does not improve halves the step. The issue author measured 1.04x the lower bound on a 1000-waypoint lattice
-with 3 drones this way, against about 3x for OR-Tools' global-span objective.
+step below the incumbent's longest route (never below the proven lower bound). PyVRP
+returns the candidate of least *total* duration, but its iterated local search passes
+through many complete plans on the way, some with a shorter longest route: a callback
+keeps the one with the least longest route, whether or not it met the cap. A trial ends
+as soon as that meets the cap (the next asks for the same step below it), or when it has
+not improved for a while (the step is halved, down to a thousandth), so no time is spent
+polishing the total duration under a cap that has already been met. On a 1000-waypoint
+lattice with 3 drones this reaches about 1.03x the lower bound in 60 s, against
+1.04-1.06x with fixed 10 s trials that kept only PyVRP's least-total plan and about 3x
+for OR-Tools' global-span objective (README, survey routes).
 
 Times are integer centiseconds inside PyVRP (``_SCALE``); every plan is re-evaluated
 in floating point by :func:`~rocsafe_dbn.survey.routing.plan.evaluate_route`.
@@ -21,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -31,15 +39,19 @@ from rocsafe_dbn.survey.routing.plan import SurveyProblem
 __all__ = ["cap_search"]
 
 _SCALE = 100  # centiseconds
+# The least step of the cap below the incumbent: smaller steps than a thousandth only
+# restart the search more often for gains the next trial would make anyway.
+_MIN_STEP = 1e-3
 
 
-def _params():
+def _params(ils):
     import pyvrp
     from pyvrp.search import NeighbourhoodParams
 
-    # On a lattice the 20 nearest neighbours hold every useful move, and a smaller
-    # neighbourhood makes each local search several times cheaper than the default 50.
-    return pyvrp.SolveParams(neighbourhood=NeighbourhoodParams(num_neighbours=20))
+    # On a lattice the 10 nearest neighbours (the 8 around a waypoint and 2 more) hold the
+    # useful moves; a smaller neighbourhood makes each local search cheaper than with the
+    # default 50, and on 1000-waypoint lattices 10 gained more per second than 20.
+    return pyvrp.SolveParams(ils=ils, neighbourhood=NeighbourhoodParams(num_neighbours=10))
 
 
 def _build(problem: SurveyProblem):
@@ -117,7 +129,8 @@ def cap_search(
         The best routes found (never worse than ``initial``).
     """
     import pyvrp
-    from pyvrp.stop import MaxRuntime
+    from pyvrp.exceptions import PenaltyBoundWarning
+    from pyvrp.IteratedLocalSearch import IteratedLocalSearchCallbacks, IteratedLocalSearchParams
 
     start = time.perf_counter()
     locations, clients, depots, keys, groups, matrices, P = _build(problem)
@@ -135,25 +148,51 @@ def cap_search(
     limits = [math.inf] * problem.k if air_limit_s is None else [float(a) for a in air_limit_s]
     # Each leg's duration is rounded to the nearest centisecond: at most 0.5 per leg.
     limit_cs = [a * _SCALE - 0.5 * (problem.n + 1) for a in limits]
+    type_limit = [limit_cs[ks[0]] for ks in groups]
 
     def within(routes: Sequence[Sequence[int]]) -> bool:
         return all(route_time(k, r) <= limit_cs[k] for k, r in enumerate(routes))
 
+    class Watch(IteratedLocalSearchCallbacks):
+        """The complete candidate with the least longest route seen in one trial."""
+
+        def __init__(self, bar: float) -> None:
+            self.longest, self.solution, self.when = bar, None, time.perf_counter()
+
+        def see(self, solution) -> None:
+            routes = solution.routes()
+            value = max((r.duration() for r in routes), default=0)
+            if (
+                value < self.longest
+                and solution.is_complete()
+                and all(r.duration() <= type_limit[r.vehicle_type()] for r in routes)
+            ):
+                self.longest, self.solution, self.when = value, solution, time.perf_counter()
+
+        def on_iteration(self, current, candidate, best, cost_evaluator) -> None:
+            self.see(candidate)
+
+        def on_best(self, best) -> None:
+            self.see(best)  # after the exhaustive search, which on_iteration does not see
+
     best = [list(map(int, r)) for r in initial]
     hi = longest(best)
     floor = lower_s * _SCALE
-    # Ask for ``hi * (1 - step)``; a success keeps the step, a failure halves it. Plain
-    # bisection from the lower bound wastes the budget on caps no heuristic reaches, and
-    # a failed cap proves nothing, so it must not become a hard lower end.
-    step = min(0.05, 0.5 * (hi - floor) / hi) if hi > floor else 0.0
+    # Ask for ``hi * (1 - step)``; reaching it keeps the step, a trial that stalls short
+    # of it halves the step. Plain bisection from the lower bound wastes the budget on
+    # caps no heuristic reaches, and a failed cap proves nothing, so it must not become a
+    # hard lower end.
+    step = max(_MIN_STEP, min(0.02, 0.5 * (hi - floor) / hi)) if hi > floor else 0.0
+    # A trial that finds no shorter longest route for this long is stalled.
+    patience_s = min(5.0, max(0.5, time_limit_s / 12))
     trial = 0
     while True:
         elapsed = time.perf_counter() - start
         remaining = time_limit_s - elapsed
-        if remaining < 0.5 or hi <= floor * 1.0001 or step < 1e-4:
+        if remaining < 0.5 or hi <= floor * 1.0001:
             break
         cap = int(max(floor, hi * (1 - step)))
-        slice_s = max(0.5, min(remaining, time_limit_s / 6))
+        slice_s = max(0.5, min(remaining, time_limit_s / 4))
         vehicle_types = [
             pyvrp.VehicleType(
                 num_available=len(groups[t]),
@@ -175,27 +214,39 @@ def cap_search(
             duration_matrices=matrices,
         )
         init = _to_solution(pyvrp, data, best, groups)
-        result = pyvrp.solve(
-            data,
-            stop=MaxRuntime(min(slice_s, remaining)),
-            seed=seed + trial,
-            collect_stats=False,
-            display=False,
-            initial_solution=init,
-            params=_params(),
-        )
+        watch = Watch(hi)
+        deadline = time.perf_counter() + min(slice_s, remaining)
+
+        def stop(
+            best_cost: int, watch: Watch = watch, deadline: float = deadline, cap: int = cap
+        ) -> bool:
+            now = time.perf_counter()
+            return now > deadline or watch.longest <= cap or now - watch.when > patience_s
+
+        params = _params(IteratedLocalSearchParams(callbacks=watch))
+        with warnings.catch_warnings():
+            # A cap beyond the search's reach is expected here; PyVRP's warning that its
+            # penalty hit the maximum says no more than that.
+            warnings.simplefilter("ignore", PenaltyBoundWarning)
+            pyvrp.solve(
+                data,
+                stop=stop,
+                seed=seed + trial,
+                collect_stats=False,
+                display=False,
+                initial_solution=init,
+                params=params,
+            )
         trial += 1
-        sol = result.best
-        # An infeasible answer (some route over the cap) still visits every waypoint and
-        # may beat the incumbent's longest route: keep it either way.
-        improved = False
-        if sol.is_complete():
-            routes = _from_solution(sol, groups, problem.k)
+        reached = False
+        if watch.solution is not None:
+            routes = _from_solution(watch.solution, groups, problem.k)
             value = longest(routes)
             if value < hi and within(routes):
-                best, hi, improved = routes, value, True
-        if not (sol.is_feasible() or improved):
-            step /= 2
+                best, hi = routes, value
+                reached = value <= cap
+        if not reached:
+            step = max(_MIN_STEP, step / 2)
         if on_progress is not None:
             on_progress(time.perf_counter() - start, hi / _SCALE)
     return best
