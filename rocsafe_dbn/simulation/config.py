@@ -20,6 +20,9 @@ from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.sprt import Statistic
 from rocsafe_dbn.strategies import StrategyName
 
+# Version 2: the random strategy draws uniforms (the compiled kernel replays it).
+RANDOM_STREAMS_VERSION = 2
+
 
 class TargetMethod(enum.Enum):
     """How several targets are searched for (SPEC section 7)."""
@@ -158,10 +161,14 @@ class ExperimentConfig:
     def fingerprint(self) -> str:
         """A short hash of everything that determines one block's results (the result store's
         key). The number of runs and the strategy list are left out: blocks are stored per
-        strategy and index, so more runs or another strategy reuse what is there."""
+        strategy and index, so more runs or another strategy reuse what is there. The version
+        of the engine's random streams is put in."""
         data = self.to_dict()
         del data["run"]["runs"]
         del data["search"]["strategy"]
+        # Bumped whenever the engine draws its random numbers differently, so that a store
+        # written by an older version is never mixed with new blocks.
+        data["random_streams"] = RANDOM_STREAMS_VERSION
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 

@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rocsafe_dbn.simulation import config_from_dict, run_block, teams
+from rocsafe_dbn.inference import BatchGridFilter
+from rocsafe_dbn.simulation import compiled_engine, config_from_dict, run_block, teams
+from rocsafe_dbn.simulation.engine import COMPILED_STRATEGIES
 
 STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
 VARIANTS = {
@@ -24,7 +26,41 @@ VARIANTS = {
     "truncated by max_steps": {"run": {"max_steps": 30}},
     "wide neighbourhood, no exploration, free travel": {
         "search": {"epsilon": 0.0, "radius": 1.5, "travel_cost": 0.0}},
+    # Where the ties tolerance matters: an over-cautious model leaves many near-equal beliefs.
+    "over-estimated sensor model (SPEC 9)": {"model": {"fpr": 0.4, "fnr": 0.4}},
+    # Tiny error bounds: long runs whose weights drift far enough to be rebased.
+    "tiny error bounds, two targets": {"sprt": {"alpha": 1e-30, "beta": 1e-30},
+                                       "search": {"targets": 2}},
+    # fpr = fnr = alpha = beta: the thresholds are points of the statistic's lattice, hit
+    # exactly in exact arithmetic (the SPRT's tolerance, not rounding, must decide).
+    "thresholds on the lattice": {"sensor": {"fpr": 0.3, "fnr": 0.3},
+                                  "model": {"fpr": 0.3, "fnr": 0.3},
+                                  "sprt": {"alpha": 0.3, "beta": 0.3}},
+    "one cell, on the lattice": {"grid": {"rows": 1, "cols": 1},
+                                 "sensor": {"fpr": 0.3, "fnr": 0.3},
+                                 "model": {"fpr": 0.3, "fnr": 0.3},
+                                 "sprt": {"alpha": 0.3, "beta": 0.3}},
+    "one row of two cells, no neighbours within the radius": {
+        "grid": {"rows": 1, "cols": 2}, "search": {"radius": 0.5}},
+    "always exploring": {"search": {"epsilon": 1.0}},
+    "no target present": {"search": {"targets": 0, "max_targets": 1}},
+    "more targets allowed than cells": {"grid": {"rows": 2, "cols": 3},
+                                        "search": {"targets": 2, "max_targets": 8}},
 }
+
+
+@pytest.fixture
+def kernel_calls(monkeypatch):
+    """Counts calls of the compiled kernel, so a test can tell it actually ran."""
+    calls = []
+    original = compiled_engine.run_single_agent
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(compiled_engine, "run_single_agent", spy)
+    return calls
 
 
 def assert_same_block(compiled, vectorised) -> None:
@@ -40,7 +76,7 @@ def assert_same_block(compiled, vectorised) -> None:
 
 @pytest.mark.parametrize("strategy", STRATEGIES)
 @pytest.mark.parametrize("variant", list(VARIANTS))
-def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str):
+def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str, kernel_calls):
     raw = {"grid": {"rows": 5, "cols": 6}, "search": {"strategy": strategy},
            "run": {"runs": 200, "block_size": 200, "seed": 21}}
     for section, values in VARIANTS[variant].items():
@@ -52,17 +88,57 @@ def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str):
         compiled = run_block(config, team, block, 200, compiled=True)
         vectorised = run_block(config, team, block, 200, compiled=False)
         assert_same_block(compiled, vectorised)
+    assert len(kernel_calls) == 2  # the compiled side ran the kernel, the other side did not
     assert compiled.ttd.min() >= 1
+    if variant == "tiny error bounds, two targets":
+        assert compiled.readings.max() > 300  # long enough for weights to be rebased
     if variant == "truncated by max_steps":
         assert compiled.truncated.any()
 
 
-def test_the_kernel_agrees_on_the_default_experiment():
-    # The source's default (10 x 10, SPEC section 9) with its long random-strategy runs, where
-    # rebasing and exact re-summation of the running totals happen (weights drift by up to
-    # thousands of readings).
+def test_the_kernel_agrees_on_the_default_experiment(kernel_calls):
+    # The source's default (10 x 10, SPEC section 9), with the long random-strategy runs.
     config = config_from_dict({"search": {"strategy": ["random", "saccadic"]},
                                "run": {"runs": 300, "block_size": 300, "seed": 5}})
     for team in teams(config):
         assert_same_block(run_block(config, team, 0, 300, compiled=True),
                           run_block(config, team, 0, 300, compiled=False))
+    assert len(kernel_calls) == 2
+
+
+def test_the_kernel_covers_exactly_the_strategies_the_engine_sends_it():
+    assert set(compiled_engine.STRATEGY_CODES) == COMPILED_STRATEGIES
+
+
+@pytest.mark.parametrize("rebase", [False, True])
+def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
+    # _update / _recompute restate BatchGridFilter.update / exclude for one row (STYLE 5:
+    # a second implementation proven equal). A random reading sequence on 3 rows of 7
+    # cells, with exclusions; with ``rebase`` the positive readings pile up on one cell so
+    # that its weight passes REBASE_GAP and the row is rebased.
+    rng = np.random.default_rng(8)
+    prior = rng.dirichlet(np.ones(8), size=3)
+    reference, replay = BatchGridFilter(prior), BatchGridFilter(prior)
+    w, offset, total, error = replay.state_arrays()
+    fpr, fnr = 0.2, 0.15
+    log_miss = np.array([np.log1p(-fpr), np.log(fpr)])
+    delta = np.array([np.log(fnr), np.log1p(-fnr)]) - log_miss
+    ratio = np.exp(delta)
+    rebased = False
+    for step in range(400):
+        row = step % 3
+        cell = 2 if rebase else int(rng.integers(7))
+        value = bool(rng.random() < (0.95 if rebase else 0.4))
+        reference.update(np.array([row]), np.array([cell]), np.array([value]), fpr, fnr)
+        rebased |= compiled_engine._update(w, offset, total, error, row, cell, value, log_miss,
+                                           delta, ratio, 7)
+        if not rebase and step % 97 == 96:
+            reference.exclude(np.array([row]), np.array([cell]))
+            w[row, cell] = -np.inf
+            compiled_engine._recompute(w, offset, total, error, row, 7)
+        np.testing.assert_allclose(replay.log_joint_present, reference.log_joint_present,
+                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(replay.log_joint_absent, reference.log_joint_absent,
+                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(replay.belief(), reference.belief(), rtol=1e-9, atol=1e-15)
+    assert rebased == rebase
