@@ -27,8 +27,8 @@ import numpy as np
 
 from rocsafe_dbn.models import Grid
 from rocsafe_dbn.simulation import config_from_dict, run_block, teams
-from rocsafe_dbn.simulation.engine import block_sizes
 from rocsafe_dbn.simulation.agent import World, agent_from_config, search_once
+from rocsafe_dbn.simulation.engine import block_sizes
 from rocsafe_dbn.sprt import SPRT
 
 

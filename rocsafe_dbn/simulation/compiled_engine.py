@@ -12,8 +12,11 @@ shares the bit generator's state), so the two implementations give the same per-
 What differs is arithmetic, not semantics. The vectorised strategies compare normalised beliefs
 ``b_i = exp(w_i) / Z``; the kernel compares the log-weights ``w_i`` (the ties rule
 ``b_i >= b_top (1 - TIE_RTOL)`` becomes ``w_i >= w_top + log(1 - TIE_RTOL)``), which skips
-``n`` exponentials per step. The two agree unless a score lies within rounding (~1e-16) of a
-tie or SPRT threshold, which the tolerances make practically impossible.
+``n`` exponentials per step; it updates the running total with one exponential instead of two
+and tests it against ``exp(threshold + w_absent)`` instead of taking a log per reading. The
+results differ in the last bits (about 1e-13 relative after many readings), far inside the
+tolerances that decide ties (1e-12 relative) and SPRT thresholds (1e-9 absolute), so a choice
+or a decision could only differ if a score fell within ~1e-13 of a tolerance's edge.
 
 The strategies' rules are restated here (a compiled kernel cannot call the numpy strategies);
 ``strategies/`` holds the reference definitions and their documentation.
@@ -33,7 +36,9 @@ from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT, Statistic
 from rocsafe_dbn.sprt.wald import THRESHOLD_TOLERANCE
 from rocsafe_dbn.strategies import Strategy, StrategyName
+from rocsafe_dbn.strategies.cost import CostWeightedStrategy
 from rocsafe_dbn.strategies.greedy import pairwise_distances
+from rocsafe_dbn.strategies.sweep import SweepStrategy
 from rocsafe_dbn.strategies.ties import TIE_RTOL
 
 # Strategy codes of the kernel (numba cannot dispatch on enums; module-level ints are
@@ -346,7 +351,7 @@ def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets:
 
     table = getattr(strategy, "candidates", None)
     no_table = np.zeros((n, 0), dtype=np.int64)
-    if code == COST_WEIGHTED:
+    if isinstance(strategy, CostWeightedStrategy):
         costs = strategy.look_cost + strategy.travel_cost * pairwise_distances(grid)
         log_inverse_costs = -np.log(costs)
     else:
@@ -363,7 +368,8 @@ def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets:
         cand_count=np.zeros(n, dtype=np.int64) if table is None else ints(table.counts),
         shell_end=no_table if table is None else ints(table.shell_end),
         max_shell=1 if table is None else int(table.max_shell),
-        cycle=ints(strategy.cycle) if code == SWEEP else np.zeros(1, dtype=np.int64),
+        cycle=(ints(strategy.cycle) if isinstance(strategy, SweepStrategy)
+               else np.zeros(1, dtype=np.int64)),
         epsilon=float(getattr(strategy, "epsilon", 0.0)),
         log_inverse_costs=floats(log_inverse_costs),
         true_fpr=float(team.true_fpr[0]), true_fnr=float(team.true_fnr[0]),

@@ -322,7 +322,7 @@ def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy: 
         agent_ttd=ttd[:, None],
         agent_found=out["found"][:, None, :],
         agent_n_found=out["n_found"][:, None],
-        truncated=out["truncated"],
+        truncated=np.asarray(out["truncated"]),
         readings=out["readings"],
         trace=out["trace"] if record else np.zeros((0, trace_rows)),
         snapshots=out["snapshots"] if record else np.full((len(SNAPSHOT_STEPS), grid.n_cells + 1), np.nan),

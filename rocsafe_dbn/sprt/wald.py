@@ -37,11 +37,11 @@ THRESHOLD_TOLERANCE = 1e-9
 
 __all__ = [
     "SPRT",
+    "THRESHOLD_TOLERANCE",
     "Decision",
     "FilterLike",
     "PresenceThresholds",
     "Statistic",
-    "THRESHOLD_TOLERANCE",
 ]
 
 
