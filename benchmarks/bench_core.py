@@ -35,8 +35,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rocsafe_dbn.inference import BatchGridFilter, ExactFilter, GridFilter  # noqa: E402
-from rocsafe_dbn.models import search_model  # noqa: E402
+from rocsafe_dbn.inference import BatchGridFilter, ExactFilter, GridFilter
+from rocsafe_dbn.models import search_model
 
 FPR, FNR = 0.2, 0.15
 

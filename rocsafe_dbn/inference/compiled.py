@@ -17,8 +17,8 @@ So the search model on a 30 x 30 grid never builds an ``n^2`` or ``n^3`` table.
 from __future__ import annotations
 
 import string
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 import scipy.sparse
@@ -101,7 +101,7 @@ class CompiledModel:
         self.shape = tuple(self.cards[n] for n in self.tracked)
         self._axis = {n: i for i, n in enumerate(self.tracked)}
         self._transition_order = [n for n in model.slice_order("transition") if n in self.known]
-        self._dense_tables: dict[str, np.ndarray] = {}
+        self._dense_tables: dict[int, np.ndarray] = {}  # by id() of the CPD
         self._operator_cache: dict[tuple, TransitionOperator] = {}
         self._static_letters = self._plan_letters()
 

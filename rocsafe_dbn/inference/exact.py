@@ -11,8 +11,8 @@ and every step returns its log normaliser.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -142,7 +142,8 @@ class ExactFilter:
 
     def _log_odds(self, joint: np.ndarray) -> float:
         with np.errstate(divide="ignore"):
-            return float(np.log(joint[~self._absent].sum()) - np.log(joint[self._absent].sum()))
+            absent = self._require_absent()
+            return float(np.log(joint[~absent].sum()) - np.log(joint[absent].sum()))
 
     # ---- filtering ----------------------------------------------------------------------
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import heapq
 import math
-from typing import Mapping
 
 import numpy as np
 
@@ -82,6 +81,7 @@ class GridFilter:
     def __init__(self, model: TwoTBN) -> None:
         compiled, sensors = grid_sensors(model)
         self.model = model
+        assert model.layout is not None  # grid_sensors refuses a model without one
         self.grid = model.layout.grid
         self._sensors = [(cpd.fpr, cpd.fnr, cpd.match) for cpd in sensors]
         prior = compiled.prior()
@@ -270,7 +270,7 @@ class BatchGridFilter:
         self.prior_log_odds = self.log_joint_present - self.log_joint_absent
 
     @classmethod
-    def from_model(cls, model: TwoTBN, runs: int) -> "BatchGridFilter":
+    def from_model(cls, model: TwoTBN, runs: int) -> BatchGridFilter:
         compiled, _ = grid_sensors(model)
         return cls(np.broadcast_to(compiled.prior(), (runs, compiled.shape[0])))
 

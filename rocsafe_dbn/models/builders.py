@@ -7,8 +7,8 @@ CPD types, so the inference code never special-cases a variant.
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import scipy.sparse
@@ -78,9 +78,13 @@ class RandomWalk:
         for j in range(n):
             neighbours = grid.neighbours(j, self.connectivity)
             stay = self.stay if len(neighbours) else 1.0
-            rows.append(j), cols.append(j), data.append(stay)
+            rows.append(j)
+            cols.append(j)
+            data.append(stay)
             for i in neighbours:
-                rows.append(int(i)), cols.append(j), data.append((1.0 - stay) / len(neighbours))
+                rows.append(int(i))
+                cols.append(j)
+                data.append((1.0 - stay) / len(neighbours))
         return scipy.sparse.coo_array((data, (rows, cols)), shape=(n + 1, n + 1)).tocsr()
 
 
@@ -95,8 +99,7 @@ def cell_prior(
     ``gaussian`` is the isotropic Gaussian density with covariance ``variance * I`` (cell
     units) evaluated at the cell coordinates and normalised over the grid's cells.
     """
-    shape = _as_enum(PriorShape, shape, "prior")
-    if shape is PriorShape.UNIFORM:
+    if _as_enum(PriorShape, shape, "prior") is PriorShape.UNIFORM:
         return np.full(grid.n_cells, 1.0 / grid.n_cells)
     if mean is None:
         raise ValueError("a gaussian prior needs a mean (row, col)")
@@ -255,7 +258,8 @@ def occupancy_model(
         _check_probability("p_occupied", float(value))
     names = tuple(f"Occupied_{i}" for i in range(n))
     variables = [Variable(name, ("free", "occupied")) for name in names]
-    initial: list[CPD] = [TabularCPD(name, (), [1.0 - p[i], p[i]]) for i, name in enumerate(names)]
+    initial: list[CPD] = [TabularCPD(name, (), np.array([1.0 - p[i], p[i]]))
+                          for i, name in enumerate(names)]
     transition: list[CPD] = [StaticCPD(name, (previous(name),)) for name in names]
     agent_variables, agent_initial, agent_transition, layout = _agents(
         grid, [sensor], [start], targets=names, target_card=2, occupancy=True

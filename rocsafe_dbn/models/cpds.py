@@ -13,8 +13,9 @@ parents in the order of ``parents``; ``table[:, j1, j2, ...]`` sums to 1.
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse

@@ -7,8 +7,8 @@ so Euclidean distances between cells are in cell units too (SPEC section 5).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -32,7 +32,7 @@ class Grid:
     _lookup: dict[tuple[int, int], int] = field(repr=False)
 
     @classmethod
-    def lattice(cls, rows: int, cols: int) -> "Grid":
+    def lattice(cls, rows: int, cols: int) -> Grid:
         """A full ``rows x cols`` lattice, cells numbered row-major."""
         for name, value in (("rows", rows), ("cols", cols)):
             if not isinstance(value, (int, np.integer)) or value < 1:
@@ -41,7 +41,7 @@ class Grid:
         return cls.from_cells(list(zip(r.tolist(), c.tolist())))
 
     @classmethod
-    def from_cells(cls, cells: Sequence[tuple[int, int]]) -> "Grid":
+    def from_cells(cls, cells: Sequence[tuple[int, int]]) -> Grid:
         """An explicit list of ``(row, col)`` cells (for example the waypoints of a polygon)."""
         if len(cells) == 0:
             raise ValueError("a grid needs at least one cell, got an empty cell list")

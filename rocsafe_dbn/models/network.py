@@ -8,9 +8,10 @@ The model holds structure and parameters as immutable data; inference compiles i
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import networkx as nx
 
@@ -117,7 +118,7 @@ class TwoTBN:
                     graph.add_edge(name, cpd.variable)
         return list(nx.lexicographical_topological_sort(graph, key=[c.variable for c in cpds].index))
 
-    def with_cpd(self, cpd: CPD, network: str = "transition") -> "TwoTBN":
+    def with_cpd(self, cpd: CPD, network: str = "transition") -> TwoTBN:
         """A copy with ``cpd`` replacing the CPD of the same variable in ``network``."""
         if network not in ("initial", "transition"):
             raise ValueError(f"network must be 'initial' or 'transition', got {network!r}")
@@ -125,7 +126,7 @@ class TwoTBN:
         if cpd.variable not in {c.variable for c in cpds}:
             raise ValueError(f"{network} network has no CPD of {cpd.variable!r} to replace")
         new = tuple(cpd if c.variable == cpd.variable else c for c in cpds)
-        return replace(self, **{network: new})
+        return replace(self, initial=new) if network == "initial" else replace(self, transition=new)
 
     # ---- validation ---------------------------------------------------------------------
 
@@ -237,7 +238,7 @@ class TwoTBN:
         return data
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "TwoTBN":
+    def from_dict(cls, data: Mapping[str, Any]) -> TwoTBN:
         if data.get("format") != "rocsafe-dbn/2tbn":
             raise ValueError(f"not a rocsafe-dbn model file (format {data.get('format')!r})")
         if data.get("version") != FORMAT_VERSION:
@@ -278,7 +279,7 @@ class TwoTBN:
         temporary.replace(path)
 
     @classmethod
-    def load(cls, path: str | Path) -> "TwoTBN":
+    def load(cls, path: str | Path) -> TwoTBN:
         try:
             data = json.loads(Path(path).read_text())
         except json.JSONDecodeError as error:

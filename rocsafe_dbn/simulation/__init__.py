@@ -12,15 +12,35 @@ from rocsafe_dbn.simulation.config import (
     load_config,
 )
 from rocsafe_dbn.simulation.engine import BlockResult, run_block
-from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.radiation import CalibratedRates, RadiationSensor, calibrate
+from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
 from rocsafe_dbn.simulation.team import Team, teams
 
 __all__ = [
-    "Agent", "CalibratedRates", "RadiationSensor", "SearchResult", "SensorKind", "World",
-    "agent_from_config", "calibrate", "search_once",
-    "BlockResult", "CommsModel", "ExperimentConfig", "ExperimentResult", "Records", "ResultStore",
-    "Summary", "TargetMethod", "Team", "config_from_dict", "default_config", "load_config",
-    "run_block", "run_experiment", "summarise", "teams",
+    "Agent",
+    "BlockResult",
+    "CalibratedRates",
+    "CommsModel",
+    "ExperimentConfig",
+    "ExperimentResult",
+    "RadiationSensor",
+    "Records",
+    "ResultStore",
+    "SearchResult",
+    "SensorKind",
+    "Summary",
+    "TargetMethod",
+    "Team",
+    "World",
+    "agent_from_config",
+    "calibrate",
+    "config_from_dict",
+    "default_config",
+    "load_config",
+    "run_block",
+    "run_experiment",
+    "search_once",
+    "summarise",
+    "teams",
 ]

@@ -12,9 +12,10 @@ import enum
 import hashlib
 import json
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.sprt import Statistic
@@ -172,10 +173,10 @@ class ExperimentConfig:
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
-    def replace_run(self, **changes: Any) -> "ExperimentConfig":
+    def replace_run(self, **changes: Any) -> ExperimentConfig:
         return dataclasses.replace(self, run=dataclasses.replace(self.run, **changes))
 
-    def with_strategies(self, names: list[str]) -> "ExperimentConfig":
+    def with_strategies(self, names: list[str]) -> ExperimentConfig:
         data = self.to_dict()
         data["search"]["strategy"] = names
         return config_from_dict(data)

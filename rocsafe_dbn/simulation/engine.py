@@ -24,8 +24,8 @@ exactly once, when ``known`` grows past it.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -171,7 +171,9 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     same results as the vectorised loop below, which is the reference.
     """
     if config.search.method is TargetMethod.OCCUPANCY:
-        from rocsafe_dbn.simulation.occupancy_engine import run_occupancy_block  # imports this module
+        from rocsafe_dbn.simulation.occupancy_engine import (
+            run_occupancy_block,  # imports this module
+        )
         return run_occupancy_block(config, team, block, runs, stream)
     grid = Grid.lattice(config.grid.rows, config.grid.cols)
     n, A = grid.n_cells, team.size
@@ -268,7 +270,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
                               agent_found, agent_n_found, filt))
 
-    truncated = agent_active.any(axis=1)
+    truncated = np.asarray(agent_active.any(axis=1))
     agent_ttd[agent_active] = step
     held_at_stop[agent_active] = known.sum(axis=2)[agent_active]
     # The team's answer: the last agent to stop (ties: the one that held most readings then;

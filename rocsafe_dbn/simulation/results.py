@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ class Records:
     snapshots: np.ndarray
 
     @classmethod
-    def from_blocks(cls, label: str, blocks: Iterable[BlockResult]) -> "Records":
+    def from_blocks(cls, label: str, blocks: Iterable[BlockResult]) -> Records:
         blocks = sorted(blocks, key=lambda b: b.block)
         arrays = {f: np.concatenate([getattr(b, f) for b in blocks]) for f in PER_RUN_FIELDS}
         first = blocks[0]
@@ -135,7 +136,7 @@ class ResultStore:
         path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.with_name(path.name + f".{os.getpid()}.tmp")
         with open(temporary, "wb") as handle:
-            np.savez(handle, **result.arrays())
+            np.savez(handle, **result.arrays())  # type: ignore[arg-type]  # numpy's stub types **kwds too narrowly
         temporary.replace(path)
 
 

@@ -138,7 +138,7 @@ def check_real(
     """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         # ValueError, not TypeError: callers (configs, the factory) get one error type per bad value.
-        raise ValueError(f"{name} must be a real number, got {value!r}")  # noqa: TRY004
+        raise ValueError(f"{name} must be a real number, got {value!r}")
     x = float(value)
     if np.isnan(x) or (np.isinf(x) and not (high == np.inf and x > 0)):
         raise ValueError(f"{name} must be finite, got {value!r}")

@@ -187,7 +187,7 @@ def run_study(
         elif tasks and scheduler is None:
             for task, results in _run_on_processes(tasks, configs, workers):
                 finish(task, results)
-        elif tasks:
+        elif tasks and scheduler is not None:
             for task, results in _run_on_dask(tasks, configs, scheduler, retries):
                 finish(task, results)
     finally:

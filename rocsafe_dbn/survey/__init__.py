@@ -1,7 +1,13 @@
 """Survey planning: waypoint grids over map polygons and routes for several drones."""
 
 from rocsafe_dbn.survey.coverage import coverage_path
-from rocsafe_dbn.survey.drones import DroneFile, DroneSpec, identical_drones, load_drone_config, load_drone_file
+from rocsafe_dbn.survey.drones import (
+    DroneFile,
+    DroneSpec,
+    identical_drones,
+    load_drone_config,
+    load_drone_file,
+)
 from rocsafe_dbn.survey.geodesy import LocalProjection, geodesic_distance
 from rocsafe_dbn.survey.grid import WaypointGrid, waypoint_grid
 from rocsafe_dbn.survey.points_io import (
@@ -22,22 +28,22 @@ from rocsafe_dbn.survey.polygon import (
 from rocsafe_dbn.survey.routing import Backend, Method, RoutePlan, SurveyProblem, plan_routes
 
 __all__ = [
+    "CRS",
     "Backend",
     "DroneFile",
     "DroneSpec",
+    "LocalProjection",
     "Method",
     "RoutePlan",
+    "SurveyPolygon",
     "SurveyProblem",
+    "WaypointGrid",
     "coverage_path",
+    "geodesic_distance",
     "identical_drones",
     "load_drone_config",
     "load_drone_file",
     "plan_routes",
-    "CRS",
-    "LocalProjection",
-    "SurveyPolygon",
-    "WaypointGrid",
-    "geodesic_distance",
     "points_to_geojson",
     "polygon_from_geojson",
     "polygon_to_geojson",

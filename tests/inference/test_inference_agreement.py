@@ -8,7 +8,7 @@ everywhere. pgmpy is slow, so it gets few examples and brute force many.
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import (
     brute_force_filter,
@@ -35,7 +35,6 @@ from rocsafe_dbn.models import (
     previous,
     search_model,
 )
-from rocsafe_dbn.models.variables import split_reference
 
 TOL = 1e-9
 seeds = st.integers(0, 2**32 - 1)

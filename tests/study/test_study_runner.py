@@ -11,14 +11,13 @@ import signal
 import threading
 from pathlib import Path
 
+import distributed
 import numpy as np
 import pytest
 
 from rocsafe_dbn.cli.main import main
 from rocsafe_dbn.simulation import run_experiment
 from rocsafe_dbn.study import StudyResult, run_study, study_from_dict
-
-import distributed  # noqa: E402  (a hard dependency: dask[distributed])
 
 # 2 x 2 points, 2 strategies, 200 runs in blocks of 50: 32 blocks, about 2 s of CPU.
 STUDY = {
@@ -160,7 +159,7 @@ def test_killing_a_worker_mid_study_loses_nothing(study, serial, cluster):
             try:
                 outcome["result"] = run_study(study, scheduler=cluster.scheduler_address,
                                               progress=False, on_block=kill_one)
-            except BaseException as error:  # noqa: BLE001 (reported below, in the test's thread)
+            except BaseException as error:
                 outcome["error"] = error
 
         thread = threading.Thread(target=work, daemon=True)

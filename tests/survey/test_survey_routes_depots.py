@@ -202,7 +202,7 @@ def test_drone_file_depots_and_cli(corners, tmp_path, capsys):
                  "--json", "--qgc", str(tmp_path / "qgc")])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
-    assert sorted(sum((r["waypoints"] for r in out["routes"]), [])) == list(range(grid.n_points))
+    assert sorted(w for r in out["routes"] for w in r["waypoints"]) == list(range(grid.n_points))
     home0 = json.loads((tmp_path / "qgc" / "drone0.plan").read_text())["mission"]["plannedHomePosition"]
     home1 = json.loads((tmp_path / "qgc" / "drone1.plan").read_text())["mission"]["plannedHomePosition"]
     # Drone 0 has no depot of its own: the default shared depot, waypoint 0.

@@ -106,7 +106,7 @@ def test_cli_plan_json_and_files(wgs84, tmp_path, capsys):
     assert code == 0
     out = json.loads(capsys.readouterr().out)
     assert {"routes", "longest_time_s", "lower_bound_time_s"} <= set(out)
-    assert sorted(sum((r["waypoints"] for r in out["routes"]), [])) == list(range(grid.n_points))
+    assert sorted(w for r in out["routes"] for w in r["waypoints"]) == list(range(grid.n_points))
     assert out["longest_time_s"] == max(r["time_s"] for r in out["routes"])
     for name in ("r.geojson", "p.png", "p.html"):
         assert (tmp_path / name).exists()

@@ -1,5 +1,7 @@
 """Planners: coverage exactly once, batteries simulated independently, solver not worse than NN."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -26,7 +28,7 @@ def _simulate(problem, route):
             charge, t = 1.0, t + spec.recharge_time_s
             recharges_left -= 1
         stops = [problem.depot, *problem.xy[sortie], problem.depot]
-        for a, b in zip(stops[:-1], stops[1:]):
+        for a, b in itertools.pairwise(stops):
             leg = np.linalg.norm(b - a) / spec.speed_m_s
             t += leg
             charge -= leg / spec.flight_time_s

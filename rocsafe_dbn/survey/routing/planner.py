@@ -125,7 +125,7 @@ def plan_routes(
 
             flat = [[w for sortie in r for w in sortie] for r in start]
             routes = cap_search(problem, flat, bound, budget, seed, report)
-            sorties = [[r] if r else [] for r in routes]
+            sorties: list[list[list[int]]] | None = [[r] if r else [] for r in routes]
             name = "pyvrp"
         else:
             from rocsafe_dbn.survey.routing.solver import solve_ortools

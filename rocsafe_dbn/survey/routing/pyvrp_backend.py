@@ -26,6 +26,7 @@ natively.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 import warnings
@@ -140,7 +141,7 @@ def cap_search(
         profile, home = keys[drone_type[k]]
         m = matrices[profile]
         nodes = [home, *[w + P for w in route], home]
-        return float(sum(m[a, b] for a, b in zip(nodes[:-1], nodes[1:]))) if route else 0.0
+        return float(sum(m[a, b] for a, b in itertools.pairwise(nodes))) if route else 0.0
 
     def longest(routes: Sequence[Sequence[int]]) -> float:
         return max(route_time(k, r) for k, r in enumerate(routes))

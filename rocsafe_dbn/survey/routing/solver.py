@@ -24,6 +24,7 @@ warm-started from the nearest-neighbour round robin (``ReadAssignmentFromRoutes`
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -118,7 +119,7 @@ def solve_ortools(
             routing.AddDisjunction([index], 0)
         for k, spec in enumerate(problem.drones):
             start, end = routing.Start(k), routing.End(k)
-            level = int(math.floor(spec.initial_charge * _CHARGE_UNITS)) if spec.has_battery_limit else _CHARGE_UNITS
+            level = math.floor(spec.initial_charge * _CHARGE_UNITS) if spec.has_battery_limit else _CHARGE_UNITS
             charge.CumulVar(start).SetValue(level)
             charge.SlackVar(start).SetValue(0)
             if spec.has_battery_limit:
@@ -151,7 +152,7 @@ def solve_ortools(
     for k, spec in enumerate(problem.drones):
         if spec.has_battery_limit and initial[k]:
             first = [k, *[w + W for w in initial[k][0]], k]
-            air = sum(dist[a, b] for a, b in zip(first[:-1], first[1:])) / spec.speed_m_s
+            air = sum(dist[a, b] for a, b in itertools.pairwise(first)) / spec.speed_m_s
             air += len(initial[k][0]) * spec.sample_time_s
             if air > spec.usable_s(spec.initial_charge, problem.reserve):
                 used = set(warm[k])
