@@ -94,6 +94,40 @@ def simulate_blocks(config: ExperimentConfig, team: Team, blocks: tuple[tuple[in
     return [run_block(config, team, block, runs, stream) for block, runs in blocks]
 
 
+def simulate_blocks_on_dask_worker(config: ExperimentConfig, team: Team,
+                                   blocks: tuple[tuple[int, int], ...],
+                                   stream: tuple[int, ...]) -> list[BlockResult]:
+    """:func:`simulate_blocks` as a Dask task: the same result, with the worker's allocator
+    first set up for the engine (:func:`keep_large_arrays_on_the_heap`)."""
+    keep_large_arrays_on_the_heap()
+    return simulate_blocks(config, team, blocks, stream)
+
+
+def keep_large_arrays_on_the_heap() -> None:
+    """Let glibc reuse freed memory for large arrays in this process (Linux only; a no-op
+    elsewhere, and idempotent).
+
+    Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536`` so that they hand freed
+    memory back to the OS. Setting it also switches off glibc's adaptive mmap threshold, so
+    every numpy temporary above 128 kB becomes a fresh ``mmap`` whose pages fault in one by
+    one, and the heap is trimmed after almost every free: a block of the engine ran about 2x
+    slower in a Dask worker than in a plain process. Raising the mmap threshold to 64 MB and
+    the trim threshold to 128 MB gives the plain process's speed back; a worker then keeps up
+    to 128 MB of freed memory for reuse instead of returning it at once.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:  # not glibc (musl, ...): nothing to tune
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3  # from glibc's malloc.h
+    libc.mallopt(m_mmap_threshold, 64 << 20)
+    libc.mallopt(m_trim_threshold, 128 << 20)
+
+
 def run_study(
     study: Study,
     out: str | Path | None = None,
@@ -238,8 +272,9 @@ def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig],
             # The key names everything the result depends on: a resubmitted or retried task is
             # recognised as the same computation.
             token = tokenize(config.fingerprint(), task.point, task.team.label, task.blocks)
-            future = client.submit(simulate_blocks, config, task.team, task.blocks, (task.point,),
-                                   key=f"simulate_blocks-{token}", pure=True, retries=retries)
+            future = client.submit(simulate_blocks_on_dask_worker, config, task.team, task.blocks,
+                                   (task.point,), key=f"simulate_blocks-{token}", pure=True,
+                                   retries=retries)
             futures[future] = task
         # as_completed must watch on this client's event loop: by default it takes the default
         # client's, and a future whose result had to be recomputed (its worker died) then
