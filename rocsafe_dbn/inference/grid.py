@@ -239,6 +239,21 @@ def check_open_rates(fpr: float | np.ndarray, fnr: float | np.ndarray) -> None:
                          f"{float(bad_fpr)!r}, fnr {float(bad_fnr)!r}")
 
 
+def reading_log_terms(fpr: float | np.ndarray,
+                      fnr: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The batched fast path's log terms of one reading, indexed by the reading on the last axis.
+
+    ``log_miss[..., v]`` is ``log P(reading = v | no target in the cell read)`` (every state
+    but the cell read is multiplied by it, so it goes into the offset) and ``delta[..., v]``
+    the log ratio of the cell read's factor to it: ``log((1 - fnr) / fpr)`` for a 1,
+    ``log(fnr / (1 - fpr))`` for a 0. Rates are scalars or arrays (one per row).
+    """
+    fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
+    log_miss = np.stack([np.log1p(-fpr), np.log(fpr)], axis=-1)
+    delta = np.stack([np.log(fnr), np.log1p(-fnr)], axis=-1) - log_miss
+    return log_miss, delta
+
+
 class BatchGridFilter:
     """Many independent static-target grid beliefs advanced at once (one per Monte Carlo run).
 
@@ -297,9 +312,9 @@ class BatchGridFilter:
         readings = np.asarray(readings, dtype=bool)
         fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
         check_open_rates(fpr, fnr)
-        # log(hit / miss) and log(miss) for a reading of 1 and of 0 (scalars or per row).
-        log_miss = np.where(readings, np.log(fpr), np.log1p(-fpr))
-        delta = np.where(readings, np.log1p(-fnr), np.log(fnr)) - log_miss
+        log_misses, deltas = reading_log_terms(fpr, fnr)  # (..., 2): reading 0, reading 1
+        log_miss = np.where(readings, log_misses[..., 1], log_misses[..., 0])
+        delta = np.where(readings, deltas[..., 1], deltas[..., 0])
         flat = rows * (self.n + 1) + np.asarray(states, dtype=np.int64)
         weights = self._w.reshape(-1)  # a view: the array is C-contiguous
         old = weights[flat]

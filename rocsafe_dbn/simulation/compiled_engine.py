@@ -30,11 +30,16 @@ import numpy as np
 from numba import njit
 
 from rocsafe_dbn.inference import BatchGridFilter
-from rocsafe_dbn.inference.grid import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE, check_open_rates
+from rocsafe_dbn.inference.grid import (
+    EPS,
+    REBASE_GAP,
+    RECOMPUTE_TOLERANCE,
+    check_open_rates,
+    reading_log_terms,
+)
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT, Statistic
-from rocsafe_dbn.sprt.wald import THRESHOLD_TOLERANCE
 from rocsafe_dbn.strategies import Strategy, StrategyName
 from rocsafe_dbn.strategies.cost import CostWeightedStrategy
 from rocsafe_dbn.strategies.greedy import pairwise_distances
@@ -55,11 +60,25 @@ LOG_TIE = math.log1p(-TIE_RTOL)
 
 
 @njit(cache=True, error_model="numpy")
+def _top(scores, n):
+    """The largest of ``scores[:n]``, with four running maxima so that the comparisons do not
+    wait on each other (no NaNs here, so the order of comparisons cannot change the result)."""
+    a = b = c = d = -np.inf
+    m = n - n % 4
+    for i in range(0, m, 4):
+        a = max(a, scores[i])
+        b = max(b, scores[i + 1])
+        c = max(c, scores[i + 2])
+        d = max(d, scores[i + 3])
+    for i in range(m, n):
+        a = max(a, scores[i])
+    return max(max(a, b), max(c, d))
+
+
+@njit(cache=True, error_model="numpy")
 def _recompute(w, offset, total, error, r, n):
     """BatchGridFilter._recompute for one row: rebase on the best cell, re-sum exactly."""
-    top = -np.inf
-    for i in range(n):
-        top = max(top, w[r, i])
+    top = _top(w[r], n)
     if not np.isfinite(top):
         top = 0.0
     for i in range(n + 1):
@@ -127,22 +146,6 @@ def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u
                 return cand_cells[origin, j]
             pick -= 1
     return -1
-
-
-@njit(cache=True, error_model="numpy")
-def _top(scores, n):
-    """The largest of ``scores[:n]``, with four running maxima so that the comparisons do not
-    wait on each other (no NaNs here, so the order of comparisons cannot change the result)."""
-    a = b = c = d = -np.inf
-    m = n - n % 4
-    for i in range(0, m, 4):
-        a = max(a, scores[i])
-        b = max(b, scores[i + 1])
-        c = max(c, scores[i + 2])
-        d = max(d, scores[i + 3])
-    for i in range(m, n):
-        a = max(a, scores[i])
-    return max(max(a, b), max(c, d))
 
 
 @njit(cache=True, error_model="numpy")
@@ -217,17 +220,15 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                 memory[r] = (index + 1) % cycle.shape[0]
             elif strategy == EPSILON_GREEDY:
                 count = cand_count[origin]
-                top = -np.inf
-                for j in range(count):
-                    c = cand_cells[origin, j]
-                    scores[c] = w[r, c]
-                    top = max(top, scores[c])
                 if count == 0:
                     cell = origin
                 elif u_explore[i] < epsilon:
                     cell = cand_cells[origin, min(int(u_uniform[i] * count), count - 1)]
-                else:
-                    cell = _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell,
+                else:  # the best neighbour: _choose reads only the candidates' weights
+                    top = -np.inf
+                    for j in range(count):
+                        top = max(top, w[r, cand_cells[origin, j]])
+                    cell = _choose(w[r], origin, cand_cells, cand_count, shell_end, max_shell,
                                    top, u_choice[i])
             elif strategy == SACCADIC:
                 if not top_valid[r]:
@@ -356,8 +357,7 @@ def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets:
         log_inverse_costs = -np.log(costs)
     else:
         log_inverse_costs = np.zeros((1, 1))
-    log_miss = np.array([np.log1p(-fpr), np.log(fpr)])  # reading 0, reading 1
-    delta = np.array([np.log(fnr), np.log1p(-fnr)]) - log_miss
+    log_miss, delta = reading_log_terms(fpr, fnr)  # (2,): reading 0, reading 1
     snapshots = np.full((len(snapshot_steps), n + 1), np.nan)
     w, offset, total, error = filt.state_arrays()
     ttd, found, n_found, distance, readings, truncated, trace = search_block(
@@ -374,8 +374,7 @@ def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets:
         log_inverse_costs=floats(log_inverse_costs),
         true_fpr=float(team.true_fpr[0]), true_fnr=float(team.true_fnr[0]),
         log_miss=log_miss, delta=delta, likelihood=sprt.statistic is Statistic.LIKELIHOOD,
-        log_upper=float(sprt.log_upper - THRESHOLD_TOLERANCE),
-        log_lower=float(sprt.log_lower + THRESHOLD_TOLERANCE),
+        log_upper=sprt.stop_upper, log_lower=sprt.stop_lower,
         max_targets=int(max_targets), max_steps=int(max_steps), trace_rows=int(trace_rows),
         snapshot_steps=ints(snapshot_steps).reshape(-1), snapshots=snapshots, rng=rng)
     return {"ttd": ttd, "found": found, "n_found": n_found, "distance": distance,

@@ -59,7 +59,6 @@ from rocsafe_dbn.simulation.engine import (
 )
 from rocsafe_dbn.simulation.team import Team, build_strategy
 from rocsafe_dbn.sprt import SPRT, Statistic
-from rocsafe_dbn.sprt.wald import THRESHOLD_TOLERANCE
 
 UNDECIDED, OCCUPIED, CLEARED = 0, 1, 2
 
@@ -174,10 +173,9 @@ def _decide(sprt: SPRT, filt: BatchOccupancyFilter, rows: np.ndarray, decided: n
     statistic = (filt.logodds[rows] if sprt.statistic is Statistic.POSTERIOR
                  else filt.log_likelihood_ratio[rows])
     open_ = decided[rows] == UNDECIDED
-    # Thresholds with SPRT.decide's tolerance (lattice statistics hit them exactly).
-    decided[rows] = np.where(open_ & (statistic <= sprt.log_lower + THRESHOLD_TOLERANCE),
-                             CLEARED, decided[rows])
-    crossing = open_ & (statistic >= sprt.log_upper - THRESHOLD_TOLERANCE)
+    # SPRT.decide's stopping points (lattice statistics hit the thresholds exactly).
+    decided[rows] = np.where(open_ & (statistic <= sprt.stop_lower), CLEARED, decided[rows])
+    crossing = open_ & (statistic >= sprt.stop_upper)
     count = crossing.sum(axis=1)
     if count.any():
         order = np.argsort(np.where(crossing, -statistic, np.inf), axis=1, kind="stable")

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq  # type: ignore[import-untyped]
 
-from rocsafe_dbn.sprt.wald import SPRT, THRESHOLD_TOLERANCE
+from rocsafe_dbn.sprt.wald import SPRT
 
 __all__ = [
     "ExactOperatingCharacteristic",
@@ -51,9 +51,8 @@ __all__ = [
 
 # Lattice positions that equal a threshold in exact arithmetic (fpr = fnr with thresholds at
 # multiples of the step, say) land a few ulps either side of it in floating point; a decision
-# that flips on rounding would make the exact answer arbitrary. Within this distance (in log
-# units) of a threshold a position counts as on it, and ">=" / "<=" then stop the test.
-_TIE_TOL = THRESHOLD_TOLERANCE  # the same tolerance as SPRT.decide
+# that flips on rounding would make the exact answer arbitrary, so the walk stops at the
+# SPRT's own stopping points (SPRT.stop_upper / stop_lower), which include a tolerance.
 
 
 def _check_rate(name: str, value: float) -> float:
@@ -319,7 +318,7 @@ def exact_operating_characteristic(
     programme :math:`O(T)` times the window width (at most :math:`O(T^2)`). It stops when the
     running mass is below ``tol`` or after ``max_steps`` readings.
 
-    Positions within 1e-9 of a threshold count as on it (see the module's ``_TIE_TOL``):
+    Positions within 1e-9 of a threshold count as on it (``SPRT.stop_upper``/``stop_lower``, as in ``SPRT.decide``):
     lattice walks hit thresholds exactly, and rounding must not decide such ties.
 
     Parameters
@@ -352,7 +351,7 @@ def exact_operating_characteristic(
         raise ValueError(f"tol must lie strictly between 0 and 1, got {tol!r}")
     if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    upper, lower = sprt.log_upper - _TIE_TOL, sprt.log_lower + _TIE_TOL
+    upper, lower = sprt.stop_upper, sprt.stop_lower
 
     if start >= upper or start <= lower:
         present = 1.0 if start >= upper else 0.0

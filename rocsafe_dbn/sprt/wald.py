@@ -189,6 +189,18 @@ class SPRT:
         """:math:`\\log B = \\log \\beta - \\log(1 - \\alpha)` (< 0)."""
         return math.log(self.beta) - math.log1p(-self.alpha)
 
+    @property
+    def stop_upper(self) -> float:
+        """The log-statistic at or above which the test accepts H1: ``log A`` less
+        :data:`THRESHOLD_TOLERANCE` (see :meth:`decide`)."""
+        return self.log_upper - THRESHOLD_TOLERANCE
+
+    @property
+    def stop_lower(self) -> float:
+        """The log-statistic at or below which the test accepts H0: ``log B`` plus
+        :data:`THRESHOLD_TOLERANCE`."""
+        return self.log_lower + THRESHOLD_TOLERANCE
+
     def presence_thresholds(self, prior_log_odds: float | None = None) -> PresenceThresholds:
         """The beliefs in presence at which the test stops.
 
@@ -363,8 +375,8 @@ class SPRT:
             raise ValueError(f"SPRT log statistic is NaN: {log_stat!r}")
         out = np.full(stat.shape, Decision.CONTINUE, dtype=np.int8)
         # log B < 0 < log A (each further than the tolerance), so the two masks are disjoint.
-        out[stat >= self.log_upper - THRESHOLD_TOLERANCE] = Decision.PRESENT
-        out[stat <= self.log_lower + THRESHOLD_TOLERANCE] = Decision.ABSENT
+        out[stat >= self.stop_upper] = Decision.PRESENT
+        out[stat <= self.stop_lower] = Decision.ABSENT
         if stat.ndim == 0:
             return Decision(int(out))
         return out

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from rocsafe_dbn.inference import BatchGridFilter
+from rocsafe_dbn.inference.grid import reading_log_terms
 from rocsafe_dbn.simulation import compiled_engine, config_from_dict, run_block, teams
 from rocsafe_dbn.simulation.engine import COMPILED_STRATEGIES
 
@@ -121,8 +122,7 @@ def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
     reference, replay = BatchGridFilter(prior), BatchGridFilter(prior)
     w, offset, total, error = replay.state_arrays()
     fpr, fnr = 0.2, 0.15
-    log_miss = np.array([np.log1p(-fpr), np.log(fpr)])
-    delta = np.array([np.log(fnr), np.log1p(-fnr)]) - log_miss
+    log_miss, delta = reading_log_terms(fpr, fnr)
     ratio = np.exp(delta)
     rebased = False
     for step in range(400):
