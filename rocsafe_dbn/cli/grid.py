@@ -54,6 +54,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="N",
         help="refuse grids with more points than this (default 20000000)",
     )
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        metavar="M",
+        help="points this close outside the polygon (metres) count as on its boundary "
+        "(default 0.5%% of the smaller spacing)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -92,7 +100,9 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--spacing {name} must be a positive number of metres, got {value!r}")
     polygon = read_polygon_geojson(args.polygon, crs=CRS.PLANAR if args.planar else None)
     max_points = DEFAULT_MAX_POINTS if args.max_points is None else args.max_points
-    grid = waypoint_grid(polygon, dy, dx, max_points=max_points)
+    if args.tolerance is not None and not (math.isfinite(args.tolerance) and args.tolerance > 0):
+        raise ValueError(f"--tolerance must be a positive number of metres, got {args.tolerance!r}")
+    grid = waypoint_grid(polygon, dy, dx, max_points=max_points, tolerance_m=args.tolerance)
     for line in _summary(grid):
         print(line)
     if args.output:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Subcommand modules, in the order ``--help`` lists them.
@@ -19,6 +20,7 @@ SUBCOMMAND_MODULES = [
     "rocsafe_dbn.cli.experiments",
     "rocsafe_dbn.cli.grid",
     "rocsafe_dbn.cli.plan",
+    "rocsafe_dbn.cli.serve",
 ]
 
 
@@ -34,13 +36,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _run(argv)
+    except BrokenPipeError:
+        # The reader went away (``| head``): stop quietly. Python would flush stdout
+        # again at exit and report the same error, so point it at /dev/null first.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, what a shell reports for a killed writer
+
+
+def _run(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside main's handler
+        return code
     except (ValueError, FileNotFoundError) as error:
         # Bad input from the user: one clear line, no traceback.
         print(f"rocsafe-dbn {args.command}: error: {error}", file=sys.stderr)

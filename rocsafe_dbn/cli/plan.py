@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 
 import numpy as np
 
 # A depot farther than this from every waypoint is taken for a typing mistake.
 _DEPOT_MAX_M = 50_000.0
+
+# argparse takes an argument starting with "-" for an option unless it looks like a
+# negative number, and "-33.86,151.21" does not; widen its test (this parser has no
+# option that looks like a number) so that southern and western depots need no "=".
+_NEGATIVE_NUMBERS = re.compile(r"^-\d+$|^-\d*\.\d+$|^-[\d.]+\s*,\s*-?[\d.]+$")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,12 +30,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "depot = [lat, lon]. Prints a table, or the plan as JSON with --json."
         ),
     )
+    parser._negative_number_matcher = _NEGATIVE_NUMBERS
     parser.add_argument("points", metavar="POINTS.geojson", help="waypoints file written by `rocsafe-dbn grid`")
     parser.add_argument("--drones", type=int, default=None, metavar="K",
                         help="number of identical default drones (or check the count of --drone-config)")
     parser.add_argument("--depot", metavar="LAT,LON",
                         help="shared depot (drones without their own depot in --drone-config): "
-                        "LAT,LON for WGS84 points, X,Y metres for planar points")
+                        "LAT,LON for WGS84 points, X,Y metres for planar points; negative values "
+                        "need no quoting (--depot -33.86,151.21)")
     parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (see rocsafe_dbn.survey.drones)")
     parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
                         help="nearest-neighbour round robin, or a solver started from it (default)")

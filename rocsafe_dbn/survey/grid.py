@@ -10,7 +10,15 @@ with ``n_cols = floor((x_max - x_min) / dx) + 1`` (and the same for rows), so th
 first row and the first column lie on the bounding box, which touches the polygon.
 A candidate is kept if the polygon *covers* it (inside or on the boundary, to within
 ``tolerance_m``), tested with shapely 2's vectorised ``contains_xy`` on the polygon
-grown by the tolerance. Kept points are numbered row-major: by row (south to north),
+grown by the tolerance.
+
+The boundary tolerance defaults to 0.5 % of the smaller spacing
+(:data:`BOUNDARY_TOLERANCE_FRACTION`), not to a rounding-sized figure: the first
+column lies *exactly* on the bounding box, and for a WGS84 polygon a meridian edge
+leans in the local projection (meridians converge, by about
+``height * offset * tan(lat) / R``: 6 cm over a 560 m edge 490 m from the centre at
+53 degrees N), so a micrometre tolerance drops part of the first column of a plain
+lon/lat rectangle. A point that close to the boundary is on it for survey purposes. Kept points are numbered row-major: by row (south to north),
 then by column (west to east).
 """
 
@@ -33,9 +41,9 @@ DEFAULT_MAX_POINTS = 20_000_000
 #: (a thin diagonal polygon keeps few of its bounding box's candidates).
 MAX_CANDIDATES_PER_POINT = 10
 
-#: Default boundary tolerance, metres: points this close outside the polygon count as
-#: on its boundary, which absorbs the rounding of ``x_min + col * dx``.
-BOUNDARY_TOLERANCE_M = 1e-6
+#: Default boundary tolerance as a fraction of the smaller spacing: points this close
+#: outside the polygon count as on its boundary (see the module docstring).
+BOUNDARY_TOLERANCE_FRACTION = 0.005
 
 # Candidates tested per call of contains_xy: bounds the temporary memory.
 _CHUNK = 1 << 20
@@ -138,13 +146,22 @@ def _check_spacing(name: str, value: object) -> float:
     return value
 
 
+def boundary_tolerance(dy: float, dx: float) -> float:
+    """The default boundary tolerance for spacings ``dy``, ``dx``: 1 % of the smaller, metres.
+
+    >>> boundary_tolerance(23, 25)
+    0.115
+    """
+    return BOUNDARY_TOLERANCE_FRACTION * min(float(dy), float(dx))
+
+
 def waypoint_grid(
     polygon: SurveyPolygon,
     dy: float,
     dx: float,
     *,
     max_points: int = DEFAULT_MAX_POINTS,
-    tolerance_m: float = BOUNDARY_TOLERANCE_M,
+    tolerance_m: float | None = None,
 ) -> WaypointGrid:
     """The uniformly spaced waypoints inside a polygon or on its boundary.
 
@@ -169,7 +186,9 @@ def waypoint_grid(
         ``area / (dx * dy)`` before anything is allocated), or whose candidate lattice
         exceeds ``MAX_CANDIDATES_PER_POINT * max_points``.
     tolerance_m:
-        Points at most this far outside the polygon (metres) count as on its boundary.
+        Points at most this far outside the polygon (metres) count as on its boundary;
+        ``None`` (the default) for :func:`boundary_tolerance` ``(dy, dx)``, 0.5 % of the
+        smaller spacing.
 
     Returns
     -------
@@ -201,8 +220,13 @@ def waypoint_grid(
         or max_points < 1
     ):
         raise ValueError(f"max_points must be a positive integer, got {max_points!r}")
+    if tolerance_m is None:
+        tolerance_m = boundary_tolerance(dy, dx)
     if not (
-        isinstance(tolerance_m, (int, float)) and math.isfinite(tolerance_m) and tolerance_m > 0
+        isinstance(tolerance_m, (int, float))
+        and not isinstance(tolerance_m, bool)
+        and math.isfinite(tolerance_m)
+        and tolerance_m > 0
     ):
         raise ValueError(f"tolerance_m must be positive and finite, got {tolerance_m!r}")
 

@@ -57,7 +57,7 @@ def test_outputs_match_the_python_api(tmp_path, capsys):
     np.testing.assert_array_equal(back.cells, expected.cells)
     np.testing.assert_array_equal(back.lonlat, expected.lonlat)
     lines = table.read_text().splitlines()
-    assert lines[0] == "index,row,col,lat,lon" and len(lines) == 1 + expected.n_points == 151
+    assert lines[0] == "index,row,col,lat,lon" and len(lines) == 1 + expected.n_points == 159
 
 
 def test_planar_files(tmp_path, capsys):
@@ -124,3 +124,15 @@ def test_bad_files_give_one_clear_line(tmp_path, capsys):
     assert cli_main.main(["grid", str(metres), "--spacing", "10", "10"]) == 2
     err = capsys.readouterr().err
     assert "latitude 500.0, outside [-90, 90]" in err and "planar" in err
+
+
+def test_tolerance_flag(capsys):
+    # The hexagon's western edge is a meridian: a 1 micrometre tolerance keeps only 150
+    # of its 158 points (part of the first column), the default all of them.
+    path = str(REGIONS / "hexagon.geojson")
+    assert cli_main.main(["grid", path, "--spacing", "32", "38", "--tolerance", "1e-6"]) == 0
+    assert capsys.readouterr().out.startswith("150 points")
+    assert cli_main.main(["grid", path, "--spacing", "32", "38"]) == 0
+    assert capsys.readouterr().out.startswith("158 points")
+    assert cli_main.main(["grid", path, "--spacing", "32", "38", "--tolerance", "-1"]) == 2
+    assert "--tolerance must be a positive number of metres, got -1.0" in capsys.readouterr().err

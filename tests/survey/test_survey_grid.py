@@ -7,7 +7,7 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rocsafe_dbn.survey.grid import BOUNDARY_TOLERANCE_M, WaypointGrid, waypoint_grid
+from rocsafe_dbn.survey.grid import WaypointGrid, boundary_tolerance, waypoint_grid
 from rocsafe_dbn.survey.polygon import CRS, SurveyPolygon
 
 GEOD = pyproj.Geod(ellps="WGS84")
@@ -174,18 +174,21 @@ def test_source_region_counts_match_a_brute_force_loop(name):
     polygon = shapely.Polygon(ring)
     x0, y0, x1, y1 = polygon.bounds
     expected = []
+    tol = 0.005 * min(dy, dx)  # the documented default: 0.5 % of the smaller spacing
     row = 0
-    while y0 + row * dy <= y1 + 1e-6:
+    while y0 + row * dy <= y1 + tol:
         col = 0
-        while x0 + col * dx <= x1 + 1e-6:
+        while x0 + col * dx <= x1 + tol:
             point = shapely.Point(x0 + col * dx, y0 + row * dy)
-            if polygon.covers(point) or polygon.distance(point) <= 1e-6:
+            if polygon.covers(point) or polygon.distance(point) <= tol:
                 expected.append((row, col))
             col += 1
         row += 1
     assert _cells(grid) == expected
-    # Counts as printed for the record (the source reported none per region).
-    assert len(expected) == {"rectangle": 160, "triangle": 80, "hexagon": 150}[name]
+    # Counts as printed for the record (the source reported none per region). The
+    # hexagon's western edge is a meridian on the bounding box: its whole first column
+    # (8 points within 1.4 cm of that edge, which leans in the projection) is kept.
+    assert len(expected) == {"rectangle": 160, "triangle": 80, "hexagon": 158}[name]
     # lon/lat go back through the independent projection to the lattice.
     x, y = proj(grid.lonlat[:, 0], grid.lonlat[:, 1])
     np.testing.assert_allclose(np.column_stack([x, y]), grid.xy, atol=1e-6)
@@ -295,13 +298,69 @@ def test_points_are_exactly_the_covered_candidates(polygon, dy, dx):
     kept = np.zeros(n_rows * n_cols, dtype=bool)
     kept[grid.cells[:, 0] * n_cols + grid.cells[:, 1]] = True
     # Kept points are covered (to the boundary tolerance); the rest are strictly outside.
-    assert (distance[kept] <= BOUNDARY_TOLERANCE_M).all()
-    assert (distance[~kept] > 0).all()
+    tol = boundary_tolerance(dy, dx)
+    assert (distance[kept] <= tol + 1e-9).all()
+    assert (distance[~kept] > tol - 1e-9).all()
     # The lattice spans the bounding box from its minimum corner.
     x_min, y_min, x_max, y_max = shape.bounds
     assert grid.origin == (x_min, y_min)
-    assert (n_cols - 1) * dx <= x_max - x_min + 1e-6 < n_cols * dx
-    assert (n_rows - 1) * dy <= y_max - y_min + 1e-6 < n_rows * dy
+    assert (n_cols - 1) * dx <= x_max - x_min + tol < n_cols * dx
+    assert (n_rows - 1) * dy <= y_max - y_min + tol < n_rows * dy
     # Row-major order, no repeats.
     flat = grid.cells[:, 0] * n_cols + grid.cells[:, 1]
     assert (np.diff(flat) > 0).all()
+
+
+def _lonlat_rectangle(lat0: float, lon0: float, height_m: float, width_m: float) -> list:
+    """(lat, lon) corners of a rectangle in latitude and longitude whose western edge is
+    ``height_m`` long and southern edge ``width_m`` long, built without the package.
+
+    The western edge is a meridian (a geodesic: ``pyproj.Geod.fwd`` due north); the
+    southern edge is the parallel ``lat0``, whose length for a longitude step ``dl`` is
+    ``N cos(lat0) dl`` with ``N = a / sqrt(1 - e^2 sin^2 lat0)``, the prime-vertical radius.
+    """
+    geod = pyproj.Geod(ellps="WGS84")
+    _, lat1, _ = geod.fwd(lon0, lat0, 0.0, height_m)
+    phi = np.radians(lat0)
+    n_radius = geod.a / np.sqrt(1 - geod.es * np.sin(phi) ** 2)
+    lon1 = lon0 + np.degrees(width_m / (n_radius * np.cos(phi)))
+    return [(lat0, lon0), (lat1, lon0), (lat1, lon1), (lat0, lon1)]
+
+
+@pytest.mark.parametrize("lat0", [0.0, 30.0, 53.28, 60.0, -45.0])
+def test_a_lon_lat_rectangle_gets_its_full_lattice(lat0):
+    # Sides of 24.5 and 39.5 spacings: by hand, floor(24.5) + 1 = 25 rows and
+    # floor(39.5) + 1 = 40 columns, every one of them inside; the first column lies on
+    # the western meridian, which leans in the local projection (meridians converge).
+    dy, dx = 23.0, 25.0
+    corners = _lonlat_rectangle(lat0, -9.06, 24.5 * dy, 39.5 * dx)
+    grid = waypoint_grid(SurveyPolygon.from_latlon(corners), dy, dx)
+    assert grid.n_points == 25 * 40
+    assert _cells(grid) == [(r, c) for r in range(25) for c in range(40)]
+
+
+@pytest.mark.parametrize(
+    "lat0, lon0, height_m, width_m, dy, dx, rows, cols",
+    [
+        # The issue's cases: 552 m x 897 m on the equator at 23 m (24 and 39 spacings: every
+        # side on the lattice, 25 x 40 = 1000 points), 560 m x 985 m near Galway at 23 m x
+        # 25 m (floor(24.3) + 1 = 25 rows, floor(39.4) + 1 = 40 columns).
+        (0.0, 10.0, 552.0, 897.0, 23.0, 23.0, 25, 40),
+        (53.2781933786, -9.0671226391, 560.0, 985.0, 23.0, 25.0, 25, 40),
+    ],
+)
+def test_issue_rectangles_are_not_ragged(lat0, lon0, height_m, width_m, dy, dx, rows, cols):
+    grid = waypoint_grid(SurveyPolygon.from_latlon(_lonlat_rectangle(lat0, lon0, height_m, width_m)), dy, dx)
+    assert grid.n_points == rows * cols
+
+
+def test_boundary_tolerance_is_settable():
+    # A meridian edge leans by about 6 cm over 560 m near Galway: a 1 micrometre
+    # tolerance loses part of the first column, the default keeps it all.
+    corners = _lonlat_rectangle(53.2781933786, -9.0671226391, 560.0, 985.0)
+    polygon = SurveyPolygon.from_latlon(corners)
+    assert waypoint_grid(polygon, 23, 25, tolerance_m=1e-6).n_points < 1000
+    assert waypoint_grid(polygon, 23, 25).n_points == 1000
+    assert boundary_tolerance(23, 25) == pytest.approx(0.115)
+    with pytest.raises(ValueError, match="tolerance_m must be positive and finite, got 0"):
+        waypoint_grid(polygon, 23, 25, tolerance_m=0)
