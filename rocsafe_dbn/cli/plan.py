@@ -48,7 +48,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("-o", "--output", metavar="ROUTES.geojson", help="write waypoints, depot and routes as GeoJSON")
     parser.add_argument("--csv", metavar="ROUTES.csv", help="write the routes stop by stop as CSV")
     parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
+    parser.add_argument("--wpl", metavar="DIR",
+                        help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
     parser.add_argument("--altitude", type=float, default=30.0, metavar="M", help="mission altitude above home (default 30 m)")
+    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
+                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
     parser.add_argument("--map", metavar="PLAN.html", help="write an interactive HTML map")
     parser.add_argument("--png", metavar="PLAN.png", help="write a static PNG map")
     parser.add_argument("--polygon", metavar="POLYGON.geojson", help="polygon to draw on the maps")
@@ -109,8 +113,10 @@ def run(args: argparse.Namespace) -> int:
     grid = read_points_geojson(args.points)
     if grid.n_points == 0:
         raise ValueError(f"{args.points} holds no waypoints")
-    if (args.qgc or args.map) and grid.lonlat is None:
-        raise ValueError("--qgc and --map need WGS84 (lat/lon) points, got planar ones")
+    if (args.qgc or args.wpl or args.map) and grid.lonlat is None:
+        raise ValueError("--qgc, --wpl and --map need WGS84 (lat/lon) points, got planar ones")
+    if not args.altitude > 0:
+        raise ValueError(f"--altitude must be positive (metres above home), got {args.altitude}")
     polygon = None
     if args.polygon:
         from rocsafe_dbn.survey.polygon import CRS, read_polygon_geojson
@@ -139,7 +145,13 @@ def run(args: argparse.Namespace) -> int:
     if args.csv:
         route_export.write_routes_csv(args.csv, plan, problem, grid)
     if args.qgc:
-        route_export.write_qgc_plans(args.qgc, plan, problem, grid, altitude_m=args.altitude)
+        route_export.write_qgc_plans(
+            args.qgc, plan, problem, grid, altitude_m=args.altitude, home_altitude_m=args.home_altitude
+        )
+    if args.wpl:
+        route_export.write_wpl_files(
+            args.wpl, plan, problem, grid, altitude_m=args.altitude, home_altitude_m=args.home_altitude
+        )
     if args.map or args.png:
         from rocsafe_dbn.survey import maps
 

@@ -1,4 +1,5 @@
-"""Plan exports: GeoJSON (waypoints, depot, one LineString per drone), CSV, QGroundControl ``.plan``.
+"""Plan exports: GeoJSON (waypoints, depot, one LineString per drone), CSV, QGroundControl
+``.plan`` and MAVLink waypoint files (``QGC WPL 110``).
 
 Coordinates: for a WGS84 grid, ``[lon, lat]`` (RFC 7946 order) in GeoJSON and
 ``lon,lat`` columns in CSV; for a planar grid, local ``[x, y]`` metres and ``x,y``
@@ -10,12 +11,25 @@ Each drone flies from its own depot (``SurveyProblem.depots``; the shared depot 
 given per drone): routes, CSV rows and missions start and end there, and the GeoJSON
 has one depot Point per distinct depot (``drones``: who flies from it).
 
-QGroundControl plan (``fileType: "Plan"``, ``version: 1``): one mission per sortie,
-since batteries are swapped on the ground. Items, all ``SimpleItem``:
-``MAV_CMD_NAV_TAKEOFF`` (22) at the drone's depot (also its ``plannedHomePosition``), ``MAV_CMD_NAV_WAYPOINT`` (16) at every
+Missions (both formats): one per sortie, since batteries are swapped on the ground. Items:
+``MAV_CMD_NAV_TAKEOFF`` (22) at the drone's depot, ``MAV_CMD_DO_CHANGE_SPEED`` (178: the
+drone's planned ground speed, so that the flight times and battery margins of the plan
+hold rather than the vehicle's default speed), ``MAV_CMD_NAV_WAYPOINT`` (16) at every
 waypoint with the sample time as hold time (param 1), ``MAV_CMD_NAV_RETURN_TO_LAUNCH``
-(20). Altitudes are relative to home (``frame`` 3, ``MAV_FRAME_GLOBAL_RELATIVE_ALT``).
-A drone with one sortie gets ``drone{k}.plan``; with several, ``drone{k}_sortie{j}.plan``.
+(20). Navigation items use ``frame`` 3 (``MAV_FRAME_GLOBAL_RELATIVE_ALT``, altitude above
+home); the speed change and the return use ``frame`` 2 (``MAV_FRAME_MISSION``), as
+QGroundControl writes them. The home position is the drone's depot at ``home_altitude_m``
+(metres above mean sea level).
+
+* QGroundControl plan (``fileType: "Plan"``, ``version: 1``): ``SimpleItem`` items, the
+  home as ``plannedHomePosition``; ``drone{k}.plan`` for a drone with one sortie,
+  ``drone{k}_sortie{j}.plan`` with several.
+* WPL 110 (the plain-text mission format of ArduPilot's and other ground stations'
+  tools): a ``QGC WPL 110`` header, then one tab-separated line per item, ``seq current
+  frame command p1 p2 p3 p4 lat lon alt autocontinue``; line 0 is the home position
+  (``frame`` 0, ``MAV_FRAME_GLOBAL``, altitude above mean sea level, ``current`` 1), the
+  items above follow from ``seq`` 1. Coordinates are written in full (shortest
+  round-trip repr of the float). ``drone{k}.waypoints`` / ``drone{k}_sortie{j}.waypoints``.
 """
 
 from __future__ import annotations
@@ -32,24 +46,31 @@ from rocsafe_dbn.survey.grid import WaypointGrid
 from rocsafe_dbn.survey.routing.plan import RoutePlan, SurveyProblem
 
 __all__ = [
+    "MAV_CMD_DO_CHANGE_SPEED",
     "MAV_CMD_NAV_RETURN_TO_LAUNCH",
     "MAV_CMD_NAV_TAKEOFF",
     "MAV_CMD_NAV_WAYPOINT",
     "depot_output_coordinates",
     "qgc_mission",
     "routes_to_geojson",
+    "wpl_mission",
     "write_qgc_plans",
     "write_routes_csv",
     "write_routes_geojson",
+    "write_wpl_files",
 ]
 
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_CHANGE_SPEED = 178
+_MAV_FRAME_GLOBAL = 0
 _MAV_FRAME_MISSION = 2
 _MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 _MAV_AUTOPILOT_PX4 = 12
 _MAV_TYPE_QUADROTOR = 2
+_SPEED_TYPE_GROUND = 1  # DO_CHANGE_SPEED param 1: the plan's speeds are over the ground
+_NO_CHANGE = -1  # DO_CHANGE_SPEED param 3 (throttle): leave it alone
 
 
 def _check(grid: WaypointGrid, problem: SurveyProblem) -> None:
@@ -190,18 +211,25 @@ def write_routes_csv(
                         writer.writerow([route.drone, j, step, kind, w, int(r), int(c), *out[w].tolist()])
 
 
-def _item(seq: int, command: int, frame: int, params: list, altitude: float | None) -> dict[str, Any]:
-    item: dict[str, Any] = {
-        "autoContinue": True,
-        "command": command,
-        "doJumpId": seq,
-        "frame": frame,
-        "params": params,
-        "type": "SimpleItem",
-    }
-    if altitude is not None:
-        item.update({"AMSLAltAboveTerrain": None, "Altitude": altitude, "AltitudeMode": 1})
-    return item
+def _mission_items(
+    lonlat: np.ndarray, home_lonlat: tuple[float, float], altitude_m: float, speed_m_s: float, hold_s: float
+) -> list[tuple[int, int, list[float]]]:
+    """``(command, frame, params)`` of one sortie's mission items (home excluded); params
+    are the 7 MAVLink parameters, ``lat, lon, alt`` in 5-7."""
+    if not altitude_m > 0:
+        raise ValueError(f"altitude must be positive (metres above home), got {altitude_m!r}")
+    if not speed_m_s > 0:
+        raise ValueError(f"speed must be positive (metres per second), got {speed_m_s!r}")
+    lon0, lat0 = home_lonlat
+    items = [
+        (MAV_CMD_NAV_TAKEOFF, _MAV_FRAME_GLOBAL_RELATIVE_ALT, [0.0, 0.0, 0.0, 0.0, lat0, lon0, altitude_m]),
+        (MAV_CMD_DO_CHANGE_SPEED, _MAV_FRAME_MISSION,
+         [_SPEED_TYPE_GROUND, speed_m_s, _NO_CHANGE, 0.0, 0.0, 0.0, 0.0]),
+    ]
+    for lon, lat in np.asarray(lonlat, dtype=float).reshape(-1, 2).tolist():
+        items.append((MAV_CMD_NAV_WAYPOINT, _MAV_FRAME_GLOBAL_RELATIVE_ALT, [hold_s, 0.0, 0.0, 0.0, lat, lon, altitude_m]))
+    items.append((MAV_CMD_NAV_RETURN_TO_LAUNCH, _MAV_FRAME_MISSION, [0.0] * 7))
+    return items
 
 
 def qgc_mission(
@@ -210,6 +238,7 @@ def qgc_mission(
     altitude_m: float,
     cruise_speed_m_s: float,
     hold_s: float,
+    home_altitude_m: float = 0.0,
 ) -> dict[str, Any]:
     """A QGroundControl plan document for one sortie.
 
@@ -222,24 +251,28 @@ def qgc_mission(
     altitude_m:
         Flight altitude above home, metres (> 0).
     cruise_speed_m_s:
-        The drone's speed (QGC's ``cruiseSpeed`` and ``hoverSpeed``).
+        The drone's planned speed: the ``MAV_CMD_DO_CHANGE_SPEED`` item, and QGC's
+        ``cruiseSpeed`` and ``hoverSpeed`` (its defaults for time estimates).
     hold_s:
         Hold time at every waypoint (the sample time).
+    home_altitude_m:
+        Altitude of the home position above mean sea level, metres.
     """
-    if not altitude_m > 0:
-        raise ValueError(f"altitude must be positive (metres above home), got {altitude_m!r}")
     lon0, lat0 = home_lonlat
-    items = [
-        _item(1, MAV_CMD_NAV_TAKEOFF, _MAV_FRAME_GLOBAL_RELATIVE_ALT,
-              [0, 0, 0, None, lat0, lon0, altitude_m], altitude_m)
-    ]
-    for lon, lat in np.asarray(lonlat, dtype=float).tolist():
-        items.append(
-            _item(len(items) + 1, MAV_CMD_NAV_WAYPOINT, _MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                  [hold_s, 0, 0, None, lat, lon, altitude_m], altitude_m)
-        )
-    items.append(_item(len(items) + 1, MAV_CMD_NAV_RETURN_TO_LAUNCH, _MAV_FRAME_MISSION,
-                       [0, 0, 0, 0, 0, 0, 0], None))
+    items: list[dict[str, Any]] = []
+    for command, frame, params in _mission_items(lonlat, home_lonlat, altitude_m, cruise_speed_m_s, hold_s):
+        item: dict[str, Any] = {
+            "autoContinue": True,
+            "command": command,
+            "doJumpId": len(items) + 1,
+            "frame": frame,
+            "params": params,
+            "type": "SimpleItem",
+        }
+        if frame == _MAV_FRAME_GLOBAL_RELATIVE_ALT:
+            # QGC's own fields for a navigation item: altitude relative to home (mode 1).
+            item.update({"AMSLAltAboveTerrain": None, "Altitude": altitude_m, "AltitudeMode": 1})
+        items.append(item)
     return {
         "fileType": "Plan",
         "version": 1,
@@ -253,10 +286,67 @@ def qgc_mission(
             "globalPlanAltitudeMode": 1,
             "cruiseSpeed": cruise_speed_m_s,
             "hoverSpeed": cruise_speed_m_s,
-            "plannedHomePosition": [lat0, lon0, 0],
+            "plannedHomePosition": [lat0, lon0, float(home_altitude_m)],
             "items": items,
         },
     }
+
+
+def _number(value: float) -> str:
+    # Integers as integers (command-like params read better), others in full precision.
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e15 else repr(float(value))
+
+
+def wpl_mission(
+    lonlat: np.ndarray,
+    home_lonlat: tuple[float, float],
+    altitude_m: float,
+    speed_m_s: float,
+    hold_s: float,
+    home_altitude_m: float = 0.0,
+) -> str:
+    """The ``QGC WPL 110`` text of one sortie (see the module docstring).
+
+    Parameters are those of :func:`qgc_mission`.
+    """
+    lon0, lat0 = home_lonlat
+    lines = ["QGC WPL 110"]
+    home = [0.0, 0.0, 0.0, 0.0, lat0, lon0, float(home_altitude_m)]
+    rows = [(MAV_CMD_NAV_WAYPOINT, _MAV_FRAME_GLOBAL, home)]
+    rows += _mission_items(lonlat, home_lonlat, altitude_m, speed_m_s, hold_s)
+    for seq, (command, frame, params) in enumerate(rows):
+        fields = [seq, 1 if seq == 0 else 0, frame, command]
+        lines.append("\t".join([*map(str, fields), *map(_number, params), "1"]))
+    return "\n".join(lines) + "\n"
+
+
+def _write_missions(
+    directory: str | PathLike[str],
+    plan: RoutePlan,
+    problem: SurveyProblem,
+    grid: WaypointGrid,
+    altitude_m: float,
+    home_altitude_m: float,
+    suffix: str,
+    render,
+) -> list[Path]:
+    _check(grid, problem)
+    if grid.lonlat is None:
+        raise ValueError("mission files need a WGS84 (lat/lon) grid, got a planar one")
+    if not (isinstance(home_altitude_m, (int, float)) and np.isfinite(home_altitude_m)):
+        raise ValueError(f"home altitude must be a finite number of metres, got {home_altitude_m!r}")
+    folder = Path(directory)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for route in plan.routes:
+        spec = problem.drones[route.drone]
+        home = depot_output_coordinates(grid, problem, route.drone)
+        for j, sortie in enumerate(route.sorties):
+            stem = f"drone{route.drone}" if len(route.sorties) == 1 else f"drone{route.drone}_sortie{j}"
+            text = render(grid.lonlat[sortie], home, altitude_m, spec.speed_m_s, spec.sample_time_s, home_altitude_m)
+            (folder / f"{stem}{suffix}").write_text(text, encoding="utf-8")
+            written.append(folder / f"{stem}{suffix}")
+    return written
 
 
 def write_qgc_plans(
@@ -265,9 +355,11 @@ def write_qgc_plans(
     problem: SurveyProblem,
     grid: WaypointGrid,
     altitude_m: float = 30.0,
+    home_altitude_m: float = 0.0,
 ) -> list[Path]:
     """Write one QGroundControl ``.plan`` per drone sortie into ``directory`` (created);
-    each mission's home, take-off and return point is that drone's depot.
+    each mission's home, take-off and return point is that drone's depot, at
+    ``home_altitude_m`` above mean sea level.
 
     Returns the paths written, in drone then sortie order.
 
@@ -276,18 +368,29 @@ def write_qgc_plans(
     ValueError
         For a planar grid (QGroundControl needs latitude and longitude).
     """
-    _check(grid, problem)
-    if grid.lonlat is None:
-        raise ValueError("QGroundControl plans need a WGS84 (lat/lon) grid, got a planar one")
-    folder = Path(directory)
-    folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for route in plan.routes:
-        spec = problem.drones[route.drone]
-        home = depot_output_coordinates(grid, problem, route.drone)
-        for j, sortie in enumerate(route.sorties):
-            name = f"drone{route.drone}.plan" if len(route.sorties) == 1 else f"drone{route.drone}_sortie{j}.plan"
-            doc = qgc_mission(grid.lonlat[sortie], home, altitude_m, spec.speed_m_s, spec.sample_time_s)
-            (folder / name).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-            written.append(folder / name)
-    return written
+
+    def render(*args) -> str:
+        return json.dumps(qgc_mission(*args), indent=2) + "\n"
+
+    return _write_missions(directory, plan, problem, grid, altitude_m, home_altitude_m, ".plan", render)
+
+
+def write_wpl_files(
+    directory: str | PathLike[str],
+    plan: RoutePlan,
+    problem: SurveyProblem,
+    grid: WaypointGrid,
+    altitude_m: float = 30.0,
+    home_altitude_m: float = 0.0,
+) -> list[Path]:
+    """Write one ``QGC WPL 110`` waypoint file per drone sortie into ``directory``
+    (created), named as the ``.plan`` files with the suffix ``.waypoints``.
+
+    Returns the paths written, in drone then sortie order.
+
+    Raises
+    ------
+    ValueError
+        For a planar grid (the format needs latitude and longitude).
+    """
+    return _write_missions(directory, plan, problem, grid, altitude_m, home_altitude_m, ".waypoints", wpl_mission)

@@ -12,12 +12,11 @@ from rocsafe_dbn.survey.grid import waypoint_grid
 from rocsafe_dbn.survey.points_io import write_points_geojson
 from rocsafe_dbn.survey.polygon import SurveyPolygon
 from rocsafe_dbn.survey.route_export import (
-    MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    MAV_CMD_NAV_TAKEOFF,
-    MAV_CMD_NAV_WAYPOINT,
+    depot_output_coordinates,
     routes_to_geojson,
     write_qgc_plans,
     write_routes_csv,
+    write_wpl_files,
 )
 from rocsafe_dbn.survey.routing import Method, SurveyProblem, plan_routes
 
@@ -29,7 +28,7 @@ RING = [(-9.0671, 53.2782), (-9.0656, 53.2782), (-9.0656, 53.27874), (-9.0671, 5
 def wgs84():
     polygon = SurveyPolygon.from_lonlat(RING)
     grid = waypoint_grid(polygon, 23.0, 25.0)
-    battery = DroneSpec(flight_time_s=150.0, recharge_time_s=60.0)
+    battery = DroneSpec(flight_time_s=60.0, recharge_time_s=60.0)  # needs several sorties
     problem = SurveyProblem(grid.xy, grid.xy[0], (battery, DroneSpec()))
     plan = plan_routes(problem, Method.NEAREST)
     return polygon, grid, problem, plan
@@ -59,27 +58,77 @@ def test_csv_rows(wgs84, tmp_path):
     assert sum(r["kind"] == "depot" for r in rows) == 2 * sum(len(r.sorties) for r in plan.routes)
 
 
-def test_qgc_plans_parse_back(wgs84, tmp_path):
+def _expected_items(problem, route, sortie, grid, altitude):
+    """(command, frame, params) of each mission item, written out from the plan by hand:
+    take-off at the depot, the planned ground speed, one waypoint per stop with the
+    sample time as hold, return to launch."""
+    spec = problem.drones[route.drone]
+    lon0, lat0 = depot_output_coordinates(grid, problem, route.drone)
+    items = [(22, 3, [0, 0, 0, 0, lat0, lon0, altitude]), (178, 2, [1, spec.speed_m_s, -1, 0, 0, 0, 0])]
+    for lon, lat in grid.lonlat[sortie].tolist():
+        items.append((16, 3, [spec.sample_time_s, 0, 0, 0, lat, lon, altitude]))
+    items.append((20, 2, [0, 0, 0, 0, 0, 0, 0]))
+    return items
+
+
+def test_qgc_plans_follow_the_documented_file_format(wgs84, tmp_path):
+    # QGroundControl's plan file format (docs: "Plan File Format"): a JSON object with
+    # fileType "Plan", version 1, groundStation, mission, geoFence, rallyPoints; the mission
+    # has version 2, firmwareType, vehicleType, cruiseSpeed, hoverSpeed,
+    # plannedHomePosition [lat, lon, alt AMSL] and items; a SimpleItem has type,
+    # autoContinue, command, doJumpId, frame and 7 params.
     _, grid, problem, plan = wgs84
-    paths = write_qgc_plans(tmp_path / "qgc", plan, problem, grid, altitude_m=25.0)
-    assert len(paths) == sum(len(r.sorties) for r in plan.routes)
+    paths = write_qgc_plans(tmp_path / "qgc", plan, problem, grid, altitude_m=25.0, home_altitude_m=12.5)
     sorties = [(r, s) for r in plan.routes for s in r.sorties]
+    assert len(paths) == len(sorties) and len(sorties) > len(plan.routes)  # the battery drone recharges
     for path, (route, sortie) in zip(paths, sorties):
         doc = json.loads(path.read_text())
+        assert set(doc) == {"fileType", "version", "groundStation", "mission", "geoFence", "rallyPoints"}
         assert (doc["fileType"], doc["version"], doc["groundStation"]) == ("Plan", 1, "QGroundControl")
-        assert "geoFence" in doc and "rallyPoints" in doc
         mission = doc["mission"]
-        items = mission["items"]
-        assert len(items) == len(sortie) + 2
-        commands = [it["command"] for it in items]
-        assert commands == [MAV_CMD_NAV_TAKEOFF] + [MAV_CMD_NAV_WAYPOINT] * len(sortie) + [MAV_CMD_NAV_RETURN_TO_LAUNCH]
-        assert all(it["type"] == "SimpleItem" for it in items)
-        latlon = np.array([it["params"][4:6] for it in items[1:-1]])
-        assert np.allclose(latlon, grid.lonlat[sortie][:, ::-1])  # params are lat, lon
-        assert all(it["params"][6] == 25.0 for it in items[:-1])
-        assert mission["plannedHomePosition"][:2] == pytest.approx(grid.lonlat[0][::-1].tolist())
+        assert {"version", "firmwareType", "vehicleType", "cruiseSpeed", "hoverSpeed",
+                "plannedHomePosition", "items"} <= set(mission)
+        assert mission["version"] == 2
+        lon0, lat0 = depot_output_coordinates(grid, problem, route.drone)
+        assert mission["plannedHomePosition"] == [lat0, lon0, 12.5]
         assert mission["cruiseSpeed"] == problem.drones[route.drone].speed_m_s
-        assert {"vehicleType", "firmwareType", "hoverSpeed"} <= set(mission)
+        items = mission["items"]
+        for number, item in enumerate(items, start=1):
+            assert item["type"] == "SimpleItem" and item["autoContinue"] is True
+            assert item["doJumpId"] == number and len(item["params"]) == 7
+        got = [(it["command"], it["frame"], it["params"]) for it in items]
+        expected = _expected_items(problem, route, sortie, grid, 25.0)
+        assert [g[:2] for g in got] == [e[:2] for e in expected]
+        np.testing.assert_allclose([g[2] for g in got], [e[2] for e in expected], rtol=0, atol=1e-9)
+
+
+def test_wpl_files_load_in_pymavlink(wgs84, tmp_path):
+    from pymavlink import mavwp
+
+    _, grid, problem, plan = wgs84
+    paths = write_wpl_files(tmp_path / "wpl", plan, problem, grid, altitude_m=25.0, home_altitude_m=12.5)
+    sorties = [(r, s) for r in plan.routes for s in r.sorties]
+    assert len(paths) == len(sorties)
+    for path, (route, sortie) in zip(paths, sorties):
+        text = path.read_text()
+        assert text.startswith("QGC WPL 110\n")
+        loader = mavwp.MAVWPLoader()
+        assert loader.load(str(path)) == len(sortie) + 4  # home, take-off, speed, waypoints, return
+        points = [loader.wp(i) for i in range(loader.count())]
+        assert [p.seq for p in points] == list(range(len(points)))
+        home = points[0]
+        lon0, lat0 = depot_output_coordinates(grid, problem, route.drone)
+        assert (home.frame, home.command, home.current) == (0, 16, 1)
+        assert abs(home.x - lat0) <= 1e-7 and abs(home.y - lon0) <= 1e-7 and home.z == 12.5
+        expected = _expected_items(problem, route, sortie, grid, 25.0)
+        assert [(p.command, p.frame) for p in points[1:]] == [e[:2] for e in expected]
+        assert all(p.current == 0 and p.autocontinue == 1 for p in points[1:])
+        for p, (_, _, params) in zip(points[1:], expected):
+            assert [p.param1, p.param2, p.param3, p.param4] == pytest.approx(params[:4], abs=1e-9)
+            assert abs(p.x - params[4]) <= 1e-7 and abs(p.y - params[5]) <= 1e-7 and p.z == params[6]
+        # The waypoints in order are the sortie's, at the plan's coordinates.
+        stops = np.array([(p.y, p.x) for p in points if p.command == 16][1:])
+        np.testing.assert_allclose(stops, grid.lonlat[sortie], rtol=0, atol=1e-7)
 
 
 def test_maps_are_written(wgs84, tmp_path):
@@ -100,6 +149,7 @@ def test_cli_plan_json_and_files(wgs84, tmp_path, capsys):
     code = main([
         "plan", str(tmp_path / "pts.geojson"), "--drone-config", str(config), "--method", "nearest",
         "--json", "-o", str(tmp_path / "r.geojson"), "--qgc", str(tmp_path / "qgc"),
+        "--wpl", str(tmp_path / "wpl"), "--home-altitude", "8",
         "--png", str(tmp_path / "p.png"), "--map", str(tmp_path / "p.html"),
         "--depot", f"{grid.lonlat[0][1]},{grid.lonlat[0][0]}",
     ])
@@ -111,6 +161,9 @@ def test_cli_plan_json_and_files(wgs84, tmp_path, capsys):
     for name in ("r.geojson", "p.png", "p.html"):
         assert (tmp_path / name).exists()
     assert any((tmp_path / "qgc").glob("drone1*.plan"))
+    assert sorted(p.stem for p in (tmp_path / "wpl").glob("*.waypoints")) == sorted(
+        p.stem for p in (tmp_path / "qgc").glob("*.plan")
+    )
 
 
 def test_cli_solver_table(wgs84, tmp_path, capsys):
