@@ -1,12 +1,16 @@
-"""Exact inference on declared 2-TBNs: the generic filter and the grid fast paths.
+"""Inference on declared 2-TBNs: the generic exact filter (single and batched over runs), the
+grid fast paths, the filter choice, and forward sampling.
 
-Imports nothing from ``strategies`` or the simulator (STYLE 1).
+Imports nothing from ``strategies`` or the simulator.
 """
 
+from rocsafe_dbn.inference.batch import BatchExactFilter
+from rocsafe_dbn.inference.choice import FilterKind, filter_kind
 from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator
 from rocsafe_dbn.inference.exact import ExactFilter
 from rocsafe_dbn.inference.grid import BatchGridFilter, GridFilter
 from rocsafe_dbn.inference.occupancy import BatchOccupancyFilter
+from rocsafe_dbn.inference.sampling import ForwardSampler
 
-__all__ = ["BatchGridFilter", "BatchOccupancyFilter", "CompiledModel", "ExactFilter", "GridFilter",
-           "TransitionOperator"]
+__all__ = ["BatchExactFilter", "BatchGridFilter", "BatchOccupancyFilter", "CompiledModel", "ExactFilter",
+           "FilterKind", "ForwardSampler", "GridFilter", "TransitionOperator", "filter_kind"]

@@ -64,6 +64,17 @@ class TransitionOperator:
             belief = np.einsum(self.forward_spec, belief, *self.factors, optimize=True)
         return belief
 
+    def forward_batch(self, beliefs: np.ndarray) -> np.ndarray:
+        """:meth:`forward` of many beliefs at once: axis 0 indexes them, ``(R, *shape)``."""
+        for axis, matrix in self.sparse:
+            beliefs = apply_along_axis(matrix, beliefs, axis + 1)
+        if self.factors:
+            inputs, output = self.forward_spec.split("->")
+            first, *rest = inputs.split(",")
+            spec = ",".join(["..." + first, *rest]) + "->..." + output
+            beliefs = np.einsum(spec, beliefs, *self.factors, optimize=True)
+        return beliefs
+
     def backward(self, message: np.ndarray) -> np.ndarray:
         if self.factors:
             message = np.einsum(self.backward_spec, message, *self.factors, optimize=True)

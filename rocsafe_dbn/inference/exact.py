@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator
-from rocsafe_dbn.models.network import TwoTBN
+from rocsafe_dbn.models.network import Hypothesis, TwoTBN
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,10 @@ class ExactFilter:
         Any declared :class:`TwoTBN`.
     initial:
         Optional slice-0 states ``{name: state}`` overriding B0.
+    keep_history:
+        Keep every step's filtered joint and operator, which :meth:`smooth` needs (memory
+        grows with the number of steps: about 2.6 kB per step at 10 x 10). Off by default,
+        so a long search holds one joint only.
 
     Examples
     --------
@@ -67,12 +71,16 @@ class ExactFilter:
     0.6444
     """
 
-    def __init__(self, model: TwoTBN, initial: Mapping[str, int | str] | None = None) -> None:
+    def __init__(self, model: TwoTBN, initial: Mapping[str, int | str] | None = None,
+                 keep_history: bool = False) -> None:
         self.model = model
         self.compiled = CompiledModel(model, initial)
+        self.keep_history = bool(keep_history)
         self._known = self.compiled.initial_known()
         self._joint = self.compiled.prior()
         self._log_evidence = 0.0
+        self._step_count = 0
+        self._last_controls: dict[str, int] | None = None
         self._steps: list[_Step] = []
         self._filtered: list[np.ndarray] = [self._joint]
         self._absent = self.compiled.absent_mask() if model.hypothesis is not None else None
@@ -102,7 +110,7 @@ class ExactFilter:
 
     @property
     def steps(self) -> int:
-        return len(self._steps)
+        return self._step_count
 
     def marginal(self, name: str) -> np.ndarray:
         """Filtered marginal of a hidden variable (one-hot for a known one)."""
@@ -169,14 +177,59 @@ class ExactFilter:
         self._joint = updated / total
         self._known = now
         self._log_evidence += np.log(total)
-        self._steps.append(_Step(operator, likelihood, controls_index))
-        self._filtered.append(self._joint)
+        self._step_count += 1
+        self._last_controls = controls_index
+        if self.keep_history:
+            self._steps.append(_Step(operator, likelihood, controls_index))
+            self._filtered.append(self._joint)
         return float(np.log(total))
 
     def update(self, cell: int | tuple[int, int], reading: int, agent: int = 0) -> float:
         """Search-model shorthand: agent ``agent`` moves to ``cell`` and reads ``reading``."""
         controls, evidence = search_inputs(self.model, cell, reading, agent, self._known)
         return self.step(controls, evidence)
+
+    # ---- the sequential search ----------------------------------------------------------
+
+    @property
+    def most_probable_cell(self) -> int:
+        """The most probable target state other than ``absent`` (ties: the lowest index)."""
+        belief = self.belief.copy()
+        belief[self._hypothesis().absent] = -np.inf
+        return int(np.argmax(belief))
+
+    def exclude(self, state: int) -> None:
+        """Condition on "no target in ``state``" of the hypothesis variable (the sequential
+        search's restart after a found cell); the evidence becomes ``P(e, not there)``."""
+        hypothesis = self._hypothesis()
+        name = hypothesis.variables[0]
+        if len(hypothesis.variables) != 1:
+            raise ValueError("exclude() needs a hypothesis on one variable")
+        keep = np.arange(self.compiled.cards[name]) != int(state)
+        shape = [1] * self._joint.ndim
+        axis = self.compiled.axis(name)
+        shape[axis] = len(keep)
+        updated = self._joint * keep.reshape(shape)
+        total = float(updated.sum())
+        if not total > 0:
+            raise ValueError(f"excluding state {state} leaves no probability")
+        self._joint = updated / total
+        self._log_evidence += np.log(total)
+
+    def predicted_belief(self) -> np.ndarray:
+        """The hypothesis variable one step ahead, ``P(X_{t+1} | e_1:t)``, under the last
+        controls (for a static target, :attr:`belief`): what a strategy chooses from."""
+        name = self._hypothesis().variables[0]
+        if self._last_controls is None and self.compiled.controls:
+            return self.belief
+        joint = self.predict(1)
+        axis = self.compiled.axis(name)
+        return joint.sum(axis=tuple(i for i in range(joint.ndim) if i != axis))
+
+    def _hypothesis(self) -> Hypothesis:
+        if self.model.hypothesis is None:
+            raise ValueError(f"model {self.model.name!r} declares no hypothesis (target present/absent)")
+        return self.model.hypothesis
 
     # ---- prediction and smoothing -------------------------------------------------------
 
@@ -190,21 +243,27 @@ class ExactFilter:
             raise ValueError(f"k must be a non-negative integer, got {k!r}")
         if controls is not None and len(controls) != k:
             raise ValueError(f"{len(controls)} control settings given for {k} steps")
-        if k and controls is None and not self._steps and self.compiled.controls:
+        if k and controls is None and self._last_controls is None and self.compiled.controls:
             raise ValueError("no step taken yet: give the future controls explicitly")
         joint, known = self._joint, self._known
         for i in range(k):
             if controls is not None:
                 index = self.compiled.controls_index(controls[i])
             else:
-                index = self._steps[-1].controls if self._steps else {}
+                index = self._last_controls or {}
             now = self.compiled.advance_known(known, index)
             joint = self.compiled.transition(known, now).forward(joint)
             known = now
         return joint / joint.sum()
 
     def smooth(self) -> list[np.ndarray]:
-        """Forward-backward: ``P(X_s | e_1:t)`` over the tracked variables for ``s = 0..t``."""
+        """Forward-backward: ``P(X_s | e_1:t)`` over the tracked variables for ``s = 0..t``.
+
+        Needs the filter built with ``keep_history=True``.
+        """
+        if not self.keep_history:
+            raise ValueError("smoothing needs the filtered history: build the filter with "
+                             "ExactFilter(model, keep_history=True)")
         message = np.ones(self.compiled.shape)
         smoothed = [self._filtered[-1]]
         for s in range(len(self._steps) - 1, -1, -1):

@@ -7,8 +7,9 @@ CPD types, so the inference code never special-cases a variant.
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse
@@ -16,14 +17,17 @@ import scipy.sparse
 from rocsafe_dbn.models.cpds import (
     CPD,
     BinarySensorCPD,
+    DistinctCellCPD,
     OccupancySensorCPD,
     StaticCPD,
     SwitchCPD,
+    SwitchedSensorCPD,
     TabularCPD,
     TransitionCPD,
 )
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.network import Hypothesis, SearchLayout, TwoTBN
+from rocsafe_dbn.models.sensors import BinarySensor
 from rocsafe_dbn.models.variables import Role, Variable, previous
 
 ABSENT = "absent"
@@ -35,26 +39,6 @@ class PriorShape(enum.Enum):
 
     UNIFORM = "uniform"
     GAUSSIAN = "gaussian"
-
-
-@dataclass(frozen=True)
-class BinarySensor:
-    """A binary detector's rates: ``fpr = P(1 | no target in the cell)``, ``fnr = P(0 | target)``."""
-
-    fpr: float
-    fnr: float
-
-    def __post_init__(self) -> None:
-        for name in ("fpr", "fnr"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.floating)) and 0.0 <= float(value) <= 1.0):
-                raise ValueError(f"sensor {name} must be a probability in [0, 1], got {value!r}")
-        if self.fpr + self.fnr >= 1.0:
-            # Then a reading of 1 is no evidence for the target (or evidence against it).
-            raise ValueError(
-                f"sensor with fpr={self.fpr} and fnr={self.fnr} is uninformative or inverted: "
-                "fpr + fnr must be < 1"
-            )
 
 
 @dataclass(frozen=True)
@@ -211,21 +195,8 @@ def joint_targets_model(
     states = tuple(grid.cell_label(i) for i in range(n)) + (ABSENT,)
     names = tuple(f"Target_{j + 1}" for j in range(k))
     variables = [Variable(name, states) for name in names]
-    initial: list[CPD] = []
-    for j, name in enumerate(names):
-        parents = names[:j]
-        table = np.zeros((n + 1,) + (n + 1,) * j)
-        for earlier in np.ndindex(*((n + 1,) * j)):
-            taken = {s for s in earlier if s != n}
-            free = [c for c in range(n) if c not in taken]
-            column = np.zeros(n + 1)
-            if free:
-                column[free] = p_present / len(free)
-                column[n] = 1.0 - p_present
-            else:
-                column[n] = 1.0
-            table[(slice(None),) + earlier] = column
-        initial.append(TabularCPD(name, parents, table))
+    initial: list[CPD] = [DistinctCellCPD(name, names[:j], n_cells=n, p_present=p_present)
+                          for j, name in enumerate(names)]
     transition: list[CPD] = [StaticCPD(name, (previous(name),)) for name in names]
     agent_variables, agent_initial, agent_transition, layout = _agents(
         grid, [sensor], [start], targets=names, target_card=n + 1
@@ -274,15 +245,187 @@ def occupancy_model(
     )
 
 
-def _agents(
+def world_model(
+    grid: Grid,
+    sensors: Sequence[Any],
+    targets: int = 1,
+    *,
+    motion: RandomWalk | None = None,
+    starts: Sequence[int] | None = None,
+) -> TwoTBN:
+    """The truth of a simulated search: ``targets`` targets, every one present, in distinct
+    cells drawn uniformly, static or each moving by ``motion``, read by one sensor per agent.
+
+    ``sensors`` are :class:`BinarySensor` (the true rates) or
+    :class:`~rocsafe_dbn.models.radiation.RadiationSensor` (the physics), one per agent. One
+    target is the variable ``TargetLoc`` (the agents' models use the same name); several are
+    ``Target_1 .. Target_K``. With no target, ``TargetLoc`` is ``absent`` with probability 1.
+    The simulator draws each run by forward-sampling this model.
+
+    >>> world = world_model(Grid.lattice(3, 3), [BinarySensor(0.2, 0.15)], targets=2)
+    >>> world.hypothesis.variables
+    ('Target_1', 'Target_2')
+    """
+    n = grid.n_cells
+    if isinstance(targets, bool) or not isinstance(targets, int) or not 0 <= targets <= n:
+        raise ValueError(f"number of targets must be an integer in 0..{n}, got {targets!r}")
+    names = ("TargetLoc",) if targets <= 1 else tuple(f"Target_{j + 1}" for j in range(targets))
+    states = tuple(grid.cell_label(i) for i in range(n)) + (ABSENT,)
+    variables = [Variable(name, states) for name in names]
+    initial: list[CPD] = [DistinctCellCPD(name, names[:j], n_cells=n, p_present=float(targets > 0))
+                          for j, name in enumerate(names)]
+    if motion is None:
+        transition: list[CPD] = [StaticCPD(name, (previous(name),)) for name in names]
+    else:
+        matrix = motion.matrix(grid)
+        transition = [TransitionCPD(name, (previous(name),), matrix=matrix) for name in names]
+
+    def sensor_cpd(reading: str, location: str, sensor: Any) -> CPD:
+        if isinstance(sensor, BinarySensor):
+            return binary_sensor_cpd(names, n)(reading, location, sensor)
+        from rocsafe_dbn.models.radiation import RadiationSensor, RadiationSensorCPD
+
+        if isinstance(sensor, RadiationSensor):
+            return RadiationSensorCPD(reading, (location, *names), sensor=sensor, cells=grid.coordinates)
+        raise ValueError(f"a world's sensor is a BinarySensor or a RadiationSensor, got {sensor!r}")
+
+    agent_variables, agent_initial, agent_transition, layout = _agents(
+        grid, sensors, starts, targets=names, target_card=n + 1, sensor_cpd=sensor_cpd)
+    return TwoTBN(
+        variables=(*variables, *agent_variables),
+        initial=(*initial, *agent_initial),
+        transition=(*transition, *agent_transition),
+        hypothesis=Hypothesis(names, absent=n),
+        layout=layout,
+        name="world" if motion is None else "world-moving-target",
+    )
+
+
+def noisy_position_model(
+    grid: Grid,
+    sensor: BinarySensor,
+    *,
+    slip: float = 0.2,
+    gps_accuracy: float = 0.8,
+    connectivity: int = 4,
+    p_present: float = 0.5,
+    motion: RandomWalk | None = None,
+    start: int = 0,
+) -> TwoTBN:
+    """A search model in which the drone does not know exactly where it is.
+
+    ``Commanded`` (known: the cell of the last ``move_*`` action) is where the drone was sent;
+    it arrives there with probability ``1 - slip``, else at one of that cell's 4- or
+    8-neighbours, uniformly (``AgentLoc``, hidden; drawn afresh every step, so a hovering
+    drone drifts too). A ``GPSReading`` of its cell is evidence: the true cell with probability
+    ``gps_accuracy``, else a uniform neighbour of it. The target reading is about the cell the
+    drone is really over: ``SensorReading`` has parents ``(AgentLoc, TargetLoc)``.
+
+    The filter then tracks ``AgentLoc x TargetLoc``; strategies see the ``TargetLoc`` marginal
+    and steer by ``Commanded``.
+    """
+    _check_probability("slip", slip)
+    _check_probability("gps_accuracy", gps_accuracy)
+    base = grid_search_model(grid, [sensor], p_present, motion=motion, starts=[start])
+    n = grid.n_cells
+    cells = tuple(grid.cell_label(i) for i in range(n))
+    arrive = _scatter(grid, 1.0 - slip, connectivity)  # (n, n): [arrived, commanded]
+    gps = _scatter(grid, gps_accuracy, connectivity)  # [gps, true cell]
+    start = grid.index(start)
+    by_name = {c.variable: c for c in base.transition}
+    commanded = SwitchCPD("Commanded", ("Action", previous("Commanded")),
+                          sources=by_name["AgentLoc"].sources, constants=by_name["AgentLoc"].constants,
+                          maps=((), ()))
+    transition = [c for c in base.transition if c.variable != "AgentLoc"] + [
+        commanded,
+        TabularCPD("AgentLoc", ("Commanded",), arrive),
+        TabularCPD("GPSReading", ("AgentLoc",), gps),
+    ]
+    initial = [*base.initial, TabularCPD("Commanded", (), _one_hot(n, start))]
+    variables = (*base.variables, Variable("Commanded", cells),
+                 Variable("GPSReading", cells, Role.EVIDENCE))
+    return TwoTBN(variables, tuple(initial), tuple(transition), base.hypothesis, base.layout,
+                  name="search-noisy-position")
+
+
+def _scatter(grid: Grid, p_exact: float, connectivity: int) -> np.ndarray:
+    """``(n, n)`` column-stochastic: from cell ``j``, ``j`` itself with ``p_exact``, else a
+    uniform neighbour (``j`` itself when it has none)."""
+    n = grid.n_cells
+    table = np.zeros((n, n))
+    for j in range(n):
+        neighbours = grid.neighbours(j, connectivity)
+        if len(neighbours):
+            table[j, j] = p_exact
+            table[neighbours, j] = (1.0 - p_exact) / len(neighbours)
+        else:
+            table[j, j] = 1.0
+    return table
+
+
+def battery_search_model(
     grid: Grid,
     sensors: Sequence[BinarySensor],
+    *,
+    drain: float = 0.05,
+    p_present: float = 0.5,
+    motion: RandomWalk | None = None,
+    start: int = 0,
+) -> TwoTBN:
+    """A search model whose detector degrades as its battery runs down.
+
+    ``Battery`` has one state per entry of ``sensors``, from ``level_0`` (empty) to the last
+    (full, where every run starts); each step it drops one level with probability ``drain``
+    (an empty battery stays empty). The reading's rates are those of the current level
+    (:class:`~rocsafe_dbn.models.cpds.SwitchedSensorCPD`), so a weak battery raises ``fnr``
+    without a dense table. The battery is hidden: the filter tracks ``Battery x TargetLoc``.
+    """
+    _check_probability("drain", drain)
+    if len(sensors) < 1:
+        raise ValueError("a battery model needs the sensor rates of at least one battery level")
+    levels = len(sensors)
+    base = grid_search_model(grid, [sensors[-1]], p_present, motion=motion, starts=[start])
+    n = grid.n_cells
+    rows = list(range(levels)) + list(range(levels - 1))
+    cols = list(range(levels)) + list(range(1, levels))
+    data = [1.0] + [1.0 - drain] * (levels - 1) + [drain] * (levels - 1)
+    matrix = scipy.sparse.coo_array((data, (rows, cols)), shape=(levels, levels)).tocsr()
+    sensor = SwitchedSensorCPD("SensorReading", ("Battery", "AgentLoc", "TargetLoc"),
+                               fpr=tuple(s.fpr for s in sensors), fnr=tuple(s.fnr for s in sensors),
+                               match=tuple(range(n)))
+    transition = [c for c in base.transition if c.variable != "SensorReading"] + [
+        TransitionCPD("Battery", (previous("Battery"),), matrix=matrix), sensor]
+    initial = [*base.initial, TabularCPD("Battery", (), _one_hot(levels, levels - 1))]
+    variables = (*base.variables, Variable("Battery", tuple(f"level_{i}" for i in range(levels))))
+    return TwoTBN(variables, tuple(initial), tuple(transition), base.hypothesis, base.layout,
+                  name="search-battery")
+
+
+SensorFactory = Callable[[str, str, Any], CPD]
+
+
+def binary_sensor_cpd(targets: tuple[str, ...], n_cells: int) -> SensorFactory:
+    """A factory of the binary detector's CPD of ``targets`` (SPEC's sensor), for :func:`_agents`."""
+    def make(reading: str, location: str, sensor: Any) -> CPD:
+        return BinarySensorCPD(reading, (location, *targets), fpr=sensor.fpr, fnr=sensor.fnr,
+                               match=tuple(range(n_cells)))
+    return make
+
+
+def _agents(
+    grid: Grid,
+    sensors: Sequence[Any],
     starts: Sequence[int] | None,
     targets: tuple[str, ...],
     target_card: int,
     occupancy: bool = False,
+    sensor_cpd: SensorFactory | None = None,
 ) -> tuple[list[Variable], list[CPD], list[CPD], SearchLayout]:
-    """Per-agent variables and CPDs: location, search status, action and reading."""
+    """Per-agent variables and CPDs: location, search status, action and reading.
+
+    ``sensor_cpd(reading, location, sensor)`` makes each agent's reading CPD; by default the
+    binary detector of ``targets`` with the sensor's ``fpr``/``fnr``.
+    """
     if len(sensors) == 0:
         raise ValueError("a search model needs at least one agent (sensor)")
     starts = list(starts) if starts is not None else [0] * len(sensors)
@@ -328,8 +471,8 @@ def _agents(
             transition.append(OccupancySensorCPD(reading, (loc, *targets), fpr=sensor.fpr,
                                                  fnr=sensor.fnr, cells=tuple(range(n))))
         else:
-            transition.append(BinarySensorCPD(reading, (loc, *targets), fpr=sensor.fpr,
-                                              fnr=sensor.fnr, match=tuple(range(n))))
+            make = sensor_cpd or binary_sensor_cpd(targets, n)
+            transition.append(make(reading, loc, sensor))
     layout = SearchLayout(
         grid=grid,
         actions=tuple(v.name for v in variables if v.role is Role.CONTROL),

@@ -44,6 +44,21 @@ def binary_rates(fpr: float, fnr: float, reading: int) -> tuple[float, float]:
     raise ValueError(f"a binary reading is 0 or 1, got {reading!r}")
 
 
+def _cached(cpd: Any, name: str, build: Any) -> Any:
+    """A value derived from a CPD's (immutable) data, computed once per CPD."""
+    value = cpd.__dict__.get(name)
+    if value is None:
+        value = build()
+        object.__setattr__(cpd, name, value)
+    return value
+
+
+def _inverse_cdf(cumulative: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """State ``i`` with ``cumulative[i-1] <= u < cumulative[i]`` along axis 0 (rounding clipped)."""
+    state = (cumulative <= u).sum(axis=0)
+    return np.minimum(state, cumulative.shape[0] - 1).astype(np.int64)
+
+
 def _frozen_array(values: Any, dtype: Any) -> np.ndarray:
     array = np.array(values, dtype=dtype)
     array.setflags(write=False)
@@ -70,6 +85,17 @@ class CPD(abc.ABC):
     def evaluate(self, parent_states: Sequence[int]) -> int:
         """The child state of a deterministic CPD for the given parent states."""
         raise TypeError(f"CPD of {self.variable!r} ({self.kind}) is not deterministic")
+
+    @abc.abstractmethod
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        """One draw of the variable per row, given its parents' states.
+
+        ``parents`` holds one ``(R,)`` int array per parent, in the order of :attr:`parents`
+        (``R = size``); the result is an ``(R,)`` int64 array. A stochastic CPD draws exactly ``R`` uniforms
+        (one per row, inverse-CDF), a deterministic one none, so the number of variates a
+        sampler takes depends on the array shapes only.
+        """
 
     def parameters(self) -> dict[str, Any]:
         """The CPD's data beyond variable and parents, as plain JSON-ready values."""
@@ -124,6 +150,15 @@ class TabularCPD(CPD):
     def table(self, cards: Mapping[str, int]) -> np.ndarray:
         return self.values
 
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        cumulative = _cached(self, "_cumulative", lambda: np.cumsum(self.values, axis=0))
+        if parents:
+            columns = cumulative[(slice(None), *parents)]  # (card, R)
+        else:
+            columns = np.broadcast_to(cumulative[:, None], (len(cumulative), size))
+        return _inverse_cdf(columns, rng.random(size))
+
     def parameters(self) -> dict[str, Any]:
         return {"values": self.values.tolist()}
 
@@ -149,6 +184,10 @@ class StaticCPD(CPD):
 
     def evaluate(self, parent_states: Sequence[int]) -> int:
         return int(parent_states[0])
+
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        return np.asarray(parents[0], dtype=np.int64).copy()
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,6 +227,10 @@ class DeterministicCPD(CPD):
 
     def evaluate(self, parent_states: Sequence[int]) -> int:
         return int(self.function[tuple(parent_states)])
+
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        return self.function[tuple(parents)].astype(np.int64)
 
     def parameters(self) -> dict[str, Any]:
         return {"function": self.function.tolist()}
@@ -259,6 +302,18 @@ class SwitchCPD(CPD):
         mapping = self.maps[source]
         return mapping[value] if mapping else value
 
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        case = np.asarray(parents[0], dtype=np.int64)
+        sources = np.asarray(self.sources, dtype=np.int64)[case]
+        result = np.asarray(self.constants, dtype=np.int64)[case]
+        for j, mapping in enumerate(self.maps):
+            rows = sources == j
+            if rows.any():
+                values = np.asarray(parents[j], dtype=np.int64)[rows]
+                result[rows] = np.asarray(mapping, dtype=np.int64)[values] if mapping else values
+        return result
+
     def table(self, cards: Mapping[str, int]) -> np.ndarray:
         parent_cards = tuple(cards[p] for p in self.parents)
         function = np.zeros(parent_cards, dtype=np.int64)
@@ -311,6 +366,28 @@ class TransitionCPD(CPD):
 
     def table(self, cards: Mapping[str, int]) -> np.ndarray:
         return self.matrix.toarray()
+
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        indptr, indices, offsets = _cached(self, "_columns", self._column_cdfs)
+        previous_state = np.asarray(parents[0], dtype=np.int64)
+        u = rng.random(previous_state.shape)
+        # Column j's cumulative sums are stored shifted by j, so one sorted array serves all
+        # columns: the draw is the first entry of column j whose shifted sum exceeds j + u.
+        position = np.searchsorted(offsets, previous_state + u, side="right")
+        position = np.clip(position, indptr[previous_state], indptr[previous_state + 1] - 1)
+        return indices[position].astype(np.int64)
+
+    def _column_cdfs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        csc = scipy.sparse.csc_array(self.matrix)
+        csc.sort_indices()
+        keep = csc.data > 0
+        column = np.repeat(np.arange(csc.shape[1]), np.diff(csc.indptr))[keep]
+        indices, data = csc.indices[keep], csc.data[keep]
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(column, minlength=csc.shape[1]))])
+        within = np.cumsum(data) - np.repeat(np.concatenate([[0.0], np.cumsum(data)])[indptr[:-1]],
+                                             np.diff(indptr))
+        return indptr, indices, within + column
 
     def parameters(self) -> dict[str, Any]:
         coo = self.matrix.tocoo()
@@ -388,6 +465,19 @@ class BinarySensorCPD(CPD):
         on = np.stack([self.likelihood(1, a, target_card) for a in range(cards[self.location])])
         return np.stack([1.0 - on, on])  # (2, location, targets...)
 
+    def p_one(self, parents: Sequence[np.ndarray]) -> np.ndarray:
+        """``P(reading = 1)`` per row given ``(location, targets...)`` states."""
+        cell = np.asarray(self.match, dtype=np.int64)[np.asarray(parents[0], dtype=np.int64)]
+        hit = np.zeros(cell.shape, dtype=bool)
+        for target in parents[1:]:
+            hit |= np.asarray(target) == cell
+        return np.where(hit, 1.0 - self.fnr, self.fpr)
+
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        p = self.p_one(parents)
+        return (rng.random(p.shape) < p).astype(np.int64)
+
     def parameters(self) -> dict[str, Any]:
         return {"fpr": self.fpr, "fnr": self.fnr, "match": list(self.match)}
 
@@ -437,14 +527,170 @@ class OccupancySensorCPD(CPD):
             on[a] = np.where(occupied, 1.0 - self.fnr, self.fpr)
         return np.stack([1.0 - on, on])
 
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        occupancy = np.stack([np.asarray(p) for p in parents[1:]])  # (cells, R)
+        parent = np.asarray(self.cells, dtype=np.int64)[np.asarray(parents[0], dtype=np.int64)]
+        occupied = occupancy[parent, np.arange(occupancy.shape[1])] == 1
+        p = np.where(occupied, 1.0 - self.fnr, self.fpr)
+        return (rng.random(p.shape) < p).astype(np.int64)
+
     def parameters(self) -> dict[str, Any]:
         return {"fpr": self.fpr, "fnr": self.fnr, "cells": list(self.cells)}
+
+
+@dataclass(frozen=True, eq=False)
+class DistinctCellCPD(CPD):
+    """A target in a uniformly chosen cell that no earlier target holds, or absent.
+
+    States ``0 .. n_cells-1`` are cells and ``n_cells`` is ``absent``. Parents are the earlier
+    targets (same states, any number, possibly none). With probability ``1 - p_present`` the
+    target is absent; otherwise it is uniform over the cells its parents do not occupy (absent
+    if they occupy every cell). With ``p_present = 1`` a chain of these places exactly ``K``
+    targets in distinct cells, drawn uniformly without replacement, in O(K) storage.
+    """
+
+    n_cells: int = 1
+    p_present: float = 1.0
+    kind: ClassVar[str] = "distinct_cell"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_cells, bool) or not isinstance(self.n_cells, (int, np.integer)) \
+                or self.n_cells < 1:
+            raise ValueError(f"distinct-cell CPD of {self.variable!r}: n_cells must be a positive "
+                             f"integer, got {self.n_cells!r}")
+        _check_rate(f"distinct-cell CPD of {self.variable!r}", "p_present", self.p_present)
+        object.__setattr__(self, "n_cells", int(self.n_cells))
+        object.__setattr__(self, "p_present", float(self.p_present))
+
+    def validate(self, cards: Mapping[str, int]) -> None:
+        for name in (self.variable, *self.parents):
+            if cards[name] != self.n_cells + 1:
+                raise ValueError(
+                    f"distinct-cell CPD of {self.variable!r}: {name!r} has {cards[name]} states, "
+                    f"expected the {self.n_cells} cells and 'absent'"
+                )
+
+    def table(self, cards: Mapping[str, int]) -> np.ndarray:
+        n = self.n_cells
+        table = np.zeros((n + 1,) + (n + 1,) * len(self.parents))
+        for earlier in np.ndindex(*((n + 1,) * len(self.parents))):
+            free = sorted(set(range(n)) - set(earlier))
+            if free:
+                table[(free, *earlier)] = self.p_present / len(free)
+                table[(n, *earlier)] = 1.0 - self.p_present
+            else:
+                table[(n, *earlier)] = 1.0
+        return table
+
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        n = self.n_cells
+        u = rng.random(size)
+        taken = (np.sort(np.stack([np.asarray(p) for p in parents]), axis=0) if parents
+                 else np.zeros((0, size), dtype=np.int64))
+        n_free = n - (taken < n).sum(axis=0)
+        present = u < self.p_present
+        # Reuse the uniform: given presence it is uniform on [0, p_present).
+        rank = np.minimum((u / max(self.p_present, 1e-300) * n_free).astype(np.int64),
+                          np.maximum(n_free - 1, 0))
+        # The rank-th free cell: step over the taken cells in increasing order.
+        cell = rank
+        for row in taken:
+            cell = cell + ((row < n) & (row <= cell))
+        return np.where(present & (n_free > 0), cell, n).astype(np.int64)
+
+    def parameters(self) -> dict[str, Any]:
+        return {"n_cells": self.n_cells, "p_present": self.p_present}
+
+
+@dataclass(frozen=True, eq=False)
+class SwitchedSensorCPD(CPD):
+    """A binary detector whose rates are switched by another variable (say a battery level).
+
+    Parents: ``(selector, location, target_1, ..., target_K)``. For selector state ``s``
+
+        P(reading = 1 | s, location = a, targets) = 1 - fnr[s]  if any target == match[a]
+                                                    fpr[s]      otherwise,
+
+    so ``S`` pairs of rates replace a dense ``2 x S x L x (n+1)^K`` table.
+    """
+
+    fpr: tuple[float, ...] = ()
+    fnr: tuple[float, ...] = ()
+    match: tuple[int, ...] = ()
+    kind: ClassVar[str] = "switched_sensor"
+
+    def __post_init__(self) -> None:
+        owner = f"switched sensor CPD of {self.variable!r}"
+        object.__setattr__(self, "fpr", tuple(float(v) for v in self.fpr))
+        object.__setattr__(self, "fnr", tuple(float(v) for v in self.fnr))
+        object.__setattr__(self, "match", tuple(int(m) for m in self.match))
+        if len(self.fpr) != len(self.fnr) or not self.fpr:
+            raise ValueError(f"{owner}: give one fpr and one fnr per selector state")
+        for name in ("fpr", "fnr"):
+            for value in getattr(self, name):
+                _check_rate(owner, name, value)
+        if len(self.parents) < 3:
+            raise ValueError(f"{owner}: parents are (selector, location, target, ...)")
+
+    @property
+    def selector(self) -> str:
+        return self.parents[0]
+
+    @property
+    def location(self) -> str:
+        return self.parents[1]
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        return self.parents[2:]
+
+    def validate(self, cards: Mapping[str, int]) -> None:
+        owner = f"switched sensor CPD of {self.variable!r}"
+        if cards[self.variable] != 2:
+            raise ValueError(f"{owner}: a binary reading has 2 states, the variable has {cards[self.variable]}")
+        if len(self.fpr) != cards[self.selector]:
+            raise ValueError(f"{owner}: {len(self.fpr)} rate pairs for the {cards[self.selector]} "
+                             f"states of selector {self.selector!r}")
+        if len(self.match) != cards[self.location]:
+            raise ValueError(f"{owner}: match has {len(self.match)} entries, location "
+                             f"{self.location!r} has {cards[self.location]} states")
+        target_card = cards[self.targets[0]]
+        if self.match and (min(self.match) < 0 or max(self.match) >= target_card):
+            raise ValueError(f"{owner}: match values must lie in 0..{target_card - 1}")
+
+    def table(self, cards: Mapping[str, int]) -> np.ndarray:
+        selector, location = cards[self.selector], cards[self.location]
+        target_cards = [cards[t] for t in self.targets]
+        grids = np.indices(target_cards, sparse=True)
+        on = np.empty((selector, location, *target_cards))
+        for a in range(location):
+            hit = np.zeros(target_cards, dtype=bool)
+            for axis_index in grids:
+                hit = hit | (axis_index == self.match[a])
+            for s in range(selector):
+                on[s, a] = np.where(hit, 1.0 - self.fnr[s], self.fpr[s])
+        return np.stack([1.0 - on, on])
+
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        selector = np.asarray(parents[0], dtype=np.int64)
+        cell = np.asarray(self.match, dtype=np.int64)[np.asarray(parents[1], dtype=np.int64)]
+        hit = np.zeros(cell.shape, dtype=bool)
+        for target in parents[2:]:
+            hit |= np.asarray(target) == cell
+        p = np.where(hit, 1.0 - np.asarray(self.fnr)[selector], np.asarray(self.fpr)[selector])
+        return (rng.random(p.shape) < p).astype(np.int64)
+
+    def parameters(self) -> dict[str, Any]:
+        return {"fpr": list(self.fpr), "fnr": list(self.fnr), "match": list(self.match)}
 
 
 CPD_KINDS: dict[str, type[CPD]] = {
     cls.kind: cls
     for cls in (TabularCPD, StaticCPD, DeterministicCPD, SwitchCPD, TransitionCPD,
-                BinarySensorCPD, OccupancySensorCPD)
+                BinarySensorCPD, OccupancySensorCPD, DistinctCellCPD, SwitchedSensorCPD)
 }
 
 
@@ -452,6 +698,10 @@ def cpd_from_dict(data: Mapping[str, Any]) -> CPD:
     """Inverse of :meth:`CPD.to_dict`."""
     data = dict(data)
     kind = data.pop("kind", None)
+    if kind == "radiation_sensor" and kind not in CPD_KINDS:
+        from rocsafe_dbn.models.radiation import RadiationSensorCPD  # registers itself
+
+        CPD_KINDS[kind] = RadiationSensorCPD
     if kind not in CPD_KINDS:
         raise ValueError(f"unknown CPD kind {kind!r}; allowed: {', '.join(sorted(CPD_KINDS))}")
     variable = data.pop("variable")
@@ -463,6 +713,8 @@ def cpd_from_dict(data: Mapping[str, Any]) -> CPD:
         return TransitionCPD(variable, parents, matrix=matrix.tocsr())
     if kind == "switch":
         data["maps"] = tuple(tuple(m) for m in data.get("maps", ()))
+    if kind == "radiation_sensor":
+        data["cells"] = np.asarray(data.get("cells", ()), dtype=float)
     cls = CPD_KINDS[kind]
     try:
         return cls(variable, parents, **data)

@@ -1,5 +1,5 @@
-"""A radiation point-source sensor for the simulator, and its calibration to ``fpr``/``fnr``
-(SPEC section 11).
+"""A radiation point-source sensor: its physics, the CPD a world model reads it through, and
+its calibration to ``fpr``/``fnr``.
 
 Physical model
 --------------
@@ -58,16 +58,19 @@ from it).
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
-from scipy import stats
 
-from rocsafe_dbn.models.builders import BinarySensor
+from rocsafe_dbn.models.cpds import CPD, CPD_KINDS
 from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.models.sensors import BinarySensor
 
-__all__ = ["CalibratedRates", "RadiationSensor", "calibrate", "default_sensor"]
+__all__ = ["CalibratedRates", "RadiationSensor", "RadiationSensorCPD", "calibrate", "default_sensor"]
 
 
 @dataclass(frozen=True)
@@ -263,8 +266,90 @@ class CalibratedRates:
 
 
 def _p_at_least(k: int, mu: np.ndarray) -> np.ndarray:
-    """``P(Poisson(mu) >= k)``; ``sf(k - 1) = P(N > k - 1)``."""
-    return np.asarray(stats.poisson.sf(k - 1, mu), dtype=float)
+    """``P(Poisson(mu) >= k)``; ``pdtrc(k - 1, mu) = P(N > k - 1)``."""
+    from scipy.special import pdtrc  # scipy.special only, and only when used
+
+    mu = np.asarray(mu, dtype=float)
+    if k <= 0:
+        return np.ones_like(mu)
+    return np.asarray(pdtrc(k - 1, mu), dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class RadiationSensorCPD(CPD):
+    """The radiation detector as a CPD: ``P(reading = 1 | location = a, sources)``.
+
+    Parents: ``(location, target_1, ..., target_K)``; target states are cells ``0..n-1`` then
+    ``absent``, and location state ``a`` is cell ``a``. The sources present add their dose
+    rates, and ``P(reading = 1) = P(Poisson(mu) >= k)`` with ``mu`` the expected count
+    (see :class:`RadiationSensor`). ``cells`` are the ``(n, 2)`` cell coordinates (cell units).
+    Drawing from this CPD is drawing Poisson counts and thresholding them, in law.
+    """
+
+    sensor: RadiationSensor | None = None
+    cells: np.ndarray = field(default_factory=lambda: np.zeros((1, 2)))
+    kind: ClassVar[str] = "radiation_sensor"
+
+    def __post_init__(self) -> None:
+        sensor = self.sensor
+        if isinstance(sensor, Mapping):
+            sensor = RadiationSensor(**sensor)
+        if not isinstance(sensor, RadiationSensor):
+            raise ValueError(f"radiation sensor CPD of {self.variable!r} needs a RadiationSensor, "
+                             f"got {sensor!r}")
+        object.__setattr__(self, "sensor", sensor)
+        cells = np.array(self.cells, dtype=float).reshape(-1, 2)
+        cells.setflags(write=False)
+        object.__setattr__(self, "cells", cells)
+        if len(self.parents) < 2:
+            raise ValueError(f"radiation sensor CPD of {self.variable!r} needs a location parent "
+                             "and at least one source parent")
+
+    @property
+    def location(self) -> str:
+        return self.parents[0]
+
+    def validate(self, cards: Mapping[str, int]) -> None:
+        owner = f"radiation sensor CPD of {self.variable!r}"
+        n = len(self.cells)
+        if cards[self.variable] != 2 or cards[self.location] != n:
+            raise ValueError(f"{owner}: a binary reading over the {n} cells of its location")
+        for target in self.parents[1:]:
+            if cards[target] != n + 1:
+                raise ValueError(f"{owner}: source {target!r} must have the {n} cells and 'absent'")
+
+    def p_one(self, parents: Sequence[np.ndarray]) -> np.ndarray:
+        """``P(reading = 1)`` per row given ``(location, sources...)`` states."""
+        sensor = self.sensor
+        assert sensor is not None
+        n = len(self.cells)
+        location = np.asarray(parents[0], dtype=np.int64)
+        signal = np.zeros(location.shape)
+        for source in parents[1:]:
+            source = np.asarray(source, dtype=np.int64)
+            present = source < n
+            d2 = ((self.cells[location] - self.cells[np.where(present, source, 0)]) ** 2).sum(axis=-1)
+            r2 = d2 * float(sensor.cell_size_m) ** 2 + float(sensor.altitude_m) ** 2
+            signal += np.where(present, float(sensor.strength) / r2, 0.0)
+        return _p_at_least(sensor.count_threshold, (signal + float(sensor.background)) * sensor.exposure)
+
+    def table(self, cards: Mapping[str, int]) -> np.ndarray:
+        shape = [cards[p] for p in self.parents]
+        states = [s.ravel() for s in np.indices(shape)]
+        on = self.p_one(states).reshape(shape)
+        return np.stack([1.0 - on, on])
+
+    def sample(self, parents: Sequence[np.ndarray], size: int,
+               rng: np.random.Generator) -> np.ndarray:
+        p = self.p_one(parents)
+        return (rng.random(p.shape) < p).astype(np.int64)
+
+    def parameters(self) -> dict[str, Any]:
+        assert self.sensor is not None
+        return {"sensor": dataclasses.asdict(self.sensor), "cells": self.cells.tolist()}
+
+
+CPD_KINDS[RadiationSensorCPD.kind] = RadiationSensorCPD
 
 
 def calibrate(sensor: RadiationSensor, grid: Grid, source_cell: int | tuple[int, int] | None = None) -> CalibratedRates:
@@ -330,7 +415,8 @@ def default_sensor() -> RadiationSensor:
 
 
 def main() -> None:
-    """Print the calibration of :func:`default_sensor` on a 10 x 10 grid."""
+    """Print the calibration of :func:`default_sensor` on a 10 x 10 grid
+    (``python -m rocsafe_dbn.models.radiation``)."""
     sensor = default_sensor()
     print(sensor)
     print(f"count threshold k = {sensor.count_threshold}; mu at the source = "

@@ -50,7 +50,7 @@ def assert_filter_matches(f: ExactFilter, ref, t: int, model: TwoTBN) -> None:
 
 
 def run_and_compare(model, controls, evidence, ref, initial=None) -> ExactFilter:
-    f = ExactFilter(model, initial)
+    f = ExactFilter(model, initial, keep_history=True)
     assert_filter_matches(f, ref, 0, model)
     for t, (u, e) in enumerate(zip(controls, evidence), start=1):
         step_log = f.step(u, e)
@@ -108,7 +108,7 @@ def test_smoothing_agrees_with_brute_force(seed, deterministic, structured):
     rng = np.random.default_rng(seed)
     model = random_model(rng, deterministic=deterministic, structured=structured, max_states=32)
     controls, evidence = random_sequence(rng, model, 3, p_unobserved=0.25)
-    f = ExactFilter(model)
+    f = ExactFilter(model, keep_history=True)
     for u, e in zip(controls, evidence):
         f.step(u, e)
     smoothed = f.smooth()
@@ -131,7 +131,7 @@ def test_smoothing_when_a_previous_slice_is_read_by_nobody():
          TabularCPD("B", (previous("B"),), np.full((3, 3), 1 / 3)),
          TabularCPD("E", ("A",), [[0.7, 0.2], [0.3, 0.8]])),
     )
-    f = ExactFilter(model)
+    f = ExactFilter(model, keep_history=True)
     f.step({"U": 0}, {"E": 1})
     expected = brute_force_smooth(model, [{"U": 0}], [{"E": 1}])
     np.testing.assert_allclose(f.smooth()[0], expected[0], atol=TOL)

@@ -29,6 +29,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from rocsafe_dbn.inference import BatchGridFilter, ExactFilter, GridFilter
+from rocsafe_dbn.inference.grid import RECOMPUTE_TOLERANCE
 from rocsafe_dbn.models import (
     BinarySensor,
     Grid,
@@ -150,8 +151,11 @@ def test_batched_beliefs_stay_normalised_and_non_negative(runs, n, seed):
         belief = filt.belief()
         assert belief.shape == (runs, n + 1)
         assert (belief >= 0).all() and np.isfinite(belief).all()
-        np.testing.assert_allclose(belief.sum(axis=1), 1.0, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(filt.p_present, belief[:, :-1].sum(axis=1), rtol=0, atol=1e-12)
+        # Normalised by the running total, whose relative error the filter keeps below
+        # RECOMPUTE_TOLERANCE (1e-10) before recomputing it: the sums are 1 to that bound.
+        np.testing.assert_allclose(belief.sum(axis=1), 1.0, rtol=0, atol=2 * RECOMPUTE_TOLERANCE)
+        np.testing.assert_allclose(filt.p_present, belief[:, :-1].sum(axis=1), rtol=0,
+                                   atol=2 * RECOMPUTE_TOLERANCE)
         assert (filt.log_evidence <= 1e-15).all()
 
 

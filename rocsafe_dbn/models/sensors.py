@@ -1,0 +1,41 @@
+"""Sensor declarations that the model builders turn into CPDs.
+
+A :class:`BinarySensor` is the pair of rates of the source's detector; the builders put it into a
+:class:`~rocsafe_dbn.models.cpds.BinarySensorCPD`, and everything downstream (filters, engine,
+samplers) reads the rates from that CPD. The radiation detector's physics is in
+:mod:`rocsafe_dbn.models.radiation`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BinarySensor:
+    """A binary detector's rates: ``fpr = P(1 | no target in the cell)``, ``fnr = P(0 | target)``."""
+
+    fpr: float
+    fnr: float
+
+    def __post_init__(self) -> None:
+        for name in ("fpr", "fnr"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float, np.floating)) and 0.0 <= float(value) <= 1.0):
+                raise ValueError(f"sensor {name} must be a probability in [0, 1], got {_plain(value)}")
+            object.__setattr__(self, name, float(value))
+        if self.fpr + self.fnr >= 1.0:
+            # Then a reading of 1 is no evidence for the target (or evidence against it).
+            raise ValueError(
+                f"sensor with fpr={self.fpr} and fnr={self.fnr} is uninformative or inverted: "
+                "fpr + fnr must be < 1"
+            )
+
+
+def _plain(value: object) -> str:
+    """A value as a user wrote it: ``1.1``, not ``np.float64(1.1)``."""
+    if isinstance(value, np.generic):
+        return repr(value.item())
+    return repr(value)
