@@ -76,7 +76,7 @@ def _location(loc: tuple[Any, ...]) -> str:
 
 
 def _is_branch(part: str) -> bool:
-    return part in ("int", "float", "str", "none") or part.startswith(("list[", "dict[", "function-"))
+    return part in ("int", "float", "str", "none") or part.startswith(("list[", "dict[", "function-", "constrained-"))
 
 
 class BodyLimit:
