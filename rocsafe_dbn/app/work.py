@@ -351,7 +351,8 @@ def _histogram(ttd: np.ndarray) -> dict[str, list]:
 
 
 def _replay(config, team) -> dict[str, Any] | None:
-    """Agent 0's belief at every step of one run of ``team`` (block 0, a run of its own).
+    """Agent 0's belief at every step of one run of ``team`` (block 0, a run of its own),
+    until it stopped.
 
     Returns ``None`` for the occupancy method, whose engine takes no observer.
     """
@@ -360,26 +361,31 @@ def _replay(config, team) -> dict[str, Any] | None:
     if config.search.method is TargetMethod.OCCUPANCY:
         return None
     frames: list[np.ndarray] = []
+    steps: list[int] = []
+    active: list[bool] = []
 
     def observe(view) -> None:
-        if view.active[0, 0] or not frames:
-            frames.append(view.filt.belief(np.array([0]))[0].copy())
+        # Every step up to and including the one at which agent 0 stopped.
+        if steps and not active[-1]:
+            return
+        steps.append(int(view.step))
+        active.append(bool(view.active[0, 0]))
+        frames.append(view.filt.belief(np.array([0]))[0].copy())
 
     block = run_block(config, team, 0, 1, observer=observe)
-    steps = np.arange(1, len(frames) + 1)
+    kept = np.arange(len(frames))
     if len(frames) > REPLAY_FRAMES:
-        keep = np.unique(np.linspace(0, len(frames) - 1, REPLAY_FRAMES).round().astype(int))
-        frames, steps = [frames[i] for i in keep], steps[keep]
-    beliefs = np.array(frames)
+        kept = np.unique(np.linspace(0, len(frames) - 1, REPLAY_FRAMES).round().astype(int))
+    beliefs = np.array([frames[i] for i in kept])
     return {
         "strategy": team.label,
-        "steps": steps.tolist(),
+        "steps": [steps[i] for i in kept],
         # Cells' beliefs (the last entry of each belief is "absent"), 4 significant digits.
         "belief": [[float(f"{v:.4g}") for v in row[:-1]] for row in beliefs],
         "presence": (1.0 - beliefs[:, -1]).round(6).tolist(),
         "targets": block.targets[0].tolist(),
-        "found": [int(c) for c in block.found[0] if c >= 0],
-        "ttd": int(block.ttd[0]),
+        "found": [int(c) for c in block.agent_found[0, 0] if c >= 0],
+        "ttd": int(block.agent_ttd[0, 0]),  # agent 0's own time to decision
     }
 
 
