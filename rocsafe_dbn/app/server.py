@@ -305,8 +305,10 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         if snapshot.state.value != "done":
             raise StarletteHTTPException(409, f"job {job_id} is {snapshot.state.value}, not done")
         path = job.directory / "exports" / name
+        # Inline, so that map.html opens in a tab; the page's links download (their
+        # ``download`` attribute), and the file name is given either way.
         return FileResponse(path, media_type=_MEDIA.get(path.suffix, "application/octet-stream"),
-                            filename=name)
+                            filename=name, content_disposition_type="inline")
 
     _BODIES = {"/api/scene": SceneBody, "/api/grid": GridBody, "/api/plan": PlanBody,
                "/api/search": SearchBody, "/api/drones": DroneFileBody}
