@@ -18,9 +18,10 @@ __all__ = ["Backend", "plan_routes"]
 class Backend(enum.Enum):
     """Which optimiser a :attr:`Method.SOLVER` plan uses."""
 
-    AUTO = "auto"  # PyVRP without battery limits, OR-Tools with them
+    AUTO = "auto"  # PyVRP without battery limits, the sortie search with them
     ORTOOLS = "ortools"
     PYVRP = "pyvrp"
+    SORTIES = "sorties"  # split of a giant tour + local search across sorties
 
 
 def plan_routes(
@@ -48,15 +49,21 @@ def plan_routes(
         returned when it runs out; never worse than the nearest-neighbour start.
     backend:
         :attr:`Backend.PYVRP` cannot model recharges and is refused when a drone has a
-        finite flight time; :attr:`Backend.AUTO` picks PyVRP without battery limits
-        (measured better on large lattices) and OR-Tools with them, after half the budget
-        of PyVRP on single-sortie plans within each drone's initial charge when the start
-        needs no recharge (backend ``"pyvrp"`` if that plan is kept, ``"pyvrp+ortools"`` if
-        OR-Tools then improved it).
+        finite flight time; :attr:`Backend.SORTIES` is the battery-aware search of
+        :mod:`~rocsafe_dbn.survey.routing.sortie_search` (optimal split of a giant tour,
+        then local search across sorties); :attr:`Backend.ORTOOLS` the recharge-node model
+        of :mod:`~rocsafe_dbn.survey.routing.solver`. :attr:`Backend.AUTO` picks PyVRP
+        without battery limits (measured better on large lattices) and the sortie search
+        with them, after half the budget of PyVRP on single-sortie plans within each
+        drone's initial charge when the start needs no recharge (backend ``"pyvrp"`` if
+        that plan is kept and not improved, ``"pyvrp+sorties"`` if the search then
+        improved it). Every solver plan's sorties are made 2-opt optimal (no sortie
+        crosses itself); the ``NEAREST`` plan is the source's algorithm, untouched.
     progress:
         Show a tqdm bar on stderr with the best longest route so far.
     seed:
-        Solver random seed (PyVRP); same seed, same machine load: same plan.
+        Solver random seed (PyVRP, the sortie search); same seed, same machine load: same
+        plan.
 
     Returns
     -------
@@ -110,10 +117,11 @@ def plan_routes(
         bar.update(max(0.0, min(round(elapsed, 1), bar.total) - bar.n))  # redraws at most every 0.1 s
 
     use_pyvrp = backend is Backend.PYVRP or (backend is Backend.AUTO and not problem.has_battery_limits)
+    use_sorties = backend is Backend.SORTIES or (backend is Backend.AUTO and problem.has_battery_limits)
     # With batteries and a start that needs no recharge, AUTO first lets PyVRP search
     # single-sortie plans within each drone's initial charge (it balances the longest
-    # route far better than OR-Tools' span), then OR-Tools, which may add recharges,
-    # continues from the better plan for the rest of the budget.
+    # route well when no recharge is worth its time), then the sortie search, which may
+    # add recharges, continues from the better plan for the rest of the budget.
     no_recharge_first = (
         backend is Backend.AUTO
         and problem.has_battery_limits
@@ -128,9 +136,7 @@ def plan_routes(
             sorties: list[list[list[int]]] | None = [[r] if r else [] for r in routes]
             name = "pyvrp"
         else:
-            from rocsafe_dbn.survey.routing.solver import solve_ortools
-
-            name = "ortools"
+            name = "sorties" if use_sorties else "ortools"
             if no_recharge_first:
                 from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
 
@@ -141,17 +147,31 @@ def plan_routes(
                 if all(r.battery_ok for r in candidate.routes) and candidate.longest_time_s < best.longest_time_s:
                     best = candidate
                     start = [[s.tolist() for s in r.sorties] for r in best.routes]
-                    name = "pyvrp+ortools"
+                    name = "pyvrp+sorties"
             offset = time.perf_counter() - clock - (time_limit_s - budget)  # seconds already spent
 
             def report_after(elapsed: float, longest: float) -> None:
                 report(offset + elapsed, longest)
 
-            sorties = solve_ortools(problem, start, budget - offset, report_after)
+            if use_sorties:
+                from rocsafe_dbn.survey.routing.sortie_search import sortie_search
+
+                sorties = sortie_search(problem, start, bound, budget - offset, seed, report_after)
+            else:
+                from rocsafe_dbn.survey.routing.solver import solve_ortools
+
+                sorties = solve_ortools(problem, start, budget - offset, report_after)
     finally:
         bar.close()
-    if sorties is None:
-        return best
-    candidate = build(sorties, Method.SOLVER, name)
-    ok = all(r.battery_ok for r in candidate.routes)
-    return candidate if ok and candidate.longest_time_s < best.longest_time_s else best
+    if sorties is not None:
+        candidate = build(_two_opt(problem, sorties), Method.SOLVER, name)
+        if all(r.battery_ok for r in candidate.routes) and candidate.longest_time_s < best.longest_time_s:
+            best = candidate
+    # Whatever plan is kept, no sortie crosses itself (2-opt only shortens a sortie).
+    return build(_two_opt(problem, [[s.tolist() for s in r.sorties] for r in best.routes]), best.method, best.backend)
+
+
+def _two_opt(problem: SurveyProblem, sorties: list[list[list[int]]]) -> list[list[list[int]]]:
+    from rocsafe_dbn.survey.routing.sortie_search import two_opt_order
+
+    return [[two_opt_order(problem.xy, problem.depots[k], s) for s in r] for k, r in enumerate(sorties)]
