@@ -18,8 +18,15 @@ __all__ = ["dumps"]
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
+def _string(text: str) -> str:
+    # A JSON string is a TOML basic string (same escapes), if characters beyond the BMP
+    # stay literal (JSON's surrogate-pair escapes are not valid TOML) and DEL, which
+    # JSON leaves alone but TOML forbids, is escaped.
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _key(name: str) -> str:
-    return name if _BARE_KEY.match(name) else json.dumps(name)
+    return name if _BARE_KEY.match(name) else _string(name)
 
 
 def _value(value: Any) -> str:
@@ -34,8 +41,7 @@ def _value(value: Any) -> str:
             return "inf" if value > 0 else "-inf"
         return repr(value)  # round-trips exactly
     if isinstance(value, str):
-        # A JSON string is a valid TOML basic string (same escapes, \uXXXX included).
-        return json.dumps(value)
+        return _string(value)
     if isinstance(value, Mapping):
         items = ", ".join(f"{_key(k)} = {_value(v)}" for k, v in value.items() if v is not None)
         return "{" + items + "}"
