@@ -93,13 +93,16 @@ class BatchExactFilter:
 
     def _initial_joint(self, overrides: Mapping[str, np.ndarray], prior: np.ndarray | None) -> np.ndarray:
         compiled = self.compiled
-        tracked_overrides = [n for n in overrides if n in compiled.tracked]
         joint = np.empty((self.runs, *compiled.shape))
-        if tracked_overrides:
-            keys = np.stack([overrides[n] for n in tracked_overrides], axis=1)
+        # The prior differs between rows only if an overridden variable is tracked or is read
+        # by a tracked variable's B0 CPD (a drone that knows its start cell, say).
+        read = {p for t in compiled.tracked for p in self.model.initial_cpd(t).parents}
+        varying = [n for n in overrides if n in compiled.tracked or n in read]
+        if varying:
+            keys = np.stack([overrides[n] for n in varying], axis=1)
             unique, inverse = np.unique(keys, axis=0, return_inverse=True)
             for g, key in enumerate(unique):
-                values = {n: int(v) for n, v in zip(tracked_overrides, key)}
+                values = {n: int(v) for n, v in zip(varying, key)}
                 fixed = {n: int(overrides[n][0]) for n in overrides if n not in values}
                 joint[inverse.ravel() == g] = CompiledModel(self.model, {**fixed, **values}).prior()
         else:

@@ -17,6 +17,7 @@ import scipy.sparse
 from rocsafe_dbn.models.cpds import (
     CPD,
     BinarySensorCPD,
+    DeterministicCPD,
     DistinctCellCPD,
     OccupancySensorCPD,
     StaticCPD,
@@ -27,7 +28,7 @@ from rocsafe_dbn.models.cpds import (
 )
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.network import Hypothesis, SearchLayout, TwoTBN
-from rocsafe_dbn.models.sensors import BinarySensor
+from rocsafe_dbn.models.sensors import BinarySensor, SensorRates
 from rocsafe_dbn.models.variables import Role, Variable, previous
 
 ABSENT = "absent"
@@ -256,7 +257,7 @@ def world_model(
     """The truth of a simulated search: ``targets`` targets, every one present, in distinct
     cells drawn uniformly, static or each moving by ``motion``, read by one sensor per agent.
 
-    ``sensors`` are :class:`BinarySensor` (the true rates) or
+    ``sensors`` are :class:`~rocsafe_dbn.models.sensors.SensorRates` (the true rates) or
     :class:`~rocsafe_dbn.models.radiation.RadiationSensor` (the physics), one per agent. One
     target is the variable ``TargetLoc`` (the agents' models use the same name); several are
     ``Target_1 .. Target_K``. With no target, ``TargetLoc`` is ``absent`` with probability 1.
@@ -281,13 +282,14 @@ def world_model(
         transition = [TransitionCPD(name, (previous(name),), matrix=matrix) for name in names]
 
     def sensor_cpd(reading: str, location: str, sensor: Any) -> CPD:
-        if isinstance(sensor, BinarySensor):
+        if isinstance(sensor, SensorRates):
             return binary_sensor_cpd(names, n)(reading, location, sensor)
         from rocsafe_dbn.models.radiation import RadiationSensor, RadiationSensorCPD
 
         if isinstance(sensor, RadiationSensor):
             return RadiationSensorCPD(reading, (location, *names), sensor=sensor, cells=grid.coordinates)
-        raise ValueError(f"a world's sensor is a BinarySensor or a RadiationSensor, got {sensor!r}")
+        raise ValueError(f"a world's sensor is a SensorRates (or BinarySensor) or a RadiationSensor, "
+                         f"got {sensor!r}")
 
     agent_variables, agent_initial, agent_transition, layout = _agents(
         grid, sensors, starts, targets=names, target_card=n + 1, sensor_cpd=sensor_cpd)
@@ -314,7 +316,8 @@ def noisy_position_model(
 ) -> TwoTBN:
     """A search model in which the drone does not know exactly where it is.
 
-    ``Commanded`` (known: the cell of the last ``move_*`` action) is where the drone was sent;
+    ``Commanded`` (known: the cell of the last ``move_*`` action, the layout's location) is
+    where the drone was sent;
     it arrives there with probability ``1 - slip``, else at one of that cell's 4- or
     8-neighbours, uniformly (``AgentLoc``, hidden; drawn afresh every step, so a hovering
     drone drifts too). A ``GPSReading`` of its cell is evidence: the true cell with probability
@@ -341,10 +344,16 @@ def noisy_position_model(
         TabularCPD("AgentLoc", ("Commanded",), arrive),
         TabularCPD("GPSReading", ("AgentLoc",), gps),
     ]
-    initial = [*base.initial, TabularCPD("Commanded", (), _one_hot(n, start))]
+    # The drone knows where it starts: AgentLoc_0 is Commanded_0, the start cell.
+    initial = [c for c in base.initial if c.variable != "AgentLoc"] + [
+        TabularCPD("Commanded", (), _one_hot(n, start)),
+        DeterministicCPD("AgentLoc", ("Commanded",), function=np.arange(n)),
+    ]
     variables = (*base.variables, Variable("Commanded", cells),
                  Variable("GPSReading", cells, Role.EVIDENCE))
-    return TwoTBN(variables, tuple(initial), tuple(transition), base.hypothesis, base.layout,
+    assert base.layout is not None
+    layout = SearchLayout(base.layout.grid, base.layout.actions, ("Commanded",), base.layout.readings)
+    return TwoTBN(variables, tuple(initial), tuple(transition), base.hypothesis, layout,
                   name="search-noisy-position")
 
 

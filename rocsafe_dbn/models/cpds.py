@@ -592,8 +592,8 @@ class DistinctCellCPD(CPD):
         n_free = n - (taken < n).sum(axis=0)
         present = u < self.p_present
         # Reuse the uniform: given presence it is uniform on [0, p_present).
-        rank = np.minimum((u / max(self.p_present, 1e-300) * n_free).astype(np.int64),
-                          np.maximum(n_free - 1, 0))
+        scaled = np.where(present, u / self.p_present if self.p_present > 0 else 0.0, 0.0)
+        rank = np.minimum((scaled * n_free).astype(np.int64), np.maximum(n_free - 1, 0))
         # The rank-th free cell: step over the taken cells in increasing order.
         cell = rank
         for row in taken:

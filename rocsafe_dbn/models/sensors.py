@@ -14,8 +14,11 @@ import numpy as np
 
 
 @dataclass(frozen=True)
-class BinarySensor:
-    """A binary detector's rates: ``fpr = P(1 | no target in the cell)``, ``fnr = P(0 | target)``."""
+class SensorRates:
+    """A binary detector's rates: ``fpr = P(1 | no target in the cell)``, ``fnr = P(0 | target)``.
+
+    Any pair of probabilities: a simulated world may use a broken (uninformative) detector.
+    """
 
     fpr: float
     fnr: float
@@ -26,6 +29,14 @@ class BinarySensor:
             if not (isinstance(value, (int, float, np.floating)) and 0.0 <= float(value) <= 1.0):
                 raise ValueError(f"sensor {name} must be a probability in [0, 1], got {_plain(value)}")
             object.__setattr__(self, name, float(value))
+
+
+@dataclass(frozen=True)
+class BinarySensor(SensorRates):
+    """Rates an agent can search with: informative, ``fpr + fnr < 1``."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
         if self.fpr + self.fnr >= 1.0:
             # Then a reading of 1 is no evidence for the target (or evidence against it).
             raise ValueError(

@@ -12,7 +12,7 @@ from rocsafe_dbn.simulation.config import (
     load_config,
 )
 from rocsafe_dbn.simulation.engine import BlockResult, run_block
-from rocsafe_dbn.simulation.radiation import CalibratedRates, RadiationSensor, calibrate
+from rocsafe_dbn.models.radiation import CalibratedRates, RadiationSensor, calibrate
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
 from rocsafe_dbn.simulation.team import Team, teams

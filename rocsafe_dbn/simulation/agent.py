@@ -1,19 +1,25 @@
-"""One search, one run at a time: the readable reference of SPEC sections 6 and 7.
+"""One search, one run at a time: the readable reference of the engine.
 
-The pieces are kept apart as the testbed of SPEC section 9 asks:
+Both sides are declared models, kept apart as a testbed should:
 
-- a :class:`World` holds the truth (the grid, the target cells, the *true* sensor rates) and
-  answers readings; nothing else sees its targets;
-- an :class:`Agent` holds what the searcher knows: a declared world model (its prior and its
-  *modelled* sensor, which may differ from the truth), a move-selection strategy and an SPRT;
-- :func:`search_once` is the agent loop: choose a cell, move, read, update, test; on accepting
-  H1 record the most probable cell, condition on "no target there" and search again (the
-  sequential method of section 7), until the SPRT accepts H0 or ``max_targets`` cells are
-  recorded. It returns a frozen :class:`SearchResult`.
+- a :class:`World` is a declared world model (the truth: targets, their motion, the *true*
+  sensor), forward-sampled by :class:`~rocsafe_dbn.inference.ForwardSampler`, the same sampler
+  the engine draws its worlds with; nothing else sees its targets;
+- an :class:`Agent` holds what the searcher knows: its own declared search model (a prior,
+  perhaps a motion model, its *modelled* sensor, which may differ from the truth), a
+  move-selection strategy and an SPRT. Its filter is chosen from the model's structure
+  (:attr:`Agent.filter_kind`): the O(1) grid fast path for a static single target with a known
+  position, the generic exact filter otherwise;
+- :func:`search_once` is the agent loop. Slice 0 holds the prior and no reading. Each step the
+  strategy chooses a cell from the *predicted* belief ``P(target_t | readings so far)``, the
+  world takes its next slice (a moving target moves, then the drone reads where it really
+  is), the agent's filter applies the evidence and the SPRT tests. On accepting H1 the most
+  probable cell is recorded (correct when a target is in it at that step), the belief is
+  conditioned on "no target there" and the search goes on (the sequential method), until the
+  SPRT accepts H0 or ``max_targets`` cells are recorded.
 
 This loop does per run what the vectorised engine (:mod:`rocsafe_dbn.simulation.engine`) does
-for thousands of runs at once; the tests check that the two agree in distribution. It is the
-one to read, and the one to use in notebooks for a single search.
+for thousands of runs at once; the tests check that the two agree in distribution.
 
 Examples
 --------
@@ -23,60 +29,90 @@ Examples
 >>> world = World(grid, targets=(4,), fpr=0.2, fnr=0.15)
 >>> agent = Agent.build(grid, "saccadic", fpr=0.2, fnr=0.15)
 >>> result = search_once(world, agent, start=0, rng=np.random.default_rng(1))
->>> result.ttd == len(result.cells) == len(result.p_present)
-True
+>>> result.ttd == len(result.cells) == len(result.p_present), agent.filter_kind.value
+(True, 'grid')
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from rocsafe_dbn.inference import GridFilter
-from rocsafe_dbn.models import BinarySensor, Grid, PriorShape, TwoTBN, grid_search_model
+from rocsafe_dbn.inference import ExactFilter, FilterKind, ForwardSampler, GridFilter, filter_kind
+from rocsafe_dbn.models import (
+    BinarySensor,
+    Grid,
+    PriorShape,
+    RandomWalk,
+    TabularCPD,
+    TwoTBN,
+    grid_search_model,
+    world_model,
+)
+from rocsafe_dbn.models.sensors import SensorRates
+from rocsafe_dbn.models.variables import Role
 from rocsafe_dbn.simulation.config import ExperimentConfig
-from rocsafe_dbn.simulation.team import build_strategy
+from rocsafe_dbn.simulation.scenario import search_models
+from rocsafe_dbn.simulation.team import build_strategy, teams
 from rocsafe_dbn.sprt import SPRT, Decision, Statistic
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, select_one
 
-__all__ = ["Agent", "SearchResult", "World", "agent_from_config", "search_once"]
+__all__ = ["Agent", "SearchResult", "World", "agent_from_config", "search_once", "world_from_config"]
 
 
 @dataclass(frozen=True, eq=False)
 class World:
-    """The truth of one run: where the targets are and how the sensor really behaves.
+    """The truth of one run: a declared world model, sampled forward.
 
-    Attributes
-    ----------
-    grid:
-        The cells.
-    targets:
-        Flat indices of the cells holding a target (distinct; empty: no target).
-    fpr, fnr:
-        The true sensor: ``P(1 | no target in the read cell)``, ``P(0 | target in it)``.
+    ``World(grid, targets, fpr, fnr)`` is the source's static world with the targets in the
+    given cells (flat indices, distinct; empty: no target) and a binary sensor of true rates
+    ``(fpr, fnr)``; :meth:`from_model` takes any declared world (a moving target, a noisy own
+    position, a battery, a radiation source).
     """
 
     grid: Grid
-    targets: tuple[int, ...]
-    fpr: float
-    fnr: float
+    targets: tuple[int, ...] = ()
+    fpr: float = 0.0
+    fnr: float = 0.0
+    model: TwoTBN = field(default=None, repr=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        targets = tuple(self.grid.index(int(t)) for t in self.targets)
-        if len(set(targets)) != len(targets):
-            raise ValueError(f"world targets must be distinct cells, got {targets}")
-        for name in ("fpr", "fnr"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"world {name} must be in [0, 1], got {value!r}")
-        object.__setattr__(self, "targets", targets)
+        if self.model is None:
+            targets = tuple(self.grid.index(int(t)) for t in self.targets)
+            if len(set(targets)) != len(targets):
+                raise ValueError(f"world targets must be distinct cells, got {targets}")
+            model = world_model(self.grid, [SensorRates(self.fpr, self.fnr)], len(targets))
+            assert model.hypothesis is not None
+            n = self.grid.n_cells
+            for name, cell in zip(model.hypothesis.variables, targets):
+                point = np.zeros(n + 1)
+                point[cell] = 1.0
+                model = model.with_cpd(TabularCPD(name, (), point), network="initial")
+            object.__setattr__(self, "targets", targets)
+            object.__setattr__(self, "model", model)
+        if self.model.layout is None or self.model.hypothesis is None:
+            raise ValueError(f"world model {self.model.name!r} needs a hypothesis and an agent layout")
+        object.__setattr__(self, "_sampler", ForwardSampler(self.model))
 
-    def read(self, cell: int, rng: np.random.Generator) -> int:
-        """A reading (0/1) at ``cell`` drawn with the true rates (one uniform variate)."""
-        p_one = 1.0 - self.fnr if cell in self.targets else self.fpr
-        return int(rng.random() < p_one)
+    @classmethod
+    def from_model(cls, model: TwoTBN) -> World:
+        """A world that is any declared model with a hypothesis and one agent's layout."""
+        if model.layout is None:
+            raise ValueError(f"world model {model.name!r} declares no agent layout")
+        return cls(model.layout.grid, model=model)
+
+    @property
+    def sampler(self) -> ForwardSampler:
+        return self._sampler  # type: ignore[attr-defined,no-any-return]
+
+    def target_cells(self, state: dict[str, np.ndarray]) -> tuple[int, ...]:
+        """The cells holding a target in a sampled slice (absent targets left out)."""
+        assert self.model.hypothesis is not None
+        absent = self.model.hypothesis.absent
+        cells = (int(state[name][0]) for name in self.model.hypothesis.variables)
+        return tuple(c for c in cells if c != absent)
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,27 +122,54 @@ class Agent:
     Attributes
     ----------
     model:
-        The agent's declared single-target search model (prior over ``TargetLoc`` and its
-        *modelled* binary sensor), filtered by :class:`~rocsafe_dbn.inference.GridFilter`.
+        The agent's declared search model: a :class:`~rocsafe_dbn.models.TwoTBN` with a
+        :class:`~rocsafe_dbn.models.Hypothesis` (a presence question about one target variable)
+        and a :class:`~rocsafe_dbn.models.SearchLayout` of one agent.
     strategy:
         Move selection (any :class:`~rocsafe_dbn.strategies.Strategy`).
     sprt:
         The stopping rule.
     max_targets:
-        At most this many cells are returned (SPEC section 7); 1 is the single-target search.
+        At most this many cells are returned; 1 is the single-target search.
+    filter:
+        ``None`` chooses the filter from the model's structure; ``FilterKind.EXACT`` forces
+        the generic exact filter (which gives the fast path's records on a static model).
     """
 
     model: TwoTBN
     strategy: Strategy
     sprt: SPRT
     max_targets: int = 1
+    filter: FilterKind | None = None
 
     def __post_init__(self) -> None:
         bad = isinstance(self.max_targets, bool) or not isinstance(self.max_targets, int)
         if bad or self.max_targets < 1:
             raise ValueError(f"max_targets must be a positive integer, got {self.max_targets!r}")
-        if self.model.layout is None or self.model.layout.grid.n_cells != self.strategy.grid.n_cells:
+        layout, hypothesis = self.model.layout, self.model.hypothesis
+        if layout is None or hypothesis is None or len(hypothesis.variables) != 1:
+            raise ValueError(f"model {self.model.name!r} is not a search model: it needs a "
+                             "hypothesis on one target variable and an agent layout")
+        if len(layout.actions) != 1:
+            raise ValueError(f"an Agent searches with a one-agent model; {self.model.name!r} "
+                             f"declares {len(layout.actions)}")
+        if layout.grid.n_cells != self.strategy.grid.n_cells:
             raise ValueError("the agent's model and strategy must be on the same grid")
+        if self.filter is FilterKind.GRID and filter_kind(self.model) is not FilterKind.GRID:
+            raise ValueError(f"model {self.model.name!r} does not fit the grid fast path "
+                             "(a static single target and a known position)")
+
+    @property
+    def filter_kind(self) -> FilterKind:
+        """The filter this agent runs: forced by :attr:`filter`, else from the model."""
+        return self.filter or filter_kind(self.model)
+
+    def new_filter(self, start: int) -> GridFilter | ExactFilter:
+        """A fresh filter of the agent's model with the drone at cell ``start``."""
+        if self.filter_kind is FilterKind.GRID:
+            return GridFilter(self.model)
+        assert self.model.layout is not None
+        return ExactFilter(self.model, initial={self.model.layout.locations[0]: start})
 
     @classmethod
     def build(
@@ -120,24 +183,27 @@ class Agent:
         prior: PriorShape | str = PriorShape.UNIFORM,
         prior_mean: tuple[float, float] | None = None,
         prior_variance: float = 3.0,
+        motion: RandomWalk | None = None,
         sprt: SPRT | None = None,
         max_targets: int = 1,
+        filter: FilterKind | None = None,
         **strategy_params: Any,
     ) -> Agent:
-        """An agent with modelled sensor ``(fpr, fnr)``, the given prior and strategy.
+        """An agent with modelled sensor ``(fpr, fnr)``, the given prior, motion and strategy.
 
-        ``sprt`` defaults to SPEC section 9's ``SPRT(alpha=0.1, beta=0.15)`` on the posterior
-        statistic; ``strategy_params`` go to :func:`~rocsafe_dbn.strategies.make_strategy`.
+        ``sprt`` defaults to ``SPRT(alpha=0.1, beta=0.15)`` on the posterior statistic;
+        ``strategy_params`` go to :func:`~rocsafe_dbn.strategies.make_strategy`.
         """
         model = grid_search_model(
             grid, [BinarySensor(fpr, fnr)], p_present, prior,
-            prior_mean=prior_mean, prior_variance=prior_variance,
+            prior_mean=prior_mean, prior_variance=prior_variance, motion=motion,
         )
         return cls(
             model=model,
             strategy=make_strategy(strategy, grid, **strategy_params),
             sprt=SPRT(0.1, 0.15, Statistic.POSTERIOR) if sprt is None else sprt,
             max_targets=max_targets,
+            filter=filter,
         )
 
 
@@ -148,9 +214,11 @@ class SearchResult:
     Attributes
     ----------
     ttd:
-        Readings taken, ``T`` (all of them, over every sequential search of section 7).
+        Readings taken, ``T`` (all of them, over every sequential search).
     found:
         Returned cells in the order they were accepted (distinct; empty: concluded absent).
+    correct:
+        For each returned cell, whether a target was in it when it was returned.
     decision:
         How the search ended: ``ABSENT`` (H0 accepted), ``PRESENT`` (``max_targets`` cells
         recorded) or ``CONTINUE`` (stopped undecided by ``max_steps``).
@@ -161,15 +229,19 @@ class SearchResult:
     p_present:
         ``(T,)`` belief in presence after each reading, before any conditioning on a recorded
         cell (so a trace reaches the threshold where the test stopped).
+    targets:
+        ``(T, K)`` the world's target cells at each step (-1 where absent): the truth, for plots.
     """
 
     ttd: int
     found: tuple[int, ...]
+    correct: tuple[bool, ...]
     decision: Decision
     distance: float
     cells: np.ndarray
     readings: np.ndarray
     p_present: np.ndarray
+    targets: np.ndarray
 
     @property
     def truncated(self) -> bool:
@@ -182,81 +254,113 @@ def search_once(
     start: int,
     rng: np.random.Generator,
     max_steps: int = 20_000,
+    observer: Any = None,
 ) -> SearchResult:
-    """Run one search of ``agent`` in ``world`` from cell ``start`` (SPEC sections 6 and 7).
+    """Run one search of ``agent`` in ``world`` from cell ``start`` (see the module docstring).
 
-    Per step: the strategy chooses a cell from the agent's belief and position, the agent
-    moves there, the world answers a reading with its true rates, the agent's filter applies it
-    with the modelled rates, and the SPRT tests. On PRESENT the most probable cell (lowest index
-    among ties) is recorded; unless ``max_targets`` are now recorded, the belief is conditioned
-    on "no target at that cell" and the search goes on. The SPRT keeps the original prior odds,
-    so the likelihood statistic stays Wald's ratio against the prior.
+    ``observer``, if given, is called after every step with ``(step, filter, state)``: the
+    agent's filter and the world's slice (for notebooks that plot belief against truth).
+    The SPRT keeps the original prior odds, so the likelihood statistic stays Wald's ratio
+    against the prior.
     """
+    world_layout, layout = world.model.layout, agent.model.layout
+    assert world_layout is not None and layout is not None
     grid = world.grid
-    if grid.n_cells != agent.strategy.grid.n_cells:
+    if grid.n_cells != layout.grid.n_cells:
         raise ValueError("world and agent are on different grids")
     position = grid.index(int(start))
-    belief = GridFilter(agent.model)
+    state = world.sampler.initial(1, rng, fixed={world_layout.locations[0]: position})
+    filt = agent.new_filter(position)
+    exact = isinstance(filt, ExactFilter)
+    extra = [e for e in agent.model.names(Role.EVIDENCE) if e != layout.readings[0]]
     memory = None
     found: list[int] = []
+    correct: list[bool] = []
     cells: list[int] = []
     readings: list[int] = []
     trace: list[float] = []
+    truth: list[tuple[int, ...]] = []
     distance = 0.0
     decision = Decision.CONTINUE
     while len(cells) < max_steps:
-        cell, memory = select_one(agent.strategy, belief.belief, position, rng, memory)
+        belief = filt.predicted_belief() if exact else filt.belief  # type: ignore[union-attr]
+        cell, memory = select_one(agent.strategy, belief, position, rng, memory)
         distance += float(grid.distance(np.array(position), np.array(cell)))
         position = cell
-        reading = world.read(cell, rng)
-        belief.update(cell, reading)
+        state = world.sampler.step(state, {world_layout.actions[0]: [cell]}, rng)
+        reading = int(state[world_layout.readings[0]][0])
+        if exact:
+            evidence = {layout.readings[0]: reading, **{e: int(state[e][0]) for e in extra}}
+            filt.step({layout.actions[0]: cell}, evidence)  # type: ignore[union-attr]
+        else:
+            filt.update(cell, reading)
         cells.append(cell)
         readings.append(reading)
-        trace.append(float(belief.p_present))
-        decision = Decision(int(agent.sprt.decide_filter(belief)))  # one filter: a scalar
+        trace.append(float(filt.p_present))
+        now_targets = world.target_cells(state)
+        truth.append(now_targets)
+        if observer is not None:
+            observer(len(cells), filt, state)
+        decision = Decision(int(agent.sprt.decide_filter(filt)))  # one filter: a scalar
         if decision is Decision.ABSENT:
             break
         if decision is Decision.PRESENT:
-            best = belief.most_probable_cell
+            best = filt.most_probable_cell
             found.append(best)
+            correct.append(best in now_targets)
             if len(found) >= agent.max_targets:
                 break
-            belief.exclude(best)
+            filt.exclude(best)
             decision = Decision.CONTINUE
+    width = max((len(t) for t in truth), default=0)
     return SearchResult(
         ttd=len(cells),
         found=tuple(found),
+        correct=tuple(correct),
         decision=decision,
         distance=distance,
         cells=np.array(cells, dtype=np.int64),
         readings=np.array(readings, dtype=np.int8),
         p_present=np.array(trace, dtype=float),
+        targets=np.array([list(t) + [-1] * (width - len(t)) for t in truth], dtype=np.int64).reshape(
+            len(truth), width),
     )
 
 
 def agent_from_config(
     config: ExperimentConfig, strategy: str | StrategyName, world: World | None = None
 ) -> Agent:
-    """The agent an experiment configuration describes, as the engine sets it up.
+    """The agent an experiment configuration describes, with the model the engine gives it.
 
-    The Gaussian prior of SPEC section 9 is centred on the world's first target, so it needs
-    ``world`` (the experimenter's prior knowledge, not something the agent observes).
+    The Gaussian prior is centred on the world's first target, so it needs ``world`` (the
+    experimenter's prior knowledge, not something the agent observes).
     """
-    grid = Grid.lattice(config.grid.rows, config.grid.cols)
-    prior_mean = None
+    name = StrategyName(strategy)
+    team = next((t for t in teams(config.with_strategies([name.value]))), None)
+    assert team is not None
+    models = search_models(config.with_strategies([name.value]), team)
+    model = models.agents[0]
+    grid = models.grid
     if config.model.prior is PriorShape.GAUSSIAN:
         if world is None or not world.targets:
             raise ValueError("a gaussian prior is centred on the world's first target: pass a world with one")
         row, col = grid.coordinates[world.targets[0]]
-        prior_mean = (float(row), float(col))
-    shape = config.model.prior if prior_mean is not None else PriorShape.UNIFORM
-    model = grid_search_model(
-        grid, [BinarySensor(config.model.fpr, config.model.fnr)], config.model.p_present, shape,
-        prior_mean=prior_mean, prior_variance=config.model.prior_variance,
-    )
+        motion = None
+        if config.model.motion.value == "random_walk":
+            motion = RandomWalk(config.model.stay, config.model.connectivity)
+        model = grid_search_model(
+            grid, [team.sensors[0]], config.model.p_present, PriorShape.GAUSSIAN,
+            prior_mean=(float(row), float(col)), prior_variance=config.model.prior_variance,
+            motion=motion)
     return Agent(
         model=model,
-        strategy=build_strategy(StrategyName(strategy), grid, config),
+        strategy=build_strategy(name, grid, config),
         sprt=SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic),
         max_targets=config.search.target_limit,
     )
+
+
+def world_from_config(config: ExperimentConfig) -> World:
+    """The world an experiment configuration declares (one agent), as the engine samples it."""
+    team = teams(config)[0]
+    return World.from_model(search_models(config, team).world)

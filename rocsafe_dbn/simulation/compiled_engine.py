@@ -38,7 +38,6 @@ from rocsafe_dbn.inference.grid import (
     reading_log_terms,
 )
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT, Statistic
 from rocsafe_dbn.strategies import Strategy, StrategyName
 from rocsafe_dbn.strategies.cost import CostWeightedStrategy
@@ -326,12 +325,14 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
 
 def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets: np.ndarray,
                      positions: np.ndarray, memory: np.ndarray, grid: Grid, strategy: Strategy,
-                     team: Team, sprt: SPRT, max_targets: int, max_steps: int, trace_rows: int,
+                     model_rates: tuple[float, float], true_rates: tuple[float, float],
+                     sprt: SPRT, max_targets: int, max_steps: int, trace_rows: int,
                      snapshot_steps: tuple[int, ...],
                      rng: np.random.Generator) -> dict[str, np.ndarray]:
     """:func:`search_block` on the engine's objects: a one-agent team, its strategy (built by
     the engine, one of :data:`STRATEGY_CODES`), a
-    :class:`~rocsafe_dbn.inference.BatchGridFilter` ``filt`` updated in place.
+    :class:`~rocsafe_dbn.inference.BatchGridFilter` ``filt`` updated in place, the agent's
+    model rates and the world's true rates ``(fpr, fnr)`` (from their sensor CPDs).
 
     Returns the per-run arrays ``ttd``, ``found`` (R, K), ``n_found``, ``distance``,
     ``readings``, ``truncated``, and ``trace`` (steps, trace_rows) and ``snapshots``
@@ -339,7 +340,7 @@ def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets:
     """
     n = grid.n_cells
     code = STRATEGY_CODES[strategy.name]
-    fpr, fnr = float(team.model_fpr[0]), float(team.model_fnr[0])
+    fpr, fnr = model_rates
     check_open_rates(fpr, fnr)
 
     # Writable C-contiguous copies of fixed dtypes: numba compiles one specialisation per
@@ -372,7 +373,7 @@ def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets:
                else np.zeros(1, dtype=np.int64)),
         epsilon=float(getattr(strategy, "epsilon", 0.0)),
         log_inverse_costs=floats(log_inverse_costs),
-        true_fpr=float(team.true_fpr[0]), true_fnr=float(team.true_fnr[0]),
+        true_fpr=float(true_rates[0]), true_fnr=float(true_rates[1]),
         log_miss=log_miss, delta=delta, likelihood=sprt.statistic is Statistic.LIKELIHOOD,
         log_upper=sprt.stop_upper, log_lower=sprt.stop_lower,
         max_targets=int(max_targets), max_steps=int(max_steps), trace_rows=int(trace_rows),

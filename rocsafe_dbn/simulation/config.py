@@ -22,7 +22,8 @@ from rocsafe_dbn.sprt import Statistic
 from rocsafe_dbn.strategies import StrategyName
 
 # Version 2: the random strategy draws uniforms (the compiled kernel replays it).
-RANDOM_STREAMS_VERSION = 2
+# Version 3: each run's truth is forward-sampled from the declared world model.
+RANDOM_STREAMS_VERSION = 3
 
 
 class TargetMethod(enum.Enum):
@@ -39,6 +40,13 @@ class SensorKind(enum.Enum):
     RADIATION = "radiation"  # Poisson counts of a point source against a threshold ([radiation])
 
 
+class Motion(enum.Enum):
+    """How the target moves between readings."""
+
+    STATIC = "static"  # it stays where it is
+    RANDOM_WALK = "random_walk"  # a lazy random walk: stay with probability `stay`, else a neighbour
+
+
 class CommsModel(enum.Enum):
     """How messages between agents fare (SPEC section 8)."""
 
@@ -48,8 +56,23 @@ class CommsModel(enum.Enum):
 
 @dataclass(frozen=True)
 class GridConfig:
+    """The search grid: a ``rows x cols`` lattice, or explicit ``cells`` (``[row, col]`` pairs,
+    for example a surveyed polygon's waypoints), which then replace the lattice."""
+
     rows: int = 10
     cols: int = 10
+    cells: tuple[tuple[int, int], ...] | None = None
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The truth of the simulated runs: by default a static target read with ``[sensor]``'s
+    rates; ``file`` is any declared world model saved with ``TwoTBN.save``."""
+
+    motion: Motion = Motion.STATIC
+    stay: float = 0.9
+    connectivity: int = 4
+    file: str | None = None
 
 
 @dataclass(frozen=True)
@@ -63,7 +86,7 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class RadiationConfig:
-    """The radiation point-source sensor of :mod:`rocsafe_dbn.simulation.radiation`
+    """The radiation point-source sensor of :mod:`rocsafe_dbn.models.radiation`
     (used when ``[sensor] kind = "radiation"``); defaults are its ``default_sensor()``."""
 
     strength: float = 0.05
@@ -85,6 +108,10 @@ class ModelConfig:
     prior: PriorShape = PriorShape.UNIFORM
     prior_variance: float = 3.0
     p_present: float = 0.5
+    motion: Motion = Motion.STATIC  # what the agents assume of the target's motion
+    stay: float = 0.9
+    connectivity: int = 4
+    file: str | None = None  # a declared search model (TwoTBN.save) instead of the keys above
 
 
 @dataclass(frozen=True)
@@ -142,6 +169,7 @@ class RunConfig:
 @dataclass(frozen=True)
 class ExperimentConfig:
     grid: GridConfig = field(default_factory=GridConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     radiation: RadiationConfig = field(default_factory=RadiationConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -167,6 +195,10 @@ class ExperimentConfig:
         data = self.to_dict()
         del data["run"]["runs"]
         del data["search"]["strategy"]
+        for section in ("world", "model"):  # a model file counts by its content, not its path
+            if data[section].get("file"):
+                content = Path(data[section]["file"]).read_bytes()
+                data[section]["file"] = hashlib.sha256(content).hexdigest()
         # Bumped whenever the engine draws its random numbers differently, so that a store
         # written by an older version is never mixed with new blocks.
         data["random_streams"] = RANDOM_STREAMS_VERSION
@@ -183,7 +215,7 @@ class ExperimentConfig:
 
 
 SECTIONS: dict[str, type] = {
-    "grid": GridConfig, "sensor": SensorConfig, "radiation": RadiationConfig,
+    "grid": GridConfig, "world": WorldConfig, "sensor": SensorConfig, "radiation": RadiationConfig,
     "model": ModelConfig, "sprt": SPRTConfig,
     "search": SearchConfig, "comms": CommsConfig, "run": RunConfig,
 }
@@ -209,7 +241,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{path}: not valid TOML ({error})") from None
     try:
-        return config_from_dict(data)
+        return config_from_dict(data, base=path.parent)
     except ValueError as error:
         raise ValueError(f"{path}: {error}") from None
 
@@ -219,9 +251,34 @@ def default_config() -> ExperimentConfig:
     return ExperimentConfig()
 
 
-def config_from_dict(data: Mapping[str, Any]) -> ExperimentConfig:
-    """Validate a configuration given as nested dictionaries (as TOML reads it)."""
+# Keys that build a model; a section with ``file`` takes none of them.
+MODEL_BUILDER_KEYS = {
+    "world": ("motion", "stay", "connectivity"),
+    "model": ("fpr", "fnr", "calibrated", "prior", "prior_variance", "p_present", "motion", "stay",
+              "connectivity"),
+}
+
+
+def config_from_dict(data: Mapping[str, Any], base: str | Path | None = None) -> ExperimentConfig:
+    """Validate a configuration given as nested dictionaries (as TOML reads it).
+
+    Relative model ``file`` paths are taken from ``base`` (the configuration file's folder;
+    default: the working directory).
+    """
     data = copy.deepcopy(dict(data))
+    for name, builder_keys in MODEL_BUILDER_KEYS.items():
+        section = data.get(name)
+        if isinstance(section, dict) and section.get("file") is not None:
+            given = [k for k in builder_keys if k in section]
+            if given:
+                raise ValueError(f"[{name}] file = {section['file']!r} declares the whole model; "
+                                 f"remove {', '.join(repr(k) for k in given)} (or the file)")
+            if not isinstance(section["file"], str):
+                raise ValueError(f"{name}.file must be a path (a string), got {section['file']!r}")
+            path = Path(base or ".") / section["file"]
+            if not path.is_file():
+                raise ValueError(f"{name}.file: no model file {str(path)!r}")
+            section["file"] = str(path.resolve())
     allowed = sorted([*SECTIONS, "agent"])
     for key in data:
         if key not in SECTIONS and key != "agent":
@@ -258,7 +315,18 @@ def _build_section(name: str, cls: type, values: Mapping[str, Any]) -> Any:
 def _convert(where: str, annotation: Any, value: Any) -> Any:
     text = str(annotation)
     enums = {"SensorKind": SensorKind, "PriorShape": PriorShape, "Statistic": Statistic, "StrategyName": StrategyName,
-             "TargetMethod": TargetMethod, "CommsModel": CommsModel}
+             "TargetMethod": TargetMethod, "CommsModel": CommsModel, "Motion": Motion}
+    if "tuple[tuple[int, int]" in text:
+        pairs = isinstance(value, list) and value and all(
+            isinstance(v, list) and len(v) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in v) for v in value)
+        if not pairs:
+            raise ValueError(f"{where} must be a non-empty list of [row, col] integer pairs")
+        return tuple((v[0], v[1]) for v in value)
+    if text.startswith("str"):
+        if not isinstance(value, str):
+            raise ValueError(f"{where} must be a string, got {value!r}")
+        return value
     if "tuple[StrategyName" in text:
         names = [value] if isinstance(value, str) else value
         if not isinstance(names, list) or not names:
@@ -311,7 +379,18 @@ def _check(config: ExperimentConfig) -> None:
 
     positive_int("grid.rows", config.grid.rows)
     positive_int("grid.cols", config.grid.cols)
-    n = config.grid.rows * config.grid.cols
+    if config.grid.cells is not None:
+        cells = config.grid.cells
+        if any(r < 0 or c < 0 for r, c in cells):
+            raise ValueError("grid.cells must hold non-negative [row, col] pairs")
+        if len(set(cells)) != len(cells):
+            raise ValueError("grid.cells lists a cell twice")
+    n = len(config.grid.cells) if config.grid.cells is not None else config.grid.rows * config.grid.cols
+    for section in (config.world, config.model):
+        name = "world" if section is config.world else "model"
+        probability(f"{name}.stay", section.stay)
+        if section.connectivity not in (4, 8):
+            raise ValueError(f"{name}.connectivity must be 4 or 8, got {section.connectivity!r}")
     probability("sensor.fpr", config.sensor.fpr)
     probability("sensor.fnr", config.sensor.fnr)
     # The agents' model must be informative and strictly inside (0, 1) for the fast path.
@@ -346,13 +425,15 @@ def _check(config: ExperimentConfig) -> None:
             probability(f"agent {i + 1}.{key}", getattr(agent, key), open_interval=True)
         for key in ("true_fpr", "true_fnr"):
             probability(f"agent {i + 1}.{key}", getattr(agent, key))
-        if agent.start is not None and not (0 <= agent.start[0] < config.grid.rows
-                                            and 0 <= agent.start[1] < config.grid.cols):
+        inside = (agent.start in set(config.grid.cells) if config.grid.cells is not None
+                  else agent.start is not None and 0 <= agent.start[0] < config.grid.rows
+                  and 0 <= agent.start[1] < config.grid.cols)
+        if agent.start is not None and not inside:
             raise ValueError(f"agent {i + 1}.start {list(agent.start)} is outside the grid")
     if not config.comms.range > 0:
         raise ValueError(f"comms.range must be positive, got {config.comms.range!r}")
     if config.sensor.kind is SensorKind.RADIATION:
-        from rocsafe_dbn.simulation.radiation import RadiationSensor
+        from rocsafe_dbn.models.radiation import RadiationSensor
 
         RadiationSensor(**dataclasses.asdict(config.radiation))  # validates, naming the field
     positive_int("run.runs", config.run.runs)

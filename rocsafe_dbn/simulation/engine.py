@@ -1,17 +1,25 @@
-"""The Monte Carlo engine: many independent searches advanced at once (SPEC sections 6-9).
+"""The Monte Carlo engine: many independent searches advanced at once.
 
-One *block* of ``R`` runs is the unit of randomness: its world (true targets, start cells)
-and its search (moves, readings, message losses) come from two streams derived with
-:class:`numpy.random.SeedSequence` from ``(seed, *stream, block)``, so a block's results
-depend on the configuration, the team and the block index only, never on how blocks are
-grouped into batches or spread over processes.
+One *block* of ``R`` runs is the unit of randomness: its world (start cells, then slice 0 of
+the world model) and its search (moves, the world's later slices, message losses) come from
+two streams derived with :class:`numpy.random.SeedSequence` from ``(seed, *stream, block)``,
+so a block's results depend on the configuration, the team and the block index only, never
+on how blocks are grouped into batches or spread over processes.
 
-Within a block every step advances all runs that are still searching, vectorised with numpy:
-each agent's belief is one row of a :class:`~rocsafe_dbn.inference.BatchGridFilter`, each
-strategy chooses for all runs at once, and the SPRT tests all rows at once. The agents never
-see the world's targets; the world only answers readings. One-agent teams with the binary
-sensor run the same loop compiled (:mod:`~rocsafe_dbn.simulation.compiled_engine`), drawing
-the same variates in the same order, so this loop is their reference.
+Both sides of a run are declared models (:mod:`~rocsafe_dbn.simulation.scenario`): the truth
+is forward-sampled from the world model (:class:`~rocsafe_dbn.simulation.world.WorldRuns`),
+and each agent filters its own model, on the grid fast path when the model's structure allows
+it and with the batched exact filter otherwise (:mod:`~rocsafe_dbn.simulation.beliefs`).
+Every step advances all runs that are still searching, vectorised with numpy: the world takes
+one slice (a moving target moves), each strategy chooses for all runs at once from its
+agents' *predicted* beliefs, each drone reads, and the SPRT tests all rows at once. The agents
+never see the world's targets; they receive its evidence variables only. One-agent teams with
+the binary sensor on a static world run the same loop compiled
+(:mod:`~rocsafe_dbn.simulation.compiled_engine`), drawing the same variates in the same
+order, so this loop is their reference.
+
+A returned cell is correct when a target is in it at the step it is returned (for a static
+target: when it holds one).
 
 Per step (SPEC section 8): every active agent moves, reads, updates its own belief and tests;
 then agents exchange logs. Knowledge is kept as ``known[r, j, k]``, the number of reader
@@ -29,13 +37,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocsafe_dbn.inference import BatchGridFilter
+from rocsafe_dbn.inference import FilterKind
+from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
+from rocsafe_dbn.models.cpds import BinarySensorCPD
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, SensorKind, TargetMethod
-from rocsafe_dbn.simulation.team import Team, build_strategy, radiation_sensor
+from rocsafe_dbn.models.variables import Role
+from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs
+from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
+from rocsafe_dbn.simulation.scenario import SearchModels, search_models
+from rocsafe_dbn.simulation.team import Team, build_strategy
+from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName
+
+Beliefs = GridBeliefs | ExactBeliefs
 
 # Strategies that never read the belief: the engine skips computing it for them.
 BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
@@ -65,6 +81,7 @@ class BlockResult:
     ttd: np.ndarray
     found: np.ndarray
     n_found: np.ndarray
+    correct: np.ndarray
     targets: np.ndarray
     distance: np.ndarray
     agent_ttd: np.ndarray
@@ -88,7 +105,7 @@ class StepView:
     ``active`` (R, A) agents still searching; ``known`` (R, A, A) readings of reader ``k``
     held by agent ``j``; ``n_read`` (R, A); ``history_cell``/``history_value`` (R, A, >=
     max n_read) every reader's log (recorded only with several agents); ``agent_found``
-    (R, A, K) and ``agent_n_found`` (R, A); ``filt`` the beliefs, row ``r * A + a``.
+    (R, A, K) and ``agent_n_found`` (R, A); ``beliefs`` the agents' beliefs, row ``r * A + a``.
     """
 
     step: int
@@ -99,7 +116,7 @@ class StepView:
     history_value: np.ndarray
     agent_found: np.ndarray
     agent_n_found: np.ndarray
-    filt: BatchGridFilter
+    beliefs: Beliefs
 
 
 def block_sizes(runs: int, block_size: int) -> list[int]:
@@ -120,42 +137,35 @@ def block_rngs(seed: int, stream: tuple[int, ...], block: int, label: str) -> tu
     return world, search
 
 
-def draw_world(config: ExperimentConfig, team: Team, runs: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """True target cells ``(R, T)`` (distinct per run) and start cells ``(R, A)``."""
-    n = config.grid.rows * config.grid.cols
-    keys = rng.random((runs, n))  # distinct targets: the cells of the T smallest keys
-    if config.search.targets == 1:  # the same cells as argsort's first column, in O(n)
-        targets = np.argmin(keys, axis=1)[:, None].astype(np.int64)
-    else:
-        targets = np.argsort(keys, axis=1)[:, : config.search.targets].astype(np.int64)
+def draw_starts(team: Team, runs: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Start cells ``(R, A)``: each agent's fixed start, or a uniformly random cell per run."""
     random_starts = rng.integers(0, n, size=(runs, team.size), dtype=np.int64)
-    starts = np.where(team.starts >= 0, team.starts, random_starts)
-    return targets, starts
+    return np.where(team.starts >= 0, team.starts, random_starts)
 
 
-def priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndarray:
-    """The agents' prior ``(R, n+1)``: ``p_present`` spread by the prior shape, then ``absent``.
+def agent_priors(config: ExperimentConfig, models: SearchModels, targets: np.ndarray) -> np.ndarray:
+    """The agents' prior over the target ``(R * A, n+1)``, row ``r * A + a``.
 
-    The Gaussian prior of SPEC section 9 is centred on the (first) true target of each run,
-    with covariance ``prior_variance * I`` in cell units.
+    Each agent's model gives its prior; with ``[model] prior = "gaussian"`` the spatial shape
+    is instead a discretised Gaussian centred on each run's (first) true target, covariance
+    ``prior_variance * I`` in cell units (the experimenter's prior knowledge).
     """
-    runs, n = len(targets), grid.n_cells
-    p = config.model.p_present
-    if config.model.prior is PriorShape.UNIFORM or targets.shape[1] == 0:
-        shape = np.full((runs, n), 1.0 / n)
-    else:
+    runs, grid = len(targets), models.grid
+    if config.model.prior is PriorShape.GAUSSIAN and targets.shape[1] and (targets[:, 0] >= 0).all():
+        p = config.model.p_present
         shape = gaussian_cell_priors(grid, grid.coordinates[targets[:, 0]], config.model.prior_variance)
-    return np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
+        prior = np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
+        return np.repeat(prior, len(models.agents), axis=0)
+    own = np.stack([_target_prior(m) for m in models.agents])  # (A, n+1)
+    return np.tile(own, (runs, 1))
 
 
-def read_world(config: ExperimentConfig, team: Team, grid: Grid, cells: np.ndarray,
-               targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """The true sensor's readings ``(R, A)`` of agents at ``cells`` over the true ``targets``
-    ``(R, T)``: the binary detector with each agent's true rates, or the radiation sensor."""
-    if config.sensor.kind is SensorKind.RADIATION:
-        return radiation_sensor(config).sample(rng, cells, targets, grid)
-    in_cell = (targets[:, None, :] == cells[:, :, None]).any(axis=2)
-    return rng.random(cells.shape) < np.where(in_cell, 1.0 - team.true_fnr, team.true_fpr)
+def _target_prior(model: object) -> np.ndarray:
+    compiled = CompiledModel(model)  # type: ignore[arg-type]
+    joint = compiled.prior()
+    target = compiled.model.hypothesis.variables[0]  # type: ignore[union-attr]
+    axis = compiled.axis(target)
+    return joint.sum(axis=tuple(i for i in range(joint.ndim) if i != axis))
 
 
 def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
@@ -175,27 +185,39 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
             run_occupancy_block,  # imports this module
         )
         return run_occupancy_block(config, team, block, runs, stream)
-    grid = Grid.lattice(config.grid.rows, config.grid.cols)
+    models = search_models(config, team)
+    grid = models.grid
     n, A = grid.n_cells, team.size
     K = config.search.target_limit
     sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
     world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
-    targets, positions = draw_world(config, team, runs, world_rng)
-
-    prior = priors(config, grid, targets)
-    filt = BatchGridFilter(np.repeat(prior, A, axis=0))  # row r*A + a: agent a of run r
-    prior_log_odds = filt.prior_log_odds.copy()
+    positions = draw_starts(team, runs, n, world_rng)
+    world = WorldRuns(models.world, positions, world_rng)
+    targets = world.targets()
+    prior = agent_priors(config, models, targets)
     groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
     memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
 
-    if (compiled and A == 1 and config.sensor.kind is SensorKind.BINARY and observer is None
-            and team.strategies[0] in COMPILED_STRATEGIES):
-        return _compiled_block(config, grid, team, groups[0][0], sprt, filt, prior_log_odds,
-                               block, targets, positions, memories[0], K, rng)
+    beliefs: Beliefs
+    extra_evidence: tuple[str, ...] = ()
+    if models.filter is FilterKind.GRID:
+        beliefs = GridBeliefs(prior, models.agent_sensors())
+        world_sensor = models.world_sensors()[0]
+        if (compiled and A == 1 and observer is None and models.static_world
+                and isinstance(world_sensor, BinarySensorCPD)
+                and team.strategies[0] in COMPILED_STRATEGIES):
+            return _compiled_block(config, grid, groups[0][0], world_sensor, sprt, beliefs,
+                                   block, targets, positions, memories[0], K, rng)
+    else:
+        extra_evidence = _check_exact_team(config, models)
+        gaussian = config.model.prior is PriorShape.GAUSSIAN
+        beliefs = ExactBeliefs(models.agents, runs, positions, prior[::A] if gaussian else None)
+    prior_log_odds = beliefs.prior_log_odds
 
     agent_active = np.ones((runs, A), dtype=bool)
     agent_ttd = np.zeros((runs, A), dtype=np.int64)
     agent_found = np.full((runs, A, K), -1, dtype=np.int64)
+    agent_correct = np.zeros((runs, A, K), dtype=bool)
     agent_n_found = np.zeros((runs, A), dtype=np.int64)
     distance = np.zeros((runs, A))
     n_read = np.zeros((runs, A), dtype=np.int64)
@@ -216,7 +238,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         act = np.flatnonzero(agent_active.any(axis=1))
         rows = (act[:, None] * A + agents_index).ravel()
         if needs_belief:
-            belief = filt.belief(rows).reshape(len(act), A, n + 1)
+            belief = beliefs.strategy_belief(rows).reshape(len(act), A, n + 1)
         else:
             belief = np.broadcast_to(np.zeros(()), (len(act), A, n + 1))
         moves = positions[act].copy()
@@ -229,8 +251,9 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         distance[act] += grid.distance(positions[act], moves)
         positions[act] = moves
 
-        # The world answers the readings (the agents never see ``targets``).
-        values = read_world(config, team, grid, moves, targets[act], rng)
+        # The world takes its next slice (the agents never see its targets).
+        now = world.step(act, moves, rng)
+        values = world.readings(now)
 
         # Each moving agent logs and applies its own reading, then tests.
         if A == 1:  # every run in ``act`` has its one agent active
@@ -248,27 +271,27 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         n_read[runs_m, a_idx] += 1
         known[runs_m, a_idx, a_idx] += 1
         own_rows = runs_m * A + a_idx
-        filt.update(own_rows, moves[r_idx, a_idx], values[r_idx, a_idx],
-                    team.model_fpr[a_idx], team.model_fnr[a_idx])
+        beliefs.observe(own_rows, a_idx, moves[r_idx, a_idx], values[r_idx, a_idx],
+                        {name: now[name][r_idx] for name in extra_evidence})
         if record_trace:
             # Agent 0's belief as its test sees it: after its own reading, before any exclusion.
-            present_log, absent_log = filt.log_joints(np.arange(trace_rows) * A)
+            present_log, absent_log = beliefs.log_joints(np.arange(trace_rows) * A)
             trace.append(np.where(agent_active[:trace_rows, 0], 1.0 / (1.0 + np.exp(
                 np.minimum(absent_log - present_log, 700.0))), np.nan))
             if step in SNAPSHOT_STEPS and agent_active[0, 0]:
-                snapshots[SNAPSHOT_STEPS.index(step)] = filt.belief(np.array([0]))[0]
-        _test(sprt, filt, prior_log_odds, own_rows, runs_m, a_idx, K, step, n,
-              agent_active, agent_ttd, agent_found, agent_n_found)
+                snapshots[SNAPSHOT_STEPS.index(step)] = beliefs.belief(np.array([0]))[0]
+        _test(sprt, beliefs, world, prior_log_odds, own_rows, runs_m, a_idx, K, step,
+              agent_active, agent_ttd, agent_found, agent_correct, agent_n_found)
         if A > 1:
             stopped = ~agent_active[runs_m, a_idx]
             held_at_stop[runs_m[stopped], a_idx[stopped]] = known[runs_m[stopped], a_idx[stopped]].sum(axis=1)
 
         if A > 1:
-            _exchange(config, grid, team, filt, act, positions, agent_active, known,
+            _exchange(config, grid, beliefs, act, positions, agent_active, known,
                       history_cell, history_value, rng)
         if observer is not None:
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
-                              agent_found, agent_n_found, filt))
+                              agent_found, agent_n_found, beliefs))
 
     truncated = np.asarray(agent_active.any(axis=1))
     agent_ttd[agent_active] = step
@@ -283,6 +306,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         ttd=agent_ttd.max(axis=1),
         found=agent_found[run_index, last],
         n_found=agent_n_found[run_index, last],
+        correct=agent_correct[run_index, last],
         targets=targets,
         distance=distance.sum(axis=1),
         agent_ttd=agent_ttd,
@@ -295,14 +319,36 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     )
 
 
-def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy: Strategy,
-                    sprt: SPRT, filt: BatchGridFilter, prior_log_odds: np.ndarray, block: int,
+def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[str, ...]:
+    """What the batched exact filter needs of a team; returns the evidence beyond each
+    agent's target reading that the world hands it (a GPS reading, say)."""
+    A = len(models.agents)
+    agent = models.agents[0]
+    assert agent.layout is not None
+    extra = tuple(e for e in agent.names(Role.EVIDENCE) if e != agent.layout.readings[0])
+    if A > 1:
+        if config.comms.model is not CommsModel.PERFECT:
+            raise ValueError("a moving target or another model on the exact filter needs perfect "
+                             "communication between several agents ([comms] model = \"perfect\"): "
+                             "a reading that arrives late is about an earlier position of the target")
+        if extra or any(s is None for s in models.agent_sensors()):
+            raise ValueError("several agents on the exact filter need binary detectors at known "
+                             "cells (their readings are shared); use one agent for this model")
+    missing = [e for e in extra if e not in models.world.by_name]
+    if missing:
+        raise ValueError(f"the agents' model reads {missing}, which the world model does not produce")
+    return extra
+
+
+def _compiled_block(config: ExperimentConfig, grid: Grid, strategy: Strategy,
+                    world_sensor: BinarySensorCPD, sprt: SPRT, beliefs: GridBeliefs, block: int,
                     targets: np.ndarray, positions: np.ndarray, memory: np.ndarray, K: int,
                     rng: np.random.Generator) -> BlockResult:
     """run_block's loop for a one-agent team, on the compiled kernel."""
     from rocsafe_dbn.simulation.compiled_engine import run_single_agent  # numba: import when used
 
     runs = len(targets)
+    filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
     # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
     # prior); the kernel does not, so check once here with the same routine.
     sprt.log_statistic(*filt.log_joints(np.arange(runs)), prior_log_odds)
@@ -311,18 +357,22 @@ def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy: 
     out = run_single_agent(
         filt, prior_log_odds, targets, np.array(positions[:, 0], dtype=np.int64),
         np.array(memory[:, 0, 0] if memory.shape[2] else np.zeros(runs), dtype=np.int64),
-        grid, strategy, team, sprt, K, config.run.max_steps, trace_rows if record else 0,
-        SNAPSHOT_STEPS if record else (), rng)
+        grid, strategy, (float(beliefs.fpr[0]), float(beliefs.fnr[0])),
+        (world_sensor.fpr, world_sensor.fnr), sprt, K, config.run.max_steps,
+        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), rng)
     ttd = out["ttd"]
+    found = out["found"]
+    correct = (found[:, :, None] == targets[:, None, :]).any(axis=2) & (found >= 0)
     return BlockResult(
         block=block,
         ttd=ttd,
-        found=out["found"],
+        found=found,
         n_found=out["n_found"],
+        correct=correct,
         targets=targets,
         distance=out["distance"],
         agent_ttd=ttd[:, None],
-        agent_found=out["found"][:, None, :],
+        agent_found=found[:, None, :],
         agent_n_found=out["n_found"][:, None],
         truncated=np.asarray(out["truncated"]),
         readings=out["readings"],
@@ -331,37 +381,38 @@ def _compiled_block(config: ExperimentConfig, grid: Grid, team: Team, strategy: 
     )
 
 
-def _test(sprt: SPRT, filt: BatchGridFilter, prior_log_odds: np.ndarray, rows: np.ndarray,
-          runs: np.ndarray, agents: np.ndarray, K: int, step: int, n: int,
+def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.ndarray,
+          rows: np.ndarray, runs: np.ndarray, agents: np.ndarray, K: int, step: int,
           agent_active: np.ndarray, agent_ttd: np.ndarray, agent_found: np.ndarray,
-          agent_n_found: np.ndarray) -> None:
+          agent_correct: np.ndarray, agent_n_found: np.ndarray) -> None:
     """The SPRT on the agents that just read; sequential localisation on acceptance of H1."""
     if rows.size == 0:
         return
-    statistic = sprt.log_statistic(*filt.log_joints(rows), prior_log_odds[rows])
+    statistic = sprt.log_statistic(*beliefs.log_joints(rows), prior_log_odds[rows])
     decision = np.atleast_1d(sprt.decide(np.atleast_1d(statistic)))
     present = decision == Decision.PRESENT
     if present.any():
         p_rows, p_runs, p_agents = rows[present], runs[present], agents[present]
-        cells = np.argmax(filt.log_weights(p_rows)[:, :n], axis=1)
+        cells = beliefs.most_probable(p_rows)
         count = agent_n_found[p_runs, p_agents]
         agent_found[p_runs, p_agents, count] = cells
+        agent_correct[p_runs, p_agents, count] = (world.targets(p_runs) == cells[:, None]).any(axis=1)
         agent_n_found[p_runs, p_agents] = count + 1
         done = count + 1 >= K
         agent_active[p_runs[done], p_agents[done]] = False
         agent_ttd[p_runs[done], p_agents[done]] = step
-        # Not done: condition on "no target at the recorded cell" and search again (SPEC 7).
-        filt.exclude(p_rows[~done], cells[~done])
+        # Not done: condition on "no target at the recorded cell" and search again.
+        beliefs.exclude(p_rows[~done], cells[~done])
     absent = decision == Decision.ABSENT
     agent_active[runs[absent], agents[absent]] = False
     agent_ttd[runs[absent], agents[absent]] = step
 
 
-def _exchange(config: ExperimentConfig, grid: Grid, team: Team, filt: BatchGridFilter,
+def _exchange(config: ExperimentConfig, grid: Grid, beliefs: Beliefs,
               act: np.ndarray, positions: np.ndarray, agent_active: np.ndarray, known: np.ndarray,
               history_cell: np.ndarray, history_value: np.ndarray, rng: np.random.Generator) -> None:
     """One simultaneous round of messages; each active agent applies the readings it lacked."""
-    A = team.size
+    A = known.shape[1]
     pos = positions[act]
     draws = rng.random((len(act), A, A))  # drawn whatever the model, to keep streams aligned
     if config.comms.model is CommsModel.PERFECT:
@@ -386,6 +437,6 @@ def _exchange(config: ExperimentConfig, grid: Grid, team: Team, filt: BatchGridF
             r_idx, j_idx = np.nonzero(gap > level)
             index = before[r_idx, j_idx, k] + level
             run = act[r_idx]
-            filt.update(run * A + j_idx, history_cell[run, k, index], history_value[run, k, index],
-                        team.model_fpr[k], team.model_fnr[k])
+            beliefs.share(run * A + j_idx, np.full(len(run), k), history_cell[run, k, index],
+                          history_value[run, k, index])
             level += 1

@@ -45,29 +45,30 @@ import numpy as np
 
 from rocsafe_dbn.inference import BatchOccupancyFilter
 from rocsafe_dbn.models.builders import PriorShape
-from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig
 from rocsafe_dbn.simulation.engine import (
     BELIEF_FREE,
     SNAPSHOT_STEPS,
     TRACE_RUNS,
     BlockResult,
+    agent_priors,
     block_rngs,
-    draw_world,
-    priors,
-    read_world,
+    draw_starts,
 )
+from rocsafe_dbn.simulation.scenario import SearchModels, search_models
 from rocsafe_dbn.simulation.team import Team, build_strategy
+from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Statistic
 
 UNDECIDED, OCCUPIED, CLEARED = 0, 1, 2
 
 
-def occupancy_priors(config: ExperimentConfig, grid: Grid, targets: np.ndarray) -> np.ndarray:
+def occupancy_priors(config: ExperimentConfig, models: SearchModels, targets: np.ndarray) -> np.ndarray:
     """``(R, n)`` prior occupancy of each cell: ``p_present * s_i / max_j s_j`` (module docstring)."""
+    n = models.grid.n_cells
     if config.model.prior is PriorShape.UNIFORM:
-        return np.full((len(targets), grid.n_cells), config.model.p_present)
-    shape = priors(config, grid, targets)[:, : grid.n_cells]
+        return np.full((len(targets), n), config.model.p_present)
+    shape = agent_priors(config, models, targets)[:: len(models.agents), :n]
     return config.model.p_present * shape / shape.max(axis=1, keepdims=True)
 
 
@@ -90,13 +91,23 @@ def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: 
             f'[search] method = "occupancy" supports several agents only with perfect '
             f'communication ([comms] model = "perfect"), got {config.comms.model.value!r}'
         )
-    grid = Grid.lattice(config.grid.rows, config.grid.cols)
+    models = search_models(config, team)
+    if not models.static_world:
+        raise ValueError('[search] method = "occupancy" needs a static target ([world] motion = "static")')
+    grid = models.grid
     n, K = grid.n_cells, config.search.target_limit
     sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
     world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
-    targets, positions = draw_world(config, team, runs, world_rng)
+    positions = draw_starts(team, runs, n, world_rng)
+    world = WorldRuns(models.world, positions, world_rng)
+    targets = world.targets()
+    sensors = models.agent_sensors()
+    if any(s is None for s in sensors):
+        raise ValueError('[search] method = "occupancy" needs binary detectors in the agents\' models')
+    model_fpr = np.array([s.fpr for s in sensors if s is not None])
+    model_fnr = np.array([s.fnr for s in sensors if s is not None])
 
-    filt = BatchOccupancyFilter(occupancy_priors(config, grid, targets))
+    filt = BatchOccupancyFilter(occupancy_priors(config, models, targets))
     groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
     memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
     needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
@@ -130,10 +141,10 @@ def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: 
         positions[act] = moves
 
         # The world answers (the agents never see ``targets``); every agent of an active run reads.
-        values = read_world(config, team, grid, moves, targets[act], rng)
+        values = world.readings(world.step(act, moves, rng))
         n_read[act] += 1
         filt.update(np.repeat(act, A), moves.ravel(), values.ravel(),
-                    np.tile(team.model_fpr, len(act)), np.tile(team.model_fnr, len(act)))
+                    np.tile(model_fpr, len(act)), np.tile(model_fnr, len(act)))
         _decide(sprt, filt, act, decided, found, n_found, active, ttd, step, K)
 
         if block == 0:
@@ -152,6 +163,7 @@ def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: 
         ttd=ttd,
         found=found,
         n_found=n_found,
+        correct=(found[:, :, None] == targets[:, None, :]).any(axis=2) & (found >= 0),
         targets=targets,
         distance=distance.sum(axis=1),
         agent_ttd=np.repeat(ttd[:, None], A, axis=1),

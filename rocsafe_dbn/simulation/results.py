@@ -13,7 +13,7 @@ import numpy as np
 
 from rocsafe_dbn.simulation.engine import BlockResult
 
-PER_RUN_FIELDS = ("ttd", "found", "n_found", "targets", "distance", "agent_ttd", "agent_found",
+PER_RUN_FIELDS = ("ttd", "found", "n_found", "correct", "targets", "distance", "agent_ttd", "agent_found",
                   "agent_n_found", "truncated", "readings")
 
 
@@ -43,8 +43,8 @@ class Records:
 class Summary:
     """What SPEC section 9 reports per configuration and strategy.
 
-    ``false_negative_rate``: runs that returned no cell (concluded ``absent``) although a
-    target was present (NaN when the experiment places no target). ``wrong_location_rate``:
+    ``false_negative_rate``: of the runs with a target, those that returned no cell (concluded
+    ``absent``) (NaN when no run has a target). ``wrong_location_rate``:
     runs that returned at least one cell holding no target (with no target present, the
     false-alarm rate). ``decision_matrix[i, j]``: proportion of runs that returned
     ``i`` cells of which ``j`` hold a target (rows 0..K, columns 0..K; it sums to 1).
@@ -72,31 +72,26 @@ class Summary:
         }
 
 
-def correct_counts(found: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Per run, how many returned cells (``found``, -1 padded) hold a true target."""
-    hits = (found[:, :, None] == targets[:, None, :]) & (found[:, :, None] >= 0)
-    return hits.any(axis=2).sum(axis=1)
-
-
 def summarise(records: Records, max_targets: int) -> Summary:
     """The SPEC section 9 summary of one team's runs (``max_targets``: the decision matrix's K)."""
     a = records.arrays
     ttd = a["ttd"].astype(float)
     n_found = a["n_found"]
-    correct = correct_counts(a["found"], a["targets"])
+    correct = a["correct"].sum(axis=1)
     size = max_targets + 1
     matrix = np.zeros((size, size))
     np.add.at(matrix, (np.minimum(n_found, max_targets), np.minimum(correct, max_targets)), 1.0)
     agent_sets = np.sort(a["agent_found"], axis=2)
     disagree = (agent_sets != agent_sets[:, :1]).any(axis=(1, 2))
     runs = records.runs
+    present = (a["targets"] >= 0).any(axis=1)  # runs with a target
     return Summary(
         strategy=records.label,
         runs=runs,
         mean_ttd=float(ttd.mean()),
         sd_ttd=float(ttd.std(ddof=1)) if runs > 1 else float("nan"),
-        false_negative_rate=(float(((n_found == 0) & ~a["truncated"]).mean())
-                             if a["targets"].shape[1] else float("nan")),
+        false_negative_rate=(float(((n_found == 0) & ~a["truncated"])[present].mean())
+                             if present.any() else float("nan")),
         wrong_location_rate=float((n_found > correct).mean()),
         mean_distance=float(a["distance"].mean()),
         undecided_rate=float(a["truncated"].mean()),

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.simulation.radiation import RadiationSensor, calibrate, default_sensor
+from rocsafe_dbn.models.radiation import RadiationSensor, calibrate, default_sensor
 
 
 def _sensor(**changes: float) -> RadiationSensor:

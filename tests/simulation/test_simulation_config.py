@@ -229,10 +229,10 @@ start = [4, 2]
     assert team.strategies == (StrategyName.SWEEP, StrategyName.SACCADIC, StrategyName.SACCADIC)
     assert team.label == "mixed(sweep+saccadic+saccadic)"
     # Unset values fall back to [model] (modelled) and [sensor] (true).
-    assert team.model_fpr.tolist() == [0.1, 0.2, 0.2]
-    assert team.model_fnr.tolist() == [0.1, 0.15, 0.15]
-    assert team.true_fpr.tolist() == [0.2, 0.3, 0.2]
-    assert team.true_fnr.tolist() == [0.15, 0.15, 0.15]
+    assert [s.fpr for s in team.sensors] == [0.1, 0.2, 0.2]
+    assert [s.fnr for s in team.sensors] == [0.1, 0.15, 0.15]
+    assert [s.fpr for s in team.true_sensors] == [0.2, 0.3, 0.2]
+    assert [s.fnr for s in team.true_sensors] == [0.15, 0.15, 0.15]
     # Start cells are flat row-major indices: (0, 0) -> 0, (4, 2) -> 4 * 5 + 2 = 22; -1 random.
     assert team.starts.tolist() == [0, 22, -1]
 

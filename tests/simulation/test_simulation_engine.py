@@ -223,7 +223,7 @@ def test_perfect_comms_give_every_active_agent_the_same_belief():
         np.testing.assert_array_equal(view.known, np.broadcast_to(view.n_read[:, None, :], view.known.shape))
         for r in np.flatnonzero(view.active.sum(axis=1) >= 2):
             rows = r * 3 + np.flatnonzero(view.active[r])
-            beliefs = view.filt.belief(rows)
+            beliefs = view.beliefs.belief(rows)
             np.testing.assert_allclose(beliefs, np.broadcast_to(beliefs[0], beliefs.shape),
                                        rtol=1e-9, atol=1e-15)
             checked.append(r)
@@ -299,10 +299,11 @@ def test_lossy_exchange_applies_each_held_reading_exactly_once(shape, agents, co
             np.testing.assert_array_equal(known[:, j, j], view.n_read[:, j])
         assert (known <= view.n_read[:, None, :]).all()
         for r, j in zip(*np.nonzero(view.active)):
-            readings = held_readings(view, r, j, team.model_fpr, team.model_fnr)
+            readings = held_readings(view, r, j, np.array([s.fpr for s in team.sensors]),
+                                     np.array([s.fnr for s in team.sensors]))
             excluded = view.agent_found[r, j, : view.agent_n_found[r, j]].tolist()
             expected = belief_from_readings(prior, readings, excluded)
-            got = view.filt.belief(np.array([r * A + j]))[0]
+            got = view.beliefs.belief(np.array([r * A + j]))[0]
             np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
             fresh = BatchGridFilter(prior[None, :])
             for i in order_rng.permutation(len(readings)):

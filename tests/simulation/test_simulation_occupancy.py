@@ -8,6 +8,7 @@ import pytest
 
 from rocsafe_dbn.models import Grid
 from rocsafe_dbn.simulation import config_from_dict, run_block, teams
+from rocsafe_dbn.simulation.scenario import search_models
 from rocsafe_dbn.simulation.config import TargetMethod
 from rocsafe_dbn.simulation.occupancy_engine import (
     CLEARED,
@@ -114,13 +115,14 @@ def test_strategy_belief_hand_computed():
 
 
 def test_occupancy_priors():
-    grid = Grid.lattice(4, 4)
     targets = np.array([[5], [10]])
-    uniform = make_config(search={"method": "occupancy"}, model={"p_present": 0.3})
-    assert np.allclose(occupancy_priors(uniform, grid, targets), 0.3)
-    gaussian = make_config(search={"method": "occupancy"},
+    uniform = make_config(grid={"rows": 4, "cols": 4}, search={"method": "occupancy"},
+                          model={"p_present": 0.3})
+    models = search_models(uniform, teams(uniform)[0])
+    assert np.allclose(occupancy_priors(uniform, models, targets), 0.3)
+    gaussian = make_config(grid={"rows": 4, "cols": 4}, search={"method": "occupancy"},
                            model={"p_present": 0.3, "prior": "gaussian"})
-    prior = occupancy_priors(gaussian, grid, targets)
+    prior = occupancy_priors(gaussian, search_models(gaussian, teams(gaussian)[0]), targets)
     # The Gaussian is centred on the true target: that cell gets p_present, the others less.
     assert prior[0, 5] == pytest.approx(0.3) and prior[1, 10] == pytest.approx(0.3)
     assert (prior < 0.3 + 1e-15).all()

@@ -5,15 +5,15 @@ import pytest
 
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.simulation import config_from_dict, run_experiment
-from rocsafe_dbn.simulation.engine import read_world
-from rocsafe_dbn.simulation.radiation import RadiationSensor, calibrate
+from rocsafe_dbn.simulation.scenario import search_models
+from rocsafe_dbn.models.radiation import RadiationSensor, calibrate
 from rocsafe_dbn.simulation.team import modelled_rates, teams
 
 
 def test_calibrated_binary_model_is_the_truth():
     config = config_from_dict({"sensor": {"fpr": 0.3, "fnr": 0.1}, "model": {"calibrated": True}})
     assert modelled_rates(config) == (0.3, 0.1)
-    assert teams(config)[0].model_fpr.tolist() == [0.3]
+    assert [s.fpr for s in teams(config)[0].sensors] == [0.3]
 
 
 def test_calibrated_radiation_model_uses_the_grid_average_rates():
@@ -25,16 +25,29 @@ def test_calibrated_radiation_model_uses_the_grid_average_rates():
     assert modelled_rates(config) == pytest.approx((rates.fpr_mean, rates.fnr))
 
 
-def test_radiation_readings_come_from_the_radiation_sensor():
+def test_the_world_reads_radiation_through_its_cpd_with_the_poisson_law():
+    """The world model's reading CPD of the radiation sensor: P(1) is P(Poisson(mu) >= k) with
+    mu = (s / (d_m^2 + h^2) + b) c T, written out here with scipy.stats; its draws match it."""
+    from scipy import stats
+
     config = config_from_dict({"grid": {"rows": 3, "cols": 3}, "sensor": {"kind": "radiation"}})
     team = teams(config)[0]
-    grid = Grid.lattice(3, 3)
-    cells = np.array([[0], [4], [8], [4]])
-    targets = np.array([[4], [4], [4], [0]])
-    got = read_world(config, team, grid, cells, targets, np.random.default_rng(7))
+    world = search_models(config, team).world
+    cpd = world.transition_cpd("SensorReading")
     sensor = RadiationSensor(**config.to_dict()["radiation"])
-    want = sensor.sample(np.random.default_rng(7), cells, targets, grid)
-    np.testing.assert_array_equal(got, want)
+    cells = np.array([0, 4, 8, 4, 2])
+    sources = np.array([4, 4, 4, 0, 9])  # 9 = absent: background only
+    xy = Grid.lattice(3, 3).coordinates
+    d2 = np.where(sources < 9, ((xy[cells] - xy[np.minimum(sources, 8)]) ** 2).sum(axis=1), 0)
+    signal = np.where(sources < 9, sensor.strength / (d2 * sensor.cell_size_m**2 + sensor.altitude_m**2), 0)
+    mu = (signal + sensor.background) * sensor.counts_per_usv * sensor.integration_s
+    want = stats.poisson.sf(sensor.count_threshold - 1, mu)
+    np.testing.assert_allclose(cpd.p_one([cells, sources]), want, rtol=1e-12)
+    draws = 20000
+    got = cpd.sample([np.repeat(cells, draws), np.repeat(sources, draws)], 5 * draws,
+                     np.random.default_rng(7)).reshape(5, draws).mean(axis=1)
+    se = np.sqrt(want * (1 - want) / draws)
+    assert (np.abs(got - want) <= 4 * se + 1e-12).all()
 
 
 def test_an_experiment_runs_on_the_physical_model():
