@@ -47,6 +47,13 @@ class Motion(enum.Enum):
     RANDOM_WALK = "random_walk"  # a lazy random walk: stay with probability `stay`, else a neighbour
 
 
+class FilterChoice(enum.Enum):
+    """Which filter the agents run."""
+
+    AUTO = "auto"  # chosen from the model's structure: the grid fast path where it applies
+    EXACT = "exact"  # the generic exact filter, even where the fast path applies
+
+
 class CommsModel(enum.Enum):
     """How messages between agents fare (SPEC section 8)."""
 
@@ -112,6 +119,7 @@ class ModelConfig:
     stay: float = 0.9
     connectivity: int = 4
     file: str | None = None  # a declared search model (TwoTBN.save) instead of the keys above
+    filter: FilterChoice = FilterChoice.AUTO
 
 
 @dataclass(frozen=True)
@@ -315,7 +323,8 @@ def _build_section(name: str, cls: type, values: Mapping[str, Any]) -> Any:
 def _convert(where: str, annotation: Any, value: Any) -> Any:
     text = str(annotation)
     enums = {"SensorKind": SensorKind, "PriorShape": PriorShape, "Statistic": Statistic, "StrategyName": StrategyName,
-             "TargetMethod": TargetMethod, "CommsModel": CommsModel, "Motion": Motion}
+             "TargetMethod": TargetMethod, "CommsModel": CommsModel, "Motion": Motion,
+             "FilterChoice": FilterChoice}
     if "tuple[tuple[int, int]" in text:
         pairs = isinstance(value, list) and value and all(
             isinstance(v, list) and len(v) == 2

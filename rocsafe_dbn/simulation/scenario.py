@@ -15,7 +15,7 @@ from rocsafe_dbn.inference.choice import FilterKind, filter_kind
 from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_model
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.simulation.config import ExperimentConfig, Motion
+from rocsafe_dbn.simulation.config import ExperimentConfig, FilterChoice, Motion
 from rocsafe_dbn.simulation.team import Team, config_grid
 
 
@@ -112,7 +112,8 @@ def _build(config: ExperimentConfig, team: Team) -> SearchModels:
     kinds = {filter_kind(m) for m in agents}
     if len(kinds) != 1:
         raise ValueError("the agents' models need the same structure (one filter for all)")
-    return SearchModels(grid, world, agents, kinds.pop())
+    kind = FilterKind.EXACT if config.model.filter is FilterChoice.EXACT else kinds.pop()
+    return SearchModels(grid, world, agents, kind)
 
 
 def _load_search_model(section: str, path: str, agents: int) -> TwoTBN:
