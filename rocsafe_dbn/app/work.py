@@ -370,7 +370,7 @@ def _replay(config, team) -> dict[str, Any] | None:
             return
         steps.append(int(view.step))
         active.append(bool(view.active[0, 0]))
-        frames.append(view.filt.belief(np.array([0]))[0].copy())
+        frames.append(np.array(view.beliefs.belief(np.array([0]))[0], dtype=float))
 
     block = run_block(config, team, 0, 1, observer=observe)
     kept = np.arange(len(frames))
