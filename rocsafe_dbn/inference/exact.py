@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator
+from rocsafe_dbn.models.cpds import StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import Hypothesis, TwoTBN
 
 
@@ -217,11 +218,14 @@ class ExactFilter:
         self._log_evidence += np.log(total)
 
     def predicted_belief(self) -> np.ndarray:
-        """The hypothesis variable one step ahead, ``P(X_{t+1} | e_1:t)``, under the last
-        controls (for a static target, :attr:`belief`): what a strategy chooses from."""
+        """The hypothesis variable one step ahead, ``P(X_{t+1} | e_1:t)`` (for a static target,
+        :attr:`belief`; otherwise under the last controls): what a strategy chooses from."""
         name = self._hypothesis().variables[0]
-        if self._last_controls is None and self.compiled.controls:
+        cpd = self.model.transition_cpd(name)
+        if isinstance(cpd, StaticCPD):
             return self.belief
+        if isinstance(cpd, TransitionCPD):  # moves by itself: no controls needed
+            return np.asarray(cpd.matrix @ self.belief)
         joint = self.predict(1)
         axis = self.compiled.axis(name)
         return joint.sum(axis=tuple(i for i in range(joint.ndim) if i != axis))

@@ -589,6 +589,8 @@ class DistinctCellCPD(CPD):
         u = rng.random(size)
         taken = (np.sort(np.stack([np.asarray(p) for p in parents]), axis=0) if parents
                  else np.zeros((0, size), dtype=np.int64))
+        if len(taken) > 1:  # parents sharing a cell take it once (as in the table)
+            taken[1:][taken[1:] == taken[:-1]] = n
         n_free = n - (taken < n).sum(axis=0)
         present = u < self.p_present
         # Reuse the uniform: given presence it is uniform on [0, p_present).
