@@ -48,7 +48,39 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
    ``m_k <= floor((A_k(T) - c_k) / r_k)`` (or 0), and ``T`` is feasible only if these
    capacities sum to at least ``n``.
 
-The bound is the largest of the three.
+4. *Sorties forced by the batteries* (the recharges they imply). Let ``r_i`` be the
+   distance from ``w_i`` to its nearest depot, ``delta`` as in 3.
+
+   a. *How many sorties.* A sortie that visits ``m`` waypoints at least ``rho`` from
+      every depot flies out to the first of them (``>= rho``), between them
+      (``m - 1`` legs ``>= delta``) and back from the last (``>= rho``), and samples
+      each, so its air time is ``>= (2 rho + (m - 1) delta) / v_k + m s_k``, which must
+      be ``<= u_k``: ``m <= c(rho) = max_k floor((u_k - (2 rho - delta) / v_k) /
+      (delta / v_k + s_k))``. The ``|F(rho)|`` waypoints with ``r_i >= rho`` need at
+      least ``ceil(|F(rho)| / c(rho))`` sorties, so every plan has
+      ``Q >= Q* = max_rho ceil(|F(rho)| / c(rho))`` sorties (``rho`` over the ``r_i``).
+   b. *How far they fly.* Drop the last leg (last waypoint -> depot) of every sortie:
+      what remains of the ``Q`` sorties is ``Q`` paths out of the depots that share no
+      waypoint, a forest spanning the waypoints with every tree holding a depot, so it
+      is ``>= MST*`` (bound 2); the ``Q`` legs dropped leave ``Q`` distinct waypoints, so
+      they are ``>= sigma(Q)``, the sum of the ``Q`` smallest ``r_i``. Also, every sortie
+      flies out to its farthest waypoint and back, ``>= 2 rmax(S)``, and
+      ``sum_S rmax(S) = integral over rho of #{S : rmax(S) >= rho} >= integral of N(rho)``
+      with ``N(rho) = ceil(|F(rho)| / c(rho))`` as in a (evaluated at the lower end of
+      each interval between consecutive ``r_i``, where ``c`` is largest). The total flown
+      is ``sum_k l_k >= L(Q) = max(MST* + sigma(Q), 2 integral N)``.
+   c. *What a drone can fly in* ``T`` *with* ``q`` *sorties:* it recharges at least
+      ``q - 1`` times (``q`` if its first sortie does not fit the initial charge), so its
+      air time is at most ``B_k(T, q) = max(min(T - (q - 1) R_k, u0_k + (q - 1) u_k),
+      min(T - q R_k, q u_k))`` (``0`` for ``q = 0``).
+   Since ``l_k / v_k + m_k s_k <= B_k(T, q_k)`` and ``v_k <= v_max``, ``s_k >= s_min``,
+   summing gives ``L(Q) / v_max + n s_min <= sum_k B_k(T, q_k)`` with
+   ``Q = sum_k q_k >= Q*``. ``T`` is feasible only if some such ``(q_k)`` exists (a
+   dynamic programme over the drones on ``Q``); ``T >=`` the least feasible ``T``
+   (bisection; ``B_k`` is non-decreasing in ``T``). Without battery limits ``Q* = 1``
+   and this is bound 2 for identical drones with ``sigma(1)`` added.
+
+The bound is the largest of the four.
 """
 
 from __future__ import annotations
@@ -65,7 +97,7 @@ from scipy.spatial.distance import cdist, pdist, squareform
 
 from rocsafe_dbn.survey.routing.plan import SurveyProblem
 
-__all__ = ["Bounds", "euclidean_mst_length", "lower_bound", "rooted_mst_length"]
+__all__ = ["Bounds", "euclidean_mst_length", "lower_bound", "min_sorties", "rooted_mst_length"]
 
 # Dense distance matrices up to this many points; Delaunay edges beyond.
 _DENSE_MST_MAX = 2500
@@ -79,13 +111,15 @@ class Bounds:
 
     Attributes
     ----------
-    farthest_s, spanning_tree_s, spacing_s:
-        Bounds 1, 2 and 3.
+    farthest_s, spanning_tree_s, spacing_s, sorties_s:
+        Bounds 1, 2, 3 and 4.
     mst_m:
         ``MST*``: minimum spanning forest of the waypoints with every tree rooted at a
         depot (the Euclidean MST of the depot and waypoints for a shared depot), metres.
     min_spacing_m:
         Smallest distance between two waypoints.
+    min_sorties:
+        ``Q*`` of bound 4: the least number of sorties any plan flies.
     """
 
     farthest_s: float
@@ -93,11 +127,13 @@ class Bounds:
     spacing_s: float
     mst_m: float
     min_spacing_m: float
+    sorties_s: float = 0.0
+    min_sorties: int = 1
 
     @property
     def time_s(self) -> float:
-        """The lower bound: the largest of the three."""
-        return max(self.farthest_s, self.spanning_tree_s, self.spacing_s)
+        """The lower bound: the largest of the four."""
+        return max(self.farthest_s, self.spanning_tree_s, self.spacing_s, self.sorties_s)
 
 
 def euclidean_mst_length(points: np.ndarray) -> float:
@@ -271,6 +307,81 @@ def _spacing_bound(problem: SurveyProblem, delta: float, hi: float) -> float:
     return _bisect(feasible, hi)
 
 
+def _capacity(problem: SurveyProblem, rho: float, delta: float) -> float:
+    """``c(rho)`` of bound 4a: most waypoints at least ``rho`` from every depot that one
+    sortie can visit (``inf`` if a drone has no battery limit)."""
+    cap = 0.0
+    for d in problem.drones:
+        u = d.usable_s(1.0, problem.reserve)
+        if not math.isfinite(u):
+            return math.inf
+        per = delta / d.speed_m_s + d.sample_time_s
+        room = u - (2 * rho - delta) / d.speed_m_s
+        if room < per - 1e-9:
+            continue  # cannot even reach and sample one waypoint this far out
+        cap = max(cap, math.inf if per <= 0 else math.floor(room / per + 1e-9))
+    return cap
+
+
+def min_sorties(problem: SurveyProblem, delta: float) -> tuple[int, float]:
+    """``Q*`` of bound 4a and the integral of ``N(rho)`` of bound 4b, metres."""
+    r = np.sort(problem.home_distance.min(axis=0))[::-1].tolist()  # far first
+    need, integral = 1, 0.0
+    for i, rho in enumerate(r):
+        cap = _capacity(problem, rho, delta)
+        if cap == 0:
+            continue  # out of range: bound 1 reports it
+        need = max(need, math.ceil((i + 1) / cap))
+        # On (r[i+1], r[i]] exactly i + 1 waypoints are at least rho out; c is largest
+        # at the lower end.
+        low = r[i + 1] if i + 1 < len(r) else 0.0
+        cap_low = _capacity(problem, low, delta)
+        if cap_low > 0:
+            integral += (rho - low) * math.ceil((i + 1) / cap_low)
+    return min(need, problem.n), integral
+
+
+def _sortie_budget(d, problem: SurveyProblem, T: float, q: int) -> float:
+    """``B_k(T, q)`` of bound 4c."""
+    if q == 0:
+        return 0.0
+    u0, u, R = d.usable_s(d.initial_charge, problem.reserve), d.usable_s(1.0, problem.reserve), d.recharge_time_s
+    if T < (q - 1) * R:
+        return -math.inf
+    best = min(T - (q - 1) * R, u0 + (q - 1) * u)
+    if T >= q * R:
+        best = max(best, min(T - q * R, q * u))
+    return max(best, 0.0)
+
+
+def _sortie_bound(problem: SurveyProblem, mst: float, q_min: int, reach_m: float, hi: float) -> float:
+    v_max = max(d.speed_m_s for d in problem.drones)
+    s_min = min(d.sample_time_s for d in problem.drones)
+    r = np.sort(problem.home_distance.min(axis=0))
+    sigma = np.concatenate([[0.0], np.cumsum(r)])  # sigma[Q]: the Q smallest r_i
+    work = np.maximum(mst + sigma, 2 * reach_m) / v_max + problem.n * s_min  # work[Q], Q = 0..n
+    n = problem.n
+
+    def feasible(T: float) -> bool:
+        # best[Q]: the most air time the drones fly within T in Q sorties in all.
+        best = np.full(n + 1, -math.inf)
+        best[0] = 0.0
+        for d in problem.drones:
+            R = d.recharge_time_s
+            q_max = n if R <= 0 else min(n, int(T // R) + 1)
+            budgets = np.array([_sortie_budget(d, problem, T, q) for q in range(q_max + 1)])
+            new = np.full(n + 1, -math.inf)
+            for q, b in enumerate(budgets.tolist()):
+                if b == -math.inf:
+                    continue
+                new[q:] = np.maximum(new[q:], best[: n + 1 - q] + b)
+            best = new
+        ok = best[q_min:] >= work[q_min:] - 1e-9
+        return bool(ok.any())
+
+    return _bisect(feasible, hi)
+
+
 def lower_bound(problem: SurveyProblem) -> Bounds:
     """The three lower bounds of the module docstring for ``problem``.
 
@@ -294,6 +405,14 @@ def lower_bound(problem: SurveyProblem) -> Bounds:
     hi = max(1.0, 2 * (mst / v_min + problem.n * s_max))
     tree = _spanning_tree_bound(problem, mst, hi)
     spacing = _spacing_bound(problem, delta, hi)
+    q_min, reach = min_sorties(problem, delta)
+    sorties = _sortie_bound(problem, mst, q_min, reach, hi)
     return Bounds(
-        farthest_s=float(far), spanning_tree_s=tree, spacing_s=spacing, mst_m=mst, min_spacing_m=delta
+        farthest_s=float(far),
+        spanning_tree_s=tree,
+        spacing_s=spacing,
+        mst_m=mst,
+        min_spacing_m=delta,
+        sorties_s=sorties,
+        min_sorties=q_min,
     )

@@ -154,9 +154,20 @@ def plan_routes(
                 report(offset + elapsed, longest)
 
             if use_sorties:
+                from rocsafe_dbn.survey.routing.pyvrp_backend import battery_sorties
                 from rocsafe_dbn.survey.routing.sortie_search import sortie_search
 
-                sorties = sortie_search(problem, start, bound, budget - offset, seed, report_after)
+                # PyVRP is good at duration-limited sorties of least total air time; the
+                # sortie search then balances them among the drones.
+                remaining = budget - offset
+                pyvrp_s = min(0.5 * remaining, max(1.0, 0.03 * problem.n))
+                clock_pyvrp = time.perf_counter()
+                pooled = battery_sorties(problem, pyvrp_s, seed)
+                offset += time.perf_counter() - clock_pyvrp
+                sorties = sortie_search(
+                    problem, start, bound, budget - offset, seed, report_after,
+                    starts=[pooled] if pooled is not None else [],
+                )
             else:
                 from rocsafe_dbn.survey.routing.solver import solve_ortools
 

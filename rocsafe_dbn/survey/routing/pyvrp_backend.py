@@ -269,3 +269,66 @@ def _from_solution(solution, groups: list[list[int]], drones: int) -> list[list[
         k = free[route.vehicle_type()].pop(0)
         routes[k] = [int(a.idx) for a in route if a.is_client()]
     return routes
+
+
+def battery_sorties(
+    problem: SurveyProblem, time_limit_s: float, seed: int = 0
+) -> list[list[list[int]]] | None:
+    """Sorties within every drone's full battery, from PyVRP, dealt out to the drones.
+
+    Each sortie is a PyVRP route: one vehicle type per drone type and depot, as many
+    vehicles as waypoints, ``shift_duration`` the drone's usable air time from full, and
+    the total air time plus the recharge time per sortie (``fixed_cost``) as the
+    objective: for identical drones a balanced plan's longest route is
+    ``(total air + R (sorties - K)) / K``, so this is what balancing then spreads (and
+    PyVRP is good at it, a duration-limited VRP). Its routes are then dealt to the drones of their type, longest
+    first, each to the drone whose time so far (air plus a recharge per extra sortie) is
+    least: a start for :func:`~rocsafe_dbn.survey.routing.sortie_search.sortie_search`,
+    which balances the drones and accounts for initial charges. ``None`` if PyVRP finds
+    no feasible plan in time.
+    """
+    import pyvrp
+    from pyvrp.stop import MaxRuntime
+
+    locations, clients, depots, keys, groups, matrices, _ = _build(problem)
+    vehicle_types = []
+    for t, ks in enumerate(groups):
+        spec = problem.drones[ks[0]]
+        # Each leg is rounded to the nearest centisecond: keep 0.5 per leg in hand.
+        usable = spec.usable_s(1.0, problem.reserve) * _SCALE - 0.5 * (problem.n + 1)
+        vehicle_types.append(
+            pyvrp.VehicleType(
+                num_available=problem.n,
+                shift_duration=int(max(0.0, usable)) if math.isfinite(usable) else 2**62,
+                fixed_cost=int(round(spec.recharge_time_s * _SCALE)),
+                unit_distance_cost=0,
+                unit_duration_cost=1,
+                profile=keys[t][0],
+                start_depot=keys[t][1],
+                end_depot=keys[t][1],
+            )
+        )
+    data = pyvrp.ProblemData(
+        locations=locations,
+        clients=clients,
+        depots=depots,
+        vehicle_types=vehicle_types,
+        distance_matrices=matrices,
+        duration_matrices=matrices,
+    )
+    result = pyvrp.solve(
+        data, stop=MaxRuntime(max(0.1, time_limit_s)), seed=seed, collect_stats=False, display=False,
+        params=_params(pyvrp.IteratedLocalSearchParams()),
+    )
+    if not result.best.is_feasible():
+        return None
+    out: list[list[list[int]]] = [[] for _ in range(problem.k)]
+    clock = [0.0] * problem.k
+    routes = sorted(result.best.routes(), key=lambda r: -r.duration())
+    for route in routes:
+        ks = groups[route.vehicle_type()]
+        k = min(ks, key=lambda j: (clock[j], j))
+        spec = problem.drones[k]
+        clock[k] += route.duration() / _SCALE + (spec.recharge_time_s if out[k] else 0.0)
+        out[k].append([int(a.idx) for a in route if a.is_client()])
+    return out

@@ -630,9 +630,11 @@ def sortie_search(
     seed: int = 0,
     on_progress: Callable[[float, float], None] | None = None,
     max_stall: int | None = None,
+    starts: Sequence[Sequence[Sequence[Sequence[int]]]] = (),
 ) -> list[list[list[int]]]:
     """Sorties per drone from the split and the iterated local search of the module
-    docstring, started from the better of ``initial`` and the split of two giant tours.
+    docstring, started from the best of ``initial``, ``starts`` and the split of two
+    giant tours (nearest neighbour, boustrophedon).
 
     Parameters
     ----------
@@ -651,6 +653,9 @@ def sortie_search(
     max_stall:
         Stop after this many perturbations without a new best (default
         ``max(1000, 20 n)``).
+    starts:
+        More feasible starts (sorties per drone), e.g. from
+        :func:`~rocsafe_dbn.survey.routing.pyvrp_backend.battery_sorties`.
 
     Returns
     -------
@@ -667,8 +672,12 @@ def sortie_search(
     fleet = _Fleet(problem)
     stall_limit = max_stall if max_stall is not None else max(1000, 20 * problem.n)
 
-    candidates = [[[list(map(int, s)) for s in r if len(s)] for r in initial]]
-    upper = plan_time(fleet, candidates[0])[0]
+    candidates = [
+        [[list(map(int, s)) for s in r if len(s)] for r in plan]
+        for plan in (initial, *starts)
+    ]
+    candidates = [c for c in candidates if plan_time(fleet, c)[1]]
+    upper = min(plan_time(fleet, c)[0] for c in candidates)
     first = int(np.argmin(problem.home_distance[0]))
     for tour in (nearest_neighbour_path(problem.xy, first), coverage_path(problem.xy, first)):
         if time.perf_counter() > start + 0.25 * time_limit_s:
