@@ -205,8 +205,13 @@ class BatchExactFilter:
         keys = np.stack([value, *(now[p] for p in known_parents)], axis=1)
         unique, inverse = np.unique(keys, axis=0, return_inverse=True)
         inverse = inverse.ravel()
-        factors = np.stack([compiled.likelihood(dict(zip(known_parents, (int(k) for k in key[1:]))),
-                                                {name: int(key[0])}) for key in unique])
+        by_key: list[np.ndarray] = []
+        for key in unique:
+            one = compiled.likelihood(dict(zip(known_parents, (int(k) for k in key[1:]))),
+                                      {name: int(key[0])})
+            assert one is not None  # one evidence variable given
+            by_key.append(one)
+        factors = np.stack(by_key)
         return factors[inverse].reshape((m, *factors.shape[1:]))
 
     def apply_reading(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse
 
+from rocsafe_dbn._text import shown
 from rocsafe_dbn.models.cpds import (
     CPD,
     BinarySensorCPD,
@@ -52,7 +53,7 @@ class RandomWalk:
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.stay <= 1.0:
-            raise ValueError(f"random walk: stay must be in [0, 1], got {self.stay!r}")
+            raise ValueError(f"random walk: stay must be in [0, 1], got {shown(self.stay)}")
         if self.connectivity not in (4, 8):
             raise ValueError(f"random walk: connectivity must be 4 or 8, got {self.connectivity!r}")
 
@@ -95,7 +96,7 @@ def gaussian_cell_priors(grid: Grid, means: np.ndarray, variance: float) -> np.n
     """Discretised isotropic Gaussians, one per row of ``means`` ``(R, 2)`` (row, col in cell
     units), with covariance ``variance * I``: an ``(R, n)`` array of probability vectors."""
     if not (np.isfinite(variance) and variance > 0):
-        raise ValueError(f"prior variance must be positive, got {variance!r}")
+        raise ValueError(f"prior variance must be positive, got {shown(variance)}")
     squared = ((grid.coordinates[None, :, :] - means[:, None, :]) ** 2).sum(axis=2)
     log_density = -squared / (2.0 * variance)
     weights = np.exp(log_density - log_density.max(axis=1, keepdims=True))
@@ -335,10 +336,12 @@ def noisy_position_model(
     arrive = _scatter(grid, 1.0 - slip, connectivity)  # (n, n): [arrived, commanded]
     gps = _scatter(grid, gps_accuracy, connectivity)  # [gps, true cell]
     start = grid.index(start)
-    by_name = {c.variable: c for c in base.transition}
-    commanded = SwitchCPD("Commanded", ("Action", previous("Commanded")),
-                          sources=by_name["AgentLoc"].sources, constants=by_name["AgentLoc"].constants,
-                          maps=((), ()))
+    # Commanded_t given (Action_t, Commanded_{t-1}): move_i -> cell i, terminate_* -> stays
+    # (the rule the known AgentLoc follows in the other search models).
+    moved = base.transition_cpd("AgentLoc")
+    assert isinstance(moved, SwitchCPD)
+    commanded = SwitchCPD("Commanded", ("Action", previous("Commanded")), sources=moved.sources,
+                          constants=moved.constants, maps=((), ()))
     transition = [c for c in base.transition if c.variable != "AgentLoc"] + [
         commanded,
         TabularCPD("AgentLoc", ("Commanded",), arrive),
@@ -500,7 +503,7 @@ def _one_hot(size: int, index: int) -> np.ndarray:
 
 def _check_probability(name: str, value: float) -> None:
     if not (isinstance(value, (int, float, np.floating)) and 0.0 <= float(value) <= 1.0):
-        raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
+        raise ValueError(f"{name} must be a probability in [0, 1], got {shown(value)}")
 
 
 def _as_enum(enum_type: type[enum.Enum], value: object, what: str) -> enum.Enum:

@@ -20,12 +20,14 @@ from typing import Any, ClassVar
 import numpy as np
 import scipy.sparse
 
+from rocsafe_dbn._text import shown
+
 SUM_TOLERANCE = 1e-9
 
 
 def _check_rate(owner: str, name: str, value: float) -> None:
     if not (isinstance(value, (int, float, np.floating)) and 0.0 <= float(value) <= 1.0):
-        raise ValueError(f"{owner}: {name} must be a probability in [0, 1], got {value!r}")
+        raise ValueError(f"{owner}: {name} must be a probability in [0, 1], got {shown(value)}")
 
 
 def _freeze_rates(cpd: Any) -> None:
@@ -122,13 +124,13 @@ class TabularCPD(CPD):
             )
         if not np.isfinite(values).all() or (values < 0).any():
             bad = values[~np.isfinite(values) | (values < 0)].flat[0]
-            raise ValueError(f"CPD of {self.variable!r}: probabilities must be >= 0, got {bad!r}")
+            raise ValueError(f"CPD of {self.variable!r}: probabilities must be >= 0, got {shown(bad)}")
         sums = values.sum(axis=0)
         worst = np.unravel_index(np.argmax(np.abs(sums - 1.0)), sums.shape)
         if abs(sums[worst] - 1.0) > SUM_TOLERANCE:
             raise ValueError(
                 f"CPD of {self.variable!r}: the column for parent states {tuple(int(i) for i in worst)} "
-                f"sums to {sums[worst]!r}, not 1 (tolerance {SUM_TOLERANCE})"
+                f"sums to {shown(sums[worst])}, not 1 (tolerance {SUM_TOLERANCE})"
             )
         object.__setattr__(self, "values", _frozen_array(values, float))
 
@@ -353,7 +355,7 @@ class TransitionCPD(CPD):
         worst = int(np.argmax(np.abs(sums - 1.0)))
         if abs(sums[worst] - 1.0) > SUM_TOLERANCE:
             raise ValueError(
-                f"transition CPD of {self.variable!r}: column {worst} sums to {sums[worst]!r}, not 1"
+                f"transition CPD of {self.variable!r}: column {worst} sums to {shown(sums[worst])}, not 1"
             )
         object.__setattr__(self, "matrix", matrix)
 

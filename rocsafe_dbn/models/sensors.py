@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rocsafe_dbn._text import shown
+
 
 @dataclass(frozen=True)
 class SensorRates:
@@ -27,7 +29,7 @@ class SensorRates:
         for name in ("fpr", "fnr"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float, np.floating)) and 0.0 <= float(value) <= 1.0):
-                raise ValueError(f"sensor {name} must be a probability in [0, 1], got {_plain(value)}")
+                raise ValueError(f"sensor {name} must be a probability in [0, 1], got {shown(value)}")
             object.__setattr__(self, name, float(value))
 
 
@@ -43,10 +45,3 @@ class BinarySensor(SensorRates):
                 f"sensor with fpr={self.fpr} and fnr={self.fnr} is uninformative or inverted: "
                 "fpr + fnr must be < 1"
             )
-
-
-def _plain(value: object) -> str:
-    """A value as a user wrote it: ``1.1``, not ``np.float64(1.1)``."""
-    if isinstance(value, np.generic):
-        return repr(value.item())
-    return repr(value)

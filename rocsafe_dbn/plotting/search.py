@@ -1,13 +1,14 @@
-"""Figures of Monte Carlo searches (SPEC section 9)."""
+"""Figures of Monte Carlo searches.
+
+The user's matplotlib backend is left alone (a notebook keeps its inline figures); files are
+written with ``Figure.savefig``, which needs no display.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure

@@ -1,6 +1,7 @@
 """The testbed (SPEC sections 6, 8, 9): configuration, the simulated world and agents, and the
 vectorised Monte Carlo engine. The agents never see the world's targets."""
 
+from rocsafe_dbn.models.radiation import CalibratedRates, RadiationSensor, calibrate
 from rocsafe_dbn.simulation.agent import Agent, SearchResult, World, agent_from_config, search_once
 from rocsafe_dbn.simulation.config import (
     CommsModel,
@@ -12,7 +13,6 @@ from rocsafe_dbn.simulation.config import (
     load_config,
 )
 from rocsafe_dbn.simulation.engine import BlockResult, run_block
-from rocsafe_dbn.models.radiation import CalibratedRates, RadiationSensor, calibrate
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
 from rocsafe_dbn.simulation.team import Team, teams

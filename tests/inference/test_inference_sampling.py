@@ -14,7 +14,7 @@ import itertools
 import numpy as np
 import pytest
 import scipy.sparse
-from reference import BruteForce, marginalise, random_model
+from reference import BruteForce, random_model
 from scipy import stats
 
 from rocsafe_dbn.inference import ForwardSampler

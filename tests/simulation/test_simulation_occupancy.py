@@ -6,9 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rocsafe_dbn.models import Grid
 from rocsafe_dbn.simulation import config_from_dict, run_block, teams
-from rocsafe_dbn.simulation.scenario import search_models
 from rocsafe_dbn.simulation.config import TargetMethod
 from rocsafe_dbn.simulation.occupancy_engine import (
     CLEARED,
@@ -19,6 +17,7 @@ from rocsafe_dbn.simulation.occupancy_engine import (
     strategy_belief,
 )
 from rocsafe_dbn.simulation.results import Records, summarise
+from rocsafe_dbn.simulation.scenario import search_models
 
 
 def make_config(**sections):

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.models.radiation import RadiationSensor, calibrate
 from rocsafe_dbn.simulation import config_from_dict, run_experiment
 from rocsafe_dbn.simulation.scenario import search_models
-from rocsafe_dbn.models.radiation import RadiationSensor, calibrate
 from rocsafe_dbn.simulation.team import modelled_rates, teams
 
 
