@@ -20,11 +20,19 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rocsafe_dbn.app import work
 from rocsafe_dbn.app.jobs import JobManager, ProgressProbe
-from rocsafe_dbn.app.schemas import DroneFileBody, GridBody, PlanBody, SceneBody, SearchBody
+from rocsafe_dbn.app.schemas import (
+    DroneBody,
+    DroneFileBody,
+    GridBody,
+    PlanBody,
+    SceneBody,
+    SearchBody,
+)
 
 __all__ = ["AppSettings", "create_app"]
 
@@ -168,13 +176,14 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = list(exc.errors())
+        errors: list[dict[str, Any]] = [dict(e) for e in exc.errors()]
         # Of a union's failed branches, the deepest error is the one about the value given.
         errors.sort(key=lambda e: -len(e.get("loc", ())))
         first = errors[0] if errors else {"loc": (), "msg": "invalid request", "type": ""}
         if first.get("type") == "json_invalid":
-            return _error(400, f"the body is not valid JSON: {first.get('ctx', {}).get('error', '')}".rstrip(": "),
-                          "body")
+            ctx = first.get("ctx")
+            reason = ctx.get("error", "") if isinstance(ctx, dict) else ""
+            return _error(400, f"the body is not valid JSON: {reason}".rstrip(": "), "body")
         field = _location(tuple(first.get("loc", ()))) or "body"
         if first.get("type") == "missing":
             message = f"{field}: required field is missing"
@@ -185,13 +194,11 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         return _error(422, message, field)
 
     def _allowed(request: Request, error: dict[str, Any]) -> str:
-        model = _BODIES.get(request.url.path)
+        model: type[BaseModel] | None = _BODIES.get(request.url.path)
         loc = [p for p in error.get("loc", ()) if p != "body"][:-1]
         if model is None:
             return "see /docs"
         if loc and loc[0] == "drones":
-            from rocsafe_dbn.app.schemas import DroneBody
-
             model = DroneBody
         return ", ".join(model.model_fields)
 
@@ -310,7 +317,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         return FileResponse(path, media_type=_MEDIA.get(path.suffix, "application/octet-stream"),
                             filename=name, content_disposition_type="inline")
 
-    _BODIES = {"/api/scene": SceneBody, "/api/grid": GridBody, "/api/plan": PlanBody,
+    _BODIES: dict[str, type[BaseModel]] = {"/api/scene": SceneBody, "/api/grid": GridBody, "/api/plan": PlanBody,
                "/api/search": SearchBody, "/api/drones": DroneFileBody}
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)

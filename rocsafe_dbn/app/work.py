@@ -224,7 +224,8 @@ def prepare_plan(body: PlanBody) -> PlanInputs:
         depots = [None if d is None else _local(list(d), grid, f"drones.{k}.depot") for k, d in enumerate(own)]
     if body.backend == "pyvrp" and any(d.has_battery_limit for d in drones):
         raise InputError("backend", "the pyvrp backend does not model battery limits; use auto or ortools")
-    problem = SurveyProblem(grid.xy, depot, drones, depots=depots)
+    # SurveyProblem takes any sequence of points for the depots (typed as it stores them).
+    problem = SurveyProblem(grid.xy, np.asarray(depot), drones, depots=depots)  # type: ignore[arg-type]
     polygon = _polygon(body.polygon) if body.polygon is not None else None
     return PlanInputs(grid, problem, polygon, own)
 
