@@ -273,6 +273,9 @@ def _run_plan(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, An
     with tempfile.TemporaryDirectory(dir=directory) as qgc:
         route_export.write_qgc_plans(qgc, plan, problem, grid, altitude_m=body.altitude_m)
         _zip_folder(Path(qgc), out / "qgc.zip")
+    with tempfile.TemporaryDirectory(dir=directory) as wpl:
+        route_export.write_wpl_files(wpl, plan, problem, grid, altitude_m=body.altitude_m)
+        _zip_folder(Path(wpl), out / "wpl.zip")
     write_plan_html(out / "map.html", plan, problem, grid, inputs.polygon)
     (out / "drones.toml").write_text(drone_toml(inputs), encoding="utf-8")
     if inputs.polygon is not None:
@@ -287,7 +290,7 @@ def _run_plan(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, An
 def plan_exports(has_polygon: bool) -> list[str]:
     """The export files of a plan job."""
     names = ["plan.json", "points.geojson", "points.csv", "routes.geojson", "routes.csv",
-             "qgc.zip", "map.html", "drones.toml"]
+             "qgc.zip", "wpl.zip", "map.html", "drones.toml"]
     return names + (["polygon.geojson"] if has_polygon else [])
 
 

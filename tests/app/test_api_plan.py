@@ -52,7 +52,7 @@ def test_plan_and_exports_equal_the_cli(client, points, nearest_job, tmp_path, c
         "plan", str(tmp_path / "points.geojson"), "--drone-config", str(tmp_path / "drones.toml"),
         "--method", "nearest", "--depot", "53.2784,-9.0668", "--json", "--altitude", "40",
         "-o", str(tmp_path / "routes.geojson"), "--csv", str(tmp_path / "routes.csv"),
-        "--qgc", str(tmp_path / "qgc"), "--map", str(tmp_path / "map.html"),
+        "--qgc", str(tmp_path / "qgc"), "--wpl", str(tmp_path / "wpl"), "--map", str(tmp_path / "map.html"),
         "--polygon", str(tmp_path / "scene.geojson"),
     ])
     assert code == 0
@@ -71,11 +71,12 @@ def test_plan_and_exports_equal_the_cli(client, points, nearest_job, tmp_path, c
     assert export("routes.geojson").json() == json.loads((tmp_path / "routes.geojson").read_text())
     assert export("routes.csv").content == (tmp_path / "routes.csv").read_bytes()
     assert export("map.html").text == (tmp_path / "map.html").read_text()
-    with zipfile.ZipFile(io.BytesIO(export("qgc.zip").content)) as archive:
-        names = sorted(archive.namelist())
-        assert names == sorted(p.name for p in (tmp_path / "qgc").iterdir())
-        for name in names:
-            assert archive.read(name).decode() == (tmp_path / "qgc" / name).read_text()
+    for archive_name, folder in (("qgc.zip", tmp_path / "qgc"), ("wpl.zip", tmp_path / "wpl")):
+        with zipfile.ZipFile(io.BytesIO(export(archive_name).content)) as archive:
+            names = sorted(archive.namelist())
+            assert names == sorted(p.name for p in folder.iterdir()) and names
+            for name in names:
+                assert archive.read(name) == (folder / name).read_bytes()
     # The fleet file reads back as the drones that were planned.
     assert parse_drone_file(export("drones.toml").text) == parse_drone_file(DRONES_TOML)
     assert tomllib.loads(export("drones.toml").text)["drone"][1]["depot"] == [53.2790, -9.0650]
