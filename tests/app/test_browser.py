@@ -217,6 +217,7 @@ def test_operator_session(server, browser, tmp_path):
     until(driver, lambda d: count(d, "path.route") == 2, "the routes after the reload")
     assert count(driver, "path.waypoint") == n_points
     assert count(driver, "#search-table tbody tr") == 2
+    assert by_id(driver, "runs").get_attribute("value") == "30"
     assert count(driver, ".vertex") == 4
     shot(driver, "7-reloaded")
 

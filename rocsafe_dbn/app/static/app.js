@@ -536,6 +536,7 @@ async function restore(id) {
     $("time-limit").value = p.time_limit_s;
     if (p.depot) { state.depot = p.depot; $("depot-info").textContent = p.depot.join(", "); drawDepots(); }
   }
+  if (job.kind === "search") restoreSearchForm(job.params.config);
   if (job.kind === "search" && !state.points && job.exports.includes("points.geojson")) {
     drawPoints(await api("GET", `/api/jobs/${id}/export/points.geojson`));
     map.fitBounds(waypointLayer.getBounds(), {padding: [30, 30]});
@@ -549,6 +550,18 @@ async function restore(id) {
   } else {
     $(`err-${kind}`).textContent = `job ${id}: ${job.error || job.state}`;
   }
+}
+
+// The search form as it was sent (the configuration the server resolved).
+function restoreSearchForm(config) {
+  const strategies = [].concat(config.search.strategy);
+  $("strategies").querySelectorAll("input").forEach((box) => { box.checked = strategies.includes(box.value); });
+  $("agents").value = config.search.agents;
+  $("targets").value = config.search.targets;
+  $("fpr").value = config.sensor.fpr;
+  $("fnr").value = config.sensor.fnr;
+  $("runs").value = config.run.runs;
+  $("seed").value = config.run.seed;
 }
 
 async function start() {
