@@ -16,6 +16,10 @@ loaded from numba's on-disk cache) once per process before timing; that one-off 
 printed first. A further row times the package's own per-run reference loop,
 :func:`rocsafe_dbn.simulation.agent.search_once` (validated strategy and SPRT calls, the O(1)
 grid filter), for users choosing between it and the engine.
+
+The last rows search a moving target (a lazy random walk, stay 0.9, 4-neighbours, known to
+the agents): the engine on the batched generic exact filter, against the same per-run loop
+with a sparse transition product before every reading.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import time
 
 import numpy as np
 
-from rocsafe_dbn.models import Grid
+from rocsafe_dbn.models import Grid, RandomWalk
 from rocsafe_dbn.simulation import config_from_dict, run_block, teams
 from rocsafe_dbn.simulation.agent import World, agent_from_config, search_once
 from rocsafe_dbn.simulation.engine import block_sizes
@@ -60,6 +64,34 @@ def baseline_run(grid: Grid, strategy: str, fpr: float, fnr: float, upper: float
     return max_steps
 
 
+def moving_baseline_run(grid: Grid, matrix, fpr: float, fnr: float, upper: float, lower: float,
+                        stay: float, rng: np.random.Generator, max_steps: int = 20000) -> int:
+    """One saccadic search of a moving target, the per-run way; returns its number of readings."""
+    n = grid.n_cells
+    target = int(rng.integers(n))
+    position = int(rng.integers(n))
+    belief = np.append(np.full(n, 0.5 / n), 0.5)
+    for step in range(1, max_steps + 1):
+        if rng.random() >= stay:  # the target steps to a uniform neighbour
+            neighbours = grid.neighbours(target, 4)
+            target = int(neighbours[rng.integers(len(neighbours))])
+        belief = matrix @ belief  # predict
+        cells = belief[:n]
+        tied = np.flatnonzero(cells >= cells.max() * (1 - 1e-12))
+        d = grid.distance(np.full(len(tied), position), tied)
+        nearest = tied[d <= d.min() + 1e-12]
+        cell = position = int(nearest[rng.integers(len(nearest))])
+        reading = rng.random() < (1 - fnr if cell == target else fpr)
+        likelihood = np.full(n + 1, fpr if reading else 1 - fpr)
+        likelihood[cell] = 1 - fnr if reading else fnr
+        belief = belief * likelihood
+        belief /= belief.sum()
+        present = 1.0 - belief[n]
+        if present >= upper or present <= lower:
+            return step
+    return max_steps
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=10)
@@ -68,6 +100,8 @@ def main() -> None:
     parser.add_argument("--loop-runs", type=int, default=200)
     parser.add_argument("--agent-runs", type=int, default=10)
     parser.add_argument("--block-size", type=int, default=1000, help="runs per block (the default of [run])")
+    parser.add_argument("--moving-runs", type=int, default=1000, help="engine runs, moving target")
+    parser.add_argument("--moving-loop-runs", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -122,6 +156,33 @@ def main() -> None:
         agent_rate = sum(agent_ttd) / agent_time
         print(f"{'':<10}{'agent':<12}{args.agent_runs:>6}{sum(agent_ttd):>10}{np.mean(agent_ttd):>10.1f}"
               f"{agent_time:>8.2f}{agent_rate:>12.0f}{agent_rate / loop_rate:>8.2f}x")
+
+    moving = config_from_dict({
+        "grid": {"rows": args.rows, "cols": args.cols},
+        "world": {"motion": "random_walk", "stay": 0.9},
+        "model": {"motion": "random_walk", "stay": 0.9},
+        "search": {"strategy": "saccadic"},
+        "run": {"runs": args.moving_runs, "block_size": args.block_size, "seed": args.seed},
+    })
+    matrix = RandomWalk(0.9, 4).matrix(grid)
+    start = time.process_time()
+    ttd = [moving_baseline_run(grid, matrix, config.model.fpr, config.model.fnr, upper, lower, 0.9, rng)
+           for _ in range(args.moving_loop_runs)]
+    loop_time = time.process_time() - start
+    loop_rate = sum(ttd) / loop_time
+    team = teams(moving)[0]
+    start = time.process_time()
+    blocks = [run_block(moving, team, b, size)
+              for b, size in enumerate(block_sizes(args.moving_runs, args.block_size))]
+    engine_time = time.process_time() - start
+    engine_readings = sum(int(block.readings.sum()) for block in blocks)
+    engine_rate = engine_readings / engine_time
+    mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
+    print(f"{'saccadic, moving target (random walk, stay 0.9)':<40}")
+    print(f"{'':<10}{'exact batch':<12}{args.moving_runs:>6}{engine_readings:>10}{mean_ttd:>10.1f}"
+          f"{engine_time:>8.2f}{engine_rate:>12.0f}{engine_rate / loop_rate:>7.0f}x")
+    print(f"{'':<10}{'loop':<12}{args.moving_loop_runs:>6}{sum(ttd):>10}{np.mean(ttd):>10.1f}"
+          f"{loop_time:>8.2f}{loop_rate:>12.0f}{1:>7}x")
 
 
 if __name__ == "__main__":

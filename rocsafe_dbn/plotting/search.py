@@ -47,8 +47,7 @@ def belief_traces(record, sprt: SPRT, prior_log_odds: float, max_traces: int = 6
         return fig
     runs = trace.shape[1]
     a = record.arrays
-    found, targets = a["found"][:runs], a["targets"][:runs]
-    correct = ((found[:, :, None] == targets[:, None, :]) & (found[:, :, None] >= 0)).any(2).sum(1)
+    correct = a["correct"][:runs].sum(axis=1)
     wrong = np.flatnonzero((a["n_found"][:runs] != correct) | (a["n_found"][:runs] == 0))
     right = np.flatnonzero(~np.isin(np.arange(runs), wrong))
     chosen = list(wrong[:2]) + list(right[: max_traces - min(len(wrong), 2)])
@@ -71,14 +70,27 @@ def belief_traces(record, sprt: SPRT, prior_log_odds: float, max_traces: int = 6
 
 
 def belief_maps(beliefs: np.ndarray, rows: int, cols: int, steps: Sequence[int],
-                targets: Sequence[int] = ()) -> Figure:
-    """Heat maps of beliefs (``(k, n+1)``, ``absent`` last) at the given steps."""
-    shown = [(s, b) for s, b in zip(steps, beliefs) if np.isfinite(b).all()]
+                targets: Sequence[int] | Sequence[Sequence[int]] = (),
+                drones: Sequence[int] | None = None) -> Figure:
+    """Heat maps of beliefs (``(k, n+1)``, ``absent`` last) at the given steps.
+
+    ``targets`` marks the true targets (red crosses): one list for all maps (a static target)
+    or one list per map (a moving one; -1 entries are absent targets). ``drones`` marks the
+    drone's cell in each map (white circles).
+    """
+    per_map = [list(t) if isinstance(t, (list, tuple, np.ndarray)) else None for t in targets]
+    if not per_map or any(t is None for t in per_map):
+        per_map = [list(targets)] * len(steps)  # type: ignore[list-item]
+    shown = [(i, s, b) for i, (s, b) in enumerate(zip(steps, beliefs)) if np.isfinite(b).all()]
     fig, axes = plt.subplots(1, max(len(shown), 1), figsize=(3 * max(len(shown), 1), 3), squeeze=False)
-    for ax, (step, belief) in zip(axes[0], shown):
+    for ax, (i, step, belief) in zip(axes[0], shown):
         image = ax.imshow(belief[:-1].reshape(rows, cols), cmap="viridis", origin="upper")
-        for t in targets:
-            ax.plot(t % cols, t // cols, marker="x", color="red", markersize=8)
+        for t in per_map[i] or ():
+            if int(t) >= 0:
+                ax.plot(int(t) % cols, int(t) // cols, marker="x", color="red", markersize=8)
+        if drones is not None:
+            d = int(drones[i])
+            ax.plot(d % cols, d // cols, marker="o", markerfacecolor="none", color="white", markersize=9)
         ax.set_title(f"step {step}, P(absent) = {belief[-1]:.2f}", fontsize=9)
         ax.set_xticks([]), ax.set_yticks([])
         fig.colorbar(image, ax=ax, fraction=0.046)

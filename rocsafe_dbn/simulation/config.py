@@ -192,8 +192,14 @@ class ExperimentConfig:
         return len(self.agent) if self.agent else self.search.agents
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain TOML/JSON-ready values (enums as their strings)."""
-        return _plain(dataclasses.asdict(self))
+        """Plain TOML/JSON-ready values (enums as their strings); a section whose model comes
+        from a ``file`` lists no builder keys, so the dictionary reads back as it is."""
+        data = _plain(dataclasses.asdict(self))
+        for section, keys in MODEL_BUILDER_KEYS.items():
+            if data[section].get("file") is not None:
+                for key in keys:
+                    data[section].pop(key, None)
+        return data
 
     def fingerprint(self) -> str:
         """A short hash of everything that determines one block's results (the result store's

@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import io
 import math
+
+import numpy as np
 from pathlib import Path
 
 from rocsafe_dbn.simulation.engine import SNAPSHOT_STEPS
@@ -65,16 +67,23 @@ def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -
     """TTD histograms, belief traces and belief maps of every team as PNG files."""
     from rocsafe_dbn.plotting import belief_maps, belief_traces, save, ttd_histograms
 
+    from rocsafe_dbn.simulation.engine import agent_priors
+    from rocsafe_dbn.simulation.scenario import search_models
+    from rocsafe_dbn.simulation.team import teams
+
     config = result.config
     sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
-    p = config.model.p_present  # validated to lie strictly inside (0, 1)
-    prior_log_odds = math.log(p / (1 - p))
+    models = search_models(config, teams(config)[0])  # the grid and prior the agents searched with
+    prior = agent_priors(config, models, np.full((1, 1), -1))[0]
+    prior_log_odds = math.log((1.0 - prior[-1]) / prior[-1])  # p_present strictly inside (0, 1)
+    grid = models.grid
     written = [save(ttd_histograms(result.records), directory / f"{prefix}ttd_histograms.png")]
     for rec in result.records:
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in rec.label)
         written.append(save(belief_traces(rec, sprt, prior_log_odds), directory / f"{prefix}traces_{safe}.png"))
-        written.append(save(
-            belief_maps(rec.snapshots, config.grid.rows, config.grid.cols, SNAPSHOT_STEPS,
-                        targets=rec.arrays["targets"][0].tolist()),
-            directory / f"{prefix}belief_maps_{safe}.png"))
+        if grid.is_full_lattice:  # a map needs the whole lattice
+            written.append(save(
+                belief_maps(rec.snapshots, grid.rows, grid.cols, SNAPSHOT_STEPS,
+                            targets=rec.arrays["targets"][0].tolist()),
+                directory / f"{prefix}belief_maps_{safe}.png"))
     return written

@@ -201,3 +201,35 @@ def test_models_that_cannot_be_searched_are_refused(tmp_path):
         config = config_from_dict(data, base=tmp_path)
         with pytest.raises(ValueError, match=words):
             search_models(config, teams(config)[0])
+
+
+# ---- the other variants, searched from model files ------------------------------------------------
+
+
+@pytest.mark.parametrize("variant", ["noisy position", "battery"])
+def test_variant_engine_agrees_with_the_reference_loop(tmp_path, variant):
+    from rocsafe_dbn.models import battery_search_model, noisy_position_model
+    from rocsafe_dbn.simulation.agent import World
+
+    grid = Grid.lattice(3, 3)
+    if variant == "noisy position":
+        model = noisy_position_model(grid, BinarySensor(0.2, 0.15), slip=0.3, gps_accuracy=0.7)
+    else:
+        model = battery_search_model(grid, [BinarySensor(0.2, 0.5), BinarySensor(0.2, 0.15)], drain=0.1)
+    model.save(tmp_path / "variant.json")
+    config = config_from_dict({"model": {"file": "variant.json"}, "world": {"file": "variant.json"},
+                               "search": {"strategy": "saccadic"},
+                               "run": {"runs": 1200, "block_size": 400, "seed": 5}}, base=tmp_path)
+    assert search_models(config, teams(config)[0]).filter is FilterKind.EXACT
+    engine = run_experiment(config, progress=False).records[0].arrays
+    assert not engine["truncated"].any()
+    agent = agent_from_config(config, "saccadic")
+    world = World.from_model(model)
+    rng = np.random.default_rng(77)
+    runs = 300
+    ttd, absent = np.zeros(runs), np.zeros(runs)
+    for i in range(runs):
+        result = search_once(world, agent, int(rng.integers(9)), rng)
+        ttd[i], absent[i] = result.ttd, not result.found
+    assert_same_mean(engine["ttd"], ttd, f"{variant}: mean TTD")
+    assert_same_mean(engine["n_found"] == 0, absent, f"{variant}: false-negative rate")
