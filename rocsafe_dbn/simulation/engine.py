@@ -40,7 +40,7 @@ import numpy as np
 from rocsafe_dbn.inference import FilterKind
 from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
-from rocsafe_dbn.models.cpds import BinarySensorCPD
+from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import Role
 from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs
@@ -326,11 +326,13 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
     agent = models.agents[0]
     assert agent.layout is not None
     extra = tuple(e for e in agent.names(Role.EVIDENCE) if e != agent.layout.readings[0])
+    assert agent.hypothesis is not None
+    static = isinstance(agent.transition_cpd(agent.hypothesis.variables[0]), StaticCPD)
     if A > 1:
-        if config.comms.model is not CommsModel.PERFECT:
-            raise ValueError("a moving target or another model on the exact filter needs perfect "
-                             "communication between several agents ([comms] model = \"perfect\"): "
-                             "a reading that arrives late is about an earlier position of the target")
+        if config.comms.model is not CommsModel.PERFECT and not static:
+            raise ValueError("several agents searching for a moving target need perfect "
+                             "communication ([comms] model = \"perfect\"): a reading that arrives "
+                             "late is about an earlier position of the target")
         if extra or any(s is None for s in models.agent_sensors()):
             raise ValueError("several agents on the exact filter need binary detectors at known "
                              "cells (their readings are shared); use one agent for this model")
