@@ -55,10 +55,96 @@ def _run(argv: list[str] | None) -> int:
         code = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside main's handler
         return code
-    except (ValueError, FileNotFoundError) as error:
-        # Bad input from the user: one clear line, no traceback.
-        print(f"rocsafe-dbn {args.command}: error: {error}", file=sys.stderr)
+    except BrokenPipeError:
+        raise  # main's handler: the reader went away, not an error of the user's
+    except KeyboardInterrupt:
+        # Finished blocks are in the store (each written whole), so the same command resumes.
+        print(f"\nrocsafe-dbn {args.command}: interrupted; finished results are kept: run the "
+              f"same command again to resume", file=sys.stderr)
+        return 130  # 128 + SIGINT, what a shell reports for an interrupted command
+    except Exception as error:  # noqa: BLE001  # the one error boundary of every command
+        message = user_error_message(error, args)
+        if message is None:
+            raise  # a bug, not a user error: the traceback is what a report needs
+        print(f"rocsafe-dbn {args.command}: error: {message}", file=sys.stderr)
         return 2
+
+
+def user_error_message(error: BaseException, args: argparse.Namespace) -> str | None:
+    """One line naming what went wrong and what to do, or ``None`` for an unexpected error.
+
+    Parameters
+    ----------
+    error
+        The exception a command raised.
+    args
+        The command's parsed arguments (to name its input files where the error does not).
+
+    Returns
+    -------
+    str or None
+        The message (without the ``rocsafe-dbn CMD: error:`` prefix), or ``None`` when the
+        exception is a bug of the program rather than a problem with the input or the machine.
+    """
+    if isinstance(error, UnicodeDecodeError):
+        # Checked before ValueError (its base): the codec's message names no file.
+        files = _input_files(args)
+        where = " or ".join(files) if files else "an input file"
+        byte = error.object[error.start] if error.start < len(error.object) else 0
+        return (f"{where} is not UTF-8 text (byte 0x{byte:02x} at position {error.start}); "
+                f"give a TOML, GeoJSON or JSON text file")
+    if isinstance(error, RecursionError):
+        return "an input is nested too deeply to read (thousands of levels); check the file"
+    if isinstance(error, ValueError):
+        return str(error)
+    if isinstance(error, OverflowError):
+        return f"a number is too large ({error}); check the input's values"
+    if isinstance(error, MemoryError):
+        return ("out of memory; use fewer runs per block ([run] block_size), fewer runs or a "
+                "smaller grid, or close other programs")
+    if isinstance(error, TimeoutError) or _is_unreachable_scheduler(error):
+        return (f"cannot reach the Dask scheduler ({error}); start one (`dask scheduler`) and "
+                f"give its address, or drop --scheduler to run locally")
+    if isinstance(error, OSError):
+        return _os_error_message(error)
+    return None
+
+
+def _os_error_message(error: OSError) -> str:
+    """``<file>: <reason>`` with a hint for the common cases."""
+    reason = error.strerror or str(error)
+    name = error.filename
+    hint = ""
+    if isinstance(error, IsADirectoryError):
+        hint = " (a directory where a file is expected: give a file name)"
+    elif isinstance(error, NotADirectoryError):
+        hint = " (a file where a directory is expected: give a directory, or remove the file)"
+    elif isinstance(error, PermissionError):
+        hint = " (check its permissions)"
+    elif error.errno == 28:  # ENOSPC
+        hint = " (free some disk space, or write elsewhere)"
+    if name is None:
+        return f"{reason}{hint}"
+    target = f" -> {error.filename2}" if error.filename2 else ""
+    return f"{name}{target}: {reason}{hint}"
+
+
+def _is_unreachable_scheduler(error: BaseException) -> bool:
+    # distributed raises a bare OSError ("Timed out trying to connect to tcp://...") or
+    # its own CommClosedError; both mean nothing answered at the address.
+    text = str(error)
+    return isinstance(error, OSError) and error.filename is None and (
+        "trying to connect" in text or type(error).__name__ == "CommClosedError")
+
+
+def _input_files(args: argparse.Namespace) -> list[str]:
+    """The existing files named by a command's arguments (for errors that name none)."""
+    found = []
+    for value in vars(args).values():
+        for item in value if isinstance(value, list) else [value]:
+            if isinstance(item, str) and os.path.isfile(item):
+                found.append(item)
+    return found
 
 
 if __name__ == "__main__":

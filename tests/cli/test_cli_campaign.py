@@ -1,0 +1,224 @@
+"""Bad and edge-case inputs over every command, as a new user would try them.
+
+Each row of ``CASES`` is one command run in a fresh folder (a real subprocess of the
+``rocsafe-dbn`` entry point): the files it starts with, its arguments, the exit code it must give,
+the words its message must contain, and the paths it must not leave behind. Every case must end
+without a Python traceback; a refused input must leave nothing half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+SMALL = """
+[grid]
+rows = 3
+cols = 3
+[search]
+strategy = "saccadic"
+[run]
+runs = 6
+block_size = 3
+"""
+
+SQUARE = json.dumps({"type": "Polygon",
+                     "coordinates": [[[0, 0], [100, 0], [100, 100], [0, 100], [0, 0]]]})
+
+# Three WGS84 vertices on one line (a meridian-crossing diagonal): rounding made it pass.
+SLIVER = json.dumps({"type": "Polygon", "coordinates": [
+    [[-9.0, 53.0], [-9.001, 53.001], [-9.002, 53.002], [-9.0, 53.0]]]})
+
+
+def planar_points(n: int = 4, row: object = None) -> str:
+    """A points file as ``rocsafe-dbn grid --planar -o`` writes it (n points on one row)."""
+    features = [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [20.0 * i, 0.0]},
+                 "properties": {"index": i, "row": 0 if row is None else row, "col": i}}
+                for i in range(n)]
+    return json.dumps({"type": "FeatureCollection", "crs": "planar", "spacing_m": [20.0, 20.0],
+                       "origin_m": [0.0, 0.0], "lattice_shape": [1, n], "features": features})
+
+
+def nested_json(depth: int) -> str:
+    return "[" * depth + "]" * depth
+
+
+def study_text(sweep: str, base: str = SMALL) -> str:
+    return base + "\n[sweep]\n" + sweep + "\n"
+
+
+File = str | bytes | None  # None: a directory
+
+
+@dataclass(frozen=True)
+class Case:
+    """One command: the files it starts with, its arguments, and what it must give."""
+
+    name: str
+    args: list[str]
+    code: int
+    words: tuple[str, ...] = ()
+    files: dict[str, File] = field(default_factory=dict)
+    absent: tuple[str, ...] = ()  # paths that must not exist afterwards
+    timeout: float = 120.0
+    skip: Callable[[], str | None] = lambda: None
+
+
+def as_root() -> str | None:
+    return "root reads any file" if hasattr(os, "geteuid") and os.geteuid() == 0 else None
+
+
+CASES = [
+    # --- files that are not what they should be -------------------------------------------
+    Case("simulate missing file", ["simulate", "nope.toml"], 2, ("nope.toml", "does not exist")),
+    Case("simulate a directory", ["simulate", "adir"], 2, ("adir", "directory"),
+         files={"adir": None}),
+    Case("study a directory", ["study", "adir"], 2, ("adir", "directory"), files={"adir": None}),
+    Case("grid a directory", ["grid", "adir", "--spacing", "10", "10"], 2, ("adir", "directory"),
+         files={"adir": None}),
+    Case("plan a directory", ["plan", "adir", "--drones", "1"], 2, ("adir", "directory"),
+         files={"adir": None}),
+    Case("plan --drone-config a directory", ["plan", "p.geojson", "--drone-config", "adir"], 2,
+         ("adir", "directory"), files={"adir": None, "p.geojson": planar_points()}),
+    Case("grid -o a directory", ["grid", "sq.geojson", "--planar", "--spacing", "20", "20",
+                                  "-o", "adir"], 2, ("adir", "directory"),
+         files={"adir": None, "sq.geojson": SQUARE}),
+    Case("simulate --out a regular file", ["simulate", "s.toml", "--out", "afile"], 2,
+         ("afile", "not a directory"), files={"s.toml": SMALL, "afile": "x"}),
+    Case("simulate binary garbage", ["simulate", "bin.toml"], 2, ("bin.toml", "UTF-8"),
+         files={"bin.toml": b"\xff\xfe\x00garbage"}),
+    Case("study binary garbage", ["study", "bin.toml"], 2, ("bin.toml", "UTF-8"),
+         files={"bin.toml": b"\xff\xfe\x00garbage"}),
+    Case("grid binary garbage", ["grid", "bin.geojson", "--spacing", "10", "10"], 2,
+         ("bin.geojson", "UTF-8"), files={"bin.geojson": b"\xff\xfe\x00garbage"}),
+    Case("plan binary garbage", ["plan", "bin.geojson", "--drones", "1"], 2,
+         ("bin.geojson", "UTF-8"), files={"bin.geojson": b"\xff\xfe\x00garbage"}),
+    Case("plan --drone-config binary garbage",
+         ["plan", "p.geojson", "--drone-config", "bin.toml"], 2, ("bin.toml", "UTF-8"),
+         files={"bin.toml": b"\xff\xfe\x00garbage", "p.geojson": planar_points()}),
+    Case("grid deeply nested JSON", ["grid", "deep.geojson", "--spacing", "10", "10"], 2,
+         ("nested too deeply",), files={"deep.geojson": nested_json(200_000)}),
+    Case("plan deeply nested JSON", ["plan", "deep.geojson", "--drones", "1"], 2,
+         ("nested too deeply",), files={"deep.geojson": nested_json(200_000)}),
+    Case("plan a row number too large", ["plan", "p.geojson", "--drones", "1", "--method",
+                                          "nearest", "--no-progress"], 2, ("too large",),
+         files={"p.geojson": planar_points(row=10**30)}),
+    # --- simulate options and configuration keys -------------------------------------------
+    Case("simulate --workers 0", ["simulate", "s.toml", "--workers", "0"], 2, ("workers", "0"),
+         files={"s.toml": SMALL}, absent=("results",)),
+    Case("simulate --runs 0", ["simulate", "s.toml", "--runs", "0"], 2, ("runs", "0"),
+         files={"s.toml": SMALL}, absent=("results",)),
+    Case("simulate an unknown strategy", ["simulate", "s.toml", "--strategy", "zigzag"], 2,
+         ("zigzag", "saccadic"), files={"s.toml": SMALL}, absent=("results",)),
+    # --- study ------------------------------------------------------------------------------
+    Case("study with a bad point", ["study", "st.toml", "--out", "out"], 2,
+         ("point 2", "model.p_present"),
+         files={"st.toml": study_text('"model.p_present" = [0.5, 1.5]')}, absent=("out",)),
+    Case("study --workers 0", ["study", "st.toml", "--workers", "0", "--out", "out"], 2,
+         ("workers",), files={"st.toml": study_text('"model.p_present" = [0.5]')},
+         absent=("out",)),
+    # --- survey -----------------------------------------------------------------------------
+    Case("grid a bad spacing", ["grid", "sq.geojson", "--planar", "--spacing", "0", "10"], 2,
+         ("spacing", "0"), files={"sq.geojson": SQUARE}),
+    Case("plan no drones", ["plan", "p.geojson"], 2, ("--drones",),
+         files={"p.geojson": planar_points()}),
+]
+
+
+def prepare(root: Path, files: dict[str, File]) -> None:
+    for name, content in files.items():
+        path = root / name
+        if content is None:
+            path.mkdir(parents=True)
+        elif isinstance(content, bytes):
+            path.write_bytes(content)
+        else:
+            path.write_text(content)
+
+
+def run_cli(args: list[str], cwd: Path, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    """``rocsafe-dbn ARGS`` in ``cwd``, as a separate process."""
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run([sys.executable, "-m", "rocsafe_dbn.cli.main", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def leftovers(root: Path) -> list[str]:
+    """Temporary files a command must never leave behind."""
+    return [str(p.relative_to(root)) for p in root.rglob("*") if ".tmp" in p.name]
+
+
+@pytest.fixture(scope="module")
+def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, subprocess.CompletedProcess]]:
+    """Every case run once, a few at a time (each is its own process; most of a case's time
+    is the interpreter starting)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(case: Case) -> tuple[Path, subprocess.CompletedProcess]:
+        root = tmp_path_factory.mktemp("case")
+        prepare(root, case.files)
+        return root, run_cli(case.args, root, case.timeout)
+
+    runnable = [c for c in CASES if not c.skip()]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        return dict(zip((c.name for c in runnable), pool.map(one, runnable)))
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_campaign(case: Case, outcomes: dict[str, tuple[Path, subprocess.CompletedProcess]]) -> None:
+    reason = case.skip()
+    if reason:
+        pytest.skip(reason)
+    root, done = outcomes[case.name]
+    assert "Traceback" not in done.stderr, done.stderr
+    assert done.returncode == case.code, (done.stdout, done.stderr)
+    if case.code == 2:
+        lines = [line for line in done.stderr.splitlines() if "error:" in line]
+        assert len(lines) == 1, done.stderr  # one line, naming the problem
+        message = lines[0].lower()
+        for word in case.words:
+            assert word.lower() in message, (word, lines[0])
+    for path in case.absent:
+        assert not (root / path).exists(), f"{path} was left behind"
+    assert leftovers(root) == []
+
+
+def test_permission_denied_names_the_file(tmp_path: Path) -> None:
+    reason = as_root()
+    if reason:
+        pytest.skip(reason)
+    locked = tmp_path / "locked.toml"
+    locked.write_text(SMALL)
+    locked.chmod(0)
+    done = run_cli(["simulate", "locked.toml"], tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "locked.toml" in done.stderr and "permission" in done.stderr.lower()
+
+
+def test_permission_message_names_the_file() -> None:
+    # As root no file is unreadable, so the boundary's message is also checked directly.
+    import argparse
+
+    from rocsafe_dbn.cli.main import user_error_message
+
+    error = PermissionError(13, "Permission denied", "/data/locked.toml")
+    message = user_error_message(error, argparse.Namespace())
+    assert message is not None
+    assert "/data/locked.toml" in message and "permission" in message.lower()
+
+
+def test_unexpected_errors_are_not_hidden() -> None:
+    # A bug (here a TypeError) keeps its traceback: only the user's errors become one line.
+    import argparse
+
+    from rocsafe_dbn.cli.main import user_error_message
+
+    assert user_error_message(TypeError("unsupported operand"), argparse.Namespace()) is None
+    assert user_error_message(KeyError("x"), argparse.Namespace()) is None
