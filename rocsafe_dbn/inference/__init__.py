@@ -1,5 +1,6 @@
 """Inference on declared 2-TBNs: the generic exact filter (single and batched over runs), the
-grid fast paths, the filter choice, and forward sampling.
+grid fast paths, the filter choice, forward sampling, particle filtering and the most
+probable explanation.
 
 Imports nothing from ``strategies`` or the simulator.
 """
@@ -10,7 +11,9 @@ from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator
 from rocsafe_dbn.inference.exact import ExactFilter
 from rocsafe_dbn.inference.grid import BatchGridFilter, GridFilter
 from rocsafe_dbn.inference.occupancy import BatchOccupancyFilter
+from rocsafe_dbn.inference.particle import BatchParticleFilter, ParticleFilter, Resampling
 from rocsafe_dbn.inference.sampling import ForwardSampler
 
-__all__ = ["BatchExactFilter", "BatchGridFilter", "BatchOccupancyFilter", "CompiledModel", "ExactFilter",
-           "FilterKind", "ForwardSampler", "GridFilter", "TransitionOperator", "filter_kind"]
+__all__ = ["BatchExactFilter", "BatchGridFilter", "BatchOccupancyFilter", "BatchParticleFilter",
+           "CompiledModel", "ExactFilter", "FilterKind", "ForwardSampler", "GridFilter",
+           "ParticleFilter", "Resampling", "TransitionOperator", "filter_kind"]
