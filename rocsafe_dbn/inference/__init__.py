@@ -10,10 +10,12 @@ from rocsafe_dbn.inference.choice import FilterKind, filter_kind
 from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator
 from rocsafe_dbn.inference.exact import ExactFilter
 from rocsafe_dbn.inference.grid import BatchGridFilter, GridFilter
+from rocsafe_dbn.inference.mpe import Explanation, most_probable_explanation
 from rocsafe_dbn.inference.occupancy import BatchOccupancyFilter
 from rocsafe_dbn.inference.particle import BatchParticleFilter, ParticleFilter, Resampling
 from rocsafe_dbn.inference.sampling import ForwardSampler
 
 __all__ = ["BatchExactFilter", "BatchGridFilter", "BatchOccupancyFilter", "BatchParticleFilter",
-           "CompiledModel", "ExactFilter", "FilterKind", "ForwardSampler", "GridFilter",
-           "ParticleFilter", "Resampling", "TransitionOperator", "filter_kind"]
+           "CompiledModel", "ExactFilter", "Explanation", "FilterKind", "ForwardSampler", "GridFilter",
+           "ParticleFilter", "Resampling", "TransitionOperator", "filter_kind",
+           "most_probable_explanation"]
