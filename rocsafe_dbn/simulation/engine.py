@@ -38,7 +38,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocsafe_dbn.inference import FilterKind
-from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
@@ -156,16 +155,7 @@ def agent_priors(config: ExperimentConfig, models: SearchModels, targets: np.nda
         shape = gaussian_cell_priors(grid, grid.coordinates[targets[:, 0]], config.model.prior_variance)
         prior = np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
         return np.repeat(prior, len(models.agents), axis=0)
-    own = np.stack([_target_prior(m) for m in models.agents])  # (A, n+1)
-    return np.tile(own, (runs, 1))
-
-
-def _target_prior(model: object) -> np.ndarray:
-    compiled = CompiledModel(model)  # type: ignore[arg-type]
-    joint = compiled.prior()
-    target = compiled.model.hypothesis.variables[0]  # type: ignore[union-attr]
-    axis = compiled.axis(target)
-    return joint.sum(axis=tuple(i for i in range(joint.ndim) if i != axis))
+    return np.tile(models.target_priors, (runs, 1))
 
 
 def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
@@ -192,7 +182,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
     world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
     positions = draw_starts(team, runs, n, world_rng)
-    world = WorldRuns(models.world, positions, world_rng)
+    world = WorldRuns(models.world, positions, world_rng, sampler=models.world_sampler)
     targets = world.targets()
     prior = agent_priors(config, models, targets)
     groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]

@@ -99,7 +99,7 @@ def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: 
     sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
     world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
     positions = draw_starts(team, runs, n, world_rng)
-    world = WorldRuns(models.world, positions, world_rng)
+    world = WorldRuns(models.world, positions, world_rng, sampler=models.world_sampler)
     targets = world.targets()
     sensors = models.agent_sensors()
     if any(s is None for s in sensors):

@@ -7,11 +7,13 @@ a sensor's rates are those of its CPD, the target's motion that of its transitio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from rocsafe_dbn.inference.choice import FilterKind, filter_kind
+from rocsafe_dbn.inference.compiled import CompiledModel
+from rocsafe_dbn.inference.sampling import ForwardSampler
 from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_model
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
@@ -33,12 +35,22 @@ class SearchModels:
         One search model per agent (a single-agent model with a hypothesis and a layout).
     filter:
         The filter the agents' models get (:func:`~rocsafe_dbn.inference.filter_kind`).
+
+    The world's sampler and each agent's prior over its target are derived once here, not
+    per block.
     """
 
     grid: Grid
     world: TwoTBN
     agents: tuple[TwoTBN, ...]
     filter: FilterKind
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "world_sampler", ForwardSampler(self.world))
+        object.__setattr__(self, "target_priors", np.stack([_target_prior(m) for m in self.agents]))
+
+    world_sampler: ForwardSampler = field(init=False, repr=False)
+    target_priors: np.ndarray = field(init=False, repr=False)  # (A, n+1), each agent's prior
 
     @property
     def static_world(self) -> bool:
@@ -114,6 +126,15 @@ def _build(config: ExperimentConfig, team: Team) -> SearchModels:
         raise ValueError("the agents' models need the same structure (one filter for all)")
     kind = FilterKind.EXACT if config.model.filter is FilterChoice.EXACT else kinds.pop()
     return SearchModels(grid, world, agents, kind)
+
+
+def _target_prior(model: TwoTBN) -> np.ndarray:
+    """The model's slice-0 marginal of its hypothesis variable."""
+    compiled = CompiledModel(model)
+    assert model.hypothesis is not None
+    joint = compiled.prior()
+    axis = compiled.axis(model.hypothesis.variables[0])
+    return joint.sum(axis=tuple(i for i in range(joint.ndim) if i != axis))
 
 
 def _load_search_model(section: str, path: str, agents: int) -> TwoTBN:

@@ -28,14 +28,17 @@ class WorldRuns:
         ``(R, A)`` start cell of every drone of every run.
     rng:
         The stream slice 0 is drawn from (the world stream of a block).
+    sampler:
+        The model's :class:`ForwardSampler`, if one is at hand (it is derived once per model).
     """
 
-    def __init__(self, model: TwoTBN, starts: np.ndarray, rng: np.random.Generator) -> None:
+    def __init__(self, model: TwoTBN, starts: np.ndarray, rng: np.random.Generator,
+                 sampler: ForwardSampler | None = None) -> None:
         if model.layout is None or model.hypothesis is None:
             raise ValueError(f"world model {model.name!r} needs a hypothesis and an agent layout")
         self.model = model
         self.layout = model.layout
-        self.sampler = ForwardSampler(model)
+        self.sampler = sampler or ForwardSampler(model)
         self.n_cells = self.layout.grid.n_cells
         self._targets = model.hypothesis.variables
         self._absent = model.hypothesis.absent
