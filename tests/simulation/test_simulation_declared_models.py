@@ -243,3 +243,22 @@ def test_lossy_messages_about_a_moving_target_are_refused_but_not_about_a_static
     static = config_from_dict({"grid": {"rows": 3, "cols": 3}, "model": {"filter": "exact"},
                                "search": {"strategy": "saccadic", "agents": 2}, "comms": lossy})
     assert run_block(static, teams(static)[0], 0, 20).ttd.min() >= 1
+
+
+def test_the_simulate_command_searches_a_moving_target(tmp_path):
+    """What a user runs: a TOML file with [world] motion, two agents, --json."""
+    import json
+    import subprocess
+    import sys
+
+    config = tmp_path / "moving.toml"
+    config.write_text('[grid]\nrows = 3\ncols = 3\n[world]\nmotion = "random_walk"\nstay = 0.8\n'
+                      '[model]\nmotion = "random_walk"\nstay = 0.8\n'
+                      '[search]\nstrategy = ["random", "sweep", "saccadic"]\nagents = 2\n'
+                      '[run]\nruns = 40\nblock_size = 20\n')
+    done = subprocess.run([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate", str(config),
+                           "--json", "--no-store"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = json.loads(done.stdout)["results"]
+    assert [r["strategy"] for r in rows] == ["random", "sweep", "saccadic"]
+    assert all(r["runs"] == 40 and r["mean_ttd"] >= 1 for r in rows)
