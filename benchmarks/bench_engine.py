@@ -37,13 +37,23 @@ from rocsafe_dbn.sprt import SPRT
 
 
 def baseline_run(grid: Grid, strategy: str, fpr: float, fnr: float, upper: float, lower: float,
-                 rng: np.random.Generator, max_steps: int = 20000) -> int:
-    """One search, the source's way; returns its number of readings."""
+                 rng: np.random.Generator, max_steps: int = 20000, motion=None, stay: float = 1.0) -> int:
+    """One search, the source's way; returns its number of readings.
+
+    With ``motion`` (a sparse transition matrix) the target takes a lazy random-walk step
+    (stays with probability ``stay``) and the belief is pushed through ``motion`` before every
+    reading.
+    """
     n = grid.n_cells
     target = int(rng.integers(n))
     position = int(rng.integers(n))
     belief = np.append(np.full(n, 0.5 / n), 0.5)
     for step in range(1, max_steps + 1):
+        if motion is not None:
+            if rng.random() >= stay:  # the target steps to a uniform neighbour
+                neighbours = grid.neighbours(target, 4)
+                target = int(neighbours[rng.integers(len(neighbours))])
+            belief = motion @ belief  # predict
         if strategy == "random":
             cell = int(rng.integers(n))
         else:  # saccadic: most probable cell; ties to the nearest, then uniformly at random
@@ -53,34 +63,6 @@ def baseline_run(grid: Grid, strategy: str, fpr: float, fnr: float, upper: float
             nearest = tied[d <= d.min() + 1e-12]
             cell = int(nearest[rng.integers(len(nearest))])
         position = cell
-        reading = rng.random() < (1 - fnr if cell == target else fpr)
-        likelihood = np.full(n + 1, fpr if reading else 1 - fpr)
-        likelihood[cell] = 1 - fnr if reading else fnr
-        belief = belief * likelihood
-        belief /= belief.sum()
-        present = 1.0 - belief[n]
-        if present >= upper or present <= lower:
-            return step
-    return max_steps
-
-
-def moving_baseline_run(grid: Grid, matrix, fpr: float, fnr: float, upper: float, lower: float,
-                        stay: float, rng: np.random.Generator, max_steps: int = 20000) -> int:
-    """One saccadic search of a moving target, the per-run way; returns its number of readings."""
-    n = grid.n_cells
-    target = int(rng.integers(n))
-    position = int(rng.integers(n))
-    belief = np.append(np.full(n, 0.5 / n), 0.5)
-    for step in range(1, max_steps + 1):
-        if rng.random() >= stay:  # the target steps to a uniform neighbour
-            neighbours = grid.neighbours(target, 4)
-            target = int(neighbours[rng.integers(len(neighbours))])
-        belief = matrix @ belief  # predict
-        cells = belief[:n]
-        tied = np.flatnonzero(cells >= cells.max() * (1 - 1e-12))
-        d = grid.distance(np.full(len(tied), position), tied)
-        nearest = tied[d <= d.min() + 1e-12]
-        cell = position = int(nearest[rng.integers(len(nearest))])
         reading = rng.random() < (1 - fnr if cell == target else fpr)
         likelihood = np.full(n + 1, fpr if reading else 1 - fpr)
         likelihood[cell] = 1 - fnr if reading else fnr
@@ -166,8 +148,8 @@ def main() -> None:
     })
     matrix = RandomWalk(0.9, 4).matrix(grid)
     start = time.process_time()
-    ttd = [moving_baseline_run(grid, matrix, config.model.fpr, config.model.fnr, upper, lower, 0.9, rng)
-           for _ in range(args.moving_loop_runs)]
+    ttd = [baseline_run(grid, "saccadic", config.model.fpr, config.model.fnr, upper, lower, rng,
+                        motion=matrix, stay=0.9) for _ in range(args.moving_loop_runs)]
     loop_time = time.process_time() - start
     loop_rate = sum(ttd) / loop_time
     team = teams(moving)[0]

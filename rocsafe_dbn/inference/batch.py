@@ -194,13 +194,7 @@ class BatchExactFilter:
         cpd = self.model.transition_cpd(name)
         m = len(value)
         if isinstance(cpd, BinarySensorCPD) and cpd.location in now and cpd.targets == (self.target,):
-            cell = np.asarray(cpd.match, dtype=np.int64)[now[cpd.location]]
-            one = value == 1
-            hit = np.where(one, 1.0 - cpd.fnr, cpd.fnr)
-            miss = np.where(one, cpd.fpr, 1.0 - cpd.fpr)
-            card = compiled.cards[self.target]
-            factor = np.where(np.arange(card)[None, :] == cell[:, None], hit[:, None], miss[:, None])
-            return self._along_target(factor)
+            return self._binary_factor(cpd, value, now[cpd.location])
         known_parents = [split_reference(p)[0] for p in cpd.parents if split_reference(p)[0] in now]
         keys = np.stack([value, *(now[p] for p in known_parents)], axis=1)
         unique, inverse = np.unique(keys, axis=0, return_inverse=True)
@@ -222,11 +216,12 @@ class BatchExactFilter:
         if sensor.targets != (self.target,):
             raise ValueError(f"a reading shared between agents must be about {self.target!r}")
         value = np.asarray(readings, dtype=np.int64)
-        factor = self._evidence_factor_for(sensor, value, np.asarray(cells, dtype=np.int64))
+        factor = self._binary_factor(sensor, value, np.asarray(cells, dtype=np.int64))
         return self._normalise(rows, self.joint[rows] * factor)
 
-    def _evidence_factor_for(self, sensor: BinarySensorCPD, value: np.ndarray,
-                             location: np.ndarray) -> np.ndarray:
+    def _binary_factor(self, sensor: BinarySensorCPD, value: np.ndarray,
+                       location: np.ndarray) -> np.ndarray:
+        """The binary detector's likelihood per row, a reading at a known location, O(card)."""
         cell = np.asarray(sensor.match, dtype=np.int64)[location]
         one = value == 1
         hit = np.where(one, 1.0 - sensor.fnr, sensor.fnr)
