@@ -69,10 +69,17 @@ def plan_figure(
     if matplotlib.get_backend().lower() not in {"agg", "module://matplotlib_inline.backend_inline"}:
         matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     out = grid.lonlat if grid.lonlat is not None else grid.xy
     depots = [depot_output_coordinates(grid, problem, k) for k in range(problem.k)]
-    fig, ax = plt.subplots(figsize=(7, 6))
+    # Size the figure to the area's shape (in metres), so that the map, not white space,
+    # fills the canvas; the legend goes underneath, where it does not squeeze the map.
+    span = np.ptp(np.vstack([grid.xy, problem.depots]), axis=0)
+    ratio = float(np.clip((span[1] + 1.0) / (span[0] + 1.0), 0.3, 2.0))  # height / width
+    legend_rows = math.ceil((problem.k + 2) / 3)
+    width = 8.0
+    fig, ax = plt.subplots(figsize=(width, width * ratio + 0.9 + 0.25 * legend_rows))
     if polygon is not None:
         for ring in (polygon.exterior, *polygon.holes):
             closed = np.vstack([ring, ring[:1]])
@@ -89,6 +96,9 @@ def plan_figure(
         ax.set_xlabel("longitude (deg)")
         ax.set_ylabel("latitude (deg)")
         ax.ticklabel_format(useOffset=False)
+        # Longitudes print with many digits: few ticks, so that their labels never meet.
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=6))
     else:
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
@@ -98,7 +108,7 @@ def plan_figure(
         or f"{problem.k} drone(s), longest {plan.longest_time_s:.0f} s "
         f"(bound {plan.lower_bound_time_s:.0f} s, {plan.ratio_to_bound:.3f}x)"
     )
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, fontsize=8, frameon=False)
     fig.tight_layout()
     return fig
 
@@ -111,12 +121,12 @@ def write_plan_png(
     polygon: SurveyPolygon | None = None,
     title: str | None = None,
 ) -> None:
-    """Save :func:`plan_figure` as a PNG (150 dpi)."""
+    """Save :func:`plan_figure` as a PNG (150 dpi, cropped to its contents)."""
     import matplotlib.pyplot as plt
 
     fig = plan_figure(plan, problem, grid, polygon, title)
     try:
-        fig.savefig(path, dpi=150)
+        fig.savefig(path, dpi=150, bbox_inches="tight")
     finally:
         plt.close(fig)
 

@@ -27,6 +27,8 @@ import math
 
 import numpy as np
 
+from rocsafe_dbn.survey.drones import DroneSpec
+
 
 def sortie_lengths(xy: np.ndarray, depot: np.ndarray) -> np.ndarray:
     """Held-Karp: least closed-walk length depot -> S -> depot for every bitmask ``S``."""
@@ -38,16 +40,12 @@ def sortie_lengths(xy: np.ndarray, depot: np.ndarray) -> np.ndarray:
     for j in range(n):
         best[1 << j, j] = d0[j]
     for S in range(1, full):
-        for j in range(n):
-            if not S >> j & 1 or best[S, j] == math.inf:
-                continue
-            for t in range(n):
-                if S >> t & 1:
-                    continue
+        # Extend every path ending in S by one waypoint t outside S.
+        step = (best[S][:, None] + d).min(axis=0)
+        for t in range(n):
+            if not S >> t & 1:
                 T = S | 1 << t
-                value = best[S, j] + d[j, t]
-                if value < best[T, t]:
-                    best[T, t] = value
+                best[T, t] = min(best[T, t], step[t])
     out = np.zeros(full)
     for S in range(1, full):
         out[S] = min(best[S, j] + d0[j] for j in range(n) if S >> j & 1)
@@ -90,18 +88,24 @@ def drone_times(xy, depot, speed, sample, flight, charge0, recharge, reserve=0.0
     return times
 
 
+def _least_longest(tables: list[np.ndarray], n: int) -> float:
+    """Least over all assignments of ``n`` waypoints to the drones (every owner vector in
+    ``range(K)^n``) of the largest ``tables[k][mask of drone k]``."""
+    K = len(tables)
+    owners = np.array(list(itertools.product(range(K), repeat=n)), dtype=np.int64).reshape(-1, n)
+    bits = 1 << np.arange(n, dtype=np.int64)
+    longest = np.zeros(len(owners))
+    for k, table in enumerate(tables):
+        masks = ((owners == k) * bits).sum(axis=1)
+        longest = np.maximum(longest, table[masks])
+    return float(longest.min())
+
+
 def optimum(xy, depots, drones, reserve=0.05) -> float:
     """Exact least longest route time; ``drones`` are ``(speed, sample, flight, charge0,
     recharge)`` tuples, ``depots`` one point per drone."""
-    n = len(xy)
     table = [drone_times(xy, np.asarray(o, float), *spec, reserve=reserve) for o, spec in zip(depots, drones)]
-    best = math.inf
-    for owners in itertools.product(range(len(drones)), repeat=n):
-        masks = [0] * len(drones)
-        for w, k in enumerate(owners):
-            masks[k] |= 1 << w
-        best = min(best, max(table[k][m] for k, m in enumerate(masks)))
-    return best
+    return _least_longest(table, len(xy))
 
 
 def optimum_without_recharges(xy, depots, drones, reserve=0.05) -> float:
@@ -114,10 +118,36 @@ def optimum_without_recharges(xy, depots, drones, reserve=0.05) -> float:
         counts = np.array([bin(S).count("1") for S in range(1 << n)])
         air = lengths / speed + counts * sample
         single.append(np.where(air <= (charge0 - reserve) * flight + 1e-9, air, math.inf))
-    best = math.inf
-    for owners in itertools.product(range(len(drones)), repeat=n):
-        masks = [0] * len(drones)
-        for w, k in enumerate(owners):
-            masks[k] |= 1 << w
-        best = min(best, max(single[k][m] for k, m in enumerate(masks)))
-    return best
+    return _least_longest(single, n)
+
+
+def drone_tuples(specs) -> list[tuple]:
+    """``(speed, sample, flight, charge0, recharge)`` of each ``DroneSpec``."""
+    return [(d.speed_m_s, d.sample_time_s, d.flight_time_s, d.initial_charge, d.recharge_time_s) for d in specs]
+
+
+def recharge_instance(seed: int):
+    """A random instance (8-10 waypoints in a 200 m square, 2-3 drones with different
+    speeds, batteries, charges and recharge times) that cannot be flown without a
+    recharge and whose every waypoint is in range."""
+    rng = np.random.default_rng(seed)
+    while True:
+        n, k = int(rng.integers(8, 11)), int(rng.integers(2, 4))
+        xy = rng.uniform(0, 200, size=(n, 2))
+        depot = np.array([0.0, 0.0]) if rng.random() < 0.5 else np.array([100.0, 100.0])
+        specs = tuple(
+            DroneSpec(
+                speed_m_s=float(rng.choice([4.0, 5.0, 6.0])),
+                sample_time_s=2.0,
+                flight_time_s=float(rng.uniform(150, 300)),
+                initial_charge=float(rng.uniform(0.3, 1.0)),
+                recharge_time_s=float(rng.uniform(30, 200)),
+            )
+            for _ in range(k)
+        )
+        far = np.linalg.norm(xy - depot, axis=1).max()
+        if any(2 * far / d.speed_m_s + d.sample_time_s > 0.95 * d.flight_time_s for d in specs):
+            continue
+        if math.isfinite(optimum_without_recharges(xy, [depot] * k, drone_tuples(specs))):
+            continue
+        return xy, depot, specs

@@ -160,7 +160,7 @@ def plan_routes(
                 # PyVRP is good at duration-limited sorties of least total air time; the
                 # sortie search then balances them among the drones.
                 remaining = budget - offset
-                pyvrp_s = min(0.5 * remaining, max(1.0, 0.03 * problem.n))
+                pyvrp_s = min(0.5 * remaining, max(0.2, 0.03 * problem.n))
                 clock_pyvrp = time.perf_counter()
                 pooled = battery_sorties(problem, pyvrp_s, seed)
                 offset += time.perf_counter() - clock_pyvrp

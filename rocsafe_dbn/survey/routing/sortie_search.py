@@ -33,7 +33,9 @@ route time plus ``1e-3`` times the sum of route times (so that moves on drones o
 than the longest one are not invisible). An iterated local search perturbs the best
 plans by removing a cluster of nearby waypoints (sometimes a whole sortie) and
 reinserting them one by one at the cheapest feasible place (a new sortie included),
-accepting slightly worse plans early on; the best plan is kept. Finally every sortie is
+with "blinks" (each place skipped with probability 0.1; for small plans sometimes a
+whole drone's route is removed), accepting slightly worse plans early on; the best plan
+is kept. Finally every sortie is
 made 2-opt optimal on its own (:func:`two_opt_order`), so no sortie crosses itself.
 """
 
@@ -546,7 +548,12 @@ class _Search:
         """Remove a cluster of waypoints (or a sortie) and reinsert them greedily."""
         f, rng = self.f, self.rng
         active = [sid for k in range(f.k) for sid in self.by_drone[k]]
-        if rng.random() < 0.15 and len(active) > 1:
+        pick = rng.random()
+        if pick < 0.1 and f.k > 1 and f.n <= 200:
+            # A whole drone's route: lets small plans change how many waypoints each gets.
+            k = int(rng.integers(f.k))
+            removed = [w for sid in self.by_drone[k] for w in self.seq[sid]] or [int(rng.integers(f.n))]
+        elif pick < 0.25 and len(active) > 1:
             sid = active[int(rng.integers(len(active)))]
             removed = list(self.seq[sid])
         else:
@@ -585,17 +592,25 @@ class _Search:
         else:
             targets = {self.where_sid[w] for w in self.near[u] if self.where_sid[w] >= 0}
         best_value, best_change = math.inf, None
+        # Each place is skipped with a small probability ("blinks"): the greedy
+        # reinsertion then does not always rebuild the same plan.
+        blink = self.rng.random(sum(len(self.seq[sid]) + 1 for sid in targets) + f.k) < 0.1
+        b = 0
         for sid in targets:
             k, L = self.owner[sid], len(self.seq[sid])
             for p in range(L + 1):
+                b += 1
+                if blink[b - 1]:
+                    continue
                 change = [(sid, k, _runs(sid, 0, p - 1) + [u] + _runs(sid, p, L - 1))]
                 value = self._evaluate(change)
                 if value < best_value:
                     best_value, best_change = value, change
         for k in range(f.k):
+            b += 1
             change = [(-1, k, [u])]
             value = self._evaluate(change)
-            if value < best_value:
+            if value < best_value and (not blink[b - 1] or best_change is None):
                 best_value, best_change = value, change
         if best_change is None:  # no battery reaches it: cannot happen for a valid start
             raise AssertionError(f"waypoint {u} cannot be reinserted")
@@ -652,7 +667,7 @@ def sortie_search(
         Called as ``on_progress(elapsed_s, best_longest_s)`` when the best improves.
     max_stall:
         Stop after this many perturbations without a new best (default
-        ``max(1000, 20 n)``).
+        ``max(400, 10 n)``).
     starts:
         More feasible starts (sorties per drone), e.g. from
         :func:`~rocsafe_dbn.survey.routing.pyvrp_backend.battery_sorties`.
@@ -709,7 +724,7 @@ def sortie_search(
             if on_progress is not None:
                 on_progress(time.perf_counter() - start, max(search.time))
         # Threshold acceptance: a little worse than the current plan early on.
-        threshold = 0.005 * max(0.0, 1.0 - progress) * float(rng.random())
+        threshold = 0.02 * max(0.0, 1.0 - progress) * float(rng.random())
         if search.value <= current_value * (1 + threshold):
             current_value = search.value
         else:
