@@ -7,8 +7,6 @@ import json
 import re
 import sys
 
-import numpy as np
-
 # A depot farther than this from every waypoint is taken for a typing mistake.
 _DEPOT_MAX_M = 50_000.0
 
@@ -79,6 +77,8 @@ def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
         return a, b
     if not (-90 <= a <= 90 and -180 <= b <= 180):
         raise ValueError(f"{what} must be LAT,LON in degrees (latitude first), got {a}, {b}")
+    import numpy as np  # here, not at the top: --help loads no numpy
+
     x, y = grid.projection.to_local(b, a)
     far = float(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y).min())
     if far > _DEPOT_MAX_M:

@@ -19,9 +19,9 @@ from __future__ import annotations
 import string
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse
 
 from rocsafe_dbn.models.cpds import (
     CPD,
@@ -33,6 +33,9 @@ from rocsafe_dbn.models.cpds import (
 )
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role, split_reference
+
+if TYPE_CHECKING:
+    import scipy.sparse
 
 _LETTERS = string.ascii_letters
 

@@ -9,10 +9,9 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse
 
 from rocsafe_dbn._text import shown
 from rocsafe_dbn.models.cpds import (
@@ -26,11 +25,15 @@ from rocsafe_dbn.models.cpds import (
     SwitchedSensorCPD,
     TabularCPD,
     TransitionCPD,
+    _sparse,
 )
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.network import Hypothesis, SearchLayout, TwoTBN
 from rocsafe_dbn.models.sensors import BinarySensor, SensorRates
 from rocsafe_dbn.models.variables import Role, Variable, previous
+
+if TYPE_CHECKING:
+    import scipy.sparse
 
 ABSENT = "absent"
 ONGOING = "ongoing"
@@ -71,7 +74,7 @@ class RandomWalk:
                 rows.append(int(i))
                 cols.append(j)
                 data.append((1.0 - stay) / len(neighbours))
-        return scipy.sparse.coo_array((data, (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+        return _sparse().coo_array((data, (rows, cols)), shape=(n + 1, n + 1)).tocsr()
 
 
 def cell_prior(
@@ -401,7 +404,7 @@ def battery_search_model(
     rows = list(range(levels)) + list(range(levels - 1))
     cols = list(range(levels)) + list(range(1, levels))
     data = [1.0] + [1.0 - drain] * (levels - 1) + [drain] * (levels - 1)
-    matrix = scipy.sparse.coo_array((data, (rows, cols)), shape=(levels, levels)).tocsr()
+    matrix = _sparse().coo_array((data, (rows, cols)), shape=(levels, levels)).tocsr()
     sensor = SwitchedSensorCPD("SensorReading", ("Battery", "AgentLoc", "TargetLoc"),
                                fpr=tuple(s.fpr for s in sensors), fnr=tuple(s.fnr for s in sensors),
                                match=tuple(range(n)))

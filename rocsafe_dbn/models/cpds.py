@@ -15,14 +15,25 @@ from __future__ import annotations
 import abc
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-import scipy.sparse
 
 from rocsafe_dbn._text import shown
 
+if TYPE_CHECKING:
+    import scipy.sparse
+
 SUM_TOLERANCE = 1e-9
+
+
+def _sparse() -> ModuleType:
+    """``scipy.sparse``, imported on first use: only moving targets need it, and it costs
+    a noticeable part of the package's start-up."""
+    import scipy.sparse
+
+    return scipy.sparse
 
 
 def _check_rate(owner: str, name: str, value: float) -> None:
@@ -335,7 +346,7 @@ class TransitionCPD(CPD):
     One parent, ``X[t-1]``; columns sum to 1.
     """
 
-    matrix: scipy.sparse.csr_array = field(default_factory=lambda: scipy.sparse.csr_array((1, 1)))
+    matrix: scipy.sparse.csr_array = field(default_factory=lambda: _sparse().csr_array((1, 1)))
     kind: ClassVar[str] = "transition"
 
     def __post_init__(self) -> None:
@@ -346,7 +357,7 @@ class TransitionCPD(CPD):
                 f"transition CPD of {self.variable!r} must have the single parent "
                 f"{previous(self.variable)!r}, got {self.parents!r}"
             )
-        matrix = scipy.sparse.csr_array(self.matrix, dtype=float)
+        matrix = _sparse().csr_array(self.matrix, dtype=float)
         if matrix.shape[0] != matrix.shape[1]:
             raise ValueError(f"transition CPD of {self.variable!r}: matrix must be square, got {matrix.shape}")
         if matrix.nnz and (matrix.data.min() < 0 or not np.isfinite(matrix.data).all()):
@@ -381,7 +392,7 @@ class TransitionCPD(CPD):
         return indices[position].astype(np.int64)
 
     def _column_cdfs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        csc = scipy.sparse.csc_array(self.matrix)
+        csc = _sparse().csc_array(self.matrix)
         csc.sort_indices()
         keep = csc.data > 0
         column = np.repeat(np.arange(csc.shape[1]), np.diff(csc.indptr))[keep]
@@ -711,7 +722,7 @@ def cpd_from_dict(data: Mapping[str, Any]) -> CPD:
     variable = data.pop("variable")
     parents = tuple(data.pop("parents", ()))
     if kind == "transition":
-        matrix = scipy.sparse.coo_array(
+        matrix = _sparse().coo_array(
             (data["data"], (data["rows"], data["cols"])), shape=tuple(data["shape"])
         )
         return TransitionCPD(variable, parents, matrix=matrix.tocsr())

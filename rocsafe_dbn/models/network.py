@@ -7,14 +7,14 @@ The model holds structure and parameters as immutable data; inference compiles i
 
 from __future__ import annotations
 
+import heapq
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import networkx as nx
-
+from rocsafe_dbn._atomic import atomic_write_text
 from rocsafe_dbn.models.cpds import CPD, cpd_from_dict
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import Role, Variable, split_reference
@@ -109,14 +109,10 @@ class TwoTBN:
     def slice_order(self, network: str) -> list[str]:
         """Variables with a CPD in ``network`` (``"initial"`` or ``"transition"``), parents first."""
         cpds = self.initial if network == "initial" else self.transition
-        graph = nx.DiGraph()
-        graph.add_nodes_from(c.variable for c in cpds)
-        for cpd in cpds:
-            for parent in cpd.parents:
-                name, lag = split_reference(parent)
-                if lag == 0 and name in graph:
-                    graph.add_edge(name, cpd.variable)
-        return list(nx.lexicographical_topological_sort(graph, key=[c.variable for c in cpds].index))
+        order = _parents_first(cpds)
+        if len(order) != len(cpds):
+            raise ValueError(f"the {network} network has a cycle through {self._find_cycle(cpds)}")
+        return order
 
     def with_cpd(self, cpd: CPD, network: str = "transition") -> TwoTBN:
         """A copy with ``cpd`` replacing the CPD of the same variable in ``network``."""
@@ -200,6 +196,10 @@ class TwoTBN:
 
     @staticmethod
     def _find_cycle(cpds: tuple[CPD, ...]) -> list[str]:
+        if len(_parents_first(cpds)) == len(cpds):
+            return []
+        import networkx as nx  # only to name the cycle, on the error path
+
         graph = nx.DiGraph()
         for cpd in cpds:
             graph.add_node(cpd.variable)
@@ -274,9 +274,7 @@ class TwoTBN:
     def save(self, path: str | Path) -> None:
         """Write the model as JSON (written whole, then renamed, so no half file is left)."""
         path = Path(path)
-        temporary = path.with_suffix(path.suffix + ".tmp")
-        temporary.write_text(json.dumps(self.to_dict()))
-        temporary.replace(path)
+        atomic_write_text(path, json.dumps(self.to_dict()))
 
     @classmethod
     def load(cls, path: str | Path) -> TwoTBN:
@@ -293,3 +291,30 @@ class TwoTBN:
         from rocsafe_dbn.models.pgmpy_export import to_pgmpy_dbn
 
         return to_pgmpy_dbn(self)
+
+
+def _parents_first(cpds: tuple[CPD, ...]) -> list[str]:
+    """The variables of ``cpds`` with every within-slice parent before its children, the ready
+    variable declared first going first (networkx's ``lexicographical_topological_sort`` keyed
+    on declaration order; Kahn's algorithm here, so that building a model imports no networkx).
+    Shorter than ``cpds`` when the slice has a cycle."""
+    index = {c.variable: i for i, c in enumerate(cpds)}
+    children: dict[str, set[str]] = {c.variable: set() for c in cpds}
+    waiting = dict.fromkeys(index, 0)
+    for cpd in cpds:
+        for parent in cpd.parents:
+            name, lag = split_reference(parent)
+            if lag == 0 and name in index and cpd.variable not in children[name]:
+                children[name].add(cpd.variable)
+                waiting[cpd.variable] += 1
+    ready = [i for i, c in enumerate(cpds) if waiting[c.variable] == 0]
+    heapq.heapify(ready)
+    order: list[str] = []
+    while ready:
+        name = cpds[heapq.heappop(ready)].variable
+        order.append(name)
+        for child in children[name]:
+            waiting[child] -= 1
+            if waiting[child] == 0:
+                heapq.heappush(ready, index[child])
+    return order

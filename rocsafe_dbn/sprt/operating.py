@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq  # type: ignore[import-untyped]
 
 from rocsafe_dbn.sprt.wald import SPRT
 
@@ -159,6 +158,8 @@ def _wald_root(p: float, a: float, b: float, mean: float) -> float:
     else:  # pragma: no cover - unreachable for finite a, b of opposite signs
         raise RuntimeError(f"could not bracket Wald's h for p={p}, a={a}, b={b}")
     lo, hi = (far, 0.0) if far < 0 else (0.0, far)
+    from scipy.optimize import brentq  # type: ignore[import-untyped]  # slow import: only here
+
     return float(brentq(phi, lo, hi, xtol=1e-14, rtol=1e-13, maxiter=500))
 
 

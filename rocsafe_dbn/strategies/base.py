@@ -19,24 +19,14 @@ belief, so a given seed and batch layout always reproduce the same stream.
 
 from __future__ import annotations
 
-import enum
 from typing import Protocol
 
 import numpy as np
 
 from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.strategies.names import StrategyName
 
 __all__ = ["Strategy", "StrategyName", "check_batch", "check_real", "empty_memory"]
-
-
-class StrategyName(enum.StrEnum):
-    """The names of the move-selection strategies (the values are the names used in configs)."""
-
-    RANDOM = "random"
-    SWEEP = "sweep"
-    EPSILON_GREEDY = "epsilon_greedy"
-    SACCADIC = "saccadic"
-    COST_WEIGHTED = "cost_weighted"
 
 
 class Strategy(Protocol):
