@@ -300,7 +300,7 @@ def battery_sorties(
             pyvrp.VehicleType(
                 num_available=problem.n,
                 shift_duration=int(max(0.0, usable)) if math.isfinite(usable) else 2**62,
-                fixed_cost=int(round(spec.recharge_time_s * _SCALE)),
+                fixed_cost=round(spec.recharge_time_s * _SCALE),
                 unit_distance_cost=0,
                 unit_duration_cost=1,
                 profile=keys[t][0],

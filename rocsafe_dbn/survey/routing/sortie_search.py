@@ -172,8 +172,8 @@ def _stretch_times(fleet: _Fleet, k: int, tour: np.ndarray, legs: np.ndarray, i:
             lo += 1
         if lo == j:
             break
-        c = np.arange(lo, j)
-        air = (home[c] + cum[j - 1] - cum[c] + home[j - 1]) / v + (j - c) * s
+        cs = np.arange(lo, j)
+        air = (home[cs] + cum[j - 1] - cum[cs] + home[j - 1]) / v + (j - cs) * s
         fit = air <= u0 - _TOL
         h0 = np.asarray(h[0][lo:j])
         h1 = np.asarray(h[1][lo:j])
@@ -200,7 +200,7 @@ def _stretch_times(fleet: _Fleet, k: int, tour: np.ndarray, legs: np.ndarray, i:
     return best_j, [list(tour[c:j]) for c, j in reversed(cuts)]
 
 
-def split_tour(problem: SurveyProblem, tour: Sequence[int], upper_s: float) -> tuple[float, list[list[list[int]]]] | None:
+def split_tour(problem: SurveyProblem, tour: Sequence[int] | np.ndarray, upper_s: float) -> tuple[float, list[list[list[int]]]] | None:
     """The least-longest-route split of ``tour`` into consecutive stretches per drone and
     sorties per stretch (see the module docstring), or ``None`` if no split is within
     ``upper_s``.
