@@ -62,7 +62,7 @@ def _run(argv: list[str] | None) -> int:
         print(f"\nrocsafe-dbn {args.command}: interrupted; finished results are kept: run the "
               f"same command again to resume", file=sys.stderr)
         return 130  # 128 + SIGINT, what a shell reports for an interrupted command
-    except Exception as error:  # noqa: BLE001  # the one error boundary of every command
+    except Exception as error:  # the one error boundary of every command
         message = user_error_message(error, args)
         if message is None:
             raise  # a bug, not a user error: the traceback is what a report needs

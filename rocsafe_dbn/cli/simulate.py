@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
 from rocsafe_dbn.strategies import StrategyName
 
 DEFAULT_STRATEGIES = [s.value for s in StrategyName]
@@ -31,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-store", action="store_true", help="keep nothing on disk")
     parser.add_argument("--workers", type=int, default=1, help="local worker processes")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    add_limit_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -38,6 +40,14 @@ def run(args: argparse.Namespace) -> int:
     from rocsafe_dbn.simulation import config_from_dict, default_config, load_config, run_experiment
     from rocsafe_dbn.simulation.report import text_table, write_figures
 
+    # Options first: a bad one is reported before any file is read or written.
+    limits = limits_from_args(args)
+    if args.workers < 1:
+        raise ValueError(f"--workers must be a positive integer, got {args.workers}")
+    if args.runs is not None and args.runs < 1:
+        raise ValueError(f"--runs must be a positive integer, got {args.runs}")
+    if args.seed is not None and args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
     if args.config:
         config = load_config(args.config)
     else:
@@ -54,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
         data["run"].update(changes)
         config = config_from_dict(data)
     out = None if args.no_store else Path(args.out)
-    result = run_experiment(config, out=out, workers=args.workers, progress=not args.json)
+    result = run_experiment(config, out=out, workers=args.workers, progress=not args.json,
+                            limits=limits)
     figures = []
     if out is not None and not args.no_plots:
         figures = write_figures(result, out / config.fingerprint() / "figures")

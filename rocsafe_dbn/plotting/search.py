@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from rocsafe_dbn._atomic import atomic_path
 from rocsafe_dbn.sprt import SPRT
 
 
@@ -102,8 +103,10 @@ def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG (whole: a temporary file, then renamed) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(path.name + ".tmp")
-    fig.savefig(temporary, dpi=110, format="png")
-    plt.close(fig)
-    temporary.replace(path)
+    try:
+        # A unique temporary name: several runs may write the same figure at once.
+        with atomic_path(path) as temporary:
+            fig.savefig(temporary, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path

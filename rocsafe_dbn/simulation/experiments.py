@@ -7,7 +7,9 @@ import csv
 from dataclasses import dataclass
 from pathlib import Path
 
+from rocsafe_dbn._atomic import atomic_path, atomic_write_text
 from rocsafe_dbn.simulation.config import ExperimentConfig, config_from_dict, load_config
+from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.report import COLUMNS, markdown_table, rows, write_csv, write_figures
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
 
@@ -42,34 +44,37 @@ def _with_runs(config: ExperimentConfig, runs: int | None) -> ExperimentConfig:
 
 
 def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: int = 1,
-              progress: bool = True) -> list[ExperimentRun]:
+              progress: bool = True, limits: Limits = DEFAULT_LIMITS) -> list[ExperimentRun]:
     """Run every configuration under ``paths`` and write tables and figures into ``out``.
 
     Layout: ``out/<name>/table.md``, ``table.csv``, ``*.png``; ``out/summary.md`` and
     ``out/summary.csv`` gather every table. ``<name>`` is the configuration's path below the
     directory given (``single_target/p_present_0.25``). Blocks are stored in ``out/store`` and
-    a rerun resumes.
+    a rerun resumes. Every configuration is validated, and its size checked against
+    ``limits``, before the first is run.
     """
-    configs = find_configs(paths)
+    # Every configuration is read and checked first: a bad one is reported before any runs.
+    configs = [(path, _with_runs(load_config(path), runs)) for path in find_configs(paths)]
+    for _, config in configs:
+        check_size(config, limits)
     done: list[ExperimentRun] = []
-    for path in configs:
+    for path, config in configs:
         base = next((p for p in paths if p.is_dir() and path.is_relative_to(p)), path.parent)
         name = str(path.relative_to(base).with_suffix(""))
         if progress:
             print(f"== {name}", flush=True)
-        config = _with_runs(load_config(path), runs)
-        result = run_experiment(config, out=out / "store", workers=workers, progress=progress)
+        result = run_experiment(config, out=out / "store", workers=workers, progress=progress,
+                                limits=limits)
         directory = out / name
         directory.mkdir(parents=True, exist_ok=True)
-        (directory / "table.md").write_text(markdown_table(result, title=name))
+        atomic_write_text(directory / "table.md", markdown_table(result, title=name))
         write_csv(result, directory / "table.csv", extra={"experiment": name})
         write_figures(result, directory)
         done.append(ExperimentRun(name, path, result))
-    with open(out / "summary.md", "w") as handle:
-        handle.write("# Search experiments\n\n")
-        for run in done:
-            handle.write(markdown_table(run.result, title=run.name) + "\n")
-    with open(out / "summary.csv", "w", newline="") as handle:
+    summary = "# Search experiments\n\n" + "".join(
+        markdown_table(run.result, title=run.name) + "\n" for run in done)
+    atomic_write_text(out / "summary.md", summary)
+    with atomic_path(out / "summary.csv") as temporary, open(temporary, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=["experiment", *COLUMNS])
         writer.writeheader()
         for run in done:

@@ -5,10 +5,11 @@ from __future__ import annotations
 import csv
 import io
 import math
-
-import numpy as np
 from pathlib import Path
 
+import numpy as np
+
+from rocsafe_dbn._atomic import atomic_path
 from rocsafe_dbn.simulation.engine import SNAPSHOT_STEPS
 from rocsafe_dbn.simulation.runner import ExperimentResult
 from rocsafe_dbn.sprt import SPRT
@@ -54,19 +55,16 @@ def markdown_table(result: ExperimentResult, title: str = "") -> str:
 def write_csv(result: ExperimentResult, path: Path, extra: dict | None = None) -> None:
     """The summary table as CSV (written whole: a temporary file, then renamed)."""
     extra = extra or {}
-    temporary = path.with_name(path.name + ".tmp")
-    with open(temporary, "w", newline="") as handle:
+    with atomic_path(path) as temporary, open(temporary, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=[*extra, *COLUMNS])
         writer.writeheader()
         for row in rows(result):
             writer.writerow({**extra, **row})
-    temporary.replace(path)
 
 
 def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -> list[Path]:
     """TTD histograms, belief traces and belief maps of every team as PNG files."""
     from rocsafe_dbn.plotting import belief_maps, belief_traces, save, ttd_histograms
-
     from rocsafe_dbn.simulation.engine import agent_priors
     from rocsafe_dbn.simulation.scenario import search_models
     from rocsafe_dbn.simulation.team import teams

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
-import os
-from collections.abc import Iterable
+import sys
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rocsafe_dbn._atomic import atomic_path, atomic_write_bytes, remove_stale_temporaries
 from rocsafe_dbn.simulation.engine import BlockResult
 
 PER_RUN_FIELDS = ("ttd", "found", "n_found", "correct", "targets", "distance", "agent_ttd", "agent_found",
@@ -103,39 +105,113 @@ def summarise(records: Records, max_targets: int) -> Summary:
 class ResultStore:
     """Blocks on disk: ``root/<config fingerprint>/<team>/block_<index>_<runs>.npz``.
 
-    Every block is written to a temporary file and renamed, so an interrupted experiment
-    leaves only whole blocks, and a rerun loads them instead of simulating them again.
+    Every block is written to a unique temporary file and renamed, so an interrupted
+    experiment leaves only whole blocks, and a rerun loads them instead of simulating them
+    again. Each block also holds a SHA-256 checksum of its arrays and of what it belongs to
+    (the configuration's fingerprint, the team, the block index and its number of runs): a
+    block that cannot be read, fails its checksum or belongs elsewhere (copied over another)
+    is reported by name through ``report`` and :meth:`load` returns ``None``, so it is
+    simulated again and replaced. Temporary files left by writers that are gone are removed
+    when the store is opened.
+
+    Parameters
+    ----------
+    root
+        The store's folder (created if missing).
+    fingerprint
+        :meth:`ExperimentConfig.fingerprint` of the configuration the blocks belong to.
+    config
+        The configuration as plain values, written once to ``config.json`` for the reader.
+    report
+        Called with one line per damaged or foreign block found (default: printed on stderr).
     """
 
-    def __init__(self, root: str | Path, fingerprint: str, config: dict[str, Any]) -> None:
+    def __init__(self, root: str | Path, fingerprint: str, config: dict[str, Any],
+                 report: Callable[[str], None] | None = None) -> None:
+        self.fingerprint = fingerprint
         self.directory = Path(root) / fingerprint
         self.directory.mkdir(parents=True, exist_ok=True)
+        self.report = report if report is not None else _print_to_stderr
+        remove_stale_temporaries(self.directory)
         config_file = self.directory / "config.json"
         if not config_file.exists():
-            _atomic_write(config_file, json.dumps(config, indent=2, default=str).encode())
+            atomic_write_bytes(config_file, json.dumps(config, indent=2, default=str).encode())
 
     def path(self, label: str, block: int, runs: int) -> Path:
         safe = "".join(ch if ch.isalnum() or ch in "-_+()" else "_" for ch in label)
         return self.directory / safe / f"block_{block:05d}_{runs}.npz"
 
     def load(self, label: str, block: int, runs: int) -> BlockResult | None:
+        """The stored block, or ``None`` when it is missing, damaged or foreign (reported)."""
         path = self.path(label, block, runs)
         if not path.exists():
             return None
-        with np.load(path) as data:
-            arrays = {k: data[k] for k in data.files}
-        return BlockResult(block=block, **arrays)
+        identity = self._identity(label, block, runs)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+            meta = json.loads(bytes(arrays.pop(_META)).decode())
+        except KeyError:
+            self.report(f"{path}: result block without a checksum (an older version wrote it); "
+                        f"simulating it again")
+            return None
+        except Exception as error:  # any unreadable file is recomputed
+            self.report(f"{path}: damaged result block ({type(error).__name__}: {error}); "
+                        f"simulating it again")
+            return None
+        if not isinstance(meta, dict) or meta.get("identity") != identity:
+            self.report(f"{path}: result block of another run ({_describe(meta)}, expected "
+                        f"{_describe({'identity': identity})}); simulating it again")
+            return None
+        if meta.get("sha256") != _checksum(identity, arrays):
+            self.report(f"{path}: damaged result block (checksum mismatch); simulating it again")
+            return None
+        try:
+            result = BlockResult(block=block, **arrays)
+        except TypeError as error:  # fields of another version of the engine
+            self.report(f"{path}: result block with other fields ({error}); simulating it again")
+            return None
+        if any(len(getattr(result, f)) != runs for f in PER_RUN_FIELDS):
+            self.report(f"{path}: result block of the wrong length; simulating it again")
+            return None
+        return result
 
     def save(self, label: str, result: BlockResult) -> None:
-        path = self.path(label, result.block, len(result.ttd))
+        """Write one block whole, with its checksum and identity."""
+        runs = len(result.ttd)
+        path = self.path(label, result.block, runs)
         path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(path.name + f".{os.getpid()}.tmp")
-        with open(temporary, "wb") as handle:
-            np.savez(handle, **result.arrays())  # type: ignore[arg-type]  # numpy's stub types **kwds too narrowly
-        temporary.replace(path)
+        arrays = result.arrays()
+        identity = self._identity(label, result.block, runs)
+        meta = {"identity": identity, "sha256": _checksum(identity, arrays)}
+        arrays[_META] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        with atomic_path(path) as temporary, open(temporary, "wb") as handle:
+            np.savez(handle, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds too narrowly
+
+    def _identity(self, label: str, block: int, runs: int) -> dict[str, Any]:
+        return {"fingerprint": self.fingerprint, "team": label, "block": block, "runs": runs}
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    temporary = path.with_name(path.name + f".{os.getpid()}.tmp")
-    temporary.write_bytes(data)
-    temporary.replace(path)
+_META = "__block__"  # the entry holding a block's identity and checksum (JSON bytes)
+
+
+def _checksum(identity: dict[str, Any], arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 of the identity and of every array's name, dtype, shape and bytes."""
+    digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode())
+    for name in sorted(arrays):
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def _describe(meta: Any) -> str:
+    identity = meta.get("identity") if isinstance(meta, dict) else None
+    if not isinstance(identity, dict):
+        return "no identity"
+    return (f"block {identity.get('block')} of {identity.get('team')!r}, "
+            f"{identity.get('runs')} runs, configuration {identity.get('fingerprint')}")
+
+
+def _print_to_stderr(line: str) -> None:
+    print(line, file=sys.stderr)

@@ -3,8 +3,11 @@ with a progress bar and the results streamed into a :class:`ResultStore`."""
 
 from __future__ import annotations
 
+import signal
 import sys
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,6 +15,7 @@ from tqdm import tqdm
 
 from rocsafe_dbn.simulation.config import ExperimentConfig
 from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
+from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.team import Team, teams
 
@@ -36,14 +40,18 @@ def run_experiment(
     workers: int = 1,
     progress: bool = True,
     stream: tuple[int, ...] = (),
+    limits: Limits = DEFAULT_LIMITS,
 ) -> ExperimentResult:
     """Simulate ``config.run.runs`` searches of every team of ``config``.
 
     Results are identical for a given configuration whatever ``workers`` is: each block has
-    its own random streams (see :mod:`rocsafe_dbn.simulation.engine`).
+    its own random streams (see :mod:`rocsafe_dbn.simulation.engine`). The size of the
+    experiment is checked against ``limits`` before the store is created; on an exception
+    (Ctrl-C included) queued blocks are cancelled and every finished block stays stored.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
+    check_size(config, limits, workers)
     store = ResultStore(out, config.fingerprint(), config.to_dict()) if out is not None else None
     sizes = block_sizes(config.run.runs, config.run.block_size)
     done: dict[str, dict[int, BlockResult]] = {}
@@ -67,16 +75,47 @@ def run_experiment(
         done[label][result.block] = result
         bar.update(1)
 
-    if workers == 1:
-        for team, block, runs in pending:
-            finish(*_task(config, team, block, runs, stream))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_task, config, team, block, runs, stream)
-                       for team, block, runs in pending]
-            for future in as_completed(futures):
-                finish(*future.result())
-    bar.close()
+    try:
+        if workers == 1:
+            for team, block, runs in pending:
+                finish(*_task(config, team, block, runs, stream))
+        elif pending:
+            with worker_pool(workers) as pool:
+                futures = [pool.submit(_task, config, team, block, runs, stream)
+                           for team, block, runs in pending]
+                for future in as_completed(futures):
+                    finish(*future.result())
+    finally:
+        bar.close()
     records = tuple(Records.from_blocks(t.label, done[t.label].values()) for t in all_teams)
     summaries = tuple(summarise(r, config.search.target_limit) for r in records)
     return ExperimentResult(config, records, summaries, len(pending), loaded)
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C reaches the whole process group; only the parent acts on it (it stops the
+    # workers), so a worker never prints a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextmanager
+def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """Local worker processes that stop at once when the caller fails or is interrupted.
+
+    A plain ``with ProcessPoolExecutor()`` waits, on the way out of an exception, for every
+    queued task to run; here queued tasks are cancelled and running ones are stopped (their
+    blocks were not stored yet, so nothing is lost that a rerun does not redo), and the
+    exception goes on.
+    """
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    try:
+        yield pool
+    except BaseException:
+        processes = list((getattr(pool, "_processes", None) or {}).values())  # no public API
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(timeout=5)
+        raise
+    pool.shutdown(wait=True)

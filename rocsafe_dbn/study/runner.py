@@ -29,7 +29,6 @@ fingerprint, so editing a study reuses exactly the blocks that are still valid.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -38,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
+from rocsafe_dbn._atomic import atomic_write_text
 from rocsafe_dbn.simulation.config import ExperimentConfig
 from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
 from rocsafe_dbn.simulation.results import Records, ResultStore, summarise
@@ -244,9 +244,11 @@ def run_study(
 def _run_on_processes(tasks: list[_Task], configs: dict[int, ExperimentConfig],
                       workers: int) -> Iterator[tuple[_Task, list[BlockResult]]]:
     """Run every task on local worker processes; yield ``(task, results)`` as they finish."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    from rocsafe_dbn.simulation.runner import worker_pool
+
+    with worker_pool(workers) as pool:
         futures = {pool.submit(simulate_blocks, configs[t.point], t.team, t.blocks, (t.point,)): t
                    for t in tasks}
         for future in as_completed(futures):
@@ -319,6 +321,4 @@ def _write_index(root: Path, study: Study) -> None:
                     "directory": str(_point_root(root, p).relative_to(root) / p.config.fingerprint())}
                    for p in study.points],
     }
-    temporary = root / f"study.json.{os.getpid()}.tmp"
-    temporary.write_text(json.dumps(index, indent=2, default=str))
-    temporary.replace(root / "study.json")
+    atomic_write_text(root / "study.json", json.dumps(index, indent=2, default=str))
