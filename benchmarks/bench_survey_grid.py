@@ -1,7 +1,7 @@
 """Waypoint-grid generation time for 1e4, 1e5 and 1e6 points, planar and WGS84.
 
 Run with ``python benchmarks/bench_survey_grid.py``. The polygon is the source's hexagon
-(SPEC section 10), scaled about its centre in local metres so that a fixed 10 m spacing
+(the source's), scaled about its centre in local metres so that a fixed 10 m spacing
 gives the target number of points; the planar case uses the same shape in metres.
 Each time is the best of three runs of :func:`rocsafe_dbn.survey.waypoint_grid`: wall
 clock and this process's CPU time (the two differ when other work shares the machine).

@@ -1,4 +1,4 @@
-"""Reproduce the survey experiments of SPEC section 10 into a table, a CSV and PNG maps.
+"""Reproduce the source's survey experiments into a table, a CSV and PNG maps.
 
     python experiments/survey/run.py --out results/survey [--time-limit 20]
 
@@ -7,9 +7,9 @@ Cases: the rectangle with 1-4 drones, the triangle with 1-3, the hexagon with 1,
 nearest-neighbour round robin and by the solver; and the three-drone battery case
 (flight times 1200 s, 1200 s, 2400 s; initial charge 17.5 %, 33.3 %, 100 %; 600 s to
 recharge) on the rectangle. As in the source, the rectangle's drones sit at distinct
-corners: drone ``k`` starts and ends at the polygon's corner ``k`` (in the order of
-SPEC section 10). The triangle, the hexagon and the battery case (whose SPEC text says
-"start and finish at one depot") use one depot, the region's first polygon corner.
+corners: drone ``k`` starts and ends at the polygon's corner ``k`` (in the source's
+order). The triangle, the hexagon and the battery case (described as "start and finish
+at one depot") use one depot, the region's first polygon corner.
 """
 
 from __future__ import annotations

@@ -41,7 +41,7 @@ __all__ = [
     "parse_drone_file",
 ]
 
-#: Charge fraction below which a drone must be at a depot (SPEC section 10).
+#: Charge fraction below which a drone must be at a depot.
 BATTERY_RESERVE = 0.05
 
 

@@ -1,4 +1,4 @@
-"""Uniform waypoint grids over survey polygons (SPEC section 10, "Waypoints").
+"""Uniform waypoint grids over survey polygons.
 
 Candidates form a lattice in local planar metres anchored at the minimum corner of
 the polygon's bounding box::

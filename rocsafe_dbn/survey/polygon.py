@@ -6,7 +6,7 @@ systems (:class:`CRS`):
 - ``PLANAR``: ``(x, y)`` in metres on a plane, ``x`` east and ``y`` north;
 - ``WGS84``: ``(lon, lat)`` in degrees, the GeoJSON order (RFC 7946). The
   :meth:`SurveyPolygon.from_latlon` constructor takes ``(lat, lon)`` pairs instead,
-  the order of SPEC section 10.
+  the source's order.
 
 A WGS84 polygon is mapped to local metres by an azimuthal-equidistant projection
 centred on its bounding box (:mod:`rocsafe_dbn.survey.geodesy`), and its edges are
@@ -210,7 +210,7 @@ class SurveyPolygon:
     def from_latlon(
         cls, exterior: Sequence[Sequence[float]], holes: Sequence[Sequence[Sequence[float]]] = ()
     ) -> SurveyPolygon:
-        """A WGS84 polygon from ``(lat, lon)`` pairs in degrees (the order of SPEC section 10)."""
+        """A WGS84 polygon from ``(lat, lon)`` pairs in degrees (the source's order)."""
         swapped = [_ring_array(exterior, "exterior")[:, ::-1]]
         swapped += [_ring_array(h, f"hole {k}")[:, ::-1] for k, h in enumerate(holes)]
         return cls(exterior=swapped[0], holes=tuple(swapped[1:]), crs=CRS.WGS84)

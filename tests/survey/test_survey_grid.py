@@ -12,7 +12,7 @@ from rocsafe_dbn.survey.polygon import CRS, SurveyPolygon
 
 GEOD = pyproj.Geod(ellps="WGS84")
 
-# The source's regions, SPEC section 10, (lat, lon) and (dy, dx) in metres.
+# The source's regions, (lat, lon) and (dy, dx) in metres.
 RECTANGLE = [
     (53.2781933786, -9.0671226391),
     (53.2803800539, -9.067182416),

@@ -17,7 +17,7 @@ from rocsafe_dbn.survey.points_io import (
 )
 from rocsafe_dbn.survey.polygon import SurveyPolygon
 
-# The source's triangle, (lat, lon), SPEC section 10.
+# The source's triangle, (lat, lon).
 TRIANGLE = [
     (53.2781933786, -9.0671226391),
     (53.2782526061, -9.0610624609),

@@ -15,7 +15,7 @@ from rocsafe_dbn.survey.polygon import (
 
 SQUARE = [(0.0, 0.0), (40.0, 0.0), (40.0, 40.0), (0.0, 40.0)]
 HOLE = [(10.0, 10.0), (30.0, 10.0), (30.0, 30.0), (10.0, 30.0)]
-# The source's triangle (SPEC section 10), (lat, lon).
+# The source's triangle, (lat, lon).
 TRIANGLE_LATLON = [
     (53.2781933786, -9.0671226391),
     (53.2782526061, -9.0610624609),

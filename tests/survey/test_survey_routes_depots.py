@@ -1,4 +1,4 @@
-"""Per-drone depots: planners, lower bound, exports and the drone file (SPEC section 10)."""
+"""Per-drone depots: planners, lower bound, exports and the drone file."""
 
 import json
 

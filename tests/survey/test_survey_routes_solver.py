@@ -61,7 +61,7 @@ def test_pyvrp_not_worse_than_nearest_on_a_lattice(k):
 
 
 def test_ortools_with_batteries_and_recharges():
-    # Three drones as in SPEC section 10 (1200 s, 1200 s, 2400 s; 17.5 %, 33.3 %, 100 %;
+    # Three drones as in the source's battery case (1200 s, 1200 s, 2400 s; 17.5 %, 33.3 %, 100 %;
     # 600 s recharge) on a 6 x 8 lattice from a corner depot.
     drones = (
         DroneSpec(flight_time_s=1200.0, initial_charge=0.175, recharge_time_s=600.0),

@@ -1,4 +1,4 @@
-"""Routes for a team of drones over survey waypoints (SPEC section 10).
+"""Routes for a team of drones over survey waypoints.
 
 ``nearest``: the nearest-neighbour round robin baseline (kd-tree); ``bounds``: lower
 bounds on the longest route; ``solver`` (OR-Tools, batteries) and ``pyvrp_backend``

@@ -1,4 +1,4 @@
-"""Lower bounds on the longest route time of any plan (SPEC section 10).
+"""Lower bounds on the longest route time of any plan.
 
 Notation: waypoints ``w_1..w_n``, drone ``k`` with depot ``o_k`` (all ``o_k`` equal for a
 shared depot; ``O`` = the set of distinct depots), speed ``v_k``, sample time ``s_k``,

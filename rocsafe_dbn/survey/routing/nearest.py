@@ -1,4 +1,4 @@
-"""Nearest-neighbour routes with a spatial index (SPEC section 10, the source's Algorithm 5).
+"""Nearest-neighbour routes with a spatial index (the source's Algorithm 5).
 
 The nearest *unvisited* waypoint is found with a :class:`scipy.spatial.cKDTree` over the
 waypoints that were unvisited when the tree was last built: a query asks for the ``k``

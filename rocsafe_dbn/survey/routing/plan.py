@@ -179,7 +179,7 @@ class DroneRoute:
 
 @dataclass(frozen=True, eq=False)
 class RoutePlan:
-    """Routes for every drone with the quality figures of SPEC section 10.
+    """Routes for every drone with their quality figures.
 
     Attributes
     ----------

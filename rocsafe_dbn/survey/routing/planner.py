@@ -1,4 +1,4 @@
-"""Planning entry point: nearest neighbour, or a solver started from it (SPEC section 10)."""
+"""Planning entry point: nearest neighbour, or a solver started from it."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def plan_routes(
     problem:
         Waypoints, depot and drones.
     method:
-        :attr:`Method.NEAREST`: the round robin of SPEC section 10 (instant).
+        :attr:`Method.NEAREST`: the source's round robin (instant).
         :attr:`Method.SOLVER`: start from the best of the round robin, its
         earliest-finish variant and a nearest-neighbour tour cut into one stretch per
         drone (:func:`~rocsafe_dbn.survey.routing.nearest.tour_split_sorties`), then

@@ -1,6 +1,6 @@
 """OR-Tools routing backend: battery limits with recharges at the depot.
 
-Model (SPEC section 10). Nodes ``0..K-1`` are the drones' depots (drone ``k`` starts and
+Model. Nodes ``0..K-1`` are the drones' depots (drone ``k`` starts and
 ends at node ``k``, through ``RoutingIndexManager``'s per-vehicle starts and ends, so
 drones may have distinct depots); nodes ``K..K+n-1`` are the waypoints; then, for every
 drone with a finite flight time, a few optional *recharge nodes* (duplicates of that
