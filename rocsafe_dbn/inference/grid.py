@@ -257,12 +257,12 @@ def reading_log_terms(fpr: float | np.ndarray,
 class BatchGridFilter:
     """Many independent static-target grid beliefs advanced at once (one per Monte Carlo run).
 
+    All per-run read-outs are ``(R,)`` arrays; :meth:`belief` is ``(R, n+1)``.
+
     Parameters
     ----------
     prior:
         ``(R, n+1)`` array of priors (rows may differ, e.g. a Gaussian centred per run).
-
-    All per-run read-outs are ``(R,)`` arrays; :meth:`belief` is ``(R, n+1)``.
     """
 
     def __init__(self, prior: np.ndarray) -> None:

@@ -1,0 +1,83 @@
+site_name: rocsafe-dbn
+site_description: Dynamic Bayesian Network toolkit for planning and running drone searches of hazardous scenes
+repo_url: https://github.com/rocsafe-dbn/rocsafe-dbn
+edit_uri: ""
+strict: true
+exclude_docs: |
+  hooks.py
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.superfences:
+      custom_fences:
+        - name: mermaid
+          class: mermaid
+          format: !!python/name:pymdownx.superfences.fence_code_format
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+
+hooks:
+  - docs/hooks.py
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      execute: true
+      include: ["notebooks/*.ipynb"]
+      allow_errors: false
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: ["."]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            filters: ["!^_"]
+            warn_unknown_params: false
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts:
+      - The world model: concepts/world-model.md
+      - Filters and why they agree: concepts/filters.md
+      - The stopping rule (SPRT): concepts/sprt.md
+      - Move-selection strategies: concepts/strategies.md
+      - Simulation and the engine: concepts/simulation.md
+      - Several targets and agents: concepts/several.md
+      - Sensors beyond binary: concepts/sensors.md
+      - Survey and routing: survey.md
+  - How-to guides:
+      - Declare and search a variant: models.md
+      - Run a study on a Dask cluster: howto/dask-study.md
+      - Plan and export a survey: howto/plan-a-survey.md
+      - The mission designer app: app.md
+  - Reference:
+      - Command line: reference/cli.md
+      - Configuration keys: reference/configuration.md
+      - File formats: reference/file-formats.md
+      - API: reference/api.md
+  - Notebooks:
+      - The DBN core: notebooks/dbn_core.ipynb
+      - A search experiment: notebooks/search_experiment.ipynb
+      - Several targets: notebooks/several_targets.ipynb
+      - Declared variants: notebooks/declared_variants.ipynb
+      - Survey planning: notebooks/survey_planning.ipynb
+  - Results: results.md
+  - Changelog: changelog.md
