@@ -5,7 +5,7 @@
 The baseline is what the source did: one run at a time, the belief a numpy vector over the
 ``n`` cells and ``absent``, every reading an O(n) multiply-and-renormalise, the strategy and
 the SPRT evaluated in plain Python per step. It is written here, not imported, so that it
-stays the naive thing being measured. Both sides use SPEC section 9's defaults (true and
+stays the naive thing being measured. Both sides use the default experiment's settings (true and
 modelled sensor fpr 0.2, fnr 0.15, uniform prior, p_present 0.5, posterior SPRT with
 alpha 0.1, beta 0.15) and report readings per second (CPU time of this process), since the
 strategies differ in readings per run. The mean TTD of both is printed as a sanity check.

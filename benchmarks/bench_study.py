@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_study.py [--runs 2000] [--points 3] [--block-size 250] [--agents 2]
 
-The study: the default 10 x 10 experiment (SPEC section 9) with a team of ``--agents``
+The study: the default 10 x 10 experiment (docs/concepts/simulation.md) with a team of ``--agents``
 epsilon-greedy agents, ``model.p_present`` swept over ``--points`` values, ``--runs`` runs per
 point. (Two agents by default: one-agent blocks run on the compiled kernel and are so quick
 that a study of this size would measure process start-up, not parallel work.) It is run

@@ -18,7 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "simulate",
         help="run Monte Carlo searches and report time to decision and error rates",
         description="Run N simulated searches per strategy. Without CONFIG, the built-in default "
-                    "experiment of SPEC section 9 (10 x 10 grid, fpr 0.2, fnr 0.15, 5000 runs) "
+                    "experiment (10 x 10 grid, fpr 0.2, fnr 0.15, 5000 runs) "
                     "for every strategy.",
     )
     parser.add_argument("config", nargs="?", help="TOML configuration file")

@@ -1,4 +1,4 @@
-"""Compile a declared 2-TBN to arrays: the only link from a model to inference (STYLE 4).
+"""Compile a declared 2-TBN to arrays: the only link from a model to inference (the model-to-inference seam).
 
 With the controls observed, a hidden variable whose CPDs are deterministic in known
 variables (``AgentLoc``, ``SearchStatus`` of the search model) is *known* at every step

@@ -1,5 +1,5 @@
 """The generic exact filter: forward filtering, evidence likelihood, prediction and smoothing
-on any declared discrete 2-TBN with observed controls (SPEC section 3).
+on any declared discrete 2-TBN with observed controls (docs/concepts/filters.md).
 
     bel_t(x) = eta_t * P(e_t | x, u_t) * sum_x' P(x | x', u_t) bel_{t-1}(x'),
     log P(e_1:t | u_1:t) = sum_s log(1 / eta_s).

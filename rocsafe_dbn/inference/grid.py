@@ -1,4 +1,4 @@
-"""The occupancy-grid fast path: a static target and a known agent position (SPEC section 3).
+"""The occupancy-grid fast path: a static target and a known agent position (docs/concepts/filters.md).
 
 A reading ``r`` at cell ``a`` multiplies the belief of ``a`` by ``hit = P(r | target at a)``
 and every other state (other cells and ``absent``) by ``miss = P(r | not at a)``. Keeping

@@ -1,4 +1,4 @@
-"""Fast path of the independent-cell occupancy map (SPEC section 7), batched over runs.
+"""Fast path of the independent-cell occupancy map (docs/concepts/several.md), batched over runs.
 
 The declared model (:func:`~rocsafe_dbn.models.occupancy_model`) has one binary
 ``Occupied_i`` per cell, independent a priori and static, and a reading that depends only on

@@ -1,4 +1,4 @@
-"""Builders of the source's search world model and of its declared variants (SPEC sections 2, 7).
+"""Builders of the source's search world model and of its declared variants (docs/concepts/world-model.md).
 
 Every builder returns a :class:`~rocsafe_dbn.models.network.TwoTBN` made only of the generic
 CPD types, so the inference code never special-cases a variant.
@@ -40,7 +40,7 @@ ONGOING = "ongoing"
 
 
 class PriorShape(enum.Enum):
-    """Spatial shape of the prior over the target's cell (SPEC section 2)."""
+    """Spatial shape of the prior over the target's cell (docs/concepts/world-model.md)."""
 
     UNIFORM = "uniform"
     GAUSSIAN = "gaussian"
@@ -119,7 +119,7 @@ def search_model(
     start: int = 0,
     motion: RandomWalk | None = None,
 ) -> TwoTBN:
-    """The source's single-agent world model on a ``rows x cols`` lattice (SPEC section 2).
+    """The source's single-agent world model on a ``rows x cols`` lattice (docs/concepts/world-model.md).
 
     Variables: ``AgentLoc``, ``TargetLoc`` (cells then ``absent``), ``SearchStatus``,
     ``Action`` (control) and ``SensorReading`` (evidence). ``motion=None`` is the static
@@ -183,7 +183,7 @@ def joint_targets_model(
     p_present: float = 0.5,
     start: int = 0,
 ) -> TwoTBN:
-    """The exact joint model of ``k`` static targets (SPEC section 7, the "naive" model).
+    """The exact joint model of ``k`` static targets (docs/concepts/several.md).
 
     ``Target_1 .. Target_k`` each take a cell or ``absent``. The prior draws them in turn:
     target ``j`` is absent with probability ``1 - p_present``, else in a cell chosen uniformly
@@ -222,7 +222,7 @@ def occupancy_model(
     p_occupied: float | Sequence[float],
     start: int = 0,
 ) -> TwoTBN:
-    """The independent-cell occupancy map (SPEC section 7): a binary ``Occupied_i`` per cell.
+    """The independent-cell occupancy map (docs/concepts/several.md): a binary ``Occupied_i`` per cell.
 
     Each cell is occupied independently with prior ``p_occupied`` (one value or one per cell)
     and stays so; a reading depends only on the sampled cell's variable. The joint state
@@ -420,7 +420,7 @@ SensorFactory = Callable[[str, str, Any], CPD]
 
 
 def binary_sensor_cpd(targets: tuple[str, ...], n_cells: int) -> SensorFactory:
-    """A factory of the binary detector's CPD of ``targets`` (SPEC's sensor), for :func:`_agents`."""
+    """A factory of the binary detector's CPD of ``targets`` (the world model's sensor), for :func:`_agents`."""
     def make(reading: str, location: str, sensor: Any) -> CPD:
         return BinarySensorCPD(reading, (location, *targets), fpr=sensor.fpr, fnr=sensor.fnr,
                                match=tuple(range(n_cells)))

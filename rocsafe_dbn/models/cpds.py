@@ -410,7 +410,7 @@ class TransitionCPD(CPD):
 
 @dataclass(frozen=True, eq=False)
 class BinarySensorCPD(CPD):
-    """The binary detector of SPEC section 2, for one or several targets.
+    """The binary detector of the world model (docs/concepts/world-model.md), for one or several targets.
 
     Parents: ``(location, target_1, ..., target_K)``. ``match[a]`` is the state of a target
     variable that means "in the cell sampled from location state ``a``". Then
@@ -497,7 +497,7 @@ class BinarySensorCPD(CPD):
 
 @dataclass(frozen=True, eq=False)
 class OccupancySensorCPD(CPD):
-    """The binary detector over an independent-cell occupancy map (SPEC section 7).
+    """The binary detector over an independent-cell occupancy map (docs/concepts/several.md).
 
     Parents: ``(location, occupied_0, ..., occupied_{n-1})``, each ``occupied_i`` binary
     (``0`` free, ``1`` occupied); location state ``a`` samples cell ``cells[a]``:

@@ -2,7 +2,7 @@
 
 Cells are numbered ``0 .. n-1``; on a lattice the numbering is row-major
 (``index = row * cols + col``). Coordinates are in cell units, ``(row, col)``,
-so Euclidean distances between cells are in cell units too (SPEC section 5).
+so Euclidean distances between cells are in cell units too (docs/concepts/strategies.md).
 """
 
 from __future__ import annotations

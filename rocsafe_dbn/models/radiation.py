@@ -38,9 +38,9 @@ For one source, ``P(reading 1 | distance d) = P(Poisson(mu(d)) >= k)``, from whi
 * ``fnr = P(reading 0 | source in the sampled cell) = P(Poisson(mu(0)) <= k - 1)``, one number;
 * ``fpr(d) = P(reading 1 | source d > 0 cells away)``, a function of distance, falling towards
   the background-only rate ``fpr_background = P(Poisson(b c T) >= k)`` far away (and exactly that
-  when no source is present, the ``absent`` state of SPEC section 2).
+  when no source is present, the ``absent`` state of the world model (docs/concepts/world-model.md)).
 
-The binary model of SPEC section 2 has a single ``fpr`` for every cell other than the target's:
+The binary model of the world model (docs/concepts/world-model.md) has a single ``fpr`` for every cell other than the target's:
 it assumes a reading away from the target does not depend on how far away the target is. The
 physical sensor breaks that assumption: near the source the ``fpr`` is far above the
 background's. :func:`calibrate` reports the per-distance table and the grid average
@@ -231,7 +231,7 @@ class CalibratedRates:
         each cell, ``nan`` at the source cell itself.
     fpr_mean:
         ``fpr`` averaged over the pairs (sampled cell and source cell distinct, uniformly): the
-        single number the binary model of SPEC section 2 can use.
+        single number the binary model of the world model (docs/concepts/world-model.md) can use.
     """
 
     fnr: float

@@ -1,4 +1,4 @@
-"""The testbed (SPEC sections 6, 8, 9): configuration, the simulated world and agents, and the
+"""The testbed (docs/concepts/simulation.md): configuration, the simulated world and agents, and the
 vectorised Monte Carlo engine. The agents never see the world's targets."""
 
 from rocsafe_dbn.models.radiation import CalibratedRates, RadiationSensor, calibrate

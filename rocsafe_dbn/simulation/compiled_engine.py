@@ -1,4 +1,4 @@
-"""The single-agent search loop compiled with numba: the engine's fast path (SPEC sections 5-7).
+"""The single-agent search loop compiled with numba: the engine's fast path (docs/concepts/strategies.md).
 
 :func:`~rocsafe_dbn.simulation.engine.run_block` advances all runs of a block at once with
 numpy, which costs a few dozen array operations per step whatever the number of runs: the
@@ -303,7 +303,7 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
                 n_found[r] += 1
                 if n_found[r] >= max_targets:
                     searching = False
-                else:  # condition on "no target at the recorded cell" and search on (SPEC 7)
+                else:  # condition on "no target at the recorded cell" and search on (docs/concepts/several.md)
                     w[r, best] = -np.inf
                     _recompute(w, offset, total, error, r, n)
                     bounds_stale[r] = True

@@ -1,4 +1,4 @@
-"""Experiment configuration: TOML files, validated, with the defaults of SPEC section 9.
+"""Experiment configuration: TOML files, validated, with the defaults of the default experiment (docs/concepts/simulation.md).
 
 Every section is a frozen dataclass. An unknown section or key, or a bad value, is a
 ``ValueError`` that names it and says what is allowed.
@@ -27,14 +27,14 @@ RANDOM_STREAMS_VERSION = 3
 
 
 class TargetMethod(enum.Enum):
-    """How several targets are searched for (SPEC section 7)."""
+    """How several targets are searched for (docs/concepts/several.md)."""
 
     SEQUENTIAL = "sequential"
     OCCUPANCY = "occupancy"  # independent-cell map with a per-cell SPRT (simulation.occupancy_engine)
 
 
 class SensorKind(enum.Enum):
-    """What the simulated world reads with (SPEC sections 2 and 11)."""
+    """What the simulated world reads with (docs/concepts/world-model.md)."""
 
     BINARY = "binary"  # readings are 1 with probability 1 - fnr at a target, fpr elsewhere
     RADIATION = "radiation"  # Poisson counts of a point source against a threshold ([radiation])
@@ -55,7 +55,7 @@ class FilterChoice(enum.Enum):
 
 
 class CommsModel(enum.Enum):
-    """How messages between agents fare (SPEC section 8)."""
+    """How messages between agents fare (docs/concepts/several.md)."""
 
     PERFECT = "perfect"  # every message arrives
     INVERSE_DISTANCE = "inverse_distance"  # P(arrive) = min(1, 1/d) within range, 0 beyond
@@ -261,7 +261,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
 
 
 def default_config() -> ExperimentConfig:
-    """The default experiment of SPEC section 9."""
+    """The default experiment of the default experiment (docs/concepts/simulation.md)."""
     return ExperimentConfig()
 
 

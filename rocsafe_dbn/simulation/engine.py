@@ -21,7 +21,7 @@ order, so this loop is their reference.
 A returned cell is correct when a target is in it at the step it is returned (for a static
 target: when it holds one).
 
-Per step (SPEC section 8): every active agent moves, reads, updates its own belief and tests;
+Per step (docs/concepts/several.md): every active agent moves, reads, updates its own belief and tests;
 then agents exchange logs. Knowledge is kept as ``known[r, j, k]``, the number of reader
 ``k``'s readings that agent ``j`` holds: every agent's log is a prefix of each reader's
 readings, because a message carries the sender's whole log (readings missed earlier arrive

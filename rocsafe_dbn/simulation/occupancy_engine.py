@@ -1,4 +1,4 @@
-"""The independent-cell occupancy map as a search method (SPEC section 7, ``method = "occupancy"``).
+"""The independent-cell occupancy map as a search method (docs/concepts/several.md).
 
 Same worlds, streams and :class:`~rocsafe_dbn.simulation.engine.BlockResult` as the sequential
 engine; only the belief and the stopping rule differ.

@@ -1,4 +1,4 @@
-"""Per-run records of an experiment, their summary (SPEC section 9) and the on-disk store."""
+"""Per-run records of an experiment, their summary (docs/concepts/simulation.md) and the on-disk store."""
 
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ class Records:
 
 @dataclass(frozen=True)
 class Summary:
-    """What SPEC section 9 reports per configuration and strategy.
+    """What the default experiment (docs/concepts/simulation.md) reports per configuration and strategy.
 
     ``false_negative_rate``: of the runs with a target, those that returned no cell (concluded
     ``absent``) (NaN when no run has a target). ``wrong_location_rate``:
@@ -75,7 +75,7 @@ class Summary:
 
 
 def summarise(records: Records, max_targets: int) -> Summary:
-    """The SPEC section 9 summary of one team's runs (``max_targets``: the decision matrix's K)."""
+    """The the default experiment (docs/concepts/simulation.md) summary of one team's runs (``max_targets``: the decision matrix's K)."""
     a = records.arrays
     ttd = a["ttd"].astype(float)
     n_found = a["n_found"]

@@ -1,4 +1,4 @@
-"""Wald's sequential probability ratio test, the stopping rule of the search (SPEC section 4).
+"""Wald's sequential probability ratio test, the stopping rule of the search (docs/concepts/sprt.md).
 
 - :mod:`rocsafe_dbn.sprt.wald`: thresholds, the ``posterior`` and ``likelihood`` statistics,
   decisions (:class:`SPRT`, :class:`Statistic`, :class:`Decision`).

@@ -18,7 +18,7 @@ one-cell grid the posterior log-odds are the prior log-odds plus the log-LR, so
 :math:`S_t \\ge \\log A` (accept H1) or :math:`S_t \\le \\log B` (accept H0).
 
 Readings are i.i.d. with :math:`P(\\text{reading} = 1) = p` (``p_true``), which need not be
-:math:`p_0` or :math:`p_1`: the true sensor may differ from the model (SPEC section 9).
+:math:`p_0` or :math:`p_1`: the true sensor may differ from the model (docs/concepts/simulation.md).
 
 Two computations of the same quantities are offered so users can see how far Wald's
 approximations are from the truth for binary readings:

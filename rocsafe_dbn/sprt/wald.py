@@ -1,7 +1,7 @@
-"""Wald's sequential probability ratio test (SPEC section 4): thresholds, statistics, decisions.
+"""Wald's sequential probability ratio test (docs/concepts/sprt.md): thresholds, statistics, decisions.
 
 Hypotheses: H1 "a target is present" against H0 "no target is present" (the source swaps p0 and p1
-in its SPRT section, SPEC section 12; here the statistic always weighs presence over absence).
+in its SPRT section, the source's errata (docs/index.md); here the statistic always weighs presence over absence).
 With a type-I error bound ``alpha`` (accepting H1 when H0 holds) and a type-II error bound ``beta``
 (accepting H0 when H1 holds), Wald's thresholds are
 
@@ -46,7 +46,7 @@ __all__ = [
 
 
 class Statistic(enum.Enum):
-    """Which quantity the SPRT compares with its thresholds (SPEC section 4).
+    """Which quantity the SPRT compares with its thresholds (docs/concepts/sprt.md).
 
     ``POSTERIOR``
         The posterior odds of presence, :math:`P(\\text{present} \\mid e) / P(\\text{absent} \\mid e)`.
@@ -208,8 +208,8 @@ class SPRT:
         belief in presence :math:`P` reach :math:`A` or :math:`B`, that is when
         :math:`P \\ge A/(1+A)` or :math:`P \\le B/(1+B)`, whatever the prior. With
         ``alpha = 0.1, beta = 0.15``: :math:`A = 0.85/0.1 = 8.5`, :math:`A/(1+A) = 8.5/9.5 =
-        0.8947...`; :math:`B = 0.15/0.9 = 1/6`, :math:`B/(1+B) = 1/7 = 0.142857...` (SPEC
-        section 4's 0.895 and 0.143).
+        0.8947...`; :math:`B = 0.15/0.9 = 1/6`, :math:`B/(1+B) = 1/7 = 0.142857...` (the 0.895
+        and 0.143 of the SPRT page in the docs).
 
         For the likelihood statistic the posterior odds are the likelihood ratio times the prior
         odds :math:`o_0`, so the test stops at :math:`P \\ge A o_0 / (1 + A o_0)` or

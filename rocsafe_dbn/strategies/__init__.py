@@ -1,4 +1,4 @@
-"""Move selection: the next cell of every agent from its belief and position (SPEC section 5).
+"""Move selection: the next cell of every agent from its belief and position (docs/concepts/strategies.md).
 
 One protocol for all strategies (:class:`Strategy`), vectorised over ``R`` runs and ``A`` agents;
 see :mod:`rocsafe_dbn.strategies.base` for the axis conventions. Strategies:

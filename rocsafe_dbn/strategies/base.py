@@ -1,4 +1,4 @@
-"""The move-selection protocol shared by every strategy (SPEC section 5).
+"""The move-selection protocol shared by every strategy (docs/concepts/strategies.md).
 
 Axis conventions (every strategy, every call):
 

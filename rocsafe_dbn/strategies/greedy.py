@@ -1,4 +1,4 @@
-"""Belief-driven strategies of the source: ``saccadic`` and ``epsilon_greedy`` (SPEC section 5)."""
+"""Belief-driven strategies of the source: ``saccadic`` and ``epsilon_greedy`` (docs/concepts/strategies.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The ``sweep`` strategy: a fixed coverage path walked back and forth (SPEC section 5)."""
+"""The ``sweep`` strategy: a fixed coverage path walked back and forth (docs/concepts/strategies.md)."""
 
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
-"""The one tie-breaking rule every strategy uses for "the best cell" (SPEC section 5).
+"""The one tie-breaking rule every strategy uses for "the best cell" (docs/concepts/strategies.md).
 
 With a uniform prior nearly every cell ties, and the beliefs of cells that were never read stay
 bit-identical after every update (they are all multiplied by the same factor), so ties are the
 rule rather than the exception. A fixed tie order (say, the lowest index) would bias the search
-towards one corner; the SPEC's rule is: among the tied best cells the nearest to the agent, then
+towards one corner; the rule (docs/concepts/strategies.md) is: among the tied best cells the nearest to the agent, then
 uniformly at random among those equally near.
 
 "Tied" is defined with a relative tolerance so that values that differ only by rounding (for

@@ -1,4 +1,4 @@
-"""Parameter studies (SPEC section 9 at scale): a sweep of configurations run as independent
+"""Parameter studies (docs/concepts/simulation.md): a sweep of configurations run as independent
 blocks, serially, on local worker processes or on a Dask cluster, with identical results."""
 
 from rocsafe_dbn.study.runner import PointResult, StudyResult, run_study, simulate_blocks

@@ -9,7 +9,7 @@ from fastapi.testclient import TestClient
 
 from rocsafe_dbn.app import AppSettings, create_app
 
-# The source's rectangle (lat, lon), SPEC section 10: 160 waypoints at 23 m x 25 m.
+# The source's rectangle (lat, lon), the survey (docs/survey.md): 160 waypoints at 23 m x 25 m.
 RECTANGLE = [
     (53.2781933786, -9.0671226391),
     (53.2803800539, -9.067182416),

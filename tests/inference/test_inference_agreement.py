@@ -1,4 +1,4 @@
-"""The generic filter, the grid fast path, pgmpy and brute force agree (SPEC section 3).
+"""The generic filter, the grid fast path, pgmpy and brute force agree (docs/concepts/filters.md).
 
 References (``tests/reference.py``, checked in ``test_inference_reference.py``): brute force
 enumerates the full joint of the unrolled network; pgmpy runs VariableElimination on the

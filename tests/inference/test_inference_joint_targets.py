@@ -1,4 +1,4 @@
-"""The exact joint K-target model (SPEC section 7) against brute force and against the
+"""The exact joint K-target model (docs/concepts/several.md) against brute force and against the
 sequential method's single-target belief on the same readings.
 
 How the two differ (derived here, asserted below). Write ``p = p_present``, ``n`` cells,

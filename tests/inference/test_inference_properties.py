@@ -5,7 +5,7 @@ readings are conditionally independent given the target's state ``X``, so
 
     P(e_1:t, X = i) = prior_i * prod_{s <= t} P(r_s | a_s, X = i),
     P(r | a, X = i) = hit(r) if i == a else miss(r),
-    hit(1) = 1 - fnr, hit(0) = fnr, miss(1) = fpr, miss(0) = 1 - fpr   (SPEC section 2).
+    hit(1) = 1 - fnr, hit(0) = fnr, miss(1) = fpr, miss(0) = 1 - fpr   (docs/concepts/world-model.md).
 
 Taking logs and grouping the readings by (sensor, cell, reading), with ``c[s, i, r]`` the number
 of readings ``r`` of sensor ``s`` at cell ``i`` and ``C[s, r] = sum_i c[s, i, r]``:

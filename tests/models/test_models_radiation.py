@@ -1,4 +1,4 @@
-"""The radiation point-source sensor and its calibration (SPEC section 11).
+"""The radiation point-source sensor and its calibration (docs/concepts/sensors.md).
 
 Expected values are written out by hand from the Poisson pmf ``P(N = j) = e^-mu mu^j / j!``, or
 estimated by a seeded Monte Carlo of :meth:`RadiationSensor.sample`, never taken from

@@ -28,7 +28,7 @@ VARIANTS = {
     "wide neighbourhood, no exploration, free travel": {
         "search": {"epsilon": 0.0, "radius": 1.5, "travel_cost": 0.0}},
     # Where the ties tolerance matters: an over-cautious model leaves many near-equal beliefs.
-    "over-estimated sensor model (SPEC 9)": {"model": {"fpr": 0.4, "fnr": 0.4}},
+    "over-estimated sensor model (docs/concepts/simulation.md)": {"model": {"fpr": 0.4, "fnr": 0.4}},
     # Tiny error bounds: long runs whose weights drift far enough to be rebased.
     "tiny error bounds, two targets": {"sprt": {"alpha": 1e-30, "beta": 1e-30},
                                        "search": {"targets": 2}},
@@ -98,7 +98,7 @@ def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str, ke
 
 
 def test_the_kernel_agrees_on_the_default_experiment(kernel_calls):
-    # The source's default (10 x 10, SPEC section 9), with the long random-strategy runs.
+    # The source's default (10 x 10, the default experiment (docs/concepts/simulation.md)), with the long random-strategy runs.
     config = config_from_dict({"search": {"strategy": ["random", "saccadic"]},
                                "run": {"runs": 300, "block_size": 300, "seed": 5}})
     for team in teams(config):
@@ -113,7 +113,7 @@ def test_the_kernel_covers_exactly_the_strategies_the_engine_sends_it():
 
 @pytest.mark.parametrize("rebase", [False, True])
 def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
-    # _update / _recompute restate BatchGridFilter.update / exclude for one row (STYLE 5:
+    # _update / _recompute restate BatchGridFilter.update / exclude for one row (A fast path is a second implementation, proven equal:
     # a second implementation proven equal). A random reading sequence on 3 rows of 7
     # cells, with exclusions; with ``rebase`` the positive readings pile up on one cell so
     # that its weight passes REBASE_GAP and the row is rebased.

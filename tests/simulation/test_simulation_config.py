@@ -1,4 +1,4 @@
-"""Tests of rocsafe_dbn.simulation.config: validation messages, SPEC section 9 defaults, TOML files,
+"""Tests of rocsafe_dbn.simulation.config: validation messages, the default experiment (docs/concepts/simulation.md) defaults, TOML files,
 [[agent]] tables."""
 
 from __future__ import annotations

@@ -244,7 +244,7 @@ def held_readings(view: StepView, r: int, j: int, fpr: np.ndarray, fnr: np.ndarr
 
 
 def belief_from_readings(prior: np.ndarray, readings, excluded) -> np.ndarray:
-    """SPEC section 3 written out: prior times, per reading, (1-fnr or fnr) at the read cell and
+    """the filters (docs/concepts/filters.md) written out: prior times, per reading, (1-fnr or fnr) at the read cell and
     (fpr or 1-fpr) at every other state; excluded cells zero; normalised."""
     log_w = np.log(prior)
     for cell, value, fpr, fnr in readings:

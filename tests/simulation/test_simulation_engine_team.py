@@ -1,4 +1,4 @@
-"""The team's time to decision and answer (SPEC section 8), and runs without a target."""
+"""The team's time to decision and answer (docs/concepts/several.md), and runs without a target."""
 
 import numpy as np
 
@@ -7,7 +7,7 @@ from rocsafe_dbn.simulation.engine import run_block
 
 
 def test_team_ttd_and_answer_are_the_last_agent_to_stop():
-    # Three agents with different sensors stop at different steps; SPEC section 8: the run's
+    # Three agents with different sensors stop at different steps; several agents (docs/concepts/several.md): the run's
     # TTD is the step when the last one stopped, and the team's answer is that agent's.
     config = config_from_dict({
         "grid": {"rows": 4, "cols": 4},

@@ -23,7 +23,7 @@ from rocsafe_dbn.sprt import (
 
 LOG3 = math.log(3.0)
 
-# Default experiment of SPEC section 9.
+# Default experiment of the default experiment (docs/concepts/simulation.md).
 FPR, FNR = 0.2, 0.15
 P1, P0 = 1 - FNR, FPR
 DEFAULT = SPRT(alpha=0.1, beta=0.15)

@@ -1,4 +1,4 @@
-"""Tests of rocsafe_dbn.sprt.wald: thresholds, statistics, decisions (SPEC section 4)."""
+"""Tests of rocsafe_dbn.sprt.wald: thresholds, statistics, decisions (docs/concepts/sprt.md)."""
 
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def test_default_thresholds_by_hand():
 
 def test_presence_thresholds_of_spec_section_4():
     # Posterior odds o = P / (1 - P) >= A  <=>  P >= A / (1 + A) = 8.5 / 9.5 = 17/19 = 0.894736...
-    # o <= B  <=>  P <= B / (1 + B) = (1/6) / (7/6) = 1/7 = 0.142857...   (SPEC: 0.895, 0.143)
+    # o <= B  <=>  P <= B / (1 + B) = (1/6) / (7/6) = 1/7 = 0.142857...   (the documented 0.895, 0.143)
     hi, lo = DEFAULT.presence_thresholds()
     assert hi == pytest.approx(17 / 19, rel=1e-14)
     assert lo == pytest.approx(1 / 7, rel=1e-14)
