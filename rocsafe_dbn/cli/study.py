@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
+
 if TYPE_CHECKING:
     from rocsafe_dbn.study import StudyResult
 
@@ -32,16 +34,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="result store (default: results/studies/<study file name>; "
                              "rerunning resumes)")
     parser.add_argument("--json", action="store_true", help="print one JSON document")
+    parser.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
+                        help="seconds to wait for the --scheduler to answer (default 30)")
+    add_limit_options(parser, points=True)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from rocsafe_dbn.study import load_study, run_study
 
-    study = load_study(args.study)
+    # Options first: a bad one is reported before any file is read or written.
+    limits = limits_from_args(args)
+    if args.workers < 1:
+        raise ValueError(f"--workers must be a positive integer, got {args.workers}")
+    if not 0 < args.connect_timeout < float("inf"):
+        raise ValueError(f"--connect-timeout must be a positive number of seconds, got "
+                         f"{args.connect_timeout}")
+    study = load_study(args.study, max_points=limits.max_points, progress=not args.json)
     out = Path(args.out) if args.out else Path("results") / "studies" / Path(args.study).stem
     result = run_study(study, out=out, workers=args.workers, scheduler=args.scheduler,
-                       progress=not args.json)
+                       progress=not args.json, limits=limits,
+                       connect_timeout=args.connect_timeout)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
         return 0

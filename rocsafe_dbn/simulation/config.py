@@ -11,6 +11,7 @@ import dataclasses
 import enum
 import hashlib
 import json
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -251,9 +252,12 @@ def load_config(path: str | Path) -> ExperimentConfig:
     if not path.exists():
         raise FileNotFoundError(f"configuration file {path} does not exist")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{path}: not valid TOML ({error})") from None
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path} is not UTF-8 text (byte 0x{error.object[error.start]:02x} at "
+                         f"position {error.start}); a configuration file is TOML") from None
     try:
         return config_from_dict(data, base=path.parent)
     except ValueError as error:
@@ -425,9 +429,21 @@ def _check(config: ExperimentConfig) -> None:
     if config.model.prior is PriorShape.GAUSSIAN and config.search.targets == 0:
         raise ValueError("model.prior = 'gaussian' is centred on the true target, but "
                          "search.targets = 0; use prior = 'uniform' for runs without a target")
+    # Every key is checked whether or not the chosen strategies read it: a bad value is a
+    # mistake even where it happens to be ignored (and would surface in the next study).
+    names = [s.value for s in config.search.strategy]
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise ValueError(f"search.strategy lists {name!r} twice; give each strategy once")
     probability("search.epsilon", config.search.epsilon)
     if not config.search.radius > 0:
         raise ValueError(f"search.radius must be positive, got {config.search.radius!r}")
+    if not 0 < config.search.look_cost < math.inf:
+        raise ValueError(f"search.look_cost must be a positive finite number, got "
+                         f"{config.search.look_cost!r}")
+    if not 0 <= config.search.travel_cost < math.inf:
+        raise ValueError(f"search.travel_cost must be a finite number >= 0, got "
+                         f"{config.search.travel_cost!r}")
     positive_int("search.agents", config.search.agents)
     positive_int("search.targets", config.search.targets, minimum=0)
     if config.search.targets > n:
@@ -447,10 +463,12 @@ def _check(config: ExperimentConfig) -> None:
             raise ValueError(f"agent {i + 1}.start {list(agent.start)} is outside the grid")
     if not config.comms.range > 0:
         raise ValueError(f"comms.range must be positive, got {config.comms.range!r}")
-    if config.sensor.kind is SensorKind.RADIATION:
-        from rocsafe_dbn.models.radiation import RadiationSensor
+    from rocsafe_dbn.models.radiation import RadiationSensor
 
-        RadiationSensor(**dataclasses.asdict(config.radiation))  # validates, naming the field
+    try:  # validated even when the binary sensor is used
+        RadiationSensor(**dataclasses.asdict(config.radiation))  # names the field
+    except ValueError as error:
+        raise ValueError(f"[radiation] {error}") from None
     positive_int("run.runs", config.run.runs)
     positive_int("run.block_size", config.run.block_size)
     positive_int("run.max_steps", config.run.max_steps)

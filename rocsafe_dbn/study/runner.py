@@ -40,6 +40,14 @@ from tqdm import tqdm
 from rocsafe_dbn._atomic import atomic_write_text
 from rocsafe_dbn.simulation.config import ExperimentConfig
 from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
+from rocsafe_dbn.simulation.limits import (
+    DEFAULT_LIMITS,
+    GIB,
+    Limits,
+    SizeLimitError,
+    check_size,
+    estimated_memory,
+)
 from rocsafe_dbn.simulation.results import Records, ResultStore, summarise
 from rocsafe_dbn.simulation.runner import ExperimentResult
 from rocsafe_dbn.simulation.team import Team, teams
@@ -137,6 +145,8 @@ def run_study(
     blocks_per_task: int = 1,
     retries: int = DEFAULT_RETRIES,
     on_block: Callable[[int, str, int], None] | None = None,
+    limits: Limits = DEFAULT_LIMITS,
+    connect_timeout: float = 30.0,
 ) -> StudyResult:
     """Simulate every point of ``study`` (``[run] runs`` searches per point and team).
 
@@ -163,6 +173,11 @@ def run_study(
         by the scheduler (up to ``distributed.scheduler.allowed-failures`` times).
     on_block
         Called in this process after each block is stored, with (point index, team, block).
+    limits
+        Every point's size is checked against them before the store is created.
+    connect_timeout
+        Seconds to wait for a ``scheduler`` given by address; it is reached (or the study is
+        refused) before anything is written.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
@@ -171,74 +186,102 @@ def run_study(
     if blocks_per_task < 1:
         raise ValueError(f"blocks_per_task must be >= 1, got {blocks_per_task!r}")
 
-    root = Path(out) if out is not None else None
-    stores: dict[int, ResultStore] = {}
-    if root is not None:
-        root.mkdir(parents=True, exist_ok=True)
-        for point in study.points:
-            stores[point.index] = ResultStore(_point_root(root, point), point.config.fingerprint(),
-                                              point.config.to_dict())
-        _write_index(root, study)
-
-    point_teams = {p.index: teams(p.config) for p in study.points}
-    done: dict[tuple[int, str], dict[int, BlockResult]] = {}
-    tasks: list[_Task] = []
+    # Everything is checked before anything is written: sizes, then the scheduler.
     for point in study.points:
-        store = stores.get(point.index)
-        sizes = block_sizes(point.config.run.runs, point.config.run.block_size)
-        for team in point_teams[point.index]:
-            have = done.setdefault((point.index, team.label), {})
-            missing = []
-            for block, runs in enumerate(sizes):
-                stored = store.load(team.label, block, runs) if store else None
-                if stored is not None:
-                    have[block] = stored
-                else:
-                    missing.append((block, runs))
-            for start in range(0, len(missing), blocks_per_task):
-                tasks.append(_Task(point.index, team, tuple(missing[start:start + blocks_per_task])))
-    loaded = sum(len(v) for v in done.values())
-    simulated = sum(len(t.blocks) for t in tasks)
+        check_size(point.config, limits, workers, where=f"[sweep] point {point.index + 1} "
+                   f"({point.label()})")
+    records_bytes = sum(estimated_memory(p.config).records for p in study.points)
+    if records_bytes > limits.max_memory_gib * GIB:
+        raise SizeLimitError(f"the study's records need about {records_bytes / GIB:.3g} GiB of "
+                             f"memory, above the limit of {limits.max_memory_gib:g} GiB; sweep "
+                             f"fewer points or runs, or raise the limit with --max-memory GIB")
+    owned = None
+    if isinstance(scheduler, str):
+        owned = scheduler = connect(scheduler, connect_timeout)
+    try:
+        root = Path(out) if out is not None else None
+        stores: dict[int, ResultStore] = {}
+        if root is not None:
+            root.mkdir(parents=True, exist_ok=True)
+            for point in study.points:
+                stores[point.index] = ResultStore(_point_root(root, point), point.config.fingerprint(),
+                                                  point.config.to_dict())
+            _write_index(root, study)
 
-    configs = {p.index: p.config for p in study.points}
-    bar = tqdm(total=simulated, desc="study", unit="block", file=sys.stderr,
-               disable=not progress or not tasks)
+        point_teams = {p.index: teams(p.config) for p in study.points}
+        done: dict[tuple[int, str], dict[int, BlockResult]] = {}
+        tasks: list[_Task] = []
+        for point in study.points:
+            store = stores.get(point.index)
+            sizes = block_sizes(point.config.run.runs, point.config.run.block_size)
+            for team in point_teams[point.index]:
+                have = done.setdefault((point.index, team.label), {})
+                missing = []
+                for block, runs in enumerate(sizes):
+                    stored = store.load(team.label, block, runs) if store else None
+                    if stored is not None:
+                        have[block] = stored
+                    else:
+                        missing.append((block, runs))
+                for start in range(0, len(missing), blocks_per_task):
+                    tasks.append(_Task(point.index, team, tuple(missing[start:start + blocks_per_task])))
+        loaded = sum(len(v) for v in done.values())
+        simulated = sum(len(t.blocks) for t in tasks)
 
-    def finish(task: _Task, results: list[BlockResult]) -> None:
-        for result in results:
-            if task.point in stores:
-                stores[task.point].save(task.team.label, result)
-            done[(task.point, task.team.label)][result.block] = result
-            bar.update(1)
-            if on_block is not None:
-                on_block(task.point, task.team.label, result.block)
+        configs = {p.index: p.config for p in study.points}
+        bar = tqdm(total=simulated, desc="study", unit="block", file=sys.stderr,
+                   disable=not progress or not tasks)
+
+        def finish(task: _Task, results: list[BlockResult]) -> None:
+            for result in results:
+                if task.point in stores:
+                    stores[task.point].save(task.team.label, result)
+                done[(task.point, task.team.label)][result.block] = result
+                bar.update(1)
+                if on_block is not None:
+                    on_block(task.point, task.team.label, result.block)
+
+        try:
+            if scheduler is None and workers == 1:
+                for task in tasks:
+                    finish(task, simulate_blocks(configs[task.point], task.team, task.blocks,
+                                                 (task.point,)))
+            elif tasks and scheduler is None:
+                for task, results in _run_on_processes(tasks, configs, workers):
+                    finish(task, results)
+            elif tasks and scheduler is not None:
+                for task, results in _run_on_dask(tasks, configs, scheduler, retries):
+                    finish(task, results)
+        finally:
+            bar.close()
+
+        points = []
+        for point in study.points:
+            config = point.config
+            records = tuple(Records.from_blocks(t.label, done[(point.index, t.label)].values())
+                            for t in point_teams[point.index])
+            summaries = tuple(summarise(r, config.search.target_limit) for r in records)
+            sizes = block_sizes(config.run.runs, config.run.block_size)
+            n_blocks = len(sizes) * len(records)
+            point_simulated = sum(len(t.blocks) for t in tasks if t.point == point.index)
+            points.append(PointResult(point, ExperimentResult(
+                config, records, summaries, point_simulated, n_blocks - point_simulated)))
+        return StudyResult(study, tuple(points), simulated, loaded)
+    finally:
+        if owned is not None:
+            owned.close()
+
+
+def connect(address: str, timeout: float = 30.0) -> Client:
+    """A client of the Dask scheduler at ``address``; ``ValueError`` if nothing answers."""
+    from distributed import Client
 
     try:
-        if scheduler is None and workers == 1:
-            for task in tasks:
-                finish(task, simulate_blocks(configs[task.point], task.team, task.blocks,
-                                             (task.point,)))
-        elif tasks and scheduler is None:
-            for task, results in _run_on_processes(tasks, configs, workers):
-                finish(task, results)
-        elif tasks and scheduler is not None:
-            for task, results in _run_on_dask(tasks, configs, scheduler, retries):
-                finish(task, results)
-    finally:
-        bar.close()
-
-    points = []
-    for point in study.points:
-        config = point.config
-        records = tuple(Records.from_blocks(t.label, done[(point.index, t.label)].values())
-                        for t in point_teams[point.index])
-        summaries = tuple(summarise(r, config.search.target_limit) for r in records)
-        sizes = block_sizes(config.run.runs, config.run.block_size)
-        n_blocks = len(sizes) * len(records)
-        point_simulated = sum(len(t.blocks) for t in tasks if t.point == point.index)
-        points.append(PointResult(point, ExperimentResult(
-            config, records, summaries, point_simulated, n_blocks - point_simulated)))
-    return StudyResult(study, tuple(points), simulated, loaded)
+        return Client(address, set_as_default=False, timeout=timeout)
+    except (OSError, TimeoutError) as error:
+        raise ValueError(f"cannot reach the Dask scheduler at {address} ({error}); start one "
+                         f"(`dask scheduler`) and give its address, or drop --scheduler to run "
+                         f"locally") from None
 
 
 def _run_on_processes(tasks: list[_Task], configs: dict[int, ExperimentConfig],

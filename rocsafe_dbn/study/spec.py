@@ -23,13 +23,21 @@ from __future__ import annotations
 import copy
 import dataclasses
 import itertools
+import math
+import sys
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 from rocsafe_dbn.simulation.config import SECTIONS, ExperimentConfig, config_from_dict
+from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS
+
+DEFAULT_MAX_POINTS = DEFAULT_LIMITS.max_points
+PROGRESS_FROM = 500  # points; fewer are checked in about a tenth of a second
 
 __all__ = ["Study", "StudyPoint", "load_study", "study_from_dict"]
 
@@ -70,30 +78,40 @@ class Study:
         return {**copy.deepcopy(self.base), "sweep": {key: list(values) for key, values in self.sweep}}
 
 
-def load_study(path: str | Path) -> Study:
-    """Read and validate a study file (TOML)."""
+def load_study(path: str | Path, max_points: int = DEFAULT_MAX_POINTS,
+               progress: bool = False) -> Study:
+    """Read and validate a study file (TOML); see :func:`study_from_dict`."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"study file {path} does not exist")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{path}: not valid TOML ({error})") from None
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path} is not UTF-8 text (byte 0x{error.object[error.start]:02x} at "
+                         f"position {error.start}); a study file is TOML") from None
     try:
-        return study_from_dict(data)
+        return study_from_dict(data, max_points=max_points, progress=progress)
     except ValueError as error:
         raise ValueError(f"{path}: {error}") from None
 
 
-def study_from_dict(data: Mapping[str, Any]) -> Study:
+def study_from_dict(data: Mapping[str, Any], max_points: int = DEFAULT_MAX_POINTS,
+                    progress: bool = False) -> Study:
     """Validate a study given as nested dictionaries (as TOML reads it).
+
+    The number of points (the product of the list lengths) is checked against ``max_points``
+    before any is built; the points are then enumerated one at a time and each validated,
+    with a progress bar on stderr when ``progress`` is true and there are many.
 
     Raises
     ------
     ValueError
         No ``[sweep]`` table; a swept path that is not ``section.key`` of the configuration; a
-        value that is not a non-empty list, or repeats an entry; or a point whose configuration
-        is invalid (the message names the point and the key).
+        value that is not a non-empty list, or repeats an entry; more points than
+        ``max_points`` (the message names the option that raises it); or a point whose
+        configuration is invalid (the message names the point and the key).
     """
     base: dict[str, Any] = copy.deepcopy(dict(data))
     if "sweep" not in base:
@@ -109,9 +127,16 @@ def study_from_dict(data: Mapping[str, Any]) -> Study:
     for key, _ in sweep:
         _check_path(key)
 
+    total = math.prod(len(values) for _, values in sweep)
+    if total > max_points:
+        sizes = " x ".join(f"{len(values)} ({key})" for key, values in sweep)
+        raise ValueError(f"[sweep] has {sizes} = {total} points, above the limit of {max_points}; "
+                         f"sweep fewer values, or raise the limit with --max-points N")
     points = []
-    combinations = list(itertools.product(*(values for _, values in sweep)))
-    for index, combination in enumerate(combinations):
+    combinations = itertools.product(*(values for _, values in sweep))  # lazily: one at a time
+    bar = tqdm(combinations, total=total, desc="checking points", unit="point", file=sys.stderr,
+               disable=not progress or total < PROGRESS_FROM, leave=False)
+    for index, combination in enumerate(bar):
         values = dict(zip((key for key, _ in sweep), combination))
         point_data = copy.deepcopy(base)
         for key, value in values.items():
@@ -120,7 +145,7 @@ def study_from_dict(data: Mapping[str, Any]) -> Study:
             if not isinstance(table, dict):
                 raise ValueError(f"[{section}] must be a table, got {table!r}")
             table[name] = copy.deepcopy(value)
-        where = (f"[sweep] point {index + 1} of {len(combinations)} ("
+        where = (f"[sweep] point {index + 1} of {total} ("
                  + ", ".join(f"{k} = {v!r}" for k, v in values.items()) + ")")
         points.append(StudyPoint(index, values, _build(point_data, where)))
     return Study(base=base, sweep=sweep, points=tuple(points))
