@@ -1,7 +1,8 @@
 """Expectation-maximisation for CPDs whose families include hidden variables.
 
-E step: for every sequence, forward-backward with the exact filter under the current model
-(:meth:`~rocsafe_dbn.inference.ExactFilter.smooth`) gives the smoothed slice joints
+E step: for every sequence, forward-backward with the exact filter's compiled model under the
+current parameters (batched over sequences; equal to
+:meth:`~rocsafe_dbn.inference.ExactFilter.smooth`, which the tests check) gives the smoothed slice joints
 ``P(X_t | e_1:T, u_1:T)`` over the tracked hidden variables; the expected family counts of an
 evidence CPD are, per slice with its reading observed, the smoothed marginal of its hidden
 parents placed at the observed reading and the known parents' states. The sum of the sequences'
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocsafe_dbn.inference.exact import ExactFilter
+from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator, apply_along_axis
 from rocsafe_dbn.learning.data import Trajectory
 from rocsafe_dbn.learning.estimate import estimate, family_cards, family_shape, learnable_cpds
 from rocsafe_dbn.models.cpds import CPD
@@ -59,35 +60,144 @@ class EMResult:
 
 def expected_counts(model: TwoTBN, cpds: Sequence[CPD],
                     trajectories: Sequence[Trajectory]) -> tuple[list[np.ndarray], float]:
-    """The E step: expected family counts of ``cpds`` and the total log-likelihood."""
+    """The E step: expected family counts of ``cpds`` and the total log-likelihood.
+
+    Sequences of the same length are smoothed together (:func:`smooth_batch`).
+    """
     counts = [np.zeros(family_shape(model, cpd)) for cpd in cpds]
     total = 0.0
+    by_length: dict[int, list[Trajectory]] = {}
     for trajectory in trajectories:
-        filt = ExactFilter(model, keep_history=True)
-        known = [filt.known]
-        for t in range(1, trajectory.steps + 1):
-            filt.step(trajectory.controls(model, t), trajectory.evidence(model, t))
-            known.append(filt.known)
-        total += filt.log_evidence
-        smoothed = filt.smooth()
-        tracked = filt.tracked
+        by_length.setdefault(trajectory.steps, []).append(trajectory)
+    compiled = CompiledModel(model)
+    tracked = compiled.tracked
+    for group in by_length.values():
+        smoothed, known, log_evidence = smooth_batch(compiled, group)
+        total += float(log_evidence.sum())
         for cpd, count in zip(cpds, counts, strict=True):
-            observed = trajectory.values.get(cpd.variable)
-            if observed is None:
-                continue
+            observed = np.stack([t.values.get(cpd.variable, np.full(t.steps + 1, -1)) for t in group])
             hidden_parents = [p for p in cpd.parents if p in tracked]
-            for t in range(1, trajectory.steps + 1):
-                if observed[t] < 0:
+            known_parents = [p for p in cpd.parents if p not in tracked]
+            # Axes of the counts as [variable, known parents..., hidden parents...].
+            order = [0, *(1 + cpd.parents.index(p) for p in known_parents),
+                     *(1 + cpd.parents.index(p) for p in hidden_parents)]
+            view = np.transpose(count, order)
+            tracked_order = [n for n in tracked if n in hidden_parents]
+            for t in range(1, len(smoothed)):
+                rows = np.flatnonzero(observed[:, t] >= 0)
+                if not len(rows):
                     continue
-                joint = smoothed[t]
-                drop = tuple(i for i, n in enumerate(tracked) if n not in hidden_parents)
+                joint = smoothed[t][rows]
+                drop = tuple(1 + i for i, n in enumerate(tracked) if n not in hidden_parents)
                 marginal = joint.sum(axis=drop) if drop else joint
-                order = [n for n in tracked if n in hidden_parents]
-                marginal = np.transpose(marginal, [order.index(p) for p in hidden_parents])
-                index = tuple([int(observed[t])] + [slice(None) if p in tracked else known[t][p]
-                                                    for p in cpd.parents])
-                count[index] += marginal
+                marginal = np.transpose(marginal, [0, *(1 + tracked_order.index(p)
+                                                        for p in hidden_parents)])
+                index = (observed[rows, t], *(known[t][p][rows] for p in known_parents))
+                np.add.at(view, index, marginal)
     return counts, total
+
+
+def _backward_batch(operator: TransitionOperator, messages: np.ndarray) -> np.ndarray:
+    """:meth:`TransitionOperator.backward` of many messages at once (axis 0 indexes them)."""
+    if operator.factors:
+        inputs, output = operator.backward_spec.split("->")
+        first, *rest = inputs.split(",")
+        spec = ",".join(["..." + first, *rest]) + "->..." + output
+        messages = np.einsum(spec, messages, *operator.factors, optimize=True)
+    for axis, matrix in operator.sparse:
+        messages = apply_along_axis(matrix.T.tocsr(), messages, axis + 1)
+    return messages
+
+
+def _advance(compiled: CompiledModel, names_known: list[str], key: np.ndarray,
+             likelihoods: dict[tuple, np.ndarray | None]
+             ) -> tuple[dict[str, int], TransitionOperator, np.ndarray | None]:
+    """Known values, operator and likelihood of one row key (previous known, controls, evidence)."""
+    k, c = len(names_known), len(compiled.controls)
+    previous = dict(zip(names_known, (int(v) for v in key[:k]), strict=True))
+    u = dict(zip(compiled.controls, (int(v) for v in key[k:k + c]), strict=True))
+    seen = {e: int(v) for e, v in zip(compiled.evidence, key[k + c:], strict=True) if v >= 0}
+    now = compiled.advance_known(previous, u)
+    operator = compiled.transition(previous, now)
+    likelihood_key = (tuple(now[n] for n in names_known), tuple(sorted(seen.items())))
+    if likelihood_key not in likelihoods:
+        likelihoods[likelihood_key] = compiled.likelihood(now, seen)
+    return now, operator, likelihoods[likelihood_key]
+
+
+def smooth_batch(compiled: CompiledModel, trajectories: Sequence[Trajectory]
+                 ) -> tuple[list[np.ndarray], list[dict[str, np.ndarray]], np.ndarray]:
+    """Forward-backward for ``R`` sequences of equal length ``T`` at once.
+
+    Returns the smoothed joints ``P(X_t | e_1:T)`` (``T + 1`` arrays ``(R, *shape)`` over the
+    tracked variables), the known variables' states per slice (``{name: (R,)}``) and the
+    ``(R,)`` log-evidences. Rows are grouped by the known values and evidence they share, so
+    a step costs one transition and one likelihood per distinct group, as in the batched filter.
+    """
+    R, T = len(trajectories), trajectories[0].steps
+    controls = {u: np.stack([t.values[u] for t in trajectories]) for u in compiled.controls}
+    evidence = {e: np.stack([t.values.get(e, np.full(T + 1, -1)) for t in trajectories])
+                for e in compiled.evidence}
+    start = compiled.initial_known()
+    known = [{n: np.full(R, v, dtype=np.int64) for n, v in start.items()}]
+    alpha = [np.broadcast_to(compiled.prior(), (R, *compiled.shape)).copy()]
+    log_evidence = np.zeros(R)
+    steps: list[list[tuple[np.ndarray, TransitionOperator, np.ndarray | None]]] = []
+    names_known = list(start)
+    memo: dict[tuple, tuple[dict[str, int], TransitionOperator, np.ndarray | None]] = {}
+    likelihoods: dict[tuple, np.ndarray | None] = {}
+    for t in range(1, T + 1):
+        keys = np.stack([known[-1][n] for n in names_known]
+                        + [controls[u][:, t] for u in compiled.controls]
+                        + [evidence[e][:, t] for e in compiled.evidence], axis=1) \
+            if names_known or compiled.controls or compiled.evidence else np.zeros((R, 0))
+        unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        now_known = {n: np.empty(R, dtype=np.int64) for n in names_known}
+        # Rows that share the transition operator and the likelihood are advanced together.
+        members: dict[tuple[int, int], list[np.ndarray]] = {}
+        pieces: dict[tuple[int, int], tuple[TransitionOperator, np.ndarray | None]] = {}
+        for g, key in enumerate(unique):
+            rows = np.flatnonzero(inverse == g)
+            entry = memo.get(tuple(key))
+            if entry is None:
+                entry = _advance(compiled, names_known, key, likelihoods)
+                memo[tuple(key)] = entry
+            now, operator, likelihood = entry
+            for n in names_known:
+                now_known[n][rows] = now[n]
+            group = (id(operator), id(likelihood))
+            members.setdefault(group, []).append(rows)
+            pieces[group] = (operator, likelihood)
+        updated = np.empty((R, *compiled.shape))
+        groups = []
+        for group, parts in members.items():
+            rows = np.concatenate(parts)
+            operator, likelihood = pieces[group]
+            predicted = operator.forward_batch(alpha[-1][rows])
+            updated[rows] = predicted if likelihood is None else predicted * likelihood
+            groups.append((rows, operator, likelihood))
+        totals = updated.reshape(R, -1).sum(axis=1)
+        if not (totals > 0).all():
+            bad = int(np.argmin(totals > 0))
+            raise ValueError(f"sequence {bad} has zero probability under the model at step {t}")
+        alpha.append(updated / totals.reshape((R,) + (1,) * len(compiled.shape)))
+        log_evidence += np.log(totals)
+        known.append(now_known)
+        steps.append(groups)
+    smoothed = [alpha[-1]]
+    beta = np.ones((R, *compiled.shape))
+    for t in range(T, 0, -1):
+        previous_beta = np.empty_like(beta)
+        for rows, operator, likelihood in steps[t - 1]:
+            message = beta[rows] if likelihood is None else beta[rows] * likelihood
+            previous_beta[rows] = _backward_batch(operator, message)
+        scale = previous_beta.reshape(R, -1).max(axis=1)
+        beta = previous_beta / scale.reshape((R,) + (1,) * len(compiled.shape))
+        posterior = alpha[t - 1] * beta
+        smoothed.append(posterior / posterior.reshape(R, -1).sum(axis=1).reshape(
+            (R,) + (1,) * len(compiled.shape)))
+    return smoothed[::-1], known, log_evidence
 
 
 def fit_em(model: TwoTBN, trajectories: Sequence[Trajectory], learn: Sequence[str],
@@ -125,12 +235,11 @@ def fit_em(model: TwoTBN, trajectories: Sequence[Trajectory], learn: Sequence[st
         raise ValueError(f"tolerance must be >= 0, got {tolerance!r}")
     if not trajectories:
         raise ValueError("no sequences to learn from")
-    cpds = learnable_cpds(model, learn)
-    evidence = set(model.names(Role.EVIDENCE))
-    for cpd in cpds:
-        if cpd.variable not in evidence:
-            raise ValueError(f"EM here learns evidence CPDs; {cpd.variable!r} is hidden: learn it "
+    for name in learn:
+        if model.variable(name).role is Role.HIDDEN:
+            raise ValueError(f"EM here learns evidence CPDs; {name!r} is hidden: learn it "
                              "from complete data (fit_complete)")
+    cpds = learnable_cpds(model, learn)
     for trajectory in trajectories:
         trajectory.check(model)
     history: list[float] = []
