@@ -21,6 +21,7 @@ SUBCOMMAND_MODULES = [
     "rocsafe_dbn.cli.grid",
     "rocsafe_dbn.cli.plan",
     "rocsafe_dbn.cli.serve",
+    "rocsafe_dbn.cli.fit",
 ]
 
 

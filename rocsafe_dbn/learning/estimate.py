@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import scipy.sparse
 
+from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.learning.data import Trajectory
 from rocsafe_dbn.models.cpds import CPD, BinarySensorCPD, TabularCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
@@ -145,6 +146,22 @@ def _estimate_walk(cpd: TransitionCPD, counts: np.ndarray, c: float) -> Transiti
     return TransitionCPD(cpd.variable, cpd.parents, matrix=scipy.sparse.csr_array(new))
 
 
+def with_known(model: TwoTBN, trajectory: Trajectory) -> Trajectory:
+    """``trajectory`` with the known hidden variables (deterministic given the controls, such as
+    the search model's ``AgentLoc``) filled in by propagating their rules."""
+    compiled = CompiledModel(model)
+    missing = [n for n in compiled.known if n not in trajectory.values]
+    if not missing:
+        return trajectory
+    known = compiled.initial_known()
+    columns = {n: [known[n]] for n in missing}
+    for t in range(1, trajectory.steps + 1):
+        known = compiled.advance_known(known, trajectory.controls(model, t))
+        for n in missing:
+            columns[n].append(known[n])
+    return Trajectory({**trajectory.values, **{n: np.array(v) for n, v in columns.items()}})
+
+
 def fit_complete(model: TwoTBN, trajectories: Sequence[Trajectory], learn: Sequence[str],
                  pseudo_count: float = 0.0) -> TwoTBN:
     """``model`` with the transition CPDs of ``learn`` estimated from complete data.
@@ -154,7 +171,8 @@ def fit_complete(model: TwoTBN, trajectories: Sequence[Trajectory], learn: Seque
     model:
         The declared model (its other CPDs are kept).
     trajectories:
-        Fully observed sequences: every member of each learned CPD's family is given.
+        Fully observed sequences: every member of each learned CPD's family is given, except
+        known variables (deterministic given the controls), which are filled in.
     learn:
         Variables whose transition CPD is estimated.
     pseudo_count:
@@ -162,6 +180,7 @@ def fit_complete(model: TwoTBN, trajectories: Sequence[Trajectory], learn: Seque
     """
     for trajectory in trajectories:
         trajectory.check(model)
+    trajectories = [with_known(model, t) for t in trajectories]
     for cpd in learnable_cpds(model, learn):
         counts = complete_counts(model, cpd, trajectories)
         model = model.with_cpd(estimate(cpd, counts, pseudo_count, family_cards(model, cpd)))

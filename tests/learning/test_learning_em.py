@@ -91,7 +91,7 @@ def test_em_recovers_the_rates_within_three_standard_errors(fitted):
 
 
 def test_logs_written_and_read_give_the_same_fit(tmp_path, fitted):
-    result, cells, readings = fitted
+    _, cells, readings = fitted
     rows = [(r, t + 1, int(cells[t, r]), int(readings[t, r]))
             for r in range(20) for t in range(STEPS)]
     path = tmp_path / "logs.csv"
