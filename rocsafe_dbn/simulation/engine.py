@@ -198,6 +198,10 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
                 and team.strategies[0] in COMPILED_STRATEGIES):
             return _compiled_block(config, grid, groups[0][0], world_sensor, sprt, beliefs,
                                    block, targets, positions, memories[0], K, rng)
+        reading_order = _team_kernel_readings(config, models, team) if A > 1 else None
+        if compiled and observer is None and reading_order is not None:
+            return _compiled_team_block(config, models, groups, memories, sprt, beliefs, block,
+                                        targets, positions, reading_order, K, rng)
     else:
         extra_evidence = _check_exact_team(config, models)
         gaussian = config.model.prior is PriorShape.GAUSSIAN
@@ -286,11 +290,21 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     truncated = np.asarray(agent_active.any(axis=1))
     agent_ttd[agent_active] = step
     held_at_stop[agent_active] = known.sum(axis=2)[agent_active]
+    return _team_result(block, targets, agent_ttd, held_at_stop, agent_found, agent_correct,
+                        agent_n_found, distance, n_read, truncated,
+                        np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots)
+
+
+def _team_result(block: int, targets: np.ndarray, agent_ttd: np.ndarray,
+                 held_at_stop: np.ndarray, agent_found: np.ndarray, agent_correct: np.ndarray,
+                 agent_n_found: np.ndarray, distance: np.ndarray, n_read: np.ndarray,
+                 truncated: np.ndarray, trace: np.ndarray, snapshots: np.ndarray) -> BlockResult:
+    """A block's records from its per-agent ones (``(R, A)``, ``(R, A, K)``)."""
     # The team's answer: the last agent to stop (ties: the one that held most readings then;
     # a stopped agent still relays logs, but what it received later did not inform it).
     order = agent_ttd * (held_at_stop.max() + 1) + held_at_stop
     last = np.argmax(order, axis=1)
-    run_index = np.arange(runs)
+    run_index = np.arange(len(agent_ttd))
     return BlockResult(
         block=block,
         ttd=agent_ttd.max(axis=1),
@@ -304,7 +318,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         agent_n_found=agent_n_found,
         truncated=truncated,
         readings=n_read.sum(axis=1),
-        trace=np.array(trace) if trace else np.zeros((0, trace_rows)),
+        trace=trace,
         snapshots=snapshots,
     )
 
@@ -371,6 +385,60 @@ def _compiled_block(config: ExperimentConfig, grid: Grid, strategy: Strategy,
         trace=out["trace"] if record else np.zeros((0, trace_rows)),
         snapshots=out["snapshots"] if record else np.full((len(SNAPSHOT_STEPS), grid.n_cells + 1), np.nan),
     )
+
+
+def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
+                          team: Team) -> np.ndarray | None:
+    """The agents in the order the world draws their readings, if the compiled team kernel
+    can replay this team's searches; else None.
+
+    The kernel restates the built-in static world (targets that stay put, each drone at the
+    cell it was sent to, a binary detector per drone whose reading depends on whether a target
+    is in that cell): a world from a file is left to the vectorised loop.
+    """
+    world = models.world
+    if (config.world.file is not None or not models.static_world or world.layout is None
+            or not all(s in COMPILED_STRATEGIES for s in team.strategies)):
+        return None
+    readings = world.layout.readings
+    for cpd in world.transition:
+        if cpd.variable in readings:
+            if not (isinstance(cpd, BinarySensorCPD)
+                    and np.array_equal(cpd.match, np.arange(models.grid.n_cells))):
+                return None
+        elif not cpd.deterministic:
+            return None
+    order = [readings.index(v) for v in world.slice_order("transition") if v in readings]
+    return np.array(order, dtype=np.int64)
+
+
+def _compiled_team_block(config: ExperimentConfig, models: SearchModels,
+                         groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
+                         sprt: SPRT, beliefs: GridBeliefs, block: int, targets: np.ndarray,
+                         positions: np.ndarray, reading_order: np.ndarray, K: int,
+                         rng: np.random.Generator) -> BlockResult:
+    """run_block's loop for a team of several agents, on the compiled team kernel."""
+    from rocsafe_dbn.simulation.compiled_team import run_team  # numba: import when used
+
+    runs = len(targets)
+    filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
+    sprt.log_statistic(*filt.log_joints(np.arange(len(prior_log_odds))), prior_log_odds)
+    true_rates = np.array([(s.fpr, s.fnr) for s in models.world_sensors()
+                           if isinstance(s, BinarySensorCPD)])  # all are (checked)
+    record = block == 0
+    trace_rows = min(TRACE_RUNS, runs)
+    out = run_team(
+        filt, prior_log_odds, targets, positions, groups, memories, models.grid,
+        np.stack([beliefs.fpr, beliefs.fnr], axis=1), true_rates, reading_order, sprt, K,
+        config.run.max_steps, config.comms.model, config.comms.range,
+        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), rng)
+    found = out["agent_found"]
+    correct = (found[..., None] == targets[:, None, None, :]).any(axis=-1) & (found >= 0)
+    snapshots = (out["snapshots"] if record
+                 else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))
+    return _team_result(block, targets, out["agent_ttd"], out["held_at_stop"], found, correct,
+                        out["agent_n_found"], out["distance"], out["n_read"], out["truncated"],
+                        out["trace"] if record else np.zeros((0, trace_rows)), snapshots)
 
 
 def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.ndarray,
