@@ -18,7 +18,7 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rocsafe_dbn.inference.compiled import CompiledModel
+from rocsafe_dbn.inference.compiled import CompiledModel, check_exact_size
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import split_reference
@@ -60,6 +60,7 @@ class BatchExactFilter:
                      for name, value in (initial or {}).items()}
         self.compiled = CompiledModel(model, {name: int(v[0]) for name, v in overrides.items()})
         compiled = self.compiled
+        check_exact_size(compiled, self.runs)
         self.target = model.hypothesis.variables[0]
         self.absent = model.hypothesis.absent
         self._target_axis = compiled.axis(self.target) + 1

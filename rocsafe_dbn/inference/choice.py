@@ -13,6 +13,7 @@ class FilterKind(enum.Enum):
 
     GRID = "grid"  # O(1) per reading: a static single target, known agent position, binary sensors
     EXACT = "exact"  # the generic exact filter: any declared 2-TBN
+    PARTICLE = "particle"  # the particle filter: any declared 2-TBN, chosen by configuration only
 
 
 def filter_kind(model: TwoTBN) -> FilterKind:

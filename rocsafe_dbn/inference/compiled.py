@@ -39,6 +39,20 @@ if TYPE_CHECKING:
 
 _LETTERS = string.ascii_letters
 
+#: Most floats the exact filter's joints may hold (tracked states x runs): 256 MiB.
+MAX_EXACT_ENTRIES = 2**25
+
+
+def check_exact_size(compiled: CompiledModel, runs: int = 1) -> None:
+    """Refuse a tracked joint too large for exact filtering, naming its size."""
+    states = int(np.prod(compiled.shape, dtype=np.int64))
+    if states * runs > MAX_EXACT_ENTRIES:
+        raise ValueError(
+            f"model {compiled.model.name!r}: the exact joint over {list(compiled.tracked)} has "
+            f"{states} states{f' x {runs} runs' if runs > 1 else ''}, more than "
+            f"{MAX_EXACT_ENTRIES} floats: too large for exact filtering; use the particle filter "
+            "(ParticleFilter / BatchParticleFilter, or [model] filter = \"particle\" in a simulation)")
+
 
 def apply_along_axis(matrix: scipy.sparse.csr_array, array: np.ndarray, axis: int) -> np.ndarray:
     """``result[..., i, ...] = sum_j matrix[i, j] * array[..., j, ...]`` along ``axis``."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator
+from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator, check_exact_size
 from rocsafe_dbn.models.cpds import StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import Hypothesis, TwoTBN
 
@@ -76,6 +76,7 @@ class ExactFilter:
                  keep_history: bool = False) -> None:
         self.model = model
         self.compiled = CompiledModel(model, initial)
+        check_exact_size(self.compiled)
         self.keep_history = bool(keep_history)
         self._known = self.compiled.initial_known()
         self._joint = self.compiled.prior()

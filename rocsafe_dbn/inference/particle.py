@@ -189,7 +189,8 @@ class BatchParticleFilter:
         self.log_weights = np.full((self.runs, self.width), -np.log(self.width))
         self.log_evidence = np.zeros(self.runs)
         self.resampled = np.zeros(self.runs, dtype=np.int64)  # resampling events per run
-        self.prior_log_odds = self._log_odds(np.arange(self.runs)) if model.hypothesis else None
+        self.prior_log_odds = (self._log_odds(np.arange(self.runs)) if model.hypothesis
+                               else np.full(self.runs, np.nan))
 
     def _target_sampled(self) -> bool:
         hypothesis = self.model.hypothesis

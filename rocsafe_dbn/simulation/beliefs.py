@@ -3,7 +3,9 @@
 Row ``r * A + a`` is agent ``a`` of run ``r``. :class:`GridBeliefs` keeps them as rows of one
 :class:`~rocsafe_dbn.inference.BatchGridFilter` (a static single target, known positions: O(1)
 per reading); :class:`ExactBeliefs` as one :class:`~rocsafe_dbn.inference.BatchExactFilter` per
-agent (any declared search model). Both read the sensor's rates from the agents' model CPDs.
+agent (any declared search model); :class:`ParticleBeliefs` as one
+:class:`~rocsafe_dbn.inference.BatchParticleFilter` per agent (models too large for the exact
+joint). All read the sensor's rates from the agents' model CPDs.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from rocsafe_dbn.inference import BatchExactFilter, BatchGridFilter, FilterKind
+from rocsafe_dbn.inference import BatchExactFilter, BatchGridFilter, BatchParticleFilter, FilterKind
 from rocsafe_dbn.models.cpds import BinarySensorCPD
 from rocsafe_dbn.models.network import TwoTBN
 
@@ -64,7 +66,7 @@ class ExactBeliefs:
                  prior: np.ndarray | None) -> None:
         self.models = models
         self.A = len(models)
-        self.filters = []
+        self.filters: list[BatchExactFilter | BatchParticleFilter] = []
         for a, model in enumerate(models):
             assert model.layout is not None
             location = model.layout.locations[0]
@@ -128,3 +130,33 @@ class ExactBeliefs:
     def exclude(self, rows: np.ndarray, cells: np.ndarray) -> None:
         for a, where, runs in self._split(rows):
             self.filters[a].exclude(runs, cells[where])
+
+
+class ParticleBeliefs(ExactBeliefs):
+    """Agent ``a``'s beliefs in all runs as one :class:`BatchParticleFilter` of its model, with
+    ``particles`` particles per run; the interface of :class:`ExactBeliefs`.
+
+    ``rng`` drives propagation and resampling only, so the strategies' random stream is the
+    same whichever filter runs.
+    """
+
+    kind = FilterKind.PARTICLE
+
+    def __init__(self, models: tuple[TwoTBN, ...], runs: int, starts: np.ndarray,
+                 prior: np.ndarray | None, particles: int, rng: np.random.Generator) -> None:
+        self.models = models
+        self.A = len(models)
+        self.filters = []
+        for a, model in enumerate(models):
+            assert model.layout is not None
+            location = model.layout.locations[0]
+            self.filters.append(BatchParticleFilter(model, runs, particles, rng,
+                                                    initial={location: starts[:, a]}, prior=prior))
+        self.n = models[0].layout.grid.n_cells if models[0].layout is not None else 0
+        self.prior_log_odds = np.stack([f.prior_log_odds for f in self.filters], axis=1).ravel()
+        self._sensors = [m.transition_cpd(m.layout.readings[0]) for m in models if m.layout]
+
+
+def particle_rng(seed: int, stream: tuple[int, ...], block: int) -> np.random.Generator:
+    """The particle filters' own stream of a block (apart from the world's and the search's)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*stream, block, 2)))

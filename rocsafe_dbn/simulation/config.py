@@ -53,6 +53,7 @@ class FilterChoice(enum.Enum):
 
     AUTO = "auto"  # chosen from the model's structure: the grid fast path where it applies
     EXACT = "exact"  # the generic exact filter, even where the fast path applies
+    PARTICLE = "particle"  # the particle filter ([model] particles per agent and run)
 
 
 class CommsModel(enum.Enum):
@@ -121,6 +122,7 @@ class ModelConfig:
     connectivity: int = 4
     file: str | None = None  # a declared search model (TwoTBN.save) instead of the keys above
     filter: FilterChoice = FilterChoice.AUTO
+    particles: int = 1000  # per agent and run, with filter = "particle"
 
 
 @dataclass(frozen=True)
@@ -419,6 +421,7 @@ def _check(config: ExperimentConfig) -> None:
         raise ValueError(f"model.fpr + model.fnr must be < 1 (an informative sensor), got "
                          f"{config.model.fpr} + {config.model.fnr}")
     probability("model.p_present", config.model.p_present, open_interval=True)
+    positive_int("model.particles", config.model.particles)
     if not config.model.prior_variance > 0:
         raise ValueError(f"model.prior_variance must be positive, got {config.model.prior_variance!r}")
     probability("sprt.alpha", config.sprt.alpha, open_interval=True)

@@ -42,7 +42,7 @@ from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import Role
-from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs
+from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs, ParticleBeliefs, particle_rng
 from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
 from rocsafe_dbn.simulation.scenario import SearchModels, search_models
 from rocsafe_dbn.simulation.team import Team, build_strategy
@@ -205,7 +205,12 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     else:
         extra_evidence = _check_exact_team(config, models)
         gaussian = config.model.prior is PriorShape.GAUSSIAN
-        beliefs = ExactBeliefs(models.agents, runs, positions, prior[::A] if gaussian else None)
+        if models.filter is FilterKind.PARTICLE:
+            beliefs = ParticleBeliefs(models.agents, runs, positions,
+                                      prior[::A] if gaussian else None, models.particles,
+                                      particle_rng(config.run.seed, stream, block))
+        else:
+            beliefs = ExactBeliefs(models.agents, runs, positions, prior[::A] if gaussian else None)
     prior_log_odds = beliefs.prior_log_odds
 
     agent_active = np.ones((runs, A), dtype=bool)

@@ -44,6 +44,7 @@ class SearchModels:
     world: TwoTBN
     agents: tuple[TwoTBN, ...]
     filter: FilterKind
+    particles: int = 1000  # per agent and run, when ``filter`` is the particle filter
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "world_sampler", ForwardSampler(self.world))
@@ -124,8 +125,9 @@ def _build(config: ExperimentConfig, team: Team) -> SearchModels:
     kinds = {filter_kind(m) for m in agents}
     if len(kinds) != 1:
         raise ValueError("the agents' models need the same structure (one filter for all)")
-    kind = FilterKind.EXACT if config.model.filter is FilterChoice.EXACT else kinds.pop()
-    return SearchModels(grid, world, agents, kind)
+    chosen = {FilterChoice.EXACT: FilterKind.EXACT, FilterChoice.PARTICLE: FilterKind.PARTICLE}
+    kind = chosen.get(config.model.filter) or kinds.pop()
+    return SearchModels(grid, world, agents, kind, config.model.particles)
 
 
 def _target_prior(model: TwoTBN) -> np.ndarray:
