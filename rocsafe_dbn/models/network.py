@@ -286,6 +286,16 @@ class TwoTBN:
 
     # ---- export -------------------------------------------------------------------------
 
+    @classmethod
+    def from_pgmpy(cls, dbn: Any, roles: Mapping[str, Role | str] | None = None,
+                   hypothesis: Hypothesis | None = None, layout: SearchLayout | None = None,
+                   name: str = "pgmpy") -> TwoTBN:
+        """Import a pgmpy ``DynamicBayesianNetwork`` with tabular CPDs (the inverse of
+        :meth:`to_pgmpy`); ``roles`` names the control and evidence variables."""
+        from rocsafe_dbn.models.pgmpy_import import from_pgmpy_dbn
+
+        return from_pgmpy_dbn(dbn, roles, hypothesis, layout, name)
+
     def to_pgmpy(self) -> Any:
         """Export as a pgmpy ``DynamicBayesianNetwork`` (imports pgmpy; small models only)."""
         from rocsafe_dbn.models.pgmpy_export import to_pgmpy_dbn
