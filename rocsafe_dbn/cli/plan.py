@@ -73,18 +73,26 @@ def _depot(text: str | None, grid) -> tuple[float, float]:
 
 def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
     """``(a, b)`` = LAT, LON (WGS84 grid) or X, Y metres (planar grid) in local metres."""
-    if grid.projection is None:
-        return a, b
-    if not (-90 <= a <= 90 and -180 <= b <= 180):
-        raise ValueError(f"{what} must be LAT,LON in degrees (latitude first), got {a}, {b}")
+    import math
+
     import numpy as np  # here, not at the top: --help loads no numpy
 
-    x, y = grid.projection.to_local(b, a)
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ValueError(f"{what} must be two finite numbers, got {a}, {b}")
+    if grid.projection is None:
+        x, y = a, b
+        hint = "give X,Y in the points file's metres"
+    else:
+        if not (-90 <= a <= 90 and -180 <= b <= 180):
+            raise ValueError(f"{what} must be LAT,LON in degrees (latitude first), got {a}, {b}")
+        x, y = grid.projection.to_local(b, a)
+        hint = "give LAT,LON, latitude first"
+    # The same sanity check for planar points: a depot this far off is a typing mistake.
     far = float(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y).min())
     if far > _DEPOT_MAX_M:
         raise ValueError(
             f"{what} is {far / 1000:.0f} km from the nearest waypoint "
-            f"(more than {_DEPOT_MAX_M / 1000:.0f} km): give LAT,LON, latitude first"
+            f"(more than {_DEPOT_MAX_M / 1000:.0f} km): {hint}"
         )
     return float(x), float(y)
 
@@ -96,8 +104,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.drones is not None and args.drones < 1:
         raise ValueError(f"--drones must be a positive integer, got {args.drones}")
-    if not args.time_limit > 0:
-        raise ValueError(f"--time-limit must be positive, got {args.time_limit}")
+    if not 0 < args.time_limit < float("inf"):  # the solver and its progress bar need an end
+        raise ValueError(f"--time-limit must be a positive, finite number of seconds, got "
+                         f"{args.time_limit}")
     own_depots: tuple = ()
     if args.drone_config:
         config = load_drone_file(args.drone_config)

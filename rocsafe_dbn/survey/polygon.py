@@ -58,12 +58,19 @@ def _ring_array(ring: Any, name: str) -> np.ndarray:
     return array
 
 
+# A ring whose area is below this fraction of its bounding box's is a line drawn twice (the
+# vertices' rounding, about 1e-16 of the coordinates, gives such rings 1e-12 of their box),
+# not an area: a real sliver 1e-9 of its box is a metre-wide strip a million metres long.
+DEGENERATE_AREA = 1e-9
+
+
 def _collinear(ring: np.ndarray) -> bool:
-    # Twice the area of every triangle (vertex 0, i, i+1), relative to the ring's size.
+    # The largest triangle (vertex 0, i, i+1) against the bounding box: unsigned, so that a
+    # self-intersecting ring (whose signed area may cancel) goes on to the validity check.
     d = ring - ring[0]
     cross = d[1:-1, 0] * d[2:, 1] - d[1:-1, 1] * d[2:, 0]
-    scale = float(np.abs(d).max()) ** 2
-    return bool(np.abs(cross).max() <= 1e-12 * scale)
+    box = float(np.ptp(d[:, 0])) * float(np.ptp(d[:, 1]))
+    return box == 0.0 or bool(0.5 * np.abs(cross).max() <= DEGENERATE_AREA * box)
 
 
 def _check_ring(ring: np.ndarray, name: str, crs: CRS) -> np.ndarray:

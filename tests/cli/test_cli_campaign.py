@@ -174,6 +174,20 @@ CASES = [
          ("spacing", "0"), files={"sq.geojson": SQUARE}),
     Case("plan no drones", ["plan", "p.geojson"], 2, ("--drones",),
          files={"p.geojson": planar_points()}),
+    Case("plan --time-limit inf", ["plan", "p.geojson", "--drones", "1", "--time-limit", "inf"],
+         2, ("--time-limit", "finite"), files={"p.geojson": planar_points()}),
+    Case("plan --time-limit inf --no-progress",
+         ["plan", "p.geojson", "--drones", "1", "--time-limit", "inf", "--no-progress"], 2,
+         ("--time-limit",), files={"p.geojson": planar_points()}),
+    Case("plan a planar depot 10^12 m away", ["plan", "p.geojson", "--drones", "1", "--depot",
+                                              "1e12,0", "--method", "nearest"], 2,
+         ("--depot", "km", "x,y"), files={"p.geojson": planar_points()}),
+    Case("grid three WGS84 vertices on one line", ["grid", "sliver.geojson", "--spacing", "1", "1"],
+         2, ("zero area", "collinear"), files={"sliver.geojson": SLIVER}),
+    Case("plan a drone whose battery cannot cover the sampling",
+         ["plan", "p.geojson", "--drone-config", "d.toml", "--no-progress"], 2,
+         ("sampl", "flight_time_s"),
+         files={"p.geojson": planar_points(), "d.toml": "[[drone]]\nflight_time_s = 1\n"}),
 ]
 
 

@@ -242,9 +242,14 @@ def _farthest_bound(problem: SurveyProblem) -> float:
     best = t.min(axis=0)
     if not np.isfinite(best).all():
         i = int(np.flatnonzero(~np.isfinite(best))[0])
+        k = int(np.argmin(need[:, i]))  # the drone that comes closest
+        flight = 2 * problem.home_distance[k, i] / v[k, 0]
         raise ValueError(
             f"waypoint {i} is {problem.home_distance[:, i].min():.1f} m from the nearest depot: no drone "
-            f"can fly there and back on a full battery (down to the {problem.reserve:.0%} reserve)"
+            f"can fly there and back and sample it on a full battery (down to the "
+            f"{problem.reserve:.0%} reserve): drone {k} needs {flight:.1f} s of flight + "
+            f"{s[k, 0]:g} s of sampling but has {u[k, 0]:.1f} s usable; raise flight_time_s or "
+            f"lower sample_time_s"
         )
     return float(best.max())
 
