@@ -39,8 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (see rocsafe_dbn.survey.drones)")
     parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
                         help="nearest-neighbour round robin, or a solver started from it (default)")
-    parser.add_argument("--backend", choices=["auto", "ortools", "pyvrp"], default="auto",
-                        help="solver backend (auto: PyVRP without battery limits, OR-Tools with)")
+    parser.add_argument("--backend", choices=["auto", "sorties", "pyvrp", "ortools"], default="auto",
+                        help="solver backend (auto: PyVRP without battery limits, the battery-aware "
+                        "sortie search with them; see docs/survey.md)")
     parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
     parser.add_argument("--seed", type=int, default=0, help="solver random seed")
     parser.add_argument("-o", "--output", metavar="ROUTES.geojson", help="write waypoints, depot and routes as GeoJSON")

@@ -64,3 +64,25 @@ def test_piping_into_a_closed_reader_prints_no_traceback(sydney_points):
     _, err = process.communicate(timeout=120)
     assert b"Traceback" not in err and b"BrokenPipeError" not in err, err.decode()
     assert process.returncode == 141
+
+
+def test_sortie_backend_from_the_command_line(sydney_points, tmp_path, capsys):
+    config = tmp_path / "drones.toml"
+    config.write_text("[[drone]]\nflight_time_s = 80.0\nrecharge_time_s = 30.0\n\n[[drone]]\nflight_time_s = 80.0\n")
+    code = cli_main.main(
+        ["plan", str(sydney_points), "--drone-config", str(config), "--backend", "sorties",
+         "--time-limit", "2", "--json", "--wpl", str(tmp_path / "wpl")]
+    )
+    assert code == 0, capsys.readouterr().err
+    out = json.loads(capsys.readouterr().out)
+    assert sorted(w for r in out["routes"] for w in r["waypoints"]) == list(range(20))  # 4 x 5
+    assert out["longest_time_s"] >= out["lower_bound_time_s"]
+    files = sorted(p.name for p in (tmp_path / "wpl").glob("*.waypoints"))
+    assert len(files) == sum(len(r["sorties"]) for r in out["routes"])
+
+
+def test_pyvrp_with_batteries_points_to_the_sortie_search(sydney_points, tmp_path, capsys):
+    config = tmp_path / "drones.toml"
+    config.write_text("[[drone]]\nflight_time_s = 80.0\n")
+    assert cli_main.main(["plan", str(sydney_points), "--drone-config", str(config), "--backend", "pyvrp"]) == 2
+    assert "use Backend.SORTIES" in capsys.readouterr().err

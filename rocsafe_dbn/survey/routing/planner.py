@@ -82,7 +82,9 @@ def plan_routes(
     if not time_limit_s > 0:
         raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
     if backend is Backend.PYVRP and problem.has_battery_limits:
-        raise ValueError("the PyVRP backend does not model battery limits; use Backend.ORTOOLS")
+        raise ValueError(
+            "the PyVRP backend does not model battery limits; use Backend.SORTIES (or AUTO)"
+        )
     clock = time.perf_counter()
     bound = lower_bound(problem).time_s
     single = problem.subset([0])

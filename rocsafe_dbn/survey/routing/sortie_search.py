@@ -705,15 +705,19 @@ def sortie_search(
     search = _Search(problem, rng)
     search.load(best)
     search.improve(range(problem.n), deadline)
-    best, best_value = search.snapshot(), search.value
+    best, best_value, best_longest = search.snapshot(), search.value, max(search.time)
     current_value = best_value
     if on_progress is not None:
         on_progress(time.perf_counter() - start, max(search.time))
     stall = 0
+    reported = time.perf_counter()
     while stall < stall_limit and max(search.time) > lower_s * (1 + 1e-9):
         now = time.perf_counter()
         if now > deadline:
             break
+        if on_progress is not None and now - reported > 0.5:  # keep the bar moving
+            on_progress(now - start, best_longest)
+            reported = now
         progress = (now - start) / time_limit_s
         before = search.snapshot()
         removed = search.ruin_recreate(progress)
@@ -721,6 +725,7 @@ def sortie_search(
         stall += 1
         if search.value < best_value - _TOL:
             best, best_value, stall = search.snapshot(), search.value, 0
+            best_longest = max(search.time)
             if on_progress is not None:
                 on_progress(time.perf_counter() - start, max(search.time))
         # Threshold acceptance: a little worse than the current plan early on.
