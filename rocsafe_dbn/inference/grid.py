@@ -30,6 +30,9 @@ from rocsafe_dbn.models.network import TwoTBN
 EPS = np.finfo(float).eps
 RECOMPUTE_TOLERANCE = 1e-10  # bound on the running total's relative error before recomputing
 REBASE_GAP = 64.0  # recompute when a weight exceeds the reference by this much (e^64 < 1e28)
+# Rebase when the cells' total falls this far below the reference, long before it could become
+# subnormal (below 2.2e-308, where it loses digits): after many readings of 0 everywhere.
+TINY_TOTAL = math.exp(-REBASE_GAP)
 
 
 def grid_sensors(model: TwoTBN) -> tuple[CompiledModel, list[BinarySensorCPD]]:
@@ -144,7 +147,7 @@ class GridFilter:
             total = self._total - removed + added
             self._version[state] += 1
             heapq.heappush(self._heap, (-(new + self._shift), state, int(self._version[state])))
-            if total <= 0.0 or not np.isfinite(total):
+            if total < TINY_TOTAL or not np.isfinite(total):  # zero, or too small to keep digits
                 self._recompute(rebase=True)
             else:
                 # Absolute rounding error accrued since the last exact total: each operation
@@ -329,7 +332,8 @@ class BatchGridFilter:
         # Absolute error against the current total, as in GridFilter.apply.
         self._error[rows] += EPS * (before + removed + added)
         self._total[rows] = safe_total
-        needs = bad | (self._error[rows] > RECOMPUTE_TOLERANCE * safe_total) | (new > REBASE_GAP)
+        needs = (bad | (safe_total < TINY_TOTAL)
+                 | (self._error[rows] > RECOMPUTE_TOLERANCE * safe_total) | (new > REBASE_GAP))
         self._recompute(rows[needs])
 
     def state_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -365,8 +369,9 @@ class BatchGridFilter:
 
     @property
     def p_present(self) -> np.ndarray:
-        absent = np.exp(self._w[:, self.n])
-        return self._total / (self._total + absent)
+        # In log space: after rebasing the absent weight can exceed exp's range.
+        with np.errstate(divide="ignore", over="ignore"):
+            return 1.0 / (1.0 + np.exp(self._w[:, self.n] - np.log(self._total)))
 
     def belief(self, rows: np.ndarray | None = None) -> np.ndarray:
         """Normalised beliefs of ``rows`` (all runs by default), shape ``(len(rows), n+1)``."""

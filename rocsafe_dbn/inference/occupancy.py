@@ -71,7 +71,8 @@ class BatchOccupancyFilter:
     @property
     def p_occupied(self) -> np.ndarray:
         """``(R, n)`` posterior probabilities that each cell is occupied."""
-        return 1.0 / (1.0 + np.exp(-self.logodds))
+        with np.errstate(over="ignore"):  # log-odds below -709: exp overflows, p is 0
+            return 1.0 / (1.0 + np.exp(-self.logodds))
 
     @property
     def log_likelihood_ratio(self) -> np.ndarray:

@@ -34,6 +34,7 @@ from rocsafe_dbn.inference.grid import (
     EPS,
     REBASE_GAP,
     RECOMPUTE_TOLERANCE,
+    TINY_TOTAL,
     check_open_rates,
     reading_log_terms,
 )
@@ -98,20 +99,27 @@ def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
     ``ratio = exp(delta)``: the new weight's exponential is the old one's times it (one exp
     per reading instead of two; equal to rounding).
     """
-    lm = log_miss[1] if value else log_miss[0]
+    v = 1 if value else 0
+    return _apply(w, offset, total, error, r, cell, log_miss[v], delta[v], ratio[v], n)
+
+
+@njit(cache=True, error_model="numpy")
+def _apply(w, offset, total, error, r, cell, lm, step, factor, n):
+    """:func:`_update` given the reading's terms as scalars (``log_miss``, ``delta`` and
+    ``ratio`` at the reading): the team kernel indexes them per reader without array views."""
     old = w[r, cell]
-    new = old + (delta[1] if value else delta[0])
+    new = old + step
     offset[r] += lm
     w[r, cell] = new
     removed = math.exp(old)
-    added = removed * (ratio[1] if value else ratio[0])
+    added = removed * factor
     before = total[r]
     t = before - removed + added
     bad = not (t > 0.0) or not np.isfinite(t)
     safe = 1.0 if bad else t
     error[r] += EPS * (before + removed + added)
     total[r] = safe
-    if bad or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
+    if bad or safe < TINY_TOTAL or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
         _recompute(w, offset, total, error, r, n)
         return True
     return False
