@@ -17,6 +17,12 @@ printed first. A further row times the package's own per-run reference loop,
 :func:`rocsafe_dbn.simulation.agent.search_once` (validated strategy and SPRT calls, the O(1)
 grid filter), for users choosing between it and the engine.
 
+The team rows time two and three saccadic agents and a mixed team (saccadic, random,
+epsilon-greedy), perfect communication: the engine on its compiled team kernel and on the
+vectorised loop, against a per-run loop of the same kind as the baseline (one numpy belief per
+agent, every reading applied O(n) by its reader at once and by the others after the step's
+exchange). Readings count every agent's.
+
 The last rows search a moving target (a lazy random walk, stay 0.9, 4-neighbours, known to
 the agents): the engine on the batched generic exact filter, against the same per-run loop
 with a sparse transition product before every reading.
@@ -74,6 +80,68 @@ def baseline_run(grid: Grid, strategy: str, fpr: float, fnr: float, upper: float
     return max_steps
 
 
+def baseline_team_run(grid: Grid, strategies: list[str], fpr: float, fnr: float, upper: float,
+                      lower: float, rng: np.random.Generator, epsilon: float = 0.2,
+                      radius: float = 4.0, max_steps: int = 20000) -> tuple[int, int]:
+    """One search by a team, the source's way; returns the readings of all its agents and
+    the steps until the last one stopped (its TTD).
+
+    Every agent keeps its own numpy belief; each step every agent still searching chooses,
+    reads and tests on its own reading, then applies the others' readings of the step
+    (perfect communication). A run ends when every agent has stopped.
+    """
+    n, A = grid.n_cells, len(strategies)
+    target = int(rng.integers(n))
+    positions = [int(rng.integers(n)) for _ in range(A)]
+    beliefs = [np.append(np.full(n, 0.5 / n), 0.5) for _ in range(A)]
+    active = [True] * A
+    readings = 0
+
+    def best(cells: np.ndarray, candidates: np.ndarray, position: int) -> int:
+        tied = candidates[cells[candidates] >= cells[candidates].max() * (1 - 1e-12)]
+        d = grid.distance(np.full(len(tied), position), tied)
+        nearest = tied[d <= d.min() + 1e-12]
+        return int(nearest[rng.integers(len(nearest))])
+
+    def apply(belief: np.ndarray, cell: int, reading: bool) -> np.ndarray:
+        likelihood = np.full(n + 1, fpr if reading else 1 - fpr)
+        likelihood[cell] = 1 - fnr if reading else fnr
+        belief = belief * likelihood
+        return belief / belief.sum()
+
+    everything = np.arange(n)
+    step = 0
+    for step in range(1, max_steps + 1):
+        step_readings = []
+        for a in range(A):
+            if not active[a]:
+                continue
+            if strategies[a] == "random":
+                cell = int(rng.integers(n))
+            elif strategies[a] == "epsilon_greedy":
+                d = grid.distance(np.full(n, positions[a]), everything)
+                near = np.flatnonzero((d <= radius) & (d > 0))
+                cell = (int(near[rng.integers(len(near))]) if rng.random() < epsilon
+                        else best(beliefs[a][:n], near, positions[a]))
+            else:
+                cell = best(beliefs[a][:n], everything, positions[a])
+            positions[a] = cell
+            reading = bool(rng.random() < (1 - fnr if cell == target else fpr))
+            readings += 1
+            beliefs[a] = apply(beliefs[a], cell, reading)
+            step_readings.append((a, cell, reading))
+            present = 1.0 - beliefs[a][n]
+            active[a] = lower < present < upper
+        for a in range(A):
+            if active[a]:
+                for reader, cell, reading in step_readings:
+                    if reader != a:
+                        beliefs[a] = apply(beliefs[a], cell, reading)
+        if not any(active):
+            break
+    return readings, step
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=10)
@@ -84,6 +152,8 @@ def main() -> None:
     parser.add_argument("--block-size", type=int, default=1000, help="runs per block (the default of [run])")
     parser.add_argument("--moving-runs", type=int, default=1000, help="engine runs, moving target")
     parser.add_argument("--moving-loop-runs", type=int, default=100)
+    parser.add_argument("--team-runs", type=int, default=2000, help="engine runs per team")
+    parser.add_argument("--team-loop-runs", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -101,6 +171,11 @@ def main() -> None:
     start = time.perf_counter()
     run_block(warm, teams(warm)[0], 0, 2)
     print(f"compiled kernel: {time.perf_counter() - start:.1f} s to compile or load (once per process)")
+    warm_team = config_from_dict({"grid": {"rows": 2, "cols": 2}, "search": {"agents": 2},
+                                  "run": {"runs": 2, "block_size": 2}})
+    start = time.perf_counter()
+    run_block(warm_team, teams(warm_team)[0], 0, 2)
+    print(f"compiled team kernel: {time.perf_counter() - start:.1f} s to compile or load")
     print(f"{args.rows} x {args.cols} grid, fpr {config.sensor.fpr}, fnr {config.sensor.fnr}, "
           f"posterior SPRT (stop at P(present) >= {upper:.3f} or <= {lower:.3f})")
     header = (f"{'strategy':<10}{'impl':<12}{'runs':>6}{'readings':>10}{'mean TTD':>10}"
@@ -138,6 +213,44 @@ def main() -> None:
         agent_rate = sum(agent_ttd) / agent_time
         print(f"{'':<10}{'agent':<12}{args.agent_runs:>6}{sum(agent_ttd):>10}{np.mean(agent_ttd):>10.1f}"
               f"{agent_time:>8.2f}{agent_rate:>12.0f}{agent_rate / loop_rate:>8.2f}x")
+
+    team_configs = {
+        "2 saccadic": {"search": {"strategy": "saccadic", "agents": 2}},
+        "3 saccadic": {"search": {"strategy": "saccadic", "agents": 3}},
+        "mixed": {"agent": [{"strategy": "saccadic"}, {"strategy": "random"},
+                            {"strategy": "epsilon_greedy"}]},
+    }
+    print(f"teams, perfect communication ({args.team_runs} engine runs, "
+          f"{args.team_loop_runs} loop runs; ratio to the team loop, and compiled / vectorised)")
+    for label, sections in team_configs.items():
+        team_config = config_from_dict({
+            "grid": {"rows": args.rows, "cols": args.cols},
+            "run": {"runs": args.team_runs, "block_size": args.block_size, "seed": args.seed},
+            **sections})
+        team = teams(team_config)[0]
+        start = time.process_time()
+        loop_runs = [baseline_team_run(grid, [s.value for s in team.strategies],
+                                           config.model.fpr, config.model.fnr, upper, lower, rng)
+                         for _ in range(args.team_loop_runs)]
+        loop_time = time.process_time() - start
+        loop_readings = [r for r, _ in loop_runs]
+        loop_rate = sum(loop_readings) / loop_time
+        rates = {}
+        for impl, compiled in (("compiled", True), ("vectorised", False)):
+            start = time.process_time()
+            blocks = [run_block(team_config, team, b, size, compiled=compiled)
+                      for b, size in enumerate(block_sizes(args.team_runs, args.block_size))]
+            engine_time = time.process_time() - start
+            engine_readings = sum(int(block.readings.sum()) for block in blocks)
+            mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
+            rates[impl] = engine_readings / engine_time
+            print(f"{label if compiled else '':<11}{impl:<11}{args.team_runs:>6}"
+                  f"{engine_readings:>10}{mean_ttd:>10.1f}{engine_time:>8.2f}"
+                  f"{rates[impl]:>12.0f}{rates[impl] / loop_rate:>7.0f}x")
+        print(f"{'':<10}{'loop':<12}{args.team_loop_runs:>6}{sum(loop_readings):>10}"
+              f"{np.mean([t for _, t in loop_runs]):>10.1f}{loop_time:>8.2f}{loop_rate:>12.0f}"
+              f"{1:>7}x")
+        print(f"{'':<10}compiled / vectorised: {rates['compiled'] / rates['vectorised']:.1f}x")
 
     moving = config_from_dict({
         "grid": {"rows": args.rows, "cols": args.cols},

@@ -45,8 +45,8 @@ from rocsafe_dbn.simulation.compiled_engine import (
     SWEEP,
     _choose,
     _recompute,
+    _apply,
     _top,
-    _update,
 )
 from rocsafe_dbn.simulation.config import CommsModel
 from rocsafe_dbn.sprt import SPRT, Statistic
@@ -63,7 +63,8 @@ from rocsafe_dbn.strategies.ties import CandidateTable
 PERFECT, INVERSE_DISTANCE = range(2)  # communication codes of the kernel
 
 
-@njit(cache=True, error_model="numpy")
+# Inlined: a call passing a dozen arrays costs more than the choice itself.
+@njit(cache=True, error_model="numpy", inline="always")
 def _move(code, w, row, origin, n, u_explore, u_uniform, u_choice, memory, r, a, cycle,
           near_cells, near_count, near_shell_end, near_max_shell, all_cells, all_count,
           all_shell_end, all_max_shell, epsilon, log_inverse_costs, scores):
@@ -222,8 +223,9 @@ def search_team(w, offset, total, error, prior_log_odds, targets, positions, mem
                 history_value[r, a, slot] = value
                 n_read[r, a] += 1
                 known[r, a, a] += 1
-                if _update(w, offset, total, error, row, cell, value, log_miss[a], delta[a],
-                           ratio[a], n):
+                v = 1 if value else 0
+                if _apply(w, offset, total, error, row, cell, log_miss[a, v], delta[a, v],
+                          ratio[a, v], n):
                     bounds_stale[row] = True
             if r < trace_rows and agent_active[r, 0]:
                 present = offset[r * A] + math.log(total[r * A])
@@ -303,9 +305,9 @@ def search_team(w, offset, total, error, prior_log_odds, targets, positions, mem
                     if k == j:
                         continue
                     for index in range(before[j, k], known[r, j, k]):
-                        if _update(w, offset, total, error, row, history_cell[r, k, index],
-                                   history_value[r, k, index], log_miss[k], delta[k], ratio[k],
-                                   n):
+                        v = 1 if history_value[r, k, index] else 0
+                        if _apply(w, offset, total, error, row, history_cell[r, k, index],
+                                  log_miss[k, v], delta[k, v], ratio[k, v], n):
                             bounds_stale[row] = True
             searching = False
             for a in range(A):
