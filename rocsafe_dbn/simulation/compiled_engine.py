@@ -34,6 +34,7 @@ from rocsafe_dbn.inference.grid import (
     EPS,
     REBASE_GAP,
     RECOMPUTE_TOLERANCE,
+    TINY_TOTAL,
     check_open_rates,
     reading_log_terms,
 )
@@ -118,7 +119,7 @@ def _apply(w, offset, total, error, r, cell, lm, step, factor, n):
     safe = 1.0 if bad else t
     error[r] += EPS * (before + removed + added)
     total[r] = safe
-    if bad or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
+    if bad or safe < TINY_TOTAL or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
         _recompute(w, offset, total, error, r, n)
         return True
     return False

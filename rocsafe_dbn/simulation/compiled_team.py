@@ -43,9 +43,9 @@ from rocsafe_dbn.simulation.compiled_engine import (
     SACCADIC,
     STRATEGY_CODES,
     SWEEP,
+    _apply,
     _choose,
     _recompute,
-    _apply,
     _top,
 )
 from rocsafe_dbn.simulation.config import CommsModel
