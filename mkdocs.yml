@@ -57,6 +57,7 @@ nav:
   - Concepts:
       - The world model: concepts/world-model.md
       - Filters and why they agree: concepts/filters.md
+      - Beyond exact filtering: inference.md
       - The stopping rule (SPRT): concepts/sprt.md
       - Move-selection strategies: concepts/strategies.md
       - Simulation and the engine: concepts/simulation.md
@@ -68,6 +69,7 @@ nav:
       - Run a study on a Dask cluster: howto/dask-study.md
       - Plan and export a survey: howto/plan-a-survey.md
       - The mission designer app: app.md
+      - Troubleshooting: troubleshooting.md
   - Reference:
       - Command line: reference/cli.md
       - Configuration keys: reference/configuration.md
@@ -79,5 +81,8 @@ nav:
       - Several targets: notebooks/several_targets.ipynb
       - Declared variants: notebooks/declared_variants.ipynb
       - Survey planning: notebooks/survey_planning.ipynb
-  - Results: results.md
+      - Particle filtering: notebooks/particle_filter.ipynb
+  - Results:
+      - Measurements and experiments: results.md
+      - Performance: performance.md
   - Changelog: changelog.md
