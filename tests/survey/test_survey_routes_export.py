@@ -179,7 +179,7 @@ def test_cli_solver_table(wgs84, tmp_path, capsys):
         (["--drones", "0"], "--drones must be a positive integer"),
         (["--drones", "2", "--depot", "53.2"], "--depot must be two numbers"),
         (["--drones", "2", "--depot=-9.06,53.27"], "latitude first"),
-        (["--drones", "2", "--time-limit", "-1"], "--time-limit must be positive"),
+        (["--drones", "2", "--time-limit", "-1"], "--time-limit must be a positive, finite number"),
         ([], "give --drones K"),
     ],
 )
