@@ -158,6 +158,24 @@ def agent_priors(config: ExperimentConfig, models: SearchModels, targets: np.nda
     return np.tile(models.target_priors, (runs, 1))
 
 
+_STRATEGIES: dict[tuple[ExperimentConfig, StrategyName], tuple[Grid, Strategy]] = {}
+
+
+def block_strategy(name: StrategyName, grid: Grid, config: ExperimentConfig) -> Strategy:
+    """The strategy ``name`` of ``config`` on ``grid``, built once per process.
+
+    Strategies are frozen and hold no per-run state, so every block can share one; building
+    one costs O(n^2 log n) (the candidate tables), which small blocks would otherwise pay
+    each time.
+    """
+    cached = _STRATEGIES.get((config, name))
+    if cached is None or cached[0] is not grid:
+        if len(_STRATEGIES) > 64:
+            _STRATEGIES.clear()
+        cached = _STRATEGIES[(config, name)] = (grid, build_strategy(name, grid, config))
+    return cached[1]
+
+
 def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
               stream: tuple[int, ...] = (),
               observer: Callable[[StepView], None] | None = None,
@@ -185,7 +203,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     world = WorldRuns(models.world, positions, world_rng, sampler=models.world_sampler)
     targets = world.targets()
     prior = agent_priors(config, models, targets)
-    groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
+    groups = [(block_strategy(s, grid, config), agents) for s, agents in team.groups()]
     memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
 
     beliefs: Beliefs
