@@ -12,7 +12,6 @@ import json
 import os
 import subprocess
 import sys
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,11 +67,6 @@ class Case:
     files: dict[str, File] = field(default_factory=dict)
     absent: tuple[str, ...] = ()  # paths that must not exist afterwards
     timeout: float = 120.0
-    skip: Callable[[], str | None] = lambda: None
-
-
-def as_root() -> str | None:
-    return "root reads any file" if hasattr(os, "geteuid") and os.geteuid() == 0 else None
 
 
 CASES = [
@@ -225,16 +219,13 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, 
         prepare(root, case.files)
         return root, run_cli(case.args, root, case.timeout)
 
-    runnable = [c for c in CASES if not c.skip()]
+    runnable = list(CASES)
     with ThreadPoolExecutor(max_workers=4) as pool:
         return dict(zip((c.name for c in runnable), pool.map(one, runnable)))
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_campaign(case: Case, outcomes: dict[str, tuple[Path, subprocess.CompletedProcess]]) -> None:
-    reason = case.skip()
-    if reason:
-        pytest.skip(reason)
     root, done = outcomes[case.name]
     assert "Traceback" not in done.stderr, done.stderr
     assert done.returncode == case.code, (done.stdout, done.stderr)
@@ -249,16 +240,25 @@ def test_campaign(case: Case, outcomes: dict[str, tuple[Path, subprocess.Complet
     assert leftovers(root) == []
 
 
-def test_permission_denied_names_the_file(tmp_path: Path) -> None:
-    reason = as_root()
-    if reason:
-        pytest.skip(reason)
+def test_permission_denied_names_the_file(tmp_path: Path, monkeypatch, capsys) -> None:
+    """An unreadable configuration, through the whole command. The tests may run as root, who
+    reads any file, so the operating system's refusal is played by the file read itself."""
+    from rocsafe_dbn.cli.main import main
+
     locked = tmp_path / "locked.toml"
     locked.write_text(SMALL)
-    locked.chmod(0)
-    done = run_cli(["simulate", "locked.toml"], tmp_path)
-    assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert "locked.toml" in done.stderr and "permission" in done.stderr.lower()
+    real_read = Path.read_text
+
+    def refuse(self: Path, *args, **kwargs):  # type: ignore[no-untyped-def]
+        if self.name == "locked.toml":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_read(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", refuse)
+    assert main(["simulate", str(locked)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len([x for x in err.splitlines() if x.strip()]) == 1
+    assert "locked.toml" in err and "permission" in err.lower()
 
 
 def test_permission_message_names_the_file() -> None:
