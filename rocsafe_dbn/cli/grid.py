@@ -55,6 +55,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="refuse grids with more points than this (default 20000000)",
     )
     parser.add_argument(
+        "--max-memory",
+        type=float,
+        default=8.0,
+        metavar="GIB",
+        help="refuse grids estimated to need more memory, in GiB (default 8)",
+    )
+    parser.add_argument(
         "--tolerance",
         type=float,
         default=None,
@@ -102,7 +109,10 @@ def run(args: argparse.Namespace) -> int:
     max_points = DEFAULT_MAX_POINTS if args.max_points is None else args.max_points
     if args.tolerance is not None and not (math.isfinite(args.tolerance) and args.tolerance > 0):
         raise ValueError(f"--tolerance must be a positive number of metres, got {args.tolerance!r}")
-    grid = waypoint_grid(polygon, dy, dx, max_points=max_points, tolerance_m=args.tolerance)
+    if not 0 < args.max_memory < float("inf"):
+        raise ValueError(f"--max-memory must be a positive number of GiB, got {args.max_memory}")
+    grid = waypoint_grid(polygon, dy, dx, max_points=max_points, max_memory_gib=args.max_memory,
+                         tolerance_m=args.tolerance)
     for line in _summary(grid):
         print(line)
     if args.output:

@@ -98,6 +98,27 @@ def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
     return float(x), float(y)
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse unusable output paths before planning, so that a bad one found late never leaves
+    the earlier outputs half of a result: files must not be folders, folders not files, and
+    every parent folder must exist."""
+    from pathlib import Path
+
+    for option, value, kind in (("-o", args.output, "file"), ("--csv", args.csv, "file"),
+                                ("--map", args.map, "file"), ("--png", args.png, "file"),
+                                ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")):
+        if value is None:
+            continue
+        path = Path(value)
+        if kind == "file" and path.is_dir():
+            raise ValueError(f"{option} {value}: is a folder; give a file name")
+        if kind == "folder" and path.exists() and not path.is_dir():
+            raise ValueError(f"{option} {value}: is a file; give a folder")
+        parent = path.parent
+        if not parent.is_dir():
+            raise ValueError(f"{option} {value}: the folder {str(parent)!r} does not exist")
+
+
 def run(args: argparse.Namespace) -> int:
     from rocsafe_dbn.survey.drones import identical_drones, load_drone_file
     from rocsafe_dbn.survey.points_io import read_points_geojson
@@ -108,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.time_limit < float("inf"):  # the solver and its progress bar need an end
         raise ValueError(f"--time-limit must be a positive, finite number of seconds, got "
                          f"{args.time_limit}")
+    check_outputs(args)
     own_depots: tuple = ()
     if args.drone_config:
         config = load_drone_file(args.drone_config)

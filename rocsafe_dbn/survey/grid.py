@@ -37,6 +37,9 @@ from rocsafe_dbn.survey.polygon import CRS, SurveyPolygon
 #: Default cap on the number of waypoints a grid may have.
 DEFAULT_MAX_POINTS = 20_000_000
 
+#: Memory one kept waypoint costs, all arrays of a grid together (local x/y, row/col, lon/lat,
+#: and the chunks' temporaries), for the size check before allocating.
+BYTES_PER_POINT = 64
 #: The candidate lattice may hold at most this many times ``max_points`` candidates
 #: (a thin diagonal polygon keeps few of its bounding box's candidates).
 MAX_CANDIDATES_PER_POINT = 10
@@ -161,6 +164,7 @@ def waypoint_grid(
     dx: float,
     *,
     max_points: int = DEFAULT_MAX_POINTS,
+    max_memory_gib: float = 8.0,
     tolerance_m: float | None = None,
 ) -> WaypointGrid:
     """The uniformly spaced waypoints inside a polygon or on its boundary.
@@ -185,6 +189,9 @@ def waypoint_grid(
         Refuse grids expected to hold more waypoints than this (estimated as
         ``area / (dx * dy)`` before anything is allocated), or whose candidate lattice
         exceeds ``MAX_CANDIDATES_PER_POINT * max_points``.
+    max_memory_gib:
+        Refuse grids whose waypoints would need more memory than this (``BYTES_PER_POINT``
+        per expected waypoint), whatever ``max_points`` allows.
     tolerance_m:
         Points at most this far outside the polygon (metres) count as on its boundary;
         ``None`` (the default) for :func:`boundary_tolerance` ``(dy, dx)``, 0.5 % of the
@@ -242,6 +249,12 @@ def waypoint_grid(
             f"the grid would have about {expected:.4g} points ({rows_f:.0f} rows x "
             f"{cols_f:.0f} columns of candidates), more than max_points={max_points}; "
             "use a larger spacing or raise max_points"
+        )
+    if expected * BYTES_PER_POINT > max_memory_gib * 2**30:
+        raise ValueError(
+            f"the grid would have about {expected:.4g} points, about "
+            f"{expected * BYTES_PER_POINT / 2**30:.3g} GiB, more than max_memory_gib="
+            f"{max_memory_gib:g}; use a larger spacing or raise the memory limit (--max-memory)"
         )
     if candidates_f > MAX_CANDIDATES_PER_POINT * max_points:
         raise ValueError(

@@ -81,6 +81,19 @@ CASES = [
          files={"adir": None}),
     Case("plan --drone-config a directory", ["plan", "p.geojson", "--drone-config", "adir"], 2,
          ("adir", "directory"), files={"adir": None, "p.geojson": planar_points()}),
+    # A 1.1e9-point grid with the point limit raised: the memory estimate refuses it at once
+    # (100 m x 100 m at 3 mm: (100 / 0.003)^2 = 1.1e9 points, about 66 GiB at 64 bytes each).
+    Case("grid of a billion points", ["grid", "sq.geojson", "--planar", "--spacing", "0.003",
+                                      "0.003", "--max-points", "2000000000"], 2,
+         ("GiB", "--max-memory"), files={"sq.geojson": SQUARE}, timeout=60.0),
+    # An unusable output found only after planning used to leave the earlier outputs behind.
+    Case("plan --png a directory after -o", ["plan", "p.geojson", "--drones", "1", "-o",
+                                              "routes.geojson", "--png", "adir"], 2,
+         ("--png", "folder"), files={"adir": None, "p.geojson": planar_points()},
+         absent=("routes.geojson",)),
+    Case("plan --qgc in a missing folder", ["plan", "p.geojson", "--drones", "1", "--qgc",
+                                             "no/such/dir"], 2, ("--qgc", "does not exist"),
+         files={"p.geojson": planar_points()}),
     Case("grid -o a directory", ["grid", "sq.geojson", "--planar", "--spacing", "20", "20",
                                   "-o", "adir"], 2, ("adir", "directory"),
          files={"adir": None, "sq.geojson": SQUARE}),
