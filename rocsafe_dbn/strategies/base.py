@@ -19,14 +19,16 @@ belief, so a given seed and batch layout always reproduce the same stream.
 
 from __future__ import annotations
 
-from typing import Protocol
+import abc
+from dataclasses import dataclass
+from typing import ClassVar, Protocol
 
 import numpy as np
 
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.strategies.names import StrategyName
 
-__all__ = ["Strategy", "StrategyName", "check_batch", "check_real", "empty_memory"]
+__all__ = ["BatchStrategy", "Strategy", "StrategyName", "check_batch", "check_real", "empty_memory"]
 
 
 class Strategy(Protocol):
@@ -138,3 +140,31 @@ def check_real(
     if high is not None and x > high:
         raise ValueError(f"{name} must be <= {high}, got {value!r}")
     return x
+
+
+@dataclass(frozen=True, eq=False)
+class BatchStrategy(abc.ABC):
+    """What every strategy of this package shares: the grid, the protocol's shape checks, and
+    no memory unless it says otherwise. A strategy implements :meth:`choose` on the cells' part
+    of the belief, ``(R, A, n)`` (``absent`` is never a cell to move to)."""
+
+    grid: Grid
+    name: ClassVar[StrategyName]
+
+    def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return empty_memory(positions)
+
+    def select(
+        self,
+        belief: np.ndarray,
+        positions: np.ndarray,
+        memory: np.ndarray,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        check_batch(self.grid, belief, positions, memory)
+        return self.choose(belief[..., : self.grid.n_cells], positions, memory, rng)
+
+    @abc.abstractmethod
+    def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """The next cell ``(R, A)`` of every agent and the memory for the next call."""

@@ -7,8 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.strategies.base import StrategyName, check_batch, check_real, empty_memory
+from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName, check_real
 from rocsafe_dbn.strategies.greedy import pairwise_distances
 from rocsafe_dbn.strategies.ties import CandidateTable
 
@@ -16,7 +15,7 @@ __all__ = ["CostWeightedStrategy"]
 
 
 @dataclass(frozen=True, eq=False)
-class CostWeightedStrategy:
+class CostWeightedStrategy(BatchStrategy):
     """The cell with the highest belief per unit cost of looking there.
 
     Score of cell ``i`` for an agent at cell ``a``::
@@ -60,7 +59,6 @@ class CostWeightedStrategy:
         Cost per cell unit flown, ``>= 0``.
     """
 
-    grid: Grid
     look_cost: float = 1.0
     travel_cost: float = 0.1
     name: ClassVar[StrategyName] = StrategyName.COST_WEIGHTED
@@ -81,16 +79,7 @@ class CostWeightedStrategy:
         object.__setattr__(self, "candidates", table)
         object.__setattr__(self, "_inverse_costs", inverse_costs)
 
-    def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return empty_memory(positions)
-
-    def select(
-        self,
-        belief: np.ndarray,
-        positions: np.ndarray,
-        memory: np.ndarray,
-        rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        check_batch(self.grid, belief, positions, memory)
-        scores = belief[..., : self.grid.n_cells] * self._inverse_costs[positions]  # (R, A, n)
+    def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        scores = cells_belief * self._inverse_costs[positions]  # (R, A, n)
         return self.candidates.choose(scores, positions, rng), memory

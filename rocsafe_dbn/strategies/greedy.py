@@ -8,7 +8,7 @@ from typing import ClassVar
 import numpy as np
 
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.strategies.base import StrategyName, check_batch, check_real, empty_memory
+from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName, check_real
 from rocsafe_dbn.strategies.ties import CandidateTable
 
 __all__ = ["EpsilonGreedyStrategy", "SaccadicStrategy", "pairwise_distances"]
@@ -24,7 +24,7 @@ def pairwise_distances(grid: Grid) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class SaccadicStrategy:
+class SaccadicStrategy(BatchStrategy):
     """The most probable cell of the whole grid, the agent's own cell included.
 
     Including the own cell means a positive reading (which raises the belief of the cell just
@@ -33,7 +33,6 @@ class SaccadicStrategy:
     call. Memory: none.
     """
 
-    grid: Grid
     name: ClassVar[StrategyName] = StrategyName.SACCADIC
     candidates: CandidateTable = field(init=False, repr=False)
 
@@ -42,23 +41,14 @@ class SaccadicStrategy:
         table = CandidateTable.build(d, np.ones(d.shape, dtype=bool))
         object.__setattr__(self, "candidates", table)
 
-    def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return empty_memory(positions)
-
-    def select(
-        self,
-        belief: np.ndarray,
-        positions: np.ndarray,
-        memory: np.ndarray,
-        rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        check_batch(self.grid, belief, positions, memory)
-        cells = self.candidates.choose(belief[..., : self.grid.n_cells], positions, rng)
+    def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        cells = self.candidates.choose(cells_belief, positions, rng)
         return cells, memory
 
 
 @dataclass(frozen=True, eq=False)
-class EpsilonGreedyStrategy:
+class EpsilonGreedyStrategy(BatchStrategy):
     """The most probable neighbour with probability ``1 - epsilon``, else a random neighbour.
 
     The neighbourhood of cell ``c`` is every *other* cell within Euclidean distance ``radius``
@@ -82,7 +72,6 @@ class EpsilonGreedyStrategy:
         Neighbourhood radius in cell units, ``> 0`` (``inf``: every other cell).
     """
 
-    grid: Grid
     epsilon: float = 0.2
     radius: float = 4.0
     name: ClassVar[StrategyName] = StrategyName.EPSILON_GREEDY
@@ -108,21 +97,12 @@ class EpsilonGreedyStrategy:
         c = self.grid.index(cell)
         return np.sort(self.candidates.cells[c, : self.candidates.counts[c]])
 
-    def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return empty_memory(positions)
-
-    def select(
-        self,
-        belief: np.ndarray,
-        positions: np.ndarray,
-        memory: np.ndarray,
-        rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        check_batch(self.grid, belief, positions, memory)
+    def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         table = self.candidates
         explore = rng.random(positions.shape) < self.epsilon
         u_explore = rng.random(positions.shape)
-        scores = belief[..., : self.grid.n_cells] + self._penalty[positions]
+        scores = cells_belief + self._penalty[positions]
         greedy = table.choose(scores, positions, rng)
         count = table.counts[positions]
         # Real candidates come first in every row, so a uniform one is at floor(u * count).

@@ -7,14 +7,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.strategies.base import StrategyName, check_batch
+from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName
 
 __all__ = ["SweepStrategy"]
 
 
 @dataclass(frozen=True, eq=False)
-class SweepStrategy:
+class SweepStrategy(BatchStrategy):
     """Walk a coverage path over all cells forwards, then backwards, then forwards again, ...
 
     The path ``p_0 .. p_{n-1}`` is a permutation of the cells; by default the survey planner's
@@ -41,7 +40,6 @@ class SweepStrategy:
         Optional explicit path, a permutation of ``0 .. n-1``. ``None``: the survey planner's.
     """
 
-    grid: Grid
     path: np.ndarray | None = None
     name: ClassVar[StrategyName] = StrategyName.SWEEP
     cycle: np.ndarray = field(init=False, repr=False)
@@ -90,14 +88,8 @@ class SweepStrategy:
         start = self._join[positions[:, :1]]  # (R, 1): agent 0's join index anchors the team
         return ((start + offsets) % self.period)[..., None]
 
-    def select(
-        self,
-        belief: np.ndarray,
-        positions: np.ndarray,
-        memory: np.ndarray,
-        rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        check_batch(self.grid, belief, positions, memory)
+    def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         if memory.shape[-1] != 1:
             raise ValueError(f"sweep memory must have shape (R, A, 1), got {memory.shape}")
         index = memory[..., 0] % self.period

@@ -7,14 +7,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.strategies.base import StrategyName, check_batch, empty_memory
+from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName
 
 __all__ = ["RandomStrategy"]
 
 
 @dataclass(frozen=True, eq=False)
-class RandomStrategy:
+class RandomStrategy(BatchStrategy):
     """A cell uniformly at random from all ``n`` cells, the agent's own cell included.
 
     The baseline of the source's experiments: it ignores the belief entirely. Draws ``(R, A)``
@@ -32,20 +31,10 @@ class RandomStrategy:
     (1, 1)
     """
 
-    grid: Grid
     name: ClassVar[StrategyName] = StrategyName.RANDOM
 
-    def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return empty_memory(positions)
-
-    def select(
-        self,
-        belief: np.ndarray,
-        positions: np.ndarray,
-        memory: np.ndarray,
-        rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        check_batch(self.grid, belief, positions, memory)
+    def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
+               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         n = self.grid.n_cells
         # The minimum guards u * n rounding up to n for u just below 1.
         cells = np.minimum((rng.random(positions.shape) * n).astype(np.int64), n - 1)
