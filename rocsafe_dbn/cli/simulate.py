@@ -32,6 +32,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-store", action="store_true", help="keep nothing on disk")
     parser.add_argument("--workers", type=int, default=1, help="local worker processes")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    parser.add_argument("--log-readings", metavar="LOG.csv",
+                        help="also write the readings of --log-runs searches of the first strategy "
+                             "(the one-run reference loop, seeded by [run] seed) as a logged-search "
+                             "CSV (run, step, cell, reading), the input of `rocsafe-dbn fit`")
+    parser.add_argument("--log-runs", type=int, default=100, metavar="N",
+                        help="searches written by --log-readings (default 100)")
     add_limit_options(parser)
     parser.set_defaults(func=run)
 
@@ -48,6 +54,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--runs must be a positive integer, got {args.runs}")
     if args.seed is not None and args.seed < 0:
         raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.log_runs < 1:
+        raise ValueError(f"--log-runs must be a positive integer, got {args.log_runs}")
+    if args.log_readings is not None:
+        log_path = Path(args.log_readings)
+        if log_path.is_dir() or not log_path.parent.is_dir():
+            raise ValueError(f"--log-readings {args.log_readings}: give a file in an existing folder")
     if args.config:
         config = load_config(args.config)
     else:
@@ -70,11 +82,38 @@ def run(args: argparse.Namespace) -> int:
     if out is not None and not args.no_plots:
         figures = write_figures(result, out / config.fingerprint() / "figures")
     if args.json:
+        if args.log_readings is not None:
+            write_reading_log(config, Path(args.log_readings), args.log_runs)
         print(json.dumps({"results": [s.to_json() for s in result.summaries]}, indent=2))
         return 0
+    if args.log_readings is not None:
+        write_reading_log(config, Path(args.log_readings), args.log_runs)
     print(text_table(result))
     if result.loaded_blocks:
         print(f"\n(resumed: {result.loaded_blocks} block(s) loaded from {out})", file=sys.stderr)
     if figures:
         print(f"\nfigures: {figures[0].parent}")
     return 0
+
+
+def write_reading_log(config, path: Path, runs: int) -> None:
+    """``runs`` searches of the configuration's first strategy by the one-run reference loop
+    (worlds sampled from the declared world model, starts uniform), written as a logged search."""
+    import numpy as np
+
+    from rocsafe_dbn.learning.data import write_search_log
+    from rocsafe_dbn.simulation.agent import agent_from_config, search_once, world_from_config
+
+    if config.n_agents != 1:
+        raise ValueError("--log-readings logs one-agent searches; the configuration has "
+                         f"{config.n_agents} agents")
+    world = world_from_config(config)
+    agent = agent_from_config(config, config.search.strategy[0])
+    rng = np.random.default_rng(np.random.SeedSequence(config.run.seed, spawn_key=(7, 7)))
+    rows = []
+    for run in range(runs):
+        result = search_once(world, agent, int(rng.integers(world.grid.n_cells)), rng,
+                             max_steps=config.run.max_steps)
+        rows += [(run, step + 1, int(cell), int(value))
+                 for step, (cell, value) in enumerate(zip(result.cells, result.readings))]
+    write_search_log(path, rows)

@@ -70,3 +70,38 @@ def test_fit_refuses_bad_input(files, capsys):
     assert main(["fit", str(model_path), str(log_path), "--learn", "SensorReading", "-o", out,
                  "--max-iterations", "0"]) == 2
     assert "--max-iterations must be a positive integer, got 0" in capsys.readouterr().err
+
+
+def test_simulate_logs_readings_that_fit_learns_from(tmp_path, capsys):
+    """The simulator writes a logged search, and `fit` learns the true sensor from it.
+
+    The log's structure is checked directly (steps 1..T per run, cells on the grid, binary
+    readings); its content by what EM recovers: the world reads with fpr 0.2, fnr 0.15, the
+    model file starts EM from 0.35 / 0.35, and 400 searches on 3 x 3 pin the rates to a few
+    hundredths (the EM tests give the standard errors of such fits)."""
+    import csv
+
+    from rocsafe_dbn.cli.main import main
+    from rocsafe_dbn.models import search_model
+
+    config = tmp_path / "c.toml"
+    config.write_text("[grid]\nrows = 3\ncols = 3\n[model]\np_present = 0.8\n"
+                      '[search]\nstrategy = "saccadic"\n[run]\nruns = 20\nblock_size = 20\n')
+    log = tmp_path / "log.csv"
+    assert main(["simulate", str(config), "--no-store", "--json", "--log-readings", str(log),
+                 "--log-runs", "400"]) == 0
+    rows = list(csv.DictReader(log.open()))
+    runs = {}
+    for row in rows:
+        runs.setdefault(int(row["run"]), []).append(int(row["step"]))
+        assert 0 <= int(row["cell"]) < 9 and row["reading"] in ("0", "1")
+    assert sorted(runs) == list(range(400))
+    assert all(steps == list(range(1, len(steps) + 1)) for steps in runs.values())
+    search_model(3, 3, 0.35, 0.35, p_present=0.8).save(tmp_path / "model.json")
+    capsys.readouterr()
+    assert main(["fit", str(tmp_path / "model.json"), str(log), "--learn", "SensorReading",
+                 "-o", str(tmp_path / "fitted.json")]) == 0
+    from rocsafe_dbn.models import TwoTBN
+
+    fitted = TwoTBN.load(tmp_path / "fitted.json").transition_cpd("SensorReading")
+    assert abs(fitted.fpr - 0.2) < 0.04 and abs(fitted.fnr - 0.15) < 0.06
