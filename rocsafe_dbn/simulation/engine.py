@@ -211,7 +211,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     if models.filter is FilterKind.GRID:
         beliefs = GridBeliefs(prior, models.agent_sensors())
         world_sensor = models.world_sensors()[0]
-        if (compiled and A == 1 and observer is None and models.static_world
+        if (compiled and A == 1 and observer is None and models.plain_world
                 and isinstance(world_sensor, BinarySensorCPD)
                 and team.strategies[0] in COMPILED_STRATEGIES):
             return _compiled_block(config, grid, groups[0][0], world_sensor, sprt, beliefs,
@@ -417,10 +417,11 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
 
     The kernel restates the built-in static world (targets that stay put, each drone at the
     cell it was sent to, a binary detector per drone whose reading depends on whether a target
-    is in that cell): a world from a file is left to the vectorised loop.
+    is in that cell, :attr:`SearchModels.plain_world`); any other world is left to the
+    vectorised loop.
     """
     world = models.world
-    if (config.world.file is not None or not models.static_world or world.layout is None
+    if (not models.plain_world or world.layout is None
             or not all(s in COMPILED_STRATEGIES for s in team.strategies)):
         return None
     readings = world.layout.readings

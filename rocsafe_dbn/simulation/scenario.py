@@ -15,8 +15,9 @@ from rocsafe_dbn.inference.choice import FilterKind, filter_kind
 from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.inference.sampling import ForwardSampler
 from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_model
-from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
+from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
 from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.models.variables import previous
 from rocsafe_dbn.simulation.config import ExperimentConfig, FilterChoice, Motion
 from rocsafe_dbn.simulation.team import Team, config_grid
 
@@ -59,6 +60,31 @@ class SearchModels:
         assert self.world.hypothesis is not None
         return all(isinstance(self.world.transition_cpd(t), StaticCPD)
                    for t in self.world.hypothesis.variables)
+
+    @property
+    def plain_world(self) -> bool:
+        """Whether the world is the source's own: static targets, each drone exactly on the cell
+        it was sent to, and a binary detector per drone reading that cell (what the compiled
+        kernels restate; any other world runs on the vectorised loop)."""
+        world, layout = self.world, self.world.layout
+        assert layout is not None and world.hypothesis is not None
+        if not self.static_world:
+            return False
+        n = self.grid.n_cells
+        for action, location, reading in zip(layout.actions, layout.locations, layout.readings):
+            move = world.transition_cpd(location)
+            if not (isinstance(move, SwitchCPD) and move.parents == (action, previous(location))
+                    and all(src == -1 for src in move.sources[:n])
+                    and list(move.constants[:n]) == list(range(n))):
+                return False
+            sensor = world.transition_cpd(reading)
+            if not (isinstance(sensor, BinarySensorCPD) and sensor.location == location
+                    and sensor.targets == world.hypothesis.variables
+                    and list(sensor.match) == list(range(n))):
+                return False
+        readings = set(layout.readings)
+        return all(cpd.deterministic for cpd in world.transition
+                   if cpd.variable not in readings and cpd.variable not in world.hypothesis.variables)
 
     def agent_sensors(self) -> tuple[BinarySensorCPD | None, ...]:
         """Each agent's reading CPD if it is the binary detector of its target, else None."""

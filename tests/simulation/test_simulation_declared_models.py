@@ -262,3 +262,23 @@ def test_the_simulate_command_searches_a_moving_target(tmp_path):
     rows = json.loads(done.stdout)["results"]
     assert [r["strategy"] for r in rows] == ["random", "sweep", "saccadic"]
     assert all(r["runs"] == 40 and r["mean_ttd"] >= 1 for r in rows)
+
+
+def test_only_the_plain_world_runs_on_the_compiled_kernels(tmp_path):
+    """A drone that lands next door reads the cell it is over: such a world is not the one the
+    compiled kernels restate, so it runs on the vectorised loop, whose results it must equal."""
+    from rocsafe_dbn.models import noisy_position_model
+
+    grid = Grid.lattice(3, 3)
+    noisy_position_model(grid, BinarySensor(0.2, 0.15), slip=0.5).save(tmp_path / "noisy.json")
+    world_model(grid, [BinarySensor(0.2, 0.15)]).save(tmp_path / "plain.json")
+    world_model(grid, [BinarySensor(0.2, 0.15)] * 2).save(tmp_path / "plain2.json")
+    for name, agents, plain in (("noisy.json", 1, False), ("plain.json", 1, True),
+                                ("plain2.json", 2, True)):
+        config = config_from_dict({"world": {"file": name},
+                                   "search": {"strategy": "saccadic", "agents": agents},
+                                   "grid": {"rows": 3, "cols": 3}}, base=tmp_path)
+        team = teams(config)[0]
+        assert search_models(config, team).plain_world is plain
+        assert_same_block(run_block(config, team, 0, 120),
+                          run_block(config, team, 0, 120, compiled=False))
