@@ -91,7 +91,7 @@ def _recompute(w, offset, total, error, r, n):
     error[r] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
     """BatchGridFilter.update for one row: O(1) unless the running total needs renewing
     (then the row is rebased and ``True`` returned).
@@ -103,7 +103,7 @@ def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
     return _apply(w, offset, total, error, r, cell, log_miss[v], delta[v], ratio[v], n)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # per reading: no call overhead
 def _apply(w, offset, total, error, r, cell, lm, step, factor, n):
     """:func:`_update` given the reading's terms as scalars (``log_miss``, ``delta`` and
     ``ratio`` at the reading): the team kernel indexes them per reader without array views."""
