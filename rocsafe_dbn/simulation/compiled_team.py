@@ -2,7 +2,7 @@
 
 This is the toolkit's own kernel, a restatement of the vectorised loop of
 :func:`~rocsafe_dbn.simulation.engine.run_block` for a team of ``A >= 2`` agents with binary
-detectors searching a static world (SPEC sections 5-8): mixed strategies, heterogeneous sensors
+detectors searching a static world (docs/concepts/several.md): mixed strategies, heterogeneous sensors
 (each agent's own model rates and true rates), perfect or inverse-distance communication. Per
 step it draws the same variates from the same :class:`numpy.random.Generator` in the same order
 as the vectorised loop:

@@ -126,7 +126,7 @@ def test_the_team_kernel_agrees_on_every_variant(team: str, variant: str, kernel
 
 
 def test_the_team_kernel_agrees_on_the_default_grid(kernel_calls):
-    # SPEC section 9's 10 x 10 grid with the multi-agent study's teams.
+    # The default experiment's 10 x 10 grid with the multi-agent study's teams.
     for strategy in ("saccadic", "random"):
         config = config_from_dict({"search": {"strategy": strategy, "agents": 3},
                                    "run": {"runs": 200, "block_size": 200, "seed": 5}})
