@@ -8,6 +8,7 @@ a sensor's rates are those of its CPD, the target's motion that of its transitio
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -101,12 +102,14 @@ class SearchModels:
         return tuple(self.world.transition_cpd(r) for r in self.world.layout.readings)
 
 
-_CACHE: dict[tuple[ExperimentConfig, str], SearchModels] = {}
+_CACHE: dict[tuple[ExperimentConfig, str, tuple[float, ...]], SearchModels] = {}
 
 
 def search_models(config: ExperimentConfig, team: Team) -> SearchModels:
-    """The declared world and agent models of ``config`` for ``team`` (built once per process)."""
-    key = (config, team.label)
+    """The declared world and agent models of ``config`` for ``team`` (built once per process,
+    and again whenever a model file the configuration names has changed on disk)."""
+    files = tuple(Path(f).stat().st_mtime_ns for f in (config.world.file, config.model.file) if f)
+    key = (config, team.label, files)
     if key not in _CACHE:
         if len(_CACHE) > 16:
             _CACHE.clear()

@@ -282,3 +282,20 @@ def test_only_the_plain_world_runs_on_the_compiled_kernels(tmp_path):
         assert search_models(config, team).plain_world is plain
         assert_same_block(run_block(config, team, 0, 120),
                           run_block(config, team, 0, 120, compiled=False))
+
+
+def test_a_model_file_changed_between_runs_is_read_again(tmp_path):
+    """In a notebook a user saves a model, runs, changes the file and runs again: the second run
+    must search with the new file (the models are cached per process, keyed on the files too)."""
+    import os
+
+    grid = Grid.lattice(3, 3)
+    path = tmp_path / "agent.json"
+    grid_search_model(grid, [BinarySensor(0.2, 0.15)], 0.5).save(path)
+    config = config_from_dict({"model": {"file": "agent.json"}, "search": {"strategy": "saccadic"},
+                               "grid": {"rows": 3, "cols": 3}}, base=tmp_path)
+    first = search_models(config, teams(config)[0])
+    grid_search_model(grid, [BinarySensor(0.05, 0.02)], 0.5).save(path)
+    os.utime(path, ns=(1, os.stat(path).st_mtime_ns + 10**9))  # a later time, whatever the clock
+    second = search_models(config, teams(config)[0])
+    assert first.agent_sensors()[0].fpr == 0.2 and second.agent_sensors()[0].fpr == 0.05
