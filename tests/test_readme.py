@@ -11,6 +11,6 @@ def test_the_readme_python_examples_run():
     assert len(blocks) >= 3
     namespace: dict = {}
     for block in blocks:
-        exec(compile(block, str(README), "exec"), namespace)  # noqa: S102 - our own README
+        exec(compile(block, str(README), "exec"), namespace)  # our own README
     # The fast path and the exact filter agree on the example's reading.
     assert abs(namespace["fast"].p_present - namespace["exact"].p_present) < 1e-12

@@ -54,7 +54,7 @@ from rocsafe_dbn.models import (
 from rocsafe_dbn.models.sensors import SensorRates
 from rocsafe_dbn.models.variables import Role
 from rocsafe_dbn.simulation.config import ExperimentConfig
-from rocsafe_dbn.simulation.scenario import search_models
+from rocsafe_dbn.simulation.scenario import search_models, target_motion
 from rocsafe_dbn.simulation.team import build_strategy, teams
 from rocsafe_dbn.sprt import SPRT, Decision, Statistic
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, select_one
@@ -336,22 +336,19 @@ def agent_from_config(
     experimenter's prior knowledge, not something the agent observes).
     """
     name = StrategyName(strategy)
-    team = next((t for t in teams(config.with_strategies([name.value]))), None)
-    assert team is not None
-    models = search_models(config.with_strategies([name.value]), team)
+    single = config.with_strategies([name.value])
+    team = teams(single)[0]
+    models = search_models(single, team)
     model = models.agents[0]
     grid = models.grid
     if config.model.prior is PriorShape.GAUSSIAN:
         if world is None or not world.targets:
             raise ValueError("a gaussian prior is centred on the world's first target: pass a world with one")
         row, col = grid.coordinates[world.targets[0]]
-        motion = None
-        if config.model.motion.value == "random_walk":
-            motion = RandomWalk(config.model.stay, config.model.connectivity)
         model = grid_search_model(
             grid, [team.sensors[0]], config.model.p_present, PriorShape.GAUSSIAN,
             prior_mean=(float(row), float(col)), prior_variance=config.model.prior_variance,
-            motion=motion)
+            motion=target_motion(config.model))
     return Agent(
         model=model,
         strategy=build_strategy(name, grid, config),

@@ -19,7 +19,13 @@ from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_mode
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import previous
-from rocsafe_dbn.simulation.config import ExperimentConfig, FilterChoice, Motion
+from rocsafe_dbn.simulation.config import (
+    ExperimentConfig,
+    FilterChoice,
+    ModelConfig,
+    Motion,
+    WorldConfig,
+)
 from rocsafe_dbn.simulation.team import Team, config_grid
 
 
@@ -117,10 +123,11 @@ def search_models(config: ExperimentConfig, team: Team) -> SearchModels:
     return _CACHE[key]
 
 
-def _motion(section: object) -> RandomWalk | None:
-    if section.motion is Motion.STATIC:  # type: ignore[attr-defined]
+def target_motion(section: WorldConfig | ModelConfig) -> RandomWalk | None:
+    """The target's motion a ``[world]`` or ``[model]`` section declares (None: static)."""
+    if section.motion is Motion.STATIC:
         return None
-    return RandomWalk(section.stay, section.connectivity)  # type: ignore[attr-defined]
+    return RandomWalk(section.stay, section.connectivity)
 
 
 def _build(config: ExperimentConfig, team: Team) -> SearchModels:
@@ -140,13 +147,13 @@ def _build(config: ExperimentConfig, team: Team) -> SearchModels:
                 # The prior's spatial shape is applied per run by the engine (a Gaussian is
                 # centred on each run's target); the model carries p_present over a uniform shape.
                 built[sensor] = grid_search_model(grid, [sensor], config.model.p_present,
-                                                  motion=_motion(config.model))
+                                                  motion=target_motion(config.model))
         agents = tuple(built[s] for s in team.sensors)
     if config.world.file is not None:
         world = _load_search_model("world", config.world.file, agents=team.size)
     else:
         world = world_model(grid, team.true_sensors, config.search.targets,
-                            motion=_motion(config.world))
+                            motion=target_motion(config.world))
     assert world.layout is not None
     if not _same_cells(world.layout.grid, grid):
         raise ValueError(f"[world] and [model] are on different grids ({world.layout.grid.n_cells} "
