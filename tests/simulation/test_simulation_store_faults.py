@@ -142,14 +142,19 @@ def cli(*args: str, cwd: Path, **kwargs) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
 
+# Slow enough that the run is still going when the signal arrives: the compiled kernel would
+# finish every block within a second of the first (and a signal to an exiting interpreter
+# kills it without a word), so the agents run the exact filter on the vectorised loop.
 SLOW = """
 [grid]
 rows = 12
 cols = 12
+[model]
+filter = "exact"
 [search]
 strategy = "random"
 [run]
-runs = 3000
+runs = 1000
 block_size = 100
 seed = 3
 """
@@ -164,16 +169,17 @@ def test_sigint_during_a_two_worker_run_stops_promptly_and_resumes(tmp_path):
         assert process.poll() is None, process.communicate()
         assert time.monotonic() < deadline, "no block was stored"
         time.sleep(0.2)
+    assert process.poll() is None, "the run ended before it could be interrupted"
     process.send_signal(signal.SIGINT)
     try:
-        out, err = process.communicate(timeout=20)  # seconds, not the ~30 blocks left
+        out, err = process.communicate(timeout=20)  # seconds, not the ~9 blocks left
     except subprocess.TimeoutExpired:
         process.kill()
         raise
     assert process.returncode == 130, err
     assert "Traceback" not in err and "again to resume" in err
     kept = list(tmp_path.glob("store/*/random/*.npz"))
-    assert 0 < len(kept) < 30
+    assert 0 < len(kept) < 10
     assert not list(tmp_path.rglob("*.tmp"))
     rerun = cli(*args, cwd=tmp_path)
     out, err = rerun.communicate(timeout=300)
