@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from records import assert_same_block
 
 from rocsafe_dbn.inference import BatchGridFilter
 from rocsafe_dbn.inference.grid import reading_log_terms
@@ -62,17 +63,6 @@ def kernel_calls(monkeypatch):
 
     monkeypatch.setattr(compiled_engine, "run_single_agent", spy)
     return calls
-
-
-def assert_same_block(compiled, vectorised) -> None:
-    for key, expected in vectorised.arrays().items():
-        actual = compiled.arrays()[key]
-        assert actual.shape == expected.shape, key
-        if expected.dtype.kind == "f":
-            np.testing.assert_array_equal(np.isnan(actual), np.isnan(expected), err_msg=key)
-            np.testing.assert_allclose(actual, expected, rtol=1e-9, atol=1e-12, err_msg=key)
-        else:
-            np.testing.assert_array_equal(actual, expected, err_msg=key)
 
 
 @pytest.mark.parametrize("strategy", STRATEGIES)

@@ -9,8 +9,8 @@ normalised beliefs.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
+from records import assert_same_block
 
 from rocsafe_dbn.simulation import compiled_team, config_from_dict, run_block, teams
 
@@ -72,17 +72,6 @@ def kernel_calls(monkeypatch):
 
     monkeypatch.setattr(compiled_team, "run_team", spy)
     return calls
-
-
-def assert_same_block(compiled, vectorised) -> None:
-    for key, expected in vectorised.arrays().items():
-        actual = compiled.arrays()[key]
-        assert actual.shape == expected.shape, key
-        if expected.dtype.kind == "f":
-            np.testing.assert_array_equal(np.isnan(actual), np.isnan(expected), err_msg=key)
-            np.testing.assert_allclose(actual, expected, rtol=1e-9, atol=1e-12, err_msg=key)
-        else:
-            np.testing.assert_array_equal(actual, expected, err_msg=key)
 
 
 def make_config(*sections: dict, seed: int = 17):
