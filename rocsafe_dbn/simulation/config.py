@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rocsafe_dbn.choices import CommsModel, FilterChoice, Motion, SensorKind, TargetMethod
 from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.sprt import Statistic
 from rocsafe_dbn.strategies import StrategyName
@@ -25,42 +26,6 @@ from rocsafe_dbn.strategies import StrategyName
 # Version 2: the random strategy draws uniforms (the compiled kernel replays it).
 # Version 3: each run's truth is forward-sampled from the declared world model.
 RANDOM_STREAMS_VERSION = 3
-
-
-class TargetMethod(enum.Enum):
-    """How several targets are searched for (docs/concepts/several.md)."""
-
-    SEQUENTIAL = "sequential"
-    OCCUPANCY = "occupancy"  # independent-cell map with a per-cell SPRT (simulation.occupancy_engine)
-
-
-class SensorKind(enum.Enum):
-    """What the simulated world reads with (docs/concepts/world-model.md)."""
-
-    BINARY = "binary"  # readings are 1 with probability 1 - fnr at a target, fpr elsewhere
-    RADIATION = "radiation"  # Poisson counts of a point source against a threshold ([radiation])
-
-
-class Motion(enum.Enum):
-    """How the target moves between readings."""
-
-    STATIC = "static"  # it stays where it is
-    RANDOM_WALK = "random_walk"  # a lazy random walk: stay with probability `stay`, else a neighbour
-
-
-class FilterChoice(enum.Enum):
-    """Which filter the agents run."""
-
-    AUTO = "auto"  # chosen from the model's structure: the grid fast path where it applies
-    EXACT = "exact"  # the generic exact filter, even where the fast path applies
-    PARTICLE = "particle"  # the particle filter ([model] particles per agent and run)
-
-
-class CommsModel(enum.Enum):
-    """How messages between agents fare (docs/concepts/several.md)."""
-
-    PERFECT = "perfect"  # every message arrives
-    INVERSE_DISTANCE = "inverse_distance"  # P(arrive) = min(1, 1/d) within range, 0 beyond
 
 
 @dataclass(frozen=True)
