@@ -94,6 +94,10 @@ def user_error_message(error: BaseException, args: argparse.Namespace) -> str | 
         byte = error.object[error.start] if error.start < len(error.object) else 0
         return (f"{where} is not UTF-8 text (byte 0x{byte:02x} at position {error.start}); "
                 f"give a TOML, GeoJSON or JSON text file")
+    if isinstance(error, ImportError):
+        from rocsafe_dbn._extras import missing_extra_message
+
+        return missing_extra_message(error)
     if isinstance(error, RecursionError):
         return "an input is nested too deeply to read (thousands of levels); check the file"
     if isinstance(error, ValueError):
