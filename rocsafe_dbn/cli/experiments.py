@@ -5,12 +5,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
 from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "experiments",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            'rocsafe-dbn experiments experiments/search/single_target --runs 200 --out results/experiments',
+        ),
         help="run every experiment configuration under a directory; write tables and figures",
         description="Run each TOML configuration found under PATH (default: experiments/search) "
                     "and write per-experiment Markdown/CSV tables, PNG figures and a combined "

@@ -5,10 +5,20 @@ from __future__ import annotations
 import argparse
 import json
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "fit",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            "rocsafe-dbn simulate --strategy saccadic --runs 50 --no-store --log-readings logs.csv "
+            "--log-runs 50",
+            "python -c \"from rocsafe_dbn.models import search_model; "
+            "search_model(10, 10, fpr=0.3, fnr=0.3).save('model.json')\"   # a model to fit",
+            "rocsafe-dbn fit model.json logs.csv --learn SensorReading -o fitted.json",
+        ),
         help="learn CPDs (e.g. a sensor's fpr/fnr) of a declared model from logged searches",
         description="Read a declared search model (JSON, as written by TwoTBN.save) and a CSV of "
                     "logged searches (run, step, cell, reading[, agent, other observed "

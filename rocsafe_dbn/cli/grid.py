@@ -6,6 +6,8 @@ import argparse
 import math
 from typing import TYPE_CHECKING
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+
 if TYPE_CHECKING:
     from rocsafe_dbn.survey.grid import WaypointGrid
 
@@ -13,6 +15,10 @@ if TYPE_CHECKING:
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "grid",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            'rocsafe-dbn grid experiments/survey/regions/rectangle.geojson --spacing 23 25 -o points.geojson',
+        ),
         help="uniform waypoint grid over a GeoJSON polygon",
         description=(
             "Lay waypoints DY metres apart north-south and DX metres apart east-west over "

@@ -13,6 +13,8 @@ import importlib
 import os
 import sys
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+
 # Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = [
     "rocsafe_dbn.cli.simulate",
@@ -29,11 +31,25 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rocsafe-dbn",
         description="DBN-based search planning for drone teams in hazardous scenes.",
+        formatter_class=HelpFormatter,
+        epilog=examples("rocsafe-dbn simulate --runs 200 --no-plots   # a first experiment",
+                        "rocsafe-dbn COMMAND --help                   # each command's options"),
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module_name in SUBCOMMAND_MODULES:
         importlib.import_module(module_name).register(subparsers)
     return parser
+
+
+def _version() -> str:
+    """The installed distribution's version (its metadata, so never out of step with the build)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rocsafe-dbn")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,6 +7,8 @@ import json
 import re
 import sys
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+
 # A depot farther than this from every waypoint is taken for a typing mistake.
 _DEPOT_MAX_M = 50_000.0
 
@@ -19,6 +21,11 @@ _NEGATIVE_NUMBERS = re.compile(r"^-\d+$|^-\d*\.\d+$|^-[\d.]+\s*,\s*-?[\d.]+$")
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "plan",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            'rocsafe-dbn plan points.geojson --drones 3 --time-limit 10 -o routes.geojson',
+            'rocsafe-dbn plan points.geojson --drone-config experiments/survey/drones.toml --time-limit 10 --qgc missions/',
+        ),
         help="routes for several drones over a waypoints GeoJSON (from `rocsafe-dbn grid`)",
         description=(
             "Partition the waypoints among the drones, minimising the longest route time "
@@ -172,29 +179,36 @@ def run(args: argparse.Namespace) -> int:
 
     from rocsafe_dbn.survey import route_export
 
+    written: list[str] = []  # every file, named once it is whole
     if args.output:
         route_export.write_routes_geojson(args.output, plan, problem, grid)
+        written.append(f"{args.output} (routes, GeoJSON)")
     if args.csv:
         route_export.write_routes_csv(args.csv, plan, problem, grid)
+        written.append(f"{args.csv} (routes, CSV)")
     if args.qgc:
-        route_export.write_qgc_plans(
+        written += [f"{path} (QGroundControl mission)" for path in route_export.write_qgc_plans(
             args.qgc, plan, problem, grid, altitude_m=args.altitude, home_altitude_m=args.home_altitude
-        )
+        )]
     if args.wpl:
-        route_export.write_wpl_files(
+        written += [f"{path} (MAVLink waypoints)" for path in route_export.write_wpl_files(
             args.wpl, plan, problem, grid, altitude_m=args.altitude, home_altitude_m=args.home_altitude
-        )
+        )]
     if args.map or args.png:
         from rocsafe_dbn.survey import maps
 
         if args.map:
             maps.write_plan_html(args.map, plan, problem, grid, polygon)
+            written.append(f"{args.map} (map, HTML)")
         if args.png:
             maps.write_plan_png(args.png, plan, problem, grid, polygon)
+            written.append(f"{args.png} (map, PNG)")
 
     if args.json:
         json.dump(plan.to_dict(), sys.stdout)
         sys.stdout.write("\n")
+        for line in written:  # stdout holds the JSON alone
+            print(f"wrote {line}", file=sys.stderr)
         return 0
     print(f"{problem.n} waypoints, {problem.k} drone(s), method {plan.method.value} ({plan.backend})")
     print(f"{'drone':>5} {'waypoints':>9} {'sorties':>7} {'length m':>10} {'time s':>9}")
@@ -202,4 +216,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{r.drone:>5} {len(r.waypoints):>9} {len(r.sorties):>7} {r.length_m:>10.1f} {r.time_s:>9.1f}")
     print(f"longest route {plan.longest_time_s:.1f} s; lower bound {plan.lower_bound_time_s:.1f} s "
           f"({plan.ratio_to_bound:.3f}x); even split of one drone's route {plan.even_split_time_s:.1f} s")
+    for line in written:
+        print(f"wrote {line}")
     return 0

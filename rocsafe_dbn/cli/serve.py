@@ -5,10 +5,16 @@ from __future__ import annotations
 import argparse
 import sys
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "serve",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            'rocsafe-dbn serve --open                 # then the page at http://localhost:8765/',
+        ),
         help="the mission designer: draw the scene, grid it, plan routes, search, export (web app)",
         description=(
             "Start a local web server with the mission-designer page and its JSON API "

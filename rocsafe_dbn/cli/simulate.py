@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
 from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
 from rocsafe_dbn.strategies import StrategyName
 
@@ -16,6 +17,11 @@ DEFAULT_STRATEGIES = [s.value for s in StrategyName]
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "simulate",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            'rocsafe-dbn simulate --runs 200 --no-plots       # the default experiment, fewer runs',
+            'rocsafe-dbn simulate experiments/variants/moving_target_known.toml --runs 300 --json',
+        ),
         help="run Monte Carlo searches and report time to decision and error rates",
         description="Run N simulated searches per strategy. Without CONFIG, the built-in default "
                     "experiment (10 x 10 grid, fpr 0.2, fnr 0.15, 5000 runs) "

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
 from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
 
 if TYPE_CHECKING:
@@ -17,6 +18,11 @@ if TYPE_CHECKING:
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "study",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            'rocsafe-dbn study experiments/studies/example.toml --workers 2',
+            'rocsafe-dbn study experiments/studies/example.toml --scheduler tcp://HOST:8786   # on Dask',
+        ),
         help="run a parameter study (the Cartesian product of a [sweep]) locally or on Dask",
         description="Run every point of a study file: a simulate configuration plus a [sweep] "
                     "table of dotted paths and lists, e.g. \"model.p_present\" = [0.25, 0.5]. "
@@ -71,10 +77,13 @@ def text_table(result: StudyResult) -> str:
     width = {k: max(len(k), *(len(repr(p.point.values[k])) for p in result.points)) for k in keys}
     header = "".join(f"{k:<{width[k] + 2}}" for k in keys)
     header += f"{'strategy':<16}{'runs':>6}{'mean TTD':>10}{'SD TTD':>9}{'FN rate':>9}{'wrong loc':>10}"
-    lines = [header, "-" * len(header)]
+    units = " " * (sum(width[k] + 2 for k in keys) + 22) + f"{'(steps)':>10}{'(steps)':>9}"
+    lines = [header, units, "-" * len(header)]
     for p in result.points:
         for s in p.experiment.summaries:
             lines.append("".join(f"{p.point.values[k]!r:<{width[k] + 2}}" for k in keys)
                          + f"{s.strategy:<16}{s.runs:>6}{s.mean_ttd:>10.2f}{s.sd_ttd:>9.2f}"
                          f"{s.false_negative_rate:>9.3f}{s.wrong_location_rate:>10.3f}")
+    lines.append("TTD: time to decision, in steps (each drone takes one reading a step); FN rate and "
+                 "wrong loc: fractions of runs")
     return "\n".join(lines)

@@ -22,12 +22,21 @@ def rows(result: ExperimentResult) -> list[dict]:
     return [{k: s.to_json()[k] for k in COLUMNS} for s in result.summaries]
 
 
+# What the columns count, printed under every text table (the Markdown table names the units
+# in its header).
+UNITS_NOTE = ("TTD: time to decision, in steps (each drone takes one reading a step)\n"
+              "FN rate, wrong loc: fractions of runs; distance: the team's total travel a run, "
+              "in cell units")
+
+
 def text_table(result: ExperimentResult) -> str:
     header = f"{'strategy':<28}{'runs':>6}{'mean TTD':>10}{'SD TTD':>9}{'FN rate':>9}{'wrong loc':>10}{'distance':>10}"
-    lines = [header, "-" * len(header)]
+    units = f"{'':<28}{'':>6}{'(steps)':>10}{'(steps)':>9}{'':>9}{'':>10}{'(cells)':>10}"
+    lines = [header, units, "-" * len(header)]
     for s in result.summaries:
         lines.append(f"{s.strategy:<28}{s.runs:>6}{s.mean_ttd:>10.2f}{s.sd_ttd:>9.2f}"
                      f"{s.false_negative_rate:>9.3f}{s.wrong_location_rate:>10.3f}{s.mean_distance:>10.1f}")
+    lines.append(UNITS_NOTE)
     k = result.config.search.target_limit
     if k > 1 or result.config.n_agents > 1:
         for s in result.summaries:
@@ -44,7 +53,8 @@ def markdown_table(result: ExperimentResult, title: str = "") -> str:
     out = io.StringIO()
     if title:
         out.write(f"### {title}\n\n")
-    out.write("| strategy | runs | mean TTD | SD TTD | FN rate | wrong location | mean distance |\n")
+    out.write("| strategy | runs | mean TTD (steps) | SD TTD (steps) | FN rate | wrong location | "
+              "mean distance (cells) |\n")
     out.write("| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n")
     for s in result.summaries:
         out.write(f"| {s.strategy} | {s.runs} | {s.mean_ttd:.2f} | {s.sd_ttd:.2f} | "
