@@ -1,13 +1,16 @@
 site_name: rocsafe-dbn
 site_description: Dynamic Bayesian Network toolkit for planning and running drone searches of hazardous scenes
-repo_url: https://github.com/rocsafe-dbn/rocsafe-dbn
-edit_uri: ""
 strict: true
 exclude_docs: |
   hooks.py
+  diagrams.py
+  sphinx_roles.py
 
+# The site loads nothing from another host: no web fonts (the system's), no repo_url (the theme
+# would ask the GitHub API for the repository's stars), mermaid drawn to SVG by docs/hooks.py.
 theme:
   name: material
+  font: false
   features:
     - navigation.sections
     - navigation.top
@@ -21,17 +24,19 @@ markdown_extensions:
       permalink: true
   - pymdownx.arithmatex:
       generic: true
-  - pymdownx.superfences:
-      custom_fences:
-        - name: mermaid
-          class: mermaid
-          format: !!python/name:pymdownx.superfences.fence_code_format
+  - pymdownx.superfences
   - pymdownx.snippets:
       base_path: ["."]
       check_paths: true
 
 hooks:
   - docs/hooks.py
+
+extra:
+  social:
+    - icon: fontawesome/brands/github
+      link: https://github.com/rocsafe-dbn/rocsafe-dbn
+      name: the source on GitHub
 
 plugins:
   - search
@@ -45,6 +50,8 @@ plugins:
           paths: ["."]
           options:
             docstring_style: numpy
+            extensions:
+              - docs/sphinx_roles.py:SphinxRoles
             show_source: false
             show_root_heading: true
             members_order: source
