@@ -86,16 +86,7 @@ def test_every_page_with_commands_is_collected():
     assert counted["inference.md"] >= 3 and counted["troubleshooting.md"] >= 1
 
 
-# The README is the lead's to edit: until its commands are the fast, shipped forms the docs pages
-# show (moving.toml named in its TOML block, experiments/survey/drones.toml, fewer runs), its
-# case is expected to fail; strict, so that the fixed README turns this mark into a failure to
-# remove.
-README_PENDING = pytest.mark.xfail(strict=True, reason="README commands not yet the runnable forms")
-
-
-@pytest.mark.parametrize("page", [pytest.param(p, marks=README_PENDING) if p.name == "README.md"
-                                  and p.parent == ROOT else p
-                                  for p in PAGES if page_contents(p)[1]],
+@pytest.mark.parametrize("page", [p for p in PAGES if page_contents(p)[1]],
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_page_commands_run_as_written(page, tmp_path):
     files, commands = page_contents(page)
