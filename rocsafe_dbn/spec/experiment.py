@@ -1,0 +1,511 @@
+"""The experiment (``simulate``) specification: the sections of a search configuration file.
+
+Every section is a frozen pydantic dataclass and :class:`ExperimentSpec` holds them; the types
+of :mod:`rocsafe_dbn.spec.types` check each value, :meth:`ExperimentSpec._agree` the
+contradictions between keys. An unknown section or key, a wrong type or a bad value is a
+``ValueError`` naming it (``search.agents must be >= 1, got 0``) and what is allowed. The
+defaults are those of the default experiment (docs/concepts/simulation.md).
+
+To add a key, add one line to its section (a name, a type of :mod:`rocsafe_dbn.spec.types`
+and a default): the checks, the error messages, the JSON Schema and the docs' key table
+follow from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import field
+from pathlib import Path
+from typing import Annotated, Any, ClassVar, Self
+
+from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError, ValidationInfo, model_validator
+from pydantic.dataclasses import dataclass
+from pydantic_core import ErrorDetails
+
+from rocsafe_dbn.choices import CommsModel, FilterChoice, Motion, SensorKind, TargetMethod
+from rocsafe_dbn.models.builders import PriorShape
+from rocsafe_dbn.spec.errors import (
+    TABLE,
+    UNKNOWN,
+    contradiction,
+    first_error,
+    load_toml,
+    type_message,
+    validate,
+)
+from rocsafe_dbn.spec.types import (
+    Cell,
+    Cells,
+    Connectivity,
+    Count,
+    Flag,
+    NonNegativeFinite,
+    NonNegativeInt,
+    OpenProbability,
+    Positive,
+    PositiveFinite,
+    Probability,
+    Seed,
+    Choice,
+    Strategies,
+    Text,
+)
+from rocsafe_dbn.sprt import Statistic
+from rocsafe_dbn.strategies import StrategyName
+
+__all__ = [
+    "MODEL_BUILDER_KEYS",
+    "RANDOM_STREAMS_VERSION",
+    "SECTIONS",
+    "AgentConfig",
+    "CommsConfig",
+    "ExperimentSpec",
+    "GridConfig",
+    "ModelConfig",
+    "RadiationConfig",
+    "RunConfig",
+    "SPRTConfig",
+    "SearchConfig",
+    "SensorConfig",
+    "WorldConfig",
+]
+
+# Version 2: the random strategy draws uniforms (the compiled kernel replays it).
+# Version 3: each run's truth is forward-sampled from the declared world model.
+RANDOM_STREAMS_VERSION = 3
+
+# Unknown keys are refused; attribute docstrings become the JSON Schema's descriptions.
+SECTION = ConfigDict(extra="forbid", use_attribute_docstrings=True)
+
+
+@dataclass(frozen=True, config=SECTION)
+class GridConfig:
+    """The search grid: a ``rows x cols`` lattice, or explicit ``cells`` (``[row, col]`` pairs,
+    for example a surveyed polygon's waypoints), which then replace the lattice."""
+
+    rows: Count = 10
+    """Rows of the lattice."""
+    cols: Count = 10
+    """Columns of the lattice."""
+    cells: Cells | None = None
+    """The search cells as [row, col] pairs (replace the lattice)."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class WorldConfig:
+    """The truth of the simulated runs: by default a static target read with ``[sensor]``'s
+    rates; ``file`` is any declared world model saved with ``TwoTBN.save``."""
+
+    motion: Annotated[Motion, Choice()] = Motion.STATIC
+    """How the true target moves."""
+    stay: Probability = 0.9
+    """Random walk: probability that the target stays put in a step."""
+    connectivity: Connectivity = 4
+    """Random walk: 4 or 8 neighbours."""
+    file: Text | None = None
+    """A declared world model (TwoTBN.save), relative to this file; replaces the keys above."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class SensorConfig:
+    """The true sensor of the simulated world (``fpr``/``fnr`` apply to the binary kind)."""
+
+    kind: Annotated[SensorKind, Choice()] = SensorKind.BINARY
+    """The simulated detector."""
+    fpr: Probability = 0.2
+    """True false-positive rate."""
+    fnr: Probability = 0.15
+    """True false-negative rate."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class RadiationConfig:
+    """The radiation point-source sensor of :mod:`rocsafe_dbn.models.radiation`
+    (used when ``[sensor] kind = "radiation"``); defaults are its ``default_sensor()``."""
+
+    strength: NonNegativeFinite = 0.05
+    """Source strength, uSv/s at 1 m."""
+    background: NonNegativeFinite = 3e-5
+    """Background rate, uSv/s."""
+    altitude_m: PositiveFinite = 10.0
+    """Detector height above the ground, metres."""
+    cell_size_m: PositiveFinite = 10.0
+    """Side of a cell, metres."""
+    integration_s: PositiveFinite = 1.0
+    """Counting time of a reading, seconds."""
+    counts_per_usv: PositiveFinite = 9000.0
+    """Detector counts per uSv."""
+    threshold: NonNegativeFinite = 3e-4
+    """Measured rate (uSv/s) at or above which the reading is 1."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class ModelConfig:
+    """The agents' belief: their sensor model and prior."""
+
+    fpr: OpenProbability = 0.2
+    """Modelled false-positive rate."""
+    fnr: OpenProbability = 0.15
+    """Modelled false-negative rate."""
+    calibrated: Flag = False
+    """True: fpr/fnr are those the true sensor implies (calibration)."""
+    prior: Annotated[PriorShape, Choice()] = PriorShape.UNIFORM
+    """Spatial shape of the prior over the cells."""
+    prior_variance: Positive = 3.0
+    """Gaussian prior: variance in cell units (covariance = variance * I)."""
+    p_present: OpenProbability = 0.5
+    """Prior probability that a target is present."""
+    motion: Annotated[Motion, Choice()] = Motion.STATIC
+    """What the agents assume of the target's motion."""
+    stay: Probability = 0.9
+    """Random walk: modelled probability of staying put."""
+    connectivity: Connectivity = 4
+    """Random walk: 4 or 8 neighbours."""
+    file: Text | None = None
+    """A declared search model (TwoTBN.save) instead of the keys above."""
+    filter: Annotated[FilterChoice, Choice()] = FilterChoice.AUTO
+    """The agents' filter."""
+    particles: Count = 1000
+    """Particles per agent and run, with filter = "particle"."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class SPRTConfig:
+    """Wald's sequential test: error bounds and the statistic tested."""
+
+    alpha: OpenProbability = 0.1
+    """Type-I error bound."""
+    beta: OpenProbability = 0.15
+    """Type-II error bound."""
+    statistic: Annotated[Statistic, Choice()] = Statistic.POSTERIOR
+    """posterior: odds of presence; likelihood: Wald's likelihood ratio."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class SearchConfig:
+    """The team, the targets and the move-selection strategies compared."""
+
+    strategy: Strategies = (StrategyName.RANDOM,)
+    """A strategy, or a list of them (each is run and reported)."""
+    epsilon: Probability = 0.2
+    """epsilon_greedy: probability of a random neighbour."""
+    radius: Positive = 4.0
+    """epsilon_greedy: neighbourhood radius, cells."""
+    look_cost: PositiveFinite = 1.0
+    """cost_weighted: cost of a reading."""
+    travel_cost: NonNegativeFinite = 0.1
+    """cost_weighted: cost per cell travelled."""
+    agents: Count = 1
+    """Agents in the team."""
+    targets: NonNegativeInt = 1
+    """Targets present in each run."""
+    max_targets: Count | None = None
+    """Most cells a search returns (default: targets)."""
+    method: Annotated[TargetMethod, Choice()] = TargetMethod.SEQUENTIAL
+    """How several targets are searched for."""
+
+    @property
+    def target_limit(self) -> int:
+        """How many cells a search may return: ``max_targets``, by default the number of targets
+        present (at least 1, so a run with no target can still raise a false alarm)."""
+        return max(1, self.targets) if self.max_targets is None else self.max_targets
+
+
+@dataclass(frozen=True, config=SECTION)
+class AgentConfig:
+    """One agent of a heterogeneous team; unset values fall back to the shared sections."""
+
+    strategy: Annotated[StrategyName, Choice()] | None = None
+    """This agent's strategy (default: the first of [search] strategy)."""
+    fpr: OpenProbability | None = None
+    """Modelled false-positive rate (default: [model])."""
+    fnr: OpenProbability | None = None
+    """Modelled false-negative rate (default: [model])."""
+    true_fpr: Probability | None = None
+    """True false-positive rate (default: [sensor])."""
+    true_fnr: Probability | None = None
+    """True false-negative rate (default: [sensor])."""
+    start: Cell | None = None
+    """Start cell [row, col] (default: random)."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class CommsConfig:
+    """How the agents' messages fare."""
+
+    model: Annotated[CommsModel, Choice()] = CommsModel.PERFECT
+    """perfect, or inverse_distance: P(arrive) = min(1, 1/d) within range."""
+    range: Positive = float("inf")
+    """Distance beyond which no message arrives, cells."""
+
+
+@dataclass(frozen=True, config=SECTION)
+class RunConfig:
+    """The Monte Carlo runs."""
+
+    runs: Count = 5000
+    """Runs per strategy."""
+    seed: Seed = 0
+    """Seed of the random streams."""
+    block_size: Count = 1000
+    """Runs per random stream: results depend on it, never on batching."""
+    max_steps: Count = 20000
+    """Readings after which a run is cut short (truncated)."""
+
+
+SECTIONS: dict[str, type] = {
+    "grid": GridConfig, "world": WorldConfig, "sensor": SensorConfig, "radiation": RadiationConfig,
+    "model": ModelConfig, "sprt": SPRTConfig,
+    "search": SearchConfig, "comms": CommsConfig, "run": RunConfig,
+}
+
+# Keys that build a model; a section with ``file`` takes none of them.
+MODEL_BUILDER_KEYS = {
+    "world": ("motion", "stay", "connectivity"),
+    "model": ("fpr", "fnr", "calibrated", "prior", "prior_variance", "p_present", "motion", "stay",
+              "connectivity"),
+}
+
+
+class ExperimentSpec(BaseModel):
+    """A validated search experiment: the sections of a ``simulate`` configuration file.
+
+    Immutable and hashable. Read one with :meth:`load` (a TOML file) or :meth:`from_dict`
+    (nested dictionaries, as TOML or JSON reads them); :meth:`to_dict` gives them back.
+
+    Examples
+    --------
+    >>> spec = ExperimentSpec.from_dict({"search": {"agents": 2}, "grid": {"rows": 4}})
+    >>> spec.n_agents, spec.grid.rows, spec.grid.cols
+    (2, 4, 10)
+    >>> ExperimentSpec.from_dict({"search": {"agents": 0}})
+    Traceback (most recent call last):
+    ...
+    ValueError: search.agents must be >= 1, got 0
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, title="rocsafe-dbn simulate configuration")
+
+    grid: GridConfig = field(default_factory=GridConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    radiation: RadiationConfig = field(default_factory=RadiationConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    sprt: SPRTConfig = field(default_factory=SPRTConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
+    agent: tuple[AgentConfig, ...] = ()
+    comms: CommsConfig = field(default_factory=CommsConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    KIND: ClassVar[str] = "configuration"
+
+    # -- reading and writing -------------------------------------------------------------
+
+    @classmethod
+    def load(cls, path: str | Path) -> Self:
+        """Read and validate a TOML configuration file; relative model ``file`` paths are
+        taken from the file's folder.
+
+        Raises
+        ------
+        FileNotFoundError
+            No file at ``path``.
+        ValueError
+            Not UTF-8, not TOML, or not a valid configuration; the message starts with the path.
+        """
+        path = Path(path)
+        data = load_toml(path, cls.KIND)
+        try:
+            return cls.from_dict(data, base=path.parent)
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from None
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base: str | Path | None = None) -> Self:
+        """Validate a configuration given as nested dictionaries (as TOML reads it).
+
+        Relative model ``file`` paths are taken from ``base`` (the configuration file's folder;
+        default: the working directory).
+        """
+        adapter: TypeAdapter[Self] = TypeAdapter(cls)
+        return validate(adapter, data, describe, context={"base": base})  # type: ignore[no-any-return]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain TOML/JSON-ready values (enums as their strings); a section whose model comes
+        from a ``file`` lists no builder keys, so the dictionary reads back as it is."""
+        data = _plain({name: _asdict(getattr(self, name)) for name in type(self).model_fields})
+        for section, keys in MODEL_BUILDER_KEYS.items():
+            if data[section].get("file") is not None:
+                for key in keys:
+                    data[section].pop(key, None)
+        return data
+
+    # -- derived values -------------------------------------------------------------------
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.agent) if self.agent else self.search.agents
+
+    def fingerprint(self) -> str:
+        """A short hash of everything that determines one block's results (the result store's
+        key). The number of runs and the strategy list are left out: blocks are stored per
+        strategy and index, so more runs or another strategy reuse what is there. The version
+        of the engine's random streams is put in."""
+        data = self.to_dict()
+        del data["run"]["runs"]
+        del data["search"]["strategy"]
+        for section in ("world", "model"):  # a model file counts by its content, not its path
+            if data[section].get("file"):
+                content = Path(data[section]["file"]).read_bytes()
+                data[section]["file"] = hashlib.sha256(content).hexdigest()
+        # Bumped whenever the engine draws its random numbers differently, so that a store
+        # written by an older version is never mixed with new blocks.
+        data["random_streams"] = RANDOM_STREAMS_VERSION
+        text = json.dumps(data, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def replace_run(self, **changes: Any) -> Self:
+        """The same experiment with ``[run]`` keys changed (validated)."""
+        try:
+            run = dataclasses.replace(self.run, **changes)
+        except ValidationError as error:
+            raise ValueError(describe(first_error(error.errors()), ("run",))) from None
+        except TypeError as error:  # an unknown key
+            raise ValueError(f"[run]: {error}") from None
+        return self.model_copy(update={"run": run})
+
+    def with_strategies(self, names: list[str]) -> Self:
+        """The same experiment comparing the strategies ``names``."""
+        data = self.to_dict()
+        data["search"]["strategy"] = names
+        return type(self).from_dict(data)
+
+    # -- validation -----------------------------------------------------------------------
+
+    @model_validator(mode="before")
+    @classmethod
+    def _model_files(cls, data: Any, info: ValidationInfo) -> Any:
+        """A ``[world]``/``[model]`` ``file`` is resolved against the configuration's folder
+        (``base`` in the context) and must exist; it replaces the section's builder keys."""
+        if not isinstance(data, Mapping):
+            return data
+        base = (info.context or {}).get("base")
+        data = dict(data)
+        for name, builder_keys in MODEL_BUILDER_KEYS.items():
+            section = data.get(name)
+            if not isinstance(section, Mapping) or section.get("file") is None:
+                continue
+            given = [k for k in builder_keys if k in section]
+            if given:
+                raise contradiction(f"[{name}] file = {section['file']!r} declares the whole "
+                                    f"model; remove {', '.join(repr(k) for k in given)} (or the "
+                                    f"file)")
+            if not isinstance(section["file"], str):
+                raise contradiction(f"{name}.file must be a path (a string), got "
+                                    f"{section['file']!r}")
+            path = Path(base or ".") / section["file"]
+            if not path.is_file():
+                raise contradiction(f"{name}.file: no model file {str(path)!r}")
+            data[name] = {**section, "file": str(path.resolve())}
+        return data
+
+    @model_validator(mode="after")
+    def _agree(self) -> Self:
+        """The contradictions between keys (each key was checked on its own already)."""
+        model, sprt, search, grid = self.model, self.sprt, self.search, self.grid
+        # The agents' model must be informative for the fast path.
+        if model.fpr + model.fnr >= 1:
+            raise contradiction(f"model.fpr + model.fnr must be < 1 (an informative sensor), got "
+                                f"{model.fpr} + {model.fnr}")
+        if sprt.alpha + sprt.beta >= 1:
+            raise contradiction(f"sprt.alpha + sprt.beta must be < 1, got {sprt.alpha} + "
+                                f"{sprt.beta}")
+        if model.prior is PriorShape.GAUSSIAN and search.targets == 0:
+            raise contradiction("model.prior = 'gaussian' is centred on the true target, but "
+                                "search.targets = 0; use prior = 'uniform' for runs without a "
+                                "target")
+        n = len(grid.cells) if grid.cells is not None else grid.rows * grid.cols
+        if search.targets > n:
+            raise contradiction(f"search.targets = {search.targets} exceeds the {n} cells of "
+                                f"the grid")
+        if self.agent and search.agents not in (1, len(self.agent)):
+            raise contradiction(f"search.agents = {search.agents} but {len(self.agent)} "
+                                f"[[agent]] tables")
+        cells = set(grid.cells) if grid.cells is not None else None
+        for i, agent in enumerate(self.agent):
+            if agent.start is None:
+                continue
+            row, col = agent.start
+            inside = (agent.start in cells if cells is not None
+                      else 0 <= row < grid.rows and 0 <= col < grid.cols)
+            if not inside:
+                raise contradiction(f"agent {i + 1}.start {list(agent.start)} is outside the grid")
+        return self
+
+
+def _asdict(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_asdict(v) for v in value]
+    return dataclasses.asdict(value)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+# -- error messages ----------------------------------------------------------------------------
+
+
+def where(loc: tuple[int | str, ...]) -> str:
+    """A location as the key's name: ``search.agents``, ``agent 2.fpr`` (list items of a key,
+    such as one strategy of a list, are named by the key)."""
+    parts: list[str] = []
+    for i, part in enumerate(loc):
+        if isinstance(part, int):
+            if i == 1 and loc[0] == "agent":
+                parts[-1] = f"agent {part + 1}"
+            continue
+        parts.append(str(part))
+    return ".".join(parts)
+
+
+def _section_keys(loc: tuple[int | str, ...]) -> str:
+    cls = AgentConfig if loc[0] == "agent" else SECTIONS[str(loc[0])]
+    return ", ".join(f.name for f in dataclasses.fields(cls))
+
+
+def describe(error: ErrorDetails, prefix: tuple[int | str, ...] = ()) -> str:
+    """The one-line message of a validation error of an experiment (``prefix``: the location
+    of the validated value inside the experiment, e.g. ``("run",)``)."""
+    loc = (*prefix, *error["loc"])
+    name = where(loc)
+    message = type_message(error, name)
+    if message is not None:
+        return message
+    kind = error["type"]
+    if kind in UNKNOWN:
+        if len(loc) == 1:
+            allowed = ", ".join(sorted([*SECTIONS, "agent"]))
+            return f"unknown section [{loc[0]}]; allowed sections: {allowed}"
+        return (f"unknown key {loc[-1]!r} in [{where(loc[:-1])}]; allowed keys: "
+                f"{_section_keys(loc)}")
+    if kind in TABLE:
+        if loc == ("agent",):
+            return "agents are given as [[agent]] tables"
+        if len(loc) == 2 and loc[0] == "agent":
+            return (f"[{name}] must be a table (agents are given as [[agent]] tables), got "
+                    f"{error['input']!r}")
+        if len(loc) == 1:
+            return f"[{name}] must be a table, got {error['input']!r}"
+    return f"{name}: {error['msg']}" if name else error["msg"]
+
