@@ -1,16 +1,21 @@
 """Request bodies of the JSON API, as typed schemas.
 
 Every model forbids unknown keys and converts no types (``"5"`` is not a number), so a
-misspelt or mistyped field is a 422 naming it. Whether a value makes sense (a valid
-polygon, a drone's speed, a configuration key) is then decided by the toolkit itself,
-whose ``ValueError`` messages the server passes on with the field that caused them.
+misspelt or mistyped field is a 422 naming it. A drone object and a search configuration are
+the toolkit's own specifications (:mod:`rocsafe_dbn.spec`: the keys of a ``[[drone]]`` table
+and of a ``simulate`` configuration file), so the OpenAPI document describes them and they are
+checked here as a file would be. Whether the rest makes sense (a valid polygon, a depot near
+the waypoints) is then decided by the toolkit itself, whose ``ValueError`` messages the server
+passes on with the field that caused them.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_serializer, model_validator
+
+from rocsafe_dbn.spec import DroneTable, ExperimentSpec
 
 __all__ = [
     "DroneBody",
@@ -52,17 +57,9 @@ class GridBody(_Body):
     )
 
 
-class DroneBody(_Body):
-    """One drone of a fleet (the keys of a ``[[drone]]`` table; all optional)."""
-
-    speed_m_s: Number = 5.0
-    sample_time_s: Number = 2.0
-    flight_time_s: Number | None = Field(
-        default=None, description="endurance on a full battery, seconds; null for no limit"
-    )
-    initial_charge: Number = 1.0
-    recharge_time_s: Number = 600.0
-    depot: Pair | None = Field(default=None, description="this drone's own depot, [lat, lon]")
+# One drone of a fleet: the keys of a ``[[drone]]`` table (all optional; ``flight_time_s``
+# null for no battery limit, JSON having no infinity; ``depot`` [lat, lon]).
+DroneBody = DroneTable
 
 
 class PlanBody(_Body):
@@ -86,15 +83,41 @@ class PlanBody(_Body):
 
 
 class SearchBody(_Body):
-    """``POST /api/search``: a Monte Carlo search experiment."""
+    """``POST /api/search``: a Monte Carlo search experiment.
 
-    config: dict[str, Any] = Field(
-        default_factory=dict,
+    With ``points``, the search runs on the surveyed grid: its cells become the configuration's
+    ``[grid] cells`` before the configuration is checked (a configuration that gives another
+    grid of its own is refused).
+    """
+
+    config: ExperimentSpec = Field(
+        default_factory=ExperimentSpec,
         description="simulate configuration: the TOML file's sections and keys, as JSON",
     )
     points: dict[str, Any] | None = Field(
         default=None, description="points FeatureCollection: search the surveyed grid"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _surveyed_grid(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or not isinstance(data.get("points"), dict):
+            return data
+        config = data.get("config", {})
+        if not isinstance(config, dict) or "grid" in config:
+            return data
+        from rocsafe_dbn.survey.points_io import points_from_geojson
+
+        try:
+            cells = points_from_geojson(data["points"]).cells.tolist()
+        except ValueError:
+            return data  # bad points: refused, naming them, when the search is prepared
+        return {**data, "config": {**config, "grid": {"cells": cells}}}
+
+    @field_serializer("config")
+    def _plain_config(self, config: ExperimentSpec) -> dict[str, Any]:
+        # The configuration as its file would give it (it reads back as the same).
+        return config.to_dict()
 
 
 class DroneFileBody(_Body):

@@ -184,6 +184,14 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
             ctx = first.get("ctx")
             reason = ctx.get("error", "") if isinstance(ctx, dict) else ""
             return _error(400, f"the body is not valid JSON: {reason}".rstrip(": "), "body")
+        config = [e for e in errors if tuple(e.get("loc", ()))[:2] == ("body", "config")
+                  and (len(e["loc"]) > 2 or e.get("type") == "contradiction")]
+        if config:
+            # A search configuration's keys are named as in its file (search.agents), as the CLI does.
+            from rocsafe_dbn.spec.experiment import error_message
+
+            message = error_message([{**e, "loc": tuple(e["loc"])[2:]} for e in config])  # type: ignore[typeddict-item]
+            return _error(422, f"config: {message}", "config")
         field = _location(tuple(first.get("loc", ()))) or "body"
         if first.get("type") == "missing":
             message = f"{field}: required field is missing"

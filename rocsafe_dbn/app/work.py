@@ -131,7 +131,7 @@ def read_drone_file(text: str) -> dict[str, Any]:
         raise InputError("toml", str(error)) from None
     drones = []
     for spec, depot in zip(parsed.drones, parsed.depots):
-        item: dict[str, Any] = dataclasses.asdict(spec)
+        item: dict[str, Any] = spec.to_dict()
         # JSON has no infinity: no battery limit is null, as in the plan request.
         item["flight_time_s"] = spec.flight_time_s if spec.has_battery_limit else None
         item["depot"] = list(depot) if depot is not None else None
@@ -189,16 +189,6 @@ def _local(latlon: list[float], grid: WaypointGrid, field: str) -> tuple[float, 
     return float(x), float(y)
 
 
-def _drone_spec(drone: DroneBody, field: str) -> DroneSpec:
-    values = drone.model_dump(exclude={"depot"})
-    if values["flight_time_s"] is None:
-        values["flight_time_s"] = math.inf
-    try:
-        return DroneSpec(**values)
-    except ValueError as error:
-        raise InputError(field, str(error)) from None
-
-
 def prepare_plan(body: PlanBody) -> PlanInputs:
     """Check a plan request and build its problem (cheap; the planning is :func:`execute`'s)."""
     from rocsafe_dbn.survey import SurveyProblem, identical_drones
@@ -212,7 +202,7 @@ def prepare_plan(body: PlanBody) -> PlanInputs:
     else:
         if not body.drones:
             raise InputError("drones", "give a number of drones or at least one drone object")
-        drones = tuple(_drone_spec(d, f"drones.{k}") for k, d in enumerate(body.drones))
+        drones = tuple(d.flight() for d in body.drones)  # checked as the request was read
         own = tuple(None if d.depot is None else (d.depot[0], d.depot[1]) for d in body.drones)
     depot = (
         (float(grid.xy[0, 0]), float(grid.xy[0, 1]))
@@ -235,7 +225,7 @@ def drone_toml(inputs: PlanInputs) -> str:
     --drone-config`` reads back."""
     tables = []
     for spec, depot in zip(inputs.problem.drones, inputs.depots):
-        table: dict[str, Any] = dataclasses.asdict(spec)
+        table: dict[str, Any] = spec.to_dict()
         if depot is not None:
             table["depot"] = list(depot)
         tables.append(table)
@@ -297,38 +287,24 @@ def plan_exports(has_polygon: bool) -> list[str]:
 # --- searches ------------------------------------------------------------------------------
 
 
-def _config_error(error: ValueError) -> InputError:
-    return InputError("config", str(error))
-
-
 def prepare_search(body: SearchBody, limits: SearchLimits = SEARCH_LIMITS):
-    """The experiment configuration of a search request.
+    """The experiment configuration of a search request (checked as the request was read),
+    within this server's limits.
 
-    With ``points``, the search runs on the surveyed grid: its lattice cells when the
-    configuration accepts a ``[grid] cells`` list, else its whole bounding lattice
-    (``[grid] rows, cols``); the configuration must not give a ``[grid]`` of its own then.
+    With ``points``, the search runs on the surveyed grid (its cells are the configuration's
+    ``[grid] cells``, see :class:`~rocsafe_dbn.app.schemas.SearchBody`); a configuration that
+    gives another grid of its own is refused.
 
     Returns
     -------
-    rocsafe_dbn.simulation.ExperimentConfig
+    rocsafe_dbn.spec.ExperimentSpec
     """
-    from rocsafe_dbn.simulation import config_from_dict
-    from rocsafe_dbn.simulation.config import GridConfig
-
-    data = json.loads(json.dumps(body.config))  # a private copy
+    config = body.config
     if body.points is not None:
-        if "grid" in data:
+        cells = tuple(tuple(cell) for cell in points_grid(body.points).cells.tolist())
+        if config.grid.cells != cells:
             raise InputError("config.grid", "give either points (search the surveyed grid) or "
                              "[grid] in the configuration, not both")
-        grid = points_grid(body.points)
-        if "cells" in {f.name for f in dataclasses.fields(GridConfig)}:
-            data["grid"] = {"cells": grid.cells.tolist()}
-        else:
-            data["grid"] = {"rows": grid.shape[0], "cols": grid.shape[1]}
-    try:
-        config = config_from_dict(data)
-    except ValueError as error:
-        raise _config_error(error) from None
     if config.run.runs > limits.max_runs:
         raise InputError("config.run.runs", f"must be at most {limits.max_runs} on this server, "
                          f"got {config.run.runs}")

@@ -17,7 +17,7 @@ import dataclasses
 import enum
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import field
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Self
@@ -72,6 +72,7 @@ __all__ = [
     "SearchConfig",
     "SensorConfig",
     "WorldConfig",
+    "error_message",
 ]
 
 # Version 2: the random strategy draws uniforms (the compiled kernel replays it).
@@ -509,3 +510,8 @@ def describe(error: ErrorDetails, prefix: tuple[int | str, ...] = ()) -> str:
             return f"[{name}] must be a table, got {error['input']!r}"
     return f"{name}: {error['msg']}" if name else error["msg"]
 
+
+
+def error_message(errors: Sequence[ErrorDetails]) -> str:
+    """The one-line message of an experiment's validation errors (the first by kind)."""
+    return describe(first_error(errors))
