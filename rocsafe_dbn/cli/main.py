@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES = [
     "rocsafe_dbn.cli.plan",
     "rocsafe_dbn.cli.serve",
     "rocsafe_dbn.cli.fit",
+    "rocsafe_dbn.cli.schema",
 ]
 
 

@@ -36,11 +36,17 @@ Speed = Annotated[float, Strict(), bound(lambda v: 0 < v < math.inf, "positive a
                                          exclusiveMinimum=0)]
 Duration = Annotated[float, Strict(), bound(lambda v: 0 <= v < math.inf,
                                             "non-negative and finite", minimum=0)]
+
+
+def _or_null(schema: dict[str, Any]) -> None:
+    number = {key: schema.pop(key) for key in ("type", "exclusiveMinimum") if key in schema}
+    schema["anyOf"] = [number, {"type": "null"}]
+
+
 Endurance = Annotated[float, none_is(math.inf), Strict(),
                       bound(lambda v: v > 0, "positive (inf for no battery limit)",
                             exclusiveMinimum=0),
-                      Field(json_schema_extra={"description": "seconds; inf (TOML) or null "
-                                                              "(JSON) for no battery limit"})]
+                      Field(json_schema_extra=_or_null)]
 Fraction = Annotated[float, Strict(), bound(lambda v: 0 <= v <= 1, "a fraction in [0, 1]",
                                             minimum=0, maximum=1)]
 
@@ -90,7 +96,8 @@ class DroneSpec(BaseModel):
     sample_time_s: Duration = 2.0
     """Hover time to sample at each waypoint, s."""
     flight_time_s: Endurance = math.inf
-    """Endurance on a full battery (flying and hovering), s."""
+    """Endurance on a full battery (flying and hovering), s; inf (TOML) or null (JSON) for no
+    battery limit."""
     initial_charge: Fraction = 1.0
     """Charge at the start, a fraction of full."""
     recharge_time_s: Duration = 600.0

@@ -19,7 +19,7 @@ def test_the_options_defaults_are_the_limits_defaults():
 
 
 def test_too_many_points_are_refused_before_any_is_built(monkeypatch):
-    import rocsafe_dbn.study.spec as spec
+    import rocsafe_dbn.spec.study as spec  # where the study specification lives now
 
     def no_point_may_be_built(*args, **kwargs):
         raise AssertionError("a point was built")
