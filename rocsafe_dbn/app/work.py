@@ -12,7 +12,6 @@ Every bad value is an :class:`InputError` naming the request field it came from.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import shutil
@@ -25,11 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from rocsafe_dbn.app.schemas import DroneBody, GridBody, PlanBody, SceneBody, SearchBody
+from rocsafe_dbn.app.schemas import GridBody, PlanBody, SceneBody, SearchBody
 from rocsafe_dbn.app.tomlwrite import dumps as toml_dumps
 from rocsafe_dbn.survey import (
     CRS,
-    DroneSpec,
     SurveyPolygon,
     WaypointGrid,
     points_to_geojson,
@@ -301,8 +299,8 @@ def prepare_search(body: SearchBody, limits: SearchLimits = SEARCH_LIMITS):
     """
     config = body.config
     if body.points is not None:
-        cells = tuple(tuple(cell) for cell in points_grid(body.points).cells.tolist())
-        if config.grid.cells != cells:
+        surveyed = tuple(tuple(cell) for cell in points_grid(body.points).cells.tolist())
+        if config.grid.cells != surveyed:
             raise InputError("config.grid", "give either points (search the surveyed grid) or "
                              "[grid] in the configuration, not both")
     if config.run.runs > limits.max_runs:

@@ -22,7 +22,14 @@ from dataclasses import field
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Self
 
-from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError, ValidationInfo, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    TypeAdapter,
+    ValidationError,
+    ValidationInfo,
+    model_validator,
+)
 from pydantic.dataclasses import dataclass
 from pydantic_core import ErrorDetails
 
@@ -40,6 +47,7 @@ from rocsafe_dbn.spec.errors import (
 from rocsafe_dbn.spec.types import (
     Cell,
     Cells,
+    Choice,
     Connectivity,
     Count,
     Flag,
@@ -50,7 +58,6 @@ from rocsafe_dbn.spec.types import (
     PositiveFinite,
     Probability,
     Seed,
-    Choice,
     Strategies,
     Text,
 )
