@@ -26,6 +26,7 @@ import numpy as np
 
 from rocsafe_dbn.app.schemas import GridBody, PlanBody, SceneBody, SearchBody
 from rocsafe_dbn.app.tomlwrite import dumps as toml_dumps
+from rocsafe_dbn.spec import DroneFile
 from rocsafe_dbn.survey import (
     CRS,
     SurveyPolygon,
@@ -34,7 +35,6 @@ from rocsafe_dbn.survey import (
     polygon_from_geojson,
     waypoint_grid,
 )
-from rocsafe_dbn.survey.drones import parse_drone_file
 from rocsafe_dbn.survey.points_io import points_from_geojson
 
 __all__ = [
@@ -124,7 +124,7 @@ def make_grid(body: GridBody, max_points: int) -> dict[str, Any]:
 def read_drone_file(text: str) -> dict[str, Any]:
     """The drones of a drone TOML file as the API's drone objects."""
     try:
-        parsed = parse_drone_file(text, source="drone file")
+        parsed = DroneFile.parse(text, source="drone file")
     except ValueError as error:
         raise InputError("toml", str(error)) from None
     drones = []

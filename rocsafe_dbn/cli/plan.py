@@ -127,7 +127,8 @@ def check_outputs(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.survey.drones import identical_drones, load_drone_file
+    from rocsafe_dbn.spec import DroneFile
+    from rocsafe_dbn.survey.drones import identical_drones
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem, plan_routes
 
@@ -139,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(args)
     own_depots: tuple = ()
     if args.drone_config:
-        config = load_drone_file(args.drone_config)
+        config = DroneFile.load(args.drone_config)
         drones, own_depots = config.drones, config.depots
         if args.drones is not None and args.drones != len(drones):
             raise ValueError(

@@ -49,8 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.simulation import config_from_dict, default_config, load_config, run_experiment
+    from rocsafe_dbn.simulation import run_experiment
     from rocsafe_dbn.simulation.report import text_table, write_figures
+    from rocsafe_dbn.spec import ExperimentSpec
 
     # Options first: a bad one is reported before any file is read or written.
     limits = limits_from_args(args)
@@ -67,9 +68,9 @@ def run(args: argparse.Namespace) -> int:
         if log_path.is_dir() or not log_path.parent.is_dir():
             raise ValueError(f"--log-readings {args.log_readings}: give a file in an existing folder")
     if args.config:
-        config = load_config(args.config)
+        config = ExperimentSpec.load(args.config)
     else:
-        config = default_config().with_strategies(DEFAULT_STRATEGIES)
+        config = ExperimentSpec().with_strategies(DEFAULT_STRATEGIES)
     if args.strategy:
         config = config.with_strategies(args.strategy)
     changes = {}
@@ -78,9 +79,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         changes["seed"] = args.seed
     if changes:
-        data = config.to_dict()
-        data["run"].update(changes)
-        config = config_from_dict(data)
+        config = config.replace_run(**changes)
     out = None if args.no_store else Path(args.out)
     result = run_experiment(config, out=out, workers=args.workers, progress=not args.json,
                             limits=limits)

@@ -47,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.study import load_study, run_study
+    from rocsafe_dbn.spec import Study
+    from rocsafe_dbn.study import run_study
 
     # Options first: a bad one is reported before any file is read or written.
     limits = limits_from_args(args)
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.connect_timeout < float("inf"):
         raise ValueError(f"--connect-timeout must be a positive number of seconds, got "
                          f"{args.connect_timeout}")
-    study = load_study(args.study, max_points=limits.max_points, progress=not args.json)
+    study = Study.load(args.study, max_points=limits.max_points, progress=not args.json)
     out = Path(args.out) if args.out else Path("results") / "studies" / Path(args.study).stem
     result = run_study(study, out=out, workers=args.workers, scheduler=args.scheduler,
                        progress=not args.json, limits=limits,
