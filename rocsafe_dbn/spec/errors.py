@@ -8,14 +8,13 @@ wrong type, then a value out of range, then a contradiction between keys), in fi
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from pydantic import TypeAdapter, ValidationError
 from pydantic_core import ErrorDetails, PydanticCustomError
 
-__all__ = ["contradiction", "first_error", "load_toml", "parse_toml", "type_message", "validate"]
+__all__ = ["contradiction", "first_error", "load_toml", "parse_toml", "type_message"]
 
 # Pydantic's type errors, in the words "<key> must be ...".
 _TYPE_WORDS = {
@@ -62,15 +61,6 @@ def type_message(error: ErrorDetails, where: str) -> str | None:
     if words is not None:
         return f"{where} must be {words}, got {error['input']!r}"
     return None
-
-
-def validate(adapter: TypeAdapter[Any], data: Any, describe: Callable[[ErrorDetails], str],
-             context: dict[str, Any] | None = None) -> Any:
-    """``adapter.validate_python(data)``, a refusal raised as ``ValueError(describe(first))``."""
-    try:
-        return adapter.validate_python(data, context=context)
-    except ValidationError as error:
-        raise ValueError(describe(first_error(error.errors()))) from None
 
 
 def parse_toml(text: str, source: str) -> dict[str, Any]:

@@ -25,7 +25,6 @@ from typing import Annotated, Any, ClassVar, Self
 from pydantic import (
     BaseModel,
     ConfigDict,
-    TypeAdapter,
     ValidationError,
     ValidationInfo,
     model_validator,
@@ -42,7 +41,6 @@ from rocsafe_dbn.spec.errors import (
     first_error,
     load_toml,
     type_message,
-    validate,
 )
 from rocsafe_dbn.spec.types import (
     Cell,
@@ -339,8 +337,10 @@ class ExperimentSpec(BaseModel):
         Relative model ``file`` paths are taken from ``base`` (the configuration file's folder;
         default: the working directory).
         """
-        adapter: TypeAdapter[Self] = TypeAdapter(cls)
-        return validate(adapter, data, describe, context={"base": base})  # type: ignore[no-any-return]
+        try:
+            return cls.model_validate(data, context={"base": base})
+        except ValidationError as error:
+            raise ValueError(error_message(error.errors())) from None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain TOML/JSON-ready values (enums as their strings); a section whose model comes
