@@ -48,6 +48,7 @@ __all__ = [
     "Seed",
     "Strategies",
     "Text",
+    "bound",
     "none_is",
 ]
 
