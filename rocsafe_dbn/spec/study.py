@@ -87,7 +87,7 @@ class Study:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], max_points: int | None = None,
-                  progress: bool = False, base_dir: str | Path | None = None) -> Self:
+                  progress: bool = False, base: str | Path | None = None) -> Self:
         """Validate a study given as nested dictionaries (as TOML reads it).
 
         The number of points (the product of the list lengths) is checked against ``max_points``
@@ -106,12 +106,12 @@ class Study:
             ``max_points`` (the message names the option that raises it); or a point whose
             configuration is invalid (the message names the point and the key).
         """
-        base: dict[str, Any] = copy.deepcopy(dict(data))
-        if "sweep" not in base:
+        folder, tables = base, copy.deepcopy(dict(data))  # the model files' folder; the base
+        if "sweep" not in tables:
             raise ValueError("a study needs a [sweep] table of dotted configuration paths and lists, "
                              "e.g. \"model.p_present\" = [0.25, 0.5]; for one configuration use "
                              "`rocsafe-dbn simulate`")
-        raw = base.pop("sweep")
+        raw = tables.pop("sweep")
         if not isinstance(raw, dict):
             raise ValueError(f"[sweep] must be a table, got {raw!r}")
         sweep = tuple((key, _check_values(key, values)) for key, values in _flatten(raw))
@@ -137,7 +137,7 @@ class Study:
                    disable=not progress or total < PROGRESS_FROM, leave=False)
         for index, combination in enumerate(bar):
             values = dict(zip((key for key, _ in sweep), combination))
-            point_data = copy.deepcopy(base)
+            point_data = copy.deepcopy(tables)
             for key, value in values.items():
                 section, name = key.split(".")
                 table = point_data.setdefault(section, {})
@@ -146,8 +146,8 @@ class Study:
                 table[name] = copy.deepcopy(value)
             where = (f"[sweep] point {index + 1} of {total} ("
                      + ", ".join(f"{k} = {v!r}" for k, v in values.items()) + ")")
-            points.append(StudyPoint(index, values, _build(point_data, where, base_dir)))
-        return cls(base=base, sweep=sweep, points=tuple(points))
+            points.append(StudyPoint(index, values, _build(point_data, where, folder)))
+        return cls(base=tables, sweep=sweep, points=tuple(points))
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
@@ -191,8 +191,8 @@ def _check_values(key: str, values: Any) -> tuple[Any, ...]:
     return tuple(values)
 
 
-def _build(data: Mapping[str, Any], where: str, base_dir: str | Path | None) -> ExperimentSpec:
+def _build(data: Mapping[str, Any], where: str, folder: str | Path | None) -> ExperimentSpec:
     try:
-        return ExperimentSpec.from_dict(data, base=base_dir)
+        return ExperimentSpec.from_dict(data, base=folder)
     except ValueError as error:
         raise ValueError(f"{where}: {error}") from None
