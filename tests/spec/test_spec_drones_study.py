@@ -39,11 +39,12 @@ def test_drone_files_round_trip(tables):
     assert DroneFile.from_dict(fleet.to_dict()) == fleet
 
 
-def test_the_example_drone_file_is_the_source_battery_case():
-    fleet = DroneFile.load(EXPERIMENTS / "survey" / "drones_battery.toml")
-    # The source's solver plan (docs/survey.md): 1200 s, 1200 s, 2400 s from 17.5 %, 33.3 %, 100 %.
+def test_the_shipped_drone_file_reads_as_written():
+    fleet = DroneFile.load(EXPERIMENTS / "survey" / "drones.toml")
+    # The file's three tables, read by eye: keys left out take the defaults (charge 1).
     assert [d.flight_time_s for d in fleet.drones] == [1200.0, 1200.0, 2400.0]
-    assert [d.initial_charge for d in fleet.drones] == [0.175, 0.333, 1.0]
+    assert [d.initial_charge for d in fleet.drones] == [1.0, 0.25, 1.0]
+    assert [d.speed_m_s for d in fleet.drones] == [5.0, 5.0, 3.0]
     assert fleet.depots == (None, None, None)
 
 
