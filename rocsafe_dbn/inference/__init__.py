@@ -13,9 +13,10 @@ from rocsafe_dbn.inference.grid import BatchGridFilter, GridFilter
 from rocsafe_dbn.inference.mpe import Explanation, most_probable_explanation
 from rocsafe_dbn.inference.occupancy import BatchOccupancyFilter
 from rocsafe_dbn.inference.particle import BatchParticleFilter, ParticleFilter, Resampling
+from rocsafe_dbn.inference.protocol import BatchFilter, Filter
 from rocsafe_dbn.inference.sampling import ForwardSampler
 
-__all__ = ["BatchExactFilter", "BatchGridFilter", "BatchOccupancyFilter", "BatchParticleFilter",
+__all__ = ["BatchExactFilter", "BatchFilter", "Filter", "BatchGridFilter", "BatchOccupancyFilter", "BatchParticleFilter",
            "CompiledModel", "ExactFilter", "Explanation", "FilterKind", "ForwardSampler", "GridFilter",
            "ParticleFilter", "Resampling", "TransitionOperator", "filter_kind",
            "most_probable_explanation"]

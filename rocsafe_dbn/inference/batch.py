@@ -70,7 +70,7 @@ class BatchExactFilter:
                              f"state only (static or a transition matrix), got a {cpd.kind} CPD")
         self._target_motion = cpd if isinstance(cpd, TransitionCPD) else None
         self._transition_order = [n for n in model.slice_order("transition") if n in compiled.known]
-        self.known = self._initial_known(overrides)
+        self._known = self._initial_known(overrides)
         self.joint = self._initial_joint(overrides, prior)
         self.log_evidence = np.zeros(self.runs)
         self.prior_log_odds = self._log_odds(np.arange(self.runs))
@@ -139,7 +139,7 @@ class BatchExactFilter:
             raise ValueError(f"no value given for the control variable(s) {sorted(missing)}")
         now = {name: np.broadcast_to(np.asarray(v, dtype=np.int64), (m,)).copy()
                for name, v in controls.items()}
-        previous = {name: values[rows] for name, values in self.known.items()}
+        previous = {name: values[rows] for name, values in self._known.items()}
         for name in self._transition_order:
             cpd = self.model.transition_cpd(name)
             parents = [previous[b] if lag else now[b]
@@ -154,8 +154,8 @@ class BatchExactFilter:
                              f"{list(compiled.evidence)}")
         for name, value in values.items():
             predicted *= self._evidence_factor(name, value, now)
-        for name in self.known:
-            self.known[name][rows] = now[name]
+        for name in self._known:
+            self._known[name][rows] = now[name]
         return self._normalise(rows, predicted)
 
     def _predict(self, rows: np.ndarray, previous: Mapping[str, np.ndarray],
@@ -209,6 +209,22 @@ class BatchExactFilter:
         factors = np.stack(by_key)
         return factors[inverse].reshape((m, *factors.shape[1:]))
 
+    def update(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
+               fpr: float | np.ndarray, fnr: float | np.ndarray) -> np.ndarray:
+        """Condition rows on a binary reading at target states ``cells`` of this slice (no
+        transition) by a detector of rates ``fpr``/``fnr`` (scalars or one per row); returns
+        the ``(m,)`` log normalisers."""
+        rows = np.asarray(rows, dtype=np.int64)
+        cells = np.asarray(cells, dtype=np.int64)
+        one = np.asarray(readings, dtype=np.int64) == 1
+        fpr = np.broadcast_to(np.asarray(fpr, dtype=float), rows.shape)
+        fnr = np.broadcast_to(np.asarray(fnr, dtype=float), rows.shape)
+        hit = np.where(one, 1.0 - fnr, fnr)
+        miss = np.where(one, fpr, 1.0 - fpr)
+        card = self.compiled.cards[self.target]
+        factor = np.where(np.arange(card)[None, :] == cells[:, None], hit[:, None], miss[:, None])
+        return self._normalise(rows, self.joint[rows] * self._along_target(factor))
+
     def apply_reading(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
                       sensor: BinarySensorCPD) -> np.ndarray:
         """Condition rows on a reading of ``sensor`` at known cells of this slice (another
@@ -253,12 +269,21 @@ class BatchExactFilter:
         axes = tuple(a for a in range(1, joint.ndim) if a != self._target_axis)
         return joint.sum(axis=axes) if axes else joint
 
-    def belief(self, rows: ArrayLike) -> np.ndarray:
+    def _rows(self, rows: ArrayLike | None) -> np.ndarray:
+        return np.arange(self.runs) if rows is None else np.asarray(rows, dtype=np.int64)
+
+    def belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m, card)`` filtered marginal of the hypothesis variable (``absent`` last for the
         search models)."""
-        return self._marginal(self.joint[np.asarray(rows, dtype=np.int64)])
+        return self._marginal(self.joint[self._rows(rows)])
 
-    def predicted_belief(self, rows: ArrayLike) -> np.ndarray:
+    def known(self, rows: ArrayLike | None = None) -> dict[str, np.ndarray]:
+        """The known (deterministic given controls) hidden variables' states, ``(m,)`` each (a
+        method: it was a dict attribute before this release)."""
+        picked = self._rows(rows)
+        return {name: values[picked].copy() for name, values in self._known.items()}
+
+    def predicted_belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m, card)`` the hypothesis variable one step ahead, ``P(X_{t+1} | e_1:t)``: what a
         strategy chooses the next cell from."""
         belief = self.belief(rows)
@@ -266,11 +291,11 @@ class BatchExactFilter:
             return belief
         return (self._target_motion.matrix @ belief.T).T
 
-    def marginal(self, name: str, rows: ArrayLike) -> np.ndarray:
+    def marginal(self, name: str, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m, card)`` filtered marginal of any hidden variable (one-hot for a known one)."""
-        rows = np.asarray(rows, dtype=np.int64)
-        if name in self.known:
-            return np.eye(self.compiled.cards[name])[self.known[name][rows]]
+        rows = self._rows(rows)
+        if name in self._known:
+            return np.eye(self.compiled.cards[name])[self._known[name][rows]]
         axis = self.compiled.axis(name) + 1
         joint = self.joint[rows]
         return joint.sum(axis=tuple(a for a in range(1, joint.ndim) if a != axis))
@@ -279,20 +304,21 @@ class BatchExactFilter:
         present, absent = self.log_joints(rows)
         return present - absent
 
-    def log_joints(self, rows: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """``(log P(e, present), log P(e, absent))`` per row."""
-        rows = np.asarray(rows, dtype=np.int64)
+    def log_joints(self, rows: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(log P(e, present), log P(e, absent))`` per row: what the SPRT reads."""
+        rows = self._rows(rows)
         belief = self.belief(rows)
         absent = belief[:, self.absent]
         present = belief.sum(axis=1) - absent
         with np.errstate(divide="ignore"):
             return self.log_evidence[rows] + np.log(present), self.log_evidence[rows] + np.log(absent)
 
-    def p_present(self, rows: ArrayLike) -> np.ndarray:
+    def p_present(self, rows: ArrayLike | None = None) -> np.ndarray:
+        """``(m,)`` posterior probability of presence."""
         belief = self.belief(rows)
         return 1.0 - belief[:, self.absent] / belief.sum(axis=1)
 
-    def most_probable_cells(self, rows: ArrayLike) -> np.ndarray:
+    def most_probable_cells(self, rows: ArrayLike | None = None) -> np.ndarray:
         """Per row, the most probable target state other than ``absent`` (ties: lowest index)."""
         belief = self.belief(rows).copy()
         belief[:, self.absent] = -np.inf

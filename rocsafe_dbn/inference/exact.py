@@ -145,6 +145,10 @@ class ExactFilter:
         """``log P(e_1:t, no target | u_1:t)``."""
         return self._log_evidence + float(np.log(self._joint[self._require_absent()].sum()))
 
+    def log_joints(self) -> tuple[float, float]:
+        """``(log_joint_present, log_joint_absent)``: what the SPRT reads."""
+        return self.log_joint_present, self.log_joint_absent
+
     def _require_absent(self) -> np.ndarray:
         if self._absent is None:
             raise ValueError(f"model {self.model.name!r} declares no hypothesis (target present/absent)")

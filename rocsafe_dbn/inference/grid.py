@@ -20,8 +20,11 @@ from __future__ import annotations
 
 import heapq
 import math
+import warnings
+from collections.abc import Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
@@ -87,6 +90,8 @@ class GridFilter:
         assert model.layout is not None  # grid_sensors refuses a model without one
         self.grid = model.layout.grid
         self._sensors = [(cpd.fpr, cpd.fnr, cpd.match) for cpd in sensors]
+        self._compiled = compiled
+        self._known = compiled.initial_known()
         prior = compiled.prior()
         with np.errstate(divide="ignore"):
             self._w = np.log(prior)
@@ -129,7 +134,26 @@ class GridFilter:
         if not 0 <= agent < len(self._sensors):
             raise ValueError(f"agent {agent} out of range 0..{len(self._sensors) - 1}")
         fpr, fnr, match = self._sensors[agent]
-        return self.apply(match[self.grid.index(cell)], int(reading), fpr, fnr)
+        index = self.grid.index(cell)
+        assert self.model.layout is not None
+        self._known[self.model.layout.locations[agent]] = index
+        return self.apply(match[index], int(reading), fpr, fnr)
+
+    def step(self, controls: Mapping[str, int | str],
+             evidence: Mapping[str, int | str] | None = None) -> float:
+        """Advance one slice with the given controls and readings (the static target does not
+        move, so only the readings change the belief); returns the log normaliser."""
+        compiled, layout = self._compiled, self.model.layout
+        assert layout is not None
+        now = compiled.advance_known(self._known, compiled.controls_index(controls))
+        values = compiled.evidence_index(evidence or {})
+        before = self.log_evidence
+        for agent, (location, name) in enumerate(zip(layout.locations, layout.readings)):
+            if name in values:
+                fpr, fnr, match = self._sensors[agent]
+                self.apply(match[now[location]], values[name], fpr, fnr)
+        self._known = now
+        return self.log_evidence - before
 
     def apply(self, state: int, reading: int, fpr: float, fnr: float) -> float:
         """Apply a reading at target state ``state`` with the given sensor rates (O(1))."""
@@ -187,6 +211,32 @@ class GridFilter:
         self._recompute(rebase=True)
 
     # ---- read-outs ----------------------------------------------------------------------
+
+    @property
+    def steps(self) -> int:
+        """Readings applied so far (one per :meth:`update`)."""
+        return self.readings
+
+    @property
+    def known(self) -> dict[str, int]:
+        """The agents' positions (and any other variable known from the controls)."""
+        return {n: int(v) for n, v in self._known.items() if n in self._compiled.known}
+
+    def marginal(self, name: str) -> np.ndarray:
+        """Filtered marginal of a hidden variable: the target's belief, one-hot for a known one."""
+        if name in self._compiled.known:
+            return np.eye(self._compiled.cards[name])[self._known[name]]
+        if name != self._compiled.tracked[0]:
+            raise ValueError(f"{name!r} is not a hidden variable of model {self.model.name!r}")
+        return self.belief
+
+    def predicted_belief(self) -> np.ndarray:
+        """The belief one step ahead: the target is static, so :attr:`belief`."""
+        return self.belief
+
+    def log_joints(self) -> tuple[float, float]:
+        """``(log_joint_present, log_joint_absent)``: what the SPRT reads."""
+        return self.log_joint_present, self.log_joint_absent
 
     @property
     def log_joint_present(self) -> float:
@@ -285,7 +335,8 @@ class BatchGridFilter:
         self._total = np.zeros(self.runs)
         self._error = np.zeros(self.runs)
         self._recompute(slice(None))
-        self.prior_log_odds = self.log_joint_present - self.log_joint_absent
+        present, absent = self.log_joints()
+        self.prior_log_odds = present - absent
 
     @classmethod
     def from_model(cls, model: TwoTBN, runs: int) -> BatchGridFilter:
@@ -304,14 +355,23 @@ class BatchGridFilter:
         self._total[rows] = np.exp(self._w[rows, : self.n]).sum(axis=1)
         self._error[rows] = 0.0
 
-    def update(self, rows: np.ndarray, states: np.ndarray, readings: np.ndarray,
-               fpr: float | np.ndarray, fnr: float | np.ndarray) -> None:
+    def update(self, rows: ArrayLike, states: ArrayLike, readings: ArrayLike,
+               fpr: float | np.ndarray, fnr: float | np.ndarray) -> np.ndarray:
         """Apply one reading to each of the runs ``rows`` (distinct), O(len(rows)).
 
         ``states`` are target-state indices (cells), ``readings`` 0/1, rates scalars or per row.
-        Rates must lie strictly inside (0, 1).
+        Rates must lie strictly inside (0, 1). Returns the ``(m,)`` log normalisers.
         """
         rows = np.asarray(rows, dtype=np.int64)
+        before = self._log_evidence_of(rows)
+        self._apply(rows, np.asarray(states, dtype=np.int64), readings, fpr, fnr)
+        return self._log_evidence_of(rows) - before
+
+    def _log_evidence_of(self, rows: np.ndarray) -> np.ndarray:
+        return np.logaddexp(*self.log_joints(rows))
+
+    def _apply(self, rows: np.ndarray, states: np.ndarray, readings: ArrayLike,
+               fpr: float | np.ndarray, fnr: float | np.ndarray) -> None:
         readings = np.asarray(readings, dtype=bool)
         fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
         check_open_rates(fpr, fnr)
@@ -342,38 +402,63 @@ class BatchGridFilter:
         (the simulator's single-agent kernel). Anything else should use the methods."""
         return self._w, self._offset, self._total, self._error
 
-    def exclude(self, rows: np.ndarray, states: np.ndarray) -> None:
+    def exclude(self, rows: ArrayLike, states: ArrayLike) -> None:
         """Condition runs ``rows`` on "no target at ``states``" (O(n) per row)."""
         rows = np.asarray(rows, dtype=np.int64)
         self._w[rows, np.asarray(states, dtype=np.int64)] = -np.inf
         self._recompute(rows)
 
-    def log_joints(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(log P(e, present), log P(e, absent))`` of runs ``rows`` only (the SPRT's inputs)."""
-        offset = self._offset[rows]
+    def _rows(self, rows: ArrayLike | None) -> np.ndarray | slice:
+        return slice(None) if rows is None else np.asarray(rows, dtype=np.int64)
+
+    def log_joints(self, rows: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(log P(e, present), log P(e, absent))`` of runs ``rows`` (all by default), the
+        SPRT's inputs."""
+        picked = self._rows(rows)
+        offset = self._offset[picked]
         with np.errstate(divide="ignore"):
-            return offset + np.log(self._total[rows]), offset + self._w[rows, self.n]
+            return offset + np.log(self._total[picked]), offset + self._w[picked, self.n]
 
     @property
     def log_joint_present(self) -> np.ndarray:
-        with np.errstate(divide="ignore"):
-            return self._offset + np.log(self._total)
+        """Deprecated: ``log_joints()[0]`` (the batched filters' one spelling)."""
+        warnings.warn("BatchGridFilter.log_joint_present is deprecated; use log_joints()[0]",
+                      DeprecationWarning, stacklevel=2)
+        return self.log_joints()[0]
 
     @property
     def log_joint_absent(self) -> np.ndarray:
-        return self._offset + self._w[:, self.n]
+        """Deprecated: ``log_joints()[1]``."""
+        warnings.warn("BatchGridFilter.log_joint_absent is deprecated; use log_joints()[1]",
+                      DeprecationWarning, stacklevel=2)
+        return self.log_joints()[1]
 
     @property
     def log_evidence(self) -> np.ndarray:
-        return np.logaddexp(self.log_joint_present, self.log_joint_absent)
+        """``(R,)`` ``log P(e_1:t)`` per run."""
+        return np.logaddexp(*self.log_joints())
 
-    @property
-    def p_present(self) -> np.ndarray:
+    def p_present(self, rows: ArrayLike | None = None) -> np.ndarray:
+        """``(m,)`` posterior probability of presence (a method: it was a property
+        before this release)."""
+        picked = self._rows(rows)
         # In log space: after rebasing the absent weight can exceed exp's range.
         with np.errstate(divide="ignore", over="ignore"):
-            return 1.0 / (1.0 + np.exp(self._w[:, self.n] - np.log(self._total)))
+            return 1.0 / (1.0 + np.exp(self._w[picked, self.n] - np.log(self._total[picked])))
 
-    def belief(self, rows: np.ndarray | None = None) -> np.ndarray:
+    def predicted_belief(self, rows: ArrayLike | None = None) -> np.ndarray:
+        """The beliefs one step ahead: the target is static, so :meth:`belief`."""
+        return self.belief(rows)
+
+    def most_probable_cells(self, rows: ArrayLike | None = None) -> np.ndarray:
+        """``(m,)`` the cell of highest belief per run (ties: the lowest index)."""
+        return np.argmax(self.log_weights(rows)[:, : self.n], axis=1)
+
+    def known(self, rows: ArrayLike | None = None) -> dict[str, np.ndarray]:
+        """Nothing: this filter holds the target's belief only (the positions are its callers')."""
+        return {}
+
+    def belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """Normalised beliefs of ``rows`` (all runs by default), shape ``(len(rows), n+1)``."""
         # The cells' weights stay within REBASE_GAP of 0 (rebased at recomputation), so the
         # running totals normalise without another pass over the cells. The absent weight is
@@ -387,6 +472,6 @@ class BatchGridFilter:
         weights /= norm[:, None]
         return weights
 
-    def log_weights(self, rows: np.ndarray | None = None) -> np.ndarray:
+    def log_weights(self, rows: ArrayLike | None = None) -> np.ndarray:
         """Unnormalised log-weights (``log P(e, X=i)`` up to a per-row constant)."""
         return (self._w if rows is None else self._w[rows]).copy()

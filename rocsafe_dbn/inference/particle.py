@@ -439,23 +439,33 @@ class BatchParticleFilter:
 
     # ---- beliefs ------------------------------------------------------------------------
 
-    def weights(self, rows: ArrayLike) -> np.ndarray:
-        """``(m, width)`` normalised particle weights."""
-        return np.exp(self.log_weights[np.asarray(rows, dtype=np.int64)])
+    def _rows(self, rows: ArrayLike | None) -> np.ndarray:
+        return np.arange(self.runs) if rows is None else np.asarray(rows, dtype=np.int64)
 
-    def marginal(self, name: str, rows: ArrayLike) -> np.ndarray:
-        """``(m, card)`` filtered marginal of a hidden variable."""
-        rows = np.asarray(rows, dtype=np.int64)
+    def weights(self, rows: ArrayLike | None = None) -> np.ndarray:
+        """``(m, width)`` normalised particle weights."""
+        return np.exp(self.log_weights[self._rows(rows)])
+
+    def marginal(self, name: str, rows: ArrayLike | None = None) -> np.ndarray:
+        """``(m, card)`` filtered marginal of a hidden variable, each row summing to 1 (and no
+        entry above 1) to the last bit."""
+        rows = self._rows(rows)
         weights = self.weights(rows)
         card = self.cards.get(name, 0)
         if name in self._exact_axis:
             assert self.conditioned is not None
-            return np.einsum("mn,mnk->mk", weights, self._exact_marginal(self.conditioned[rows], name))
-        if name not in self.particles:
+            marginal = np.einsum("mn,mnk->mk", weights,
+                                 self._exact_marginal(self.conditioned[rows], name))
+        elif name not in self.particles:
             raise ValueError(f"{name!r} is not a hidden variable of model {self.model.name!r}")
-        m = len(rows)
-        flat = (np.arange(m)[:, None] * card + self.particles[name][rows]).ravel()
-        return np.bincount(flat, weights=weights.ravel(), minlength=m * card).reshape(m, card)
+        else:
+            m = len(rows)
+            flat = (np.arange(m)[:, None] * card + self.particles[name][rows]).ravel()
+            marginal = np.bincount(flat, weights=weights.ravel(),
+                                   minlength=m * card).reshape(m, card)
+        # exp of normalised log weights sums to 1 only within rounding (1 + 7e-15 was seen):
+        # renormalise, so that x / sum <= 1 holds exactly for every entry.
+        return marginal / marginal.sum(axis=1, keepdims=True)
 
     def _hypothesis(self) -> tuple[str, ...]:
         if self.model.hypothesis is None:
@@ -479,15 +489,15 @@ class BatchParticleFilter:
             p = p * (self.conditioned[rows] * mask).reshape(len(rows), self.width, -1).sum(axis=2)
         return p
 
-    def p_present(self, rows: ArrayLike) -> np.ndarray:
+    def p_present(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m,)`` posterior probability that a target is present."""
-        rows = np.asarray(rows, dtype=np.int64)
+        rows = self._rows(rows)
         absent = (self.weights(rows) * self._absent_per_particle(rows)).sum(axis=1)
         return np.clip(1.0 - absent, 0.0, 1.0)
 
-    def log_joints(self, rows: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """``(log P(e, present), log P(e, absent))`` per run (estimates)."""
-        rows = np.asarray(rows, dtype=np.int64)
+    def log_joints(self, rows: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(log P(e, present), log P(e, absent))`` per run (estimates): what the SPRT reads."""
+        rows = self._rows(rows)
         present = self.p_present(rows)
         with np.errstate(divide="ignore"):
             return (self.log_evidence[rows] + np.log(present),
@@ -497,11 +507,11 @@ class BatchParticleFilter:
         present, absent = self.log_joints(rows)
         return present - absent
 
-    def belief(self, rows: ArrayLike) -> np.ndarray:
+    def belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m, card)`` filtered marginal of the (first) hypothesis variable."""
         return self.marginal(self._hypothesis()[0], rows)
 
-    def predicted_belief(self, rows: ArrayLike) -> np.ndarray:
+    def predicted_belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m, card)`` the hypothesis variable one step ahead, ``P(X_{t+1} | e_1:t)``, for a
         target that is static or moves by a transition matrix of its own state."""
         name = self._hypothesis()[0]
@@ -514,7 +524,7 @@ class BatchParticleFilter:
         raise ValueError(f"the predicted belief needs {name!r} to be static or to move by its own "
                          f"previous state only, got a {cpd.kind} CPD")
 
-    def most_probable_cells(self, rows: ArrayLike) -> np.ndarray:
+    def most_probable_cells(self, rows: ArrayLike | None = None) -> np.ndarray:
         """Per run, the most probable hypothesis state other than ``absent`` (ties: lowest)."""
         belief = self.belief(rows).copy()
         belief[:, self._absent_value] = -np.inf
@@ -542,6 +552,28 @@ class BatchParticleFilter:
         self._reweight(rows, log_likelihood, f"excluding the found cell {cells.tolist()}")
         self._maybe_resample(rows)
 
+    def update(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
+               fpr: float | np.ndarray, fnr: float | np.ndarray) -> np.ndarray:
+        """Condition runs on a binary reading at target states ``cells`` of this slice (no
+        transition) by a detector of rates ``fpr``/``fnr`` (scalars or one per row); returns
+        the ``(m,)`` log-normaliser estimates."""
+        rows = np.asarray(rows, dtype=np.int64)
+        target = self._hypothesis()[0]
+        card = self.cards[target]
+        cells = np.broadcast_to(np.asarray(cells, dtype=np.int64), rows.shape)
+        readings = np.broadcast_to(np.asarray(readings, dtype=np.int64), rows.shape)
+        rates = np.stack(np.broadcast_arrays(np.asarray(fpr, dtype=float),
+                                             np.asarray(fnr, dtype=float), rows), axis=1)[:, :2]
+        out = np.empty(len(rows))
+        # One detector per distinct pair of rates: its location is the target state itself.
+        unique, inverse = np.unique(rates, axis=0, return_inverse=True)
+        for g, (f, m) in enumerate(unique):
+            pick = np.flatnonzero(inverse.ravel() == g)
+            sensor = BinarySensorCPD("_reading", ("_cell", target), fpr=float(f), fnr=float(m),
+                                     match=tuple(range(card)))
+            out[pick] = self.apply_reading(rows[pick], cells[pick], readings[pick], sensor)
+        return out
+
     def apply_reading(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
                       sensor: BinarySensorCPD) -> np.ndarray:
         """Condition runs on a reading of ``sensor`` taken at known location states ``cells``
@@ -565,9 +597,9 @@ class BatchParticleFilter:
         self._maybe_resample(rows)
         return increment
 
-    def known(self, rows: ArrayLike) -> dict[str, np.ndarray]:
+    def known(self, rows: ArrayLike | None = None) -> dict[str, np.ndarray]:
         """The known (deterministic given controls) hidden variables' states per run."""
-        rows = np.asarray(rows, dtype=np.int64)
+        rows = self._rows(rows)
         return {n: self.particles[n][rows, 0] for n in self.compiled.known if n in self.particles}
 
 
@@ -635,6 +667,26 @@ class ParticleFilter:
     def ess(self) -> float:
         """Effective sample size of the current weights."""
         return float(self.batch.ess([0])[0])
+
+    @property
+    def prior_log_odds(self) -> float:
+        """The prior log-odds of presence (an estimate when the target is sampled)."""
+        return float(self.batch.prior_log_odds[0])
+
+    @property
+    def log_joint_present(self) -> float:
+        """The estimate of ``log P(e_1:t, target present | u_1:t)``."""
+        return float(self.batch.log_joints([0])[0][0])
+
+    @property
+    def log_joint_absent(self) -> float:
+        """The estimate of ``log P(e_1:t, no target | u_1:t)``."""
+        return float(self.batch.log_joints([0])[1][0])
+
+    def log_joints(self) -> tuple[float, float]:
+        """``(log_joint_present, log_joint_absent)``: what the SPRT reads."""
+        present, absent = self.batch.log_joints([0])
+        return float(present[0]), float(absent[0])
 
     @property
     def known(self) -> dict[str, int]:

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from rocsafe_dbn.inference import ExactFilter, FilterKind, ForwardSampler, GridFilter, filter_kind
+from rocsafe_dbn.inference.protocol import Filter
 from rocsafe_dbn.models import (
     BinarySensor,
     Grid,
@@ -164,7 +165,7 @@ class Agent:
         """The filter this agent runs: forced by :attr:`filter`, else from the model."""
         return self.filter or filter_kind(self.model)
 
-    def new_filter(self, start: int) -> GridFilter | ExactFilter:
+    def new_filter(self, start: int) -> Filter:
         """A fresh filter of the agent's model with the drone at cell ``start``."""
         if self.filter_kind is FilterKind.GRID:
             return GridFilter(self.model)
@@ -271,7 +272,6 @@ def search_once(
     position = grid.index(int(start))
     state = world.sampler.initial(1, rng, fixed={world_layout.locations[0]: position})
     filt = agent.new_filter(position)
-    exact = isinstance(filt, ExactFilter)
     extra = [e for e in agent.model.names(Role.EVIDENCE) if e != layout.readings[0]]
     memory = None
     found: list[int] = []
@@ -283,17 +283,14 @@ def search_once(
     distance = 0.0
     decision = Decision.CONTINUE
     while len(cells) < max_steps:
-        belief = filt.predicted_belief() if exact else filt.belief  # type: ignore[union-attr]
+        belief = filt.predicted_belief()
         cell, memory = select_one(agent.strategy, belief, position, rng, memory)
         distance += float(grid.distance(np.array(position), np.array(cell)))
         position = cell
         state = world.sampler.step(state, {world_layout.actions[0]: [cell]}, rng)
         reading = int(state[world_layout.readings[0]][0])
-        if exact:
-            evidence = {layout.readings[0]: reading, **{e: int(state[e][0]) for e in extra}}
-            filt.step({layout.actions[0]: cell}, evidence)  # type: ignore[union-attr]
-        else:
-            filt.update(cell, reading)
+        evidence = {layout.readings[0]: reading, **{e: int(state[e][0]) for e in extra}}
+        filt.step({layout.actions[0]: cell}, evidence)
         cells.append(cell)
         readings.append(reading)
         trace.append(float(filt.p_present))

@@ -255,7 +255,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         act = np.flatnonzero(agent_active.any(axis=1))
         rows = (act[:, None] * A + agents_index).ravel()
         if needs_belief:
-            belief = beliefs.strategy_belief(rows).reshape(len(act), A, n + 1)
+            belief = beliefs.predicted_belief(rows).reshape(len(act), A, n + 1)
         else:
             belief = np.broadcast_to(np.zeros(()), (len(act), A, n + 1))
         moves = positions[act].copy()
@@ -477,7 +477,7 @@ def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.nda
     present = decision == Decision.PRESENT
     if present.any():
         p_rows, p_runs, p_agents = rows[present], runs[present], agents[present]
-        cells = beliefs.most_probable(p_rows)
+        cells = beliefs.most_probable_cells(p_rows)
         count = agent_n_found[p_runs, p_agents]
         agent_found[p_runs, p_agents, count] = cells
         agent_correct[p_runs, p_agents, count] = (world.targets(p_runs) == cells[:, None]).any(axis=1)
@@ -521,6 +521,6 @@ def _exchange(config: ExperimentConfig, grid: Grid, beliefs: Beliefs,
             r_idx, j_idx = np.nonzero(gap > level)
             index = before[r_idx, j_idx, k] + level
             run = act[r_idx]
-            beliefs.share(run * A + j_idx, np.full(len(run), k), history_cell[run, k, index],
-                          history_value[run, k, index])
+            beliefs.update(run * A + j_idx, history_cell[run, k, index],
+                           history_value[run, k, index], beliefs.fpr[k], beliefs.fnr[k])
             level += 1

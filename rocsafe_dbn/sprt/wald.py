@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import enum
 import math
+import warnings
 from dataclasses import dataclass
 from numbers import Real
 from typing import Any, NamedTuple, Protocol, overload
@@ -91,19 +92,18 @@ class PresenceThresholds(NamedTuple):
 
 
 class FilterLike(Protocol):
-    """What :meth:`SPRT.decide_filter` reads from a filter (the core's ``GridFilter``/``ExactFilter``).
+    """What :meth:`SPRT.decide_filter` reads from a filter: the part of the inference package's
+    ``Filter`` and ``BatchFilter`` protocols that the test needs (every filter of the toolkit,
+    single-run or batched, has it).
 
-    Attributes may be floats (one run) or arrays of one value per run (batched filters).
+    ``log_joints()`` returns ``(log P(e, present), log P(e, absent))``, floats for a single-run
+    filter or ``(R,)`` arrays for a batched one; ``prior_log_odds`` is a float or ``(R,)``.
     """
 
     @property
-    def log_joint_present(self) -> Any: ...
-
-    @property
-    def log_joint_absent(self) -> Any: ...
-
-    @property
     def prior_log_odds(self) -> Any: ...
+
+    def log_joints(self) -> tuple[Any, Any]: ...
 
 
 def _check_probability(name: str, value: object) -> float:
@@ -382,14 +382,30 @@ class SPRT:
         return out
 
     def decide_filter(self, filt: FilterLike) -> Decision | NDArray[np.int8]:
-        """Decide from a filter's ``log_joint_present``, ``log_joint_absent``, ``prior_log_odds``.
+        """Decide from a filter's ``log_joints()`` and ``prior_log_odds``.
 
-        Duck-typed on those three attributes (the core's ``GridFilter`` and ``ExactFilter``
-        expose them, batched filters as arrays), so this module need not import ``inference``.
+        A single-run filter gives one :class:`Decision`; a batched filter an ``int8`` array of
+        one decision per run. Structural (the filter protocols), so this module need not import
+        ``inference``.
+
+        Examples
+        --------
+        >>> class Two:  # any object with the two members will do
+        ...     prior_log_odds = 0.0
+        ...     def log_joints(self):
+        ...         return -0.05, -2.5
+        >>> SPRT(0.1, 0.15).decide_filter(Two())
+        <Decision.PRESENT: 1>
         """
-        return self.decide(
-            self.log_statistic(filt.log_joint_present, filt.log_joint_absent, filt.prior_log_odds)
-        )
+        log_joints = getattr(filt, "log_joints", None)
+        if callable(log_joints):
+            present, absent = log_joints()
+        else:  # the spelling before the filter protocols: two attributes
+            warnings.warn("SPRT.decide_filter on an object without log_joints() (reading "
+                          "log_joint_present and log_joint_absent) is deprecated; give it a "
+                          "log_joints() method", DeprecationWarning, stacklevel=2)
+            present, absent = filt.log_joint_present, filt.log_joint_absent  # type: ignore[attr-defined]
+        return self.decide(self.log_statistic(present, absent, filt.prior_log_odds))
 
 
 def _sigmoid(x: float) -> float:

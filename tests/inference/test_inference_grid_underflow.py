@@ -39,7 +39,7 @@ def test_a_million_zero_readings_keep_the_log_odds_to_the_closed_form():
     for m in range(1, 1_000_001):
         f.apply((m - 1) % n, 0, fpr, fnr)
         if m % 1000 == 0:
-            got = f.log_joint_present - f.log_joint_absent
+            got = np.subtract(*f.log_joints())
             worst = max(worst, abs(got - closed_form(m, n, d)))
     assert closed_form(1_000_000, n, d) < -1400
     assert worst < 1e-9
@@ -57,10 +57,10 @@ def test_the_batched_filter_follows_the_closed_form_through_the_subnormal_range(
     for m in range(1, 3001):
         f.update(everyone, np.full(rows, (m - 1) % n), np.zeros(rows, dtype=bool), fpr, fnr)
         if m % 10 == 0:
-            got = f.log_joint_present - f.log_joint_absent
+            got = np.subtract(*f.log_joints())
             # The closed form's own rounding grows with its size: compare relative to it.
             worst = max(worst, float(np.max(np.abs(got - closed_form(m, n, d))))
                         / max(1.0, abs(closed_form(m, n, d))))
     assert closed_form(3000, n, d) < -1600
     assert worst < 1e-12
-    assert np.all(f.p_present >= 0) and np.all(f.p_present < 1e-300)
+    assert np.all(f.p_present() >= 0) and np.all(f.p_present() < 1e-300)

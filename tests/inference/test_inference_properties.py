@@ -154,7 +154,7 @@ def test_batched_beliefs_stay_normalised_and_non_negative(runs, n, seed):
         # Normalised by the running total, whose relative error the filter keeps below
         # RECOMPUTE_TOLERANCE (1e-10) before recomputing it: the sums are 1 to that bound.
         np.testing.assert_allclose(belief.sum(axis=1), 1.0, rtol=0, atol=2 * RECOMPUTE_TOLERANCE)
-        np.testing.assert_allclose(filt.p_present, belief[:, :-1].sum(axis=1), rtol=0,
+        np.testing.assert_allclose(filt.p_present(), belief[:, :-1].sum(axis=1), rtol=0,
                                    atol=2 * RECOMPUTE_TOLERANCE)
         assert (filt.log_evidence <= 1e-15).all()
 
@@ -350,7 +350,7 @@ def test_batched_runs_of_a_hundred_thousand_readings_no_drift():
         expected = log_joint_from_counts(np.log(prior[r]), [counts[r]], [(fpr[r], fnr[r])])
         belief, evidence = normalise_log(expected)
         assert log_evidence[r] == pytest.approx(evidence, rel=1e-9)
-        assert filt.log_joint_absent[r] == pytest.approx(expected[n], rel=1e-9)
+        assert filt.log_joints()[1][r] == pytest.approx(expected[n], rel=1e-9)
         np.testing.assert_allclose(beliefs[r], belief, rtol=1e-9, atol=1e-300)
 
 
@@ -375,7 +375,7 @@ def test_a_climb_and_descent_of_one_cell_returns_to_the_prior(rate, climbs, cols
         batch.update([0], [0], [reading], rate, rate)
     log_evidence = climbs * math.log(rate * (1.0 - rate))
     for belief, p, evidence in ((grid.belief, grid.p_present, grid.log_evidence),
-                                (batch.belief()[0], batch.p_present[0], batch.log_evidence[0])):
+                                (batch.belief()[0], batch.p_present()[0], batch.log_evidence[0])):
         np.testing.assert_allclose(belief, prior, rtol=1e-9)
         assert p == pytest.approx(p_present, rel=1e-9)
         assert evidence == pytest.approx(log_evidence, rel=1e-9)
@@ -398,14 +398,14 @@ def test_no_target_for_a_long_time_leaves_no_nan():
     present = math.log(0.5) + 1000 * math.log(0.4) + 1000 * math.log(0.99)
     for belief, evidence, joint_present in ((grid.belief, grid.log_evidence, grid.log_joint_present),
                                             (batch.belief()[0], batch.log_evidence[0],
-                                             batch.log_joint_present[0])):
+                                             batch.log_joints()[0][0])):
         np.testing.assert_array_equal(belief, [0.0, 0.0, 1.0])
         # 2000 log-space additions (and rebases of a weight near 900): rounding stays ~1e-12.
         assert evidence == pytest.approx(log_evidence, rel=1e-10)
         assert joint_present == pytest.approx(present, rel=1e-10)
     with np.errstate(over="ignore"):
         assert grid.p_present == pytest.approx(0.0, abs=1e-300)
-        assert batch.p_present[0] == pytest.approx(0.0, abs=1e-300)
+        assert batch.p_present()[0] == pytest.approx(0.0, abs=1e-300)
 
 
 # ---- known answers by hand ------------------------------------------------------------------
