@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.network import TwoTBN
+from rocsafe_dbn.models.variables import Role, split_reference
 
 EPS = np.finfo(float).eps
 RECOMPUTE_TOLERANCE = 1e-10  # bound on the running total's relative error before recomputing
@@ -329,6 +330,9 @@ class BatchGridFilter:
                              f"within 1e-9): it sums to {prior[row].sum()!r}, minimum {prior[row].min()!r}")
         self.runs, width = prior.shape
         self.n = width - 1
+        self._model: TwoTBN | None = None
+        self._sensors: list[BinarySensorCPD] = []
+        self._known: dict[str, np.ndarray] = {}
         with np.errstate(divide="ignore"):
             self._w = np.log(prior)
         self._offset = np.zeros(self.runs)
@@ -339,9 +343,61 @@ class BatchGridFilter:
         self.prior_log_odds = present - absent
 
     @classmethod
-    def from_model(cls, model: TwoTBN, runs: int) -> BatchGridFilter:
-        compiled, _ = grid_sensors(model)
-        return cls(np.broadcast_to(compiled.prior(), (runs, compiled.shape[0])))
+    def from_model(cls, model: TwoTBN, runs: int,
+                   initial: Mapping[str, ArrayLike] | None = None) -> BatchGridFilter:
+        """``runs`` beliefs of ``model`` (which must fit the fast path) that can also
+        :meth:`step` with the model's controls and readings; ``initial`` overrides the slice-0
+        states of known variables (a drone's start cell), one per run or one for all."""
+        compiled, sensors = grid_sensors(model)
+        filt = cls(np.broadcast_to(compiled.prior(), (runs, compiled.shape[0])))
+        filt._model = model
+        filt._sensors = sensors
+        known = {n: np.full(runs, v, dtype=np.int64) for n, v in compiled.initial_known().items()}
+        for name, value in (initial or {}).items():
+            if name not in known:
+                raise ValueError(f"initial state given for {name!r}, which is not a known "
+                                 f"variable of model {model.name!r}; known: {sorted(known)}")
+            known[name] = np.broadcast_to(np.asarray(value, dtype=np.int64), (runs,)).copy()
+        filt._known = known
+        return filt
+
+    def step(self, rows: ArrayLike, controls: Mapping[str, ArrayLike],
+             evidence: Mapping[str, ArrayLike]) -> np.ndarray:
+        """Advance runs ``rows`` one slice with per-run controls and readings (a filter made by
+        :meth:`from_model`); the static target does not move, so only the readings count.
+        Returns the ``(m,)`` log normalisers."""
+        model = self._model
+        if model is None or model.layout is None:
+            raise ValueError("this BatchGridFilter was built from priors and knows no model: "
+                             "use update(rows, cells, readings, fpr, fnr), or build it with "
+                             "BatchGridFilter.from_model")
+        rows = np.asarray(rows, dtype=np.int64)
+        m = len(rows)
+        missing = set(model.names(Role.CONTROL)) - set(controls)
+        if missing:
+            raise ValueError(f"no value given for the control variable(s) {sorted(missing)}")
+        unknown = set(evidence) - set(model.layout.readings)
+        if unknown:
+            raise ValueError(f"{sorted(unknown)} are not readings of model {model.name!r}; "
+                             f"readings: {list(model.layout.readings)}")
+        now = {n: np.broadcast_to(np.asarray(v, dtype=np.int64), (m,)) for n, v in controls.items()}
+        previous_known = {n: v[rows] for n, v in self._known.items()}
+        for name in model.slice_order("transition"):
+            if name in self._known:
+                cpd = model.transition_cpd(name)
+                parents = [previous_known[b] if lag else now[b]
+                           for b, lag in (split_reference(p) for p in cpd.parents)]
+                now[name] = cpd.sample(parents, m, np.random.default_rng(0))  # deterministic
+        before = self._log_evidence_of(rows)
+        for sensor, location, reading in zip(self._sensors, model.layout.locations,
+                                             model.layout.readings):
+            if reading in evidence:
+                cells = np.asarray(sensor.match, dtype=np.int64)[now[location]]
+                values = np.broadcast_to(np.asarray(evidence[reading], dtype=np.int64), (m,))
+                self._apply(rows, cells, values, sensor.fpr, sensor.fnr)
+        for name in self._known:
+            self._known[name][rows] = now[name]
+        return self._log_evidence_of(rows) - before
 
     def _recompute(self, rows: np.ndarray | slice) -> None:
         # A slice (all rows, at construction) indexes views instead of copying rows.
@@ -455,8 +511,10 @@ class BatchGridFilter:
         return np.argmax(self.log_weights(rows)[:, : self.n], axis=1)
 
     def known(self, rows: ArrayLike | None = None) -> dict[str, np.ndarray]:
-        """Nothing: this filter holds the target's belief only (the positions are its callers')."""
-        return {}
+        """The agents' positions (and other known variables) of a filter made by
+        :meth:`from_model`; nothing for one built from priors (its callers hold them)."""
+        picked = self._rows(rows)
+        return {n: v[picked].copy() for n, v in self._known.items()}
 
     def belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """Normalised beliefs of ``rows`` (all runs by default), shape ``(len(rows), n+1)``."""

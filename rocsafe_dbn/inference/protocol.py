@@ -157,6 +157,12 @@ class BatchFilter(Protocol):
         """States of the hidden variables known exactly, ``(m,)`` each."""
         ...
 
+    def step(self, rows: ArrayLike, controls: Mapping[str, ArrayLike],
+             evidence: Mapping[str, ArrayLike]) -> np.ndarray:
+        """Advance runs ``rows`` one slice of the model with per-run controls and evidence;
+        returns the ``(m,)`` log normalisers ``log P(e_t | e_1:t-1, u_1:t)``."""
+        ...
+
     def update(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
                fpr: float | np.ndarray, fnr: float | np.ndarray) -> np.ndarray:
         """Condition runs ``rows`` on a binary reading at target states ``cells`` of this slice

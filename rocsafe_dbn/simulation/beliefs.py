@@ -97,6 +97,20 @@ class GridBeliefs(_TeamRows):
                fpr: float | np.ndarray, fnr: float | np.ndarray) -> np.ndarray:
         return self.filt.update(rows, cells, readings, fpr, fnr)
 
+    def step(self, rows: ArrayLike, controls: Mapping[str, ArrayLike],
+             evidence: Mapping[str, ArrayLike]) -> np.ndarray:
+        """One slice of each row's agent: the one action moves it to that cell (``move_cell_i``
+        is state ``i`` of the fast path's models), the one reading is read there."""
+        if len(controls) != 1 or len(evidence) != 1:
+            raise ValueError("the grid team beliefs step with one action and one reading per row")
+        picked = np.asarray(rows, dtype=np.int64)
+        cells = np.broadcast_to(np.asarray(next(iter(controls.values())), dtype=np.int64), picked.shape)
+        if (cells >= self.n).any():
+            raise ValueError(f"actions must move to a cell (0..{self.n - 1}), got {cells.max()}")
+        values = np.broadcast_to(np.asarray(next(iter(evidence.values())), dtype=np.int64), picked.shape)
+        agents = picked % len(self.fpr)
+        return self.filt.update(picked, cells, values, self.fpr[agents], self.fnr[agents])
+
     def log_joints(self, rows: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
         return self.filt.log_joints(rows)
 
@@ -183,6 +197,17 @@ class ExactBeliefs(_TeamRows):
             for name, value in (evidence or {}).items():
                 seen[name] = value[where]
             self.filters[a].step(runs, {model.layout.actions[0]: cells[where]}, seen)
+
+    def step(self, rows: ArrayLike, controls: Mapping[str, ArrayLike],
+             evidence: Mapping[str, ArrayLike]) -> np.ndarray:
+        """One slice of each row's agent model (controls and evidence by its model's names)."""
+        picked = self._all(rows)
+        out = np.empty(len(picked))
+        for a, where, runs in self._split(picked):
+            out[where] = self.filters[a].step(
+                runs, {n: np.broadcast_to(np.asarray(v), picked.shape)[where] for n, v in controls.items()},
+                {n: np.broadcast_to(np.asarray(v), picked.shape)[where] for n, v in evidence.items()})
+        return out
 
     def update(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
                fpr: float | np.ndarray, fnr: float | np.ndarray) -> np.ndarray:
