@@ -16,7 +16,22 @@ from rocsafe_dbn.inference.particle import BatchParticleFilter, ParticleFilter, 
 from rocsafe_dbn.inference.protocol import BatchFilter, Filter
 from rocsafe_dbn.inference.sampling import ForwardSampler
 
-__all__ = ["BatchExactFilter", "BatchFilter", "Filter", "BatchGridFilter", "BatchOccupancyFilter", "BatchParticleFilter",
-           "CompiledModel", "ExactFilter", "Explanation", "FilterKind", "ForwardSampler", "GridFilter",
-           "ParticleFilter", "Resampling", "TransitionOperator", "filter_kind",
-           "most_probable_explanation"]
+__all__ = [
+           "BatchExactFilter",
+           "BatchFilter",
+           "BatchGridFilter",
+           "BatchOccupancyFilter",
+           "BatchParticleFilter",
+           "CompiledModel",
+           "ExactFilter",
+           "Explanation",
+           "Filter",
+           "FilterKind",
+           "ForwardSampler",
+           "GridFilter",
+           "ParticleFilter",
+           "Resampling",
+           "TransitionOperator",
+           "filter_kind",
+           "most_probable_explanation",
+]

@@ -172,7 +172,8 @@ def _switch(name: str, parents: tuple[str, ...], function: np.ndarray, card: int
             first = np.moveaxis(flat, j - 1, 0).reshape(flat.shape[j - 1], -1)
             if (first == first[:, :1]).all():  # varies along parent j only
                 mapping = first[:, 0]
-                if maps[j] is not None and not np.array_equal(maps[j], mapping):
+                known = maps[j]
+                if known is not None and not np.array_equal(known, mapping):
                     return None
                 maps[j] = mapping
                 found = j
@@ -181,12 +182,12 @@ def _switch(name: str, parents: tuple[str, ...], function: np.ndarray, card: int
             return None
         sources.append(found)
         constants.append(0)
-    encoded = []
-    for j, mapping in enumerate(maps):
-        if mapping is None or (len(mapping) == card and np.array_equal(mapping, np.arange(card))):
+    encoded: list[tuple[int, ...]] = []
+    for given in maps:
+        if given is None or (len(given) == card and np.array_equal(given, np.arange(card))):
             encoded.append(())
         else:
-            encoded.append(tuple(int(v) for v in mapping))
+            encoded.append(tuple(int(v) for v in given))
     try:
         return SwitchCPD(name, parents, sources=tuple(sources), constants=tuple(constants),
                          maps=tuple(encoded))
