@@ -1,24 +1,25 @@
 """The generic exact filter batched over independent runs: one declared model, ``R`` beliefs.
 
 This is :class:`~rocsafe_dbn.inference.exact.ExactFilter`'s forward pass with a leading run
-axis, for the Monte Carlo engine on models the grid fast path cannot take (a moving target, a
+axis, for the Monte Carlo engine on models the static-target fast path cannot take (a moving target, a
 hidden own position, a battery). Rows are advanced in groups that share the same transition
 operator and evidence factor (the known values they depend on), so a step costs a few array
 operations per distinct group, not per run. Beliefs are renormalised every step and each step
 returns its log normaliser, as in the single filter.
 
 Axis conventions: ``joint`` is ``(R, *shape)`` over the tracked hidden variables in
-:attr:`CompiledModel.tracked` order; known variables are ``(R,)`` int arrays.
+:attr:`LoweredModel.tracked` order; known variables are ``(R,)`` int arrays.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rocsafe_dbn.inference.compiled import CompiledModel, check_exact_size
+from rocsafe_dbn.inference.lowering import LoweredModel, check_exact_size
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import split_reference
@@ -58,27 +59,34 @@ class BatchExactFilter:
         self.runs = int(runs)
         overrides = {name: np.broadcast_to(np.asarray(value, dtype=np.int64), (self.runs,)).copy()
                      for name, value in (initial or {}).items()}
-        self.compiled = CompiledModel(model, {name: int(v[0]) for name, v in overrides.items()})
-        compiled = self.compiled
-        check_exact_size(compiled, self.runs)
+        self.lowered = LoweredModel(model, {name: int(v[0]) for name, v in overrides.items()})
+        lowered = self.lowered
+        check_exact_size(lowered, self.runs)
         self.target = model.hypothesis.variables[0]
         self.absent = model.hypothesis.absent
-        self._target_axis = compiled.axis(self.target) + 1
+        self._target_axis = lowered.axis(self.target) + 1
         cpd = model.transition_cpd(self.target)
         if not isinstance(cpd, (StaticCPD, TransitionCPD)):
             raise ValueError(f"the batched filter needs {self.target!r} to move by its own previous "
                              f"state only (static or a transition matrix), got a {cpd.kind} CPD")
         self._target_motion = cpd if isinstance(cpd, TransitionCPD) else None
-        self._transition_order = [n for n in model.slice_order("transition") if n in compiled.known]
+        self._transition_order = [n for n in model.slice_order("transition") if n in lowered.known]
         self._known = self._initial_known(overrides)
         self.joint = self._initial_joint(overrides, prior)
         self.log_evidence = np.zeros(self.runs)
         self.prior_log_odds = self._log_odds(np.arange(self.runs))
 
+    @property
+    def compiled(self) -> LoweredModel:
+        """Deprecated: :attr:`lowered` (the model lowered to arrays)."""
+        warnings.warn(f"{type(self).__name__}.compiled is deprecated; use .lowered",
+                      DeprecationWarning, stacklevel=2)
+        return self.lowered
+
     # ---- slice 0 ------------------------------------------------------------------------
 
     def _initial_known(self, overrides: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        scalar = self.compiled.initial_known()
+        scalar = self.lowered.initial_known()
         known = {name: np.full(self.runs, value, dtype=np.int64) for name, value in scalar.items()}
         for name in self.model.slice_order("initial"):
             if name not in known:
@@ -93,24 +101,24 @@ class BatchExactFilter:
         return known
 
     def _initial_joint(self, overrides: Mapping[str, np.ndarray], prior: np.ndarray | None) -> np.ndarray:
-        compiled = self.compiled
-        joint = np.empty((self.runs, *compiled.shape))
+        lowered = self.lowered
+        joint = np.empty((self.runs, *lowered.shape))
         # The prior differs between rows only if an overridden variable is tracked or is read
         # by a tracked variable's B0 CPD (a drone that knows its start cell, say).
-        read = {p for t in compiled.tracked for p in self.model.initial_cpd(t).parents}
-        varying = [n for n in overrides if n in compiled.tracked or n in read]
+        read = {p for t in lowered.tracked for p in self.model.initial_cpd(t).parents}
+        varying = [n for n in overrides if n in lowered.tracked or n in read]
         if varying:
             keys = np.stack([overrides[n] for n in varying], axis=1)
             unique, inverse = np.unique(keys, axis=0, return_inverse=True)
             for g, key in enumerate(unique):
                 values = {n: int(v) for n, v in zip(varying, key)}
                 fixed = {n: int(overrides[n][0]) for n in overrides if n not in values}
-                joint[inverse.ravel() == g] = CompiledModel(self.model, {**fixed, **values}).prior()
+                joint[inverse.ravel() == g] = LoweredModel(self.model, {**fixed, **values}).prior()
         else:
-            joint[:] = compiled.prior()
+            joint[:] = lowered.prior()
         if prior is not None:
             prior = np.asarray(prior, dtype=float)
-            card = compiled.cards[self.target]
+            card = lowered.cards[self.target]
             if prior.shape != (self.runs, card):
                 raise ValueError(f"prior must have shape ({self.runs}, {card}), got {prior.shape}")
             marginal = self._marginal(joint)
@@ -120,7 +128,7 @@ class BatchExactFilter:
             if (prior[marginal == 0] > 0).any():
                 raise ValueError("the prior puts mass on target states the model rules out")
             joint = joint * self._along_target(ratio)
-            joint /= joint.reshape(self.runs, -1).sum(axis=1).reshape((-1,) + (1,) * len(compiled.shape))
+            joint /= joint.reshape(self.runs, -1).sum(axis=1).reshape((-1,) + (1,) * len(lowered.shape))
         return joint
 
     # ---- filtering ----------------------------------------------------------------------
@@ -133,8 +141,8 @@ class BatchExactFilter:
         """
         rows = np.asarray(rows, dtype=np.int64)
         m = len(rows)
-        compiled = self.compiled
-        missing = set(compiled.controls) - set(controls)
+        lowered = self.lowered
+        missing = set(lowered.controls) - set(controls)
         if missing:
             raise ValueError(f"no value given for the control variable(s) {sorted(missing)}")
         now = {name: np.broadcast_to(np.asarray(v, dtype=np.int64), (m,)).copy()
@@ -148,10 +156,10 @@ class BatchExactFilter:
         predicted = self._predict(rows, previous, now)
         values = {name: np.broadcast_to(np.asarray(v, dtype=np.int64), (m,))
                   for name, v in evidence.items()}
-        unknown = set(values) - set(compiled.evidence)
+        unknown = set(values) - set(lowered.evidence)
         if unknown:
             raise ValueError(f"{sorted(unknown)} are not evidence variables; evidence: "
-                             f"{list(compiled.evidence)}")
+                             f"{list(lowered.evidence)}")
         for name, value in values.items():
             predicted *= self._evidence_factor(name, value, now)
         for name in self._known:
@@ -160,19 +168,19 @@ class BatchExactFilter:
 
     def _predict(self, rows: np.ndarray, previous: Mapping[str, np.ndarray],
                  now: Mapping[str, np.ndarray]) -> np.ndarray:
-        compiled = self.compiled
+        lowered = self.lowered
         keys = self._operator_keys(previous, now, len(rows))
         if keys.shape[1] == 0:
             first = {n: int(v[0]) for n, v in previous.items()} if len(rows) else {}
             first_now = {n: int(v[0]) for n, v in now.items()} if len(rows) else {}
-            return compiled.transition(first, first_now).forward_batch(self.joint[rows])
-        predicted = np.empty((len(rows), *compiled.shape))
+            return lowered.transition(first, first_now).forward_batch(self.joint[rows])
+        predicted = np.empty((len(rows), *lowered.shape))
         unique, inverse = np.unique(keys, axis=0, return_inverse=True)
         inverse = inverse.ravel()
         for g in range(len(unique)):
             members = np.flatnonzero(inverse == g)
             i = members[0]
-            operator = compiled.transition({n: int(v[i]) for n, v in previous.items()},
+            operator = lowered.transition({n: int(v[i]) for n, v in previous.items()},
                                            {n: int(v[i]) for n, v in now.items()})
             predicted[members] = operator.forward_batch(self.joint[rows[members]])
         return predicted
@@ -181,8 +189,8 @@ class BatchExactFilter:
                        m: int) -> np.ndarray:
         """Per row, the known values the tracked variables' transition CPDs read."""
         columns = []
-        fixed = set(self.compiled.known) | set(self.compiled.controls)
-        for name in self.compiled.tracked:
+        fixed = set(self.lowered.known) | set(self.lowered.controls)
+        for name in self.lowered.tracked:
             for parent in self.model.transition_cpd(name).parents:
                 base, lag = split_reference(parent)
                 if base in fixed:
@@ -191,7 +199,7 @@ class BatchExactFilter:
 
     def _evidence_factor(self, name: str, value: np.ndarray, now: Mapping[str, np.ndarray]) -> np.ndarray:
         """``P(e | X_t, known)`` per row, broadcastable to ``(m, *shape)``."""
-        compiled = self.compiled
+        lowered = self.lowered
         cpd = self.model.transition_cpd(name)
         m = len(value)
         if isinstance(cpd, BinarySensorCPD) and cpd.location in now and cpd.targets == (self.target,):
@@ -202,7 +210,7 @@ class BatchExactFilter:
         inverse = inverse.ravel()
         by_key: list[np.ndarray] = []
         for key in unique:
-            one = compiled.likelihood(dict(zip(known_parents, (int(k) for k in key[1:]))),
+            one = lowered.likelihood(dict(zip(known_parents, (int(k) for k in key[1:]))),
                                       {name: int(key[0])})
             assert one is not None  # one evidence variable given
             by_key.append(one)
@@ -221,7 +229,7 @@ class BatchExactFilter:
         fnr = np.broadcast_to(np.asarray(fnr, dtype=float), rows.shape)
         hit = np.where(one, 1.0 - fnr, fnr)
         miss = np.where(one, fpr, 1.0 - fpr)
-        card = self.compiled.cards[self.target]
+        card = self.lowered.cards[self.target]
         factor = np.where(np.arange(card)[None, :] == cells[:, None], hit[:, None], miss[:, None])
         return self._normalise(rows, self.joint[rows] * self._along_target(factor))
 
@@ -243,7 +251,7 @@ class BatchExactFilter:
         one = value == 1
         hit = np.where(one, 1.0 - sensor.fnr, sensor.fnr)
         miss = np.where(one, sensor.fpr, 1.0 - sensor.fpr)
-        card = self.compiled.cards[self.target]
+        card = self.lowered.cards[self.target]
         factor = np.where(np.arange(card)[None, :] == cell[:, None], hit[:, None], miss[:, None])
         return self._along_target(factor)
 
@@ -261,7 +269,7 @@ class BatchExactFilter:
 
     def _along_target(self, values: np.ndarray) -> np.ndarray:
         """``(m, card)`` values shaped to broadcast along the target axis of ``(m, *shape)``."""
-        shape = [values.shape[0]] + [1] * len(self.compiled.shape)
+        shape = [values.shape[0]] + [1] * len(self.lowered.shape)
         shape[self._target_axis] = values.shape[1]
         return values.reshape(shape)
 
@@ -295,8 +303,8 @@ class BatchExactFilter:
         """``(m, card)`` filtered marginal of any hidden variable (one-hot for a known one)."""
         rows = self._rows(rows)
         if name in self._known:
-            return np.eye(self.compiled.cards[name])[self._known[name][rows]]
-        axis = self.compiled.axis(name) + 1
+            return np.eye(self.lowered.cards[name])[self._known[name][rows]]
+        axis = self.lowered.axis(name) + 1
         joint = self.joint[rows]
         return joint.sum(axis=tuple(a for a in range(1, joint.ndim) if a != axis))
 
@@ -329,6 +337,6 @@ class BatchExactFilter:
         rows = np.asarray(rows, dtype=np.int64)
         if rows.size == 0:
             return
-        card = self.compiled.cards[self.target]
+        card = self.lowered.cards[self.target]
         keep = np.arange(card)[None, :] != np.asarray(cells, dtype=np.int64)[:, None]
         self._normalise(rows, self.joint[rows] * self._along_target(keep.astype(float)))

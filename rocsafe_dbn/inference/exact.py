@@ -5,18 +5,19 @@ on any declared discrete 2-TBN with observed controls (docs/concepts/filters.md)
     log P(e_1:t | u_1:t) = sum_s log(1 / eta_s).
 
 Beliefs are joints over the *tracked* hidden variables (see
-:class:`~rocsafe_dbn.inference.compiled.CompiledModel`); they are renormalised every step,
+:class:`~rocsafe_dbn.inference.lowered.LoweredModel`); they are renormalised every step,
 and every step returns its log normaliser.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator, check_exact_size
+from rocsafe_dbn.inference.lowering import LoweredModel, TransitionOperator, check_exact_size
 from rocsafe_dbn.models.cpds import StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import Hypothesis, TwoTBN
 
@@ -75,25 +76,32 @@ class ExactFilter:
     def __init__(self, model: TwoTBN, initial: Mapping[str, int | str] | None = None,
                  keep_history: bool = False) -> None:
         self.model = model
-        self.compiled = CompiledModel(model, initial)
-        check_exact_size(self.compiled)
+        self.lowered = LoweredModel(model, initial)
+        check_exact_size(self.lowered)
         self.keep_history = bool(keep_history)
-        self._known = self.compiled.initial_known()
-        self._joint = self.compiled.prior()
+        self._known = self.lowered.initial_known()
+        self._joint = self.lowered.prior()
         self._log_evidence = 0.0
         self._step_count = 0
         self._last_controls: dict[str, int] | None = None
         self._steps: list[_Step] = []
         self._filtered: list[np.ndarray] = [self._joint]
-        self._absent = self.compiled.absent_mask() if model.hypothesis is not None else None
+        self._absent = self.lowered.absent_mask() if model.hypothesis is not None else None
         self.prior_log_odds = self._log_odds(self._joint) if self._absent is not None else float("nan")
+
+    @property
+    def compiled(self) -> LoweredModel:
+        """Deprecated: :attr:`lowered` (the model lowered to arrays)."""
+        warnings.warn(f"{type(self).__name__}.compiled is deprecated; use .lowered",
+                      DeprecationWarning, stacklevel=2)
+        return self.lowered
 
     # ---- state --------------------------------------------------------------------------
 
     @property
     def tracked(self) -> tuple[str, ...]:
         """Names of the tracked hidden variables, in the axis order of :attr:`joint`."""
-        return self.compiled.tracked
+        return self.lowered.tracked
 
     @property
     def joint(self) -> np.ndarray:
@@ -103,7 +111,7 @@ class ExactFilter:
     @property
     def known(self) -> dict[str, int]:
         """Current states of the known (deterministic given controls) hidden variables."""
-        return {n: v for n, v in self._known.items() if n in self.compiled.known}
+        return {n: v for n, v in self._known.items() if n in self.lowered.known}
 
     @property
     def log_evidence(self) -> float:
@@ -116,9 +124,9 @@ class ExactFilter:
 
     def marginal(self, name: str) -> np.ndarray:
         """Filtered marginal of a hidden variable (one-hot for a known one)."""
-        if name in self.compiled.known:
-            return np.eye(self.compiled.cards[name])[self._known[name]]
-        axis = self.compiled.axis(name)
+        if name in self.lowered.known:
+            return np.eye(self.lowered.cards[name])[self._known[name]]
+        axis = self.lowered.axis(name)
         others = tuple(i for i in range(self._joint.ndim) if i != axis)
         return self._joint.sum(axis=others)
 
@@ -166,13 +174,13 @@ class ExactFilter:
 
         Returns the step's log normaliser ``log P(e_t | e_1:t-1, u_1:t)``.
         """
-        compiled = self.compiled
-        controls_index = compiled.controls_index(controls)
-        evidence_index = compiled.evidence_index(evidence or {})
-        now = compiled.advance_known(self._known, controls_index)
-        operator = compiled.transition(self._known, now)
+        lowered = self.lowered
+        controls_index = lowered.controls_index(controls)
+        evidence_index = lowered.evidence_index(evidence or {})
+        now = lowered.advance_known(self._known, controls_index)
+        operator = lowered.transition(self._known, now)
         predicted = operator.forward(self._joint)
-        likelihood = compiled.likelihood(now, evidence_index)
+        likelihood = lowered.likelihood(now, evidence_index)
         updated = predicted if likelihood is None else predicted * likelihood
         total = float(updated.sum())
         if not total > 0:
@@ -211,9 +219,9 @@ class ExactFilter:
         name = hypothesis.variables[0]
         if len(hypothesis.variables) != 1:
             raise ValueError("exclude() needs a hypothesis on one variable")
-        keep = np.arange(self.compiled.cards[name]) != int(state)
+        keep = np.arange(self.lowered.cards[name]) != int(state)
         shape = [1] * self._joint.ndim
-        axis = self.compiled.axis(name)
+        axis = self.lowered.axis(name)
         shape[axis] = len(keep)
         updated = self._joint * keep.reshape(shape)
         total = float(updated.sum())
@@ -232,7 +240,7 @@ class ExactFilter:
         if isinstance(cpd, TransitionCPD):  # moves by itself: no controls needed
             return np.asarray(cpd.matrix @ self.belief)
         joint = self.predict(1)
-        axis = self.compiled.axis(name)
+        axis = self.lowered.axis(name)
         return joint.sum(axis=tuple(i for i in range(joint.ndim) if i != axis))
 
     def _hypothesis(self) -> Hypothesis:
@@ -252,16 +260,16 @@ class ExactFilter:
             raise ValueError(f"k must be a non-negative integer, got {k!r}")
         if controls is not None and len(controls) != k:
             raise ValueError(f"{len(controls)} control settings given for {k} steps")
-        if k and controls is None and self._last_controls is None and self.compiled.controls:
+        if k and controls is None and self._last_controls is None and self.lowered.controls:
             raise ValueError("no step taken yet: give the future controls explicitly")
         joint, known = self._joint, self._known
         for i in range(k):
             if controls is not None:
-                index = self.compiled.controls_index(controls[i])
+                index = self.lowered.controls_index(controls[i])
             else:
                 index = self._last_controls or {}
-            now = self.compiled.advance_known(known, index)
-            joint = self.compiled.transition(known, now).forward(joint)
+            now = self.lowered.advance_known(known, index)
+            joint = self.lowered.transition(known, now).forward(joint)
             known = now
         return joint / joint.sum()
 
@@ -273,7 +281,7 @@ class ExactFilter:
         if not self.keep_history:
             raise ValueError("smoothing needs the filtered history: build the filter with "
                              "ExactFilter(model, keep_history=True)")
-        message = np.ones(self.compiled.shape)
+        message = np.ones(self.lowered.shape)
         smoothed = [self._filtered[-1]]
         for s in range(len(self._steps) - 1, -1, -1):
             step = self._steps[s]

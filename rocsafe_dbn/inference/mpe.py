@@ -4,7 +4,7 @@ Given controls ``u_1:T`` and evidence ``e_1:T``, find
 
     h*_0:T = argmax_h P(h_0:T, e_1:T | u_1:T)
 
-by max-product over the compiled model, in log space:
+by max-product over the lowered model, in log space:
 
     delta_0(x) = log P(X_0 = x),
     delta_t(x) = log P(e_t | x, u_t) + max_x' [log P(x | x', u_t) + delta_{t-1}(x')],
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocsafe_dbn.inference.compiled import CompiledModel
+from rocsafe_dbn.inference.lowering import LoweredModel
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role
 
@@ -85,28 +85,28 @@ def most_probable_explanation(model: TwoTBN, controls: Sequence[Mapping[str, int
     """
     if len(controls) != len(evidence):
         raise ValueError(f"{len(controls)} control settings but {len(evidence)} evidence settings")
-    compiled = CompiledModel(model, initial)
-    size = int(np.prod(compiled.shape, dtype=np.int64))
+    lowered = LoweredModel(model, initial)
+    size = int(np.prod(lowered.shape, dtype=np.int64))
     if size > MAX_MPE_STATES:
         raise ValueError(
             f"the most probable explanation needs the dense transition of the {size} joint states "
-            f"of {list(compiled.tracked)}; at most {MAX_MPE_STATES} are allowed")
-    known = compiled.initial_known()
+            f"of {list(lowered.tracked)}; at most {MAX_MPE_STATES} are allowed")
+    known = lowered.initial_known()
     known_path = [known]
     with np.errstate(divide="ignore"):
-        delta = np.log(compiled.prior().ravel())
+        delta = np.log(lowered.prior().ravel())
     back: list[np.ndarray] = []
-    identity = np.eye(size).reshape((size, *compiled.shape))
+    identity = np.eye(size).reshape((size, *lowered.shape))
     for u, e in zip(controls, evidence, strict=True):
-        now = compiled.advance_known(known, compiled.controls_index(u))
-        operator = compiled.transition(known, now)
+        now = lowered.advance_known(known, lowered.controls_index(u))
+        operator = lowered.transition(known, now)
         # Row x' of the batch forward of the basis is P(X_t = . | X_{t-1} = x').
         dense = operator.forward_batch(identity).reshape(size, size)
-        likelihood = compiled.likelihood(now, compiled.evidence_index(e))
+        likelihood = lowered.likelihood(now, lowered.evidence_index(e))
         with np.errstate(divide="ignore"):
             scores = delta[:, None] + np.log(dense)
             log_likelihood = (np.zeros(size) if likelihood is None
-                              else np.log(np.broadcast_to(likelihood, compiled.shape).ravel()))
+                              else np.log(np.broadcast_to(likelihood, lowered.shape).ravel()))
         best = np.argmax(scores, axis=0)
         delta = scores[best, np.arange(size)] + log_likelihood
         back.append(best)
@@ -122,9 +122,9 @@ def most_probable_explanation(model: TwoTBN, controls: Sequence[Mapping[str, int
     hidden = model.names(Role.HIDDEN)
     states = np.zeros((len(flat), len(hidden)), dtype=np.int64)
     for t, index in enumerate(flat):
-        tracked = np.unravel_index(index, compiled.shape) if compiled.shape else ()
-        values = dict(zip(compiled.tracked, (int(v) for v in tracked), strict=True))
-        values.update({n: known_path[t][n] for n in compiled.known})
+        tracked = np.unravel_index(index, lowered.shape) if lowered.shape else ()
+        values = dict(zip(lowered.tracked, (int(v) for v in tracked), strict=True))
+        values.update({n: known_path[t][n] for n in lowered.known})
         states[t] = [values[n] for n in hidden]
     states.setflags(write=False)
     return Explanation(hidden, states, log_probability)

@@ -37,13 +37,14 @@ tables.
 from __future__ import annotations
 
 import enum
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.inference.exact import search_inputs
+from rocsafe_dbn.inference.lowering import LoweredModel
 from rocsafe_dbn.models.cpds import CPD, BinarySensorCPD, StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role, split_reference
@@ -159,8 +160,8 @@ class BatchParticleFilter:
         self.cards = model.cardinalities
         overrides = {name: np.broadcast_to(np.asarray(v, dtype=np.int64), (self.runs,)).copy()
                      for name, v in (initial or {}).items()}
-        # The compiled model only validates names and finds the known variables.
-        self.compiled = CompiledModel(model, {n: int(v[0]) for n, v in overrides.items()})
+        # The lowered model only validates names and finds the known variables.
+        self.lowered = LoweredModel(model, {n: int(v[0]) for n, v in overrides.items()})
         self.exact = conditioned_variables(model, tuple(overrides)) if rao_blackwellise else ()
         self.sampled = tuple(n for n in model.names(Role.HIDDEN) if n not in self.exact)
         self.exact_shape = tuple(self.cards[n] for n in self.exact)
@@ -191,6 +192,13 @@ class BatchParticleFilter:
         self.resampled = np.zeros(self.runs, dtype=np.int64)  # resampling events per run
         self.prior_log_odds = (self._log_odds(np.arange(self.runs)) if model.hypothesis
                                else np.full(self.runs, np.nan))
+
+    @property
+    def compiled(self) -> LoweredModel:
+        """Deprecated: :attr:`lowered` (the model lowered to arrays)."""
+        warnings.warn(f"{type(self).__name__}.compiled is deprecated; use .lowered",
+                      DeprecationWarning, stacklevel=2)
+        return self.lowered
 
     def _target_sampled(self) -> bool:
         hypothesis = self.model.hypothesis
@@ -315,13 +323,13 @@ class BatchParticleFilter:
         """
         rows = np.asarray(rows, dtype=np.int64)
         m, N = len(rows), self.width
-        missing = set(self.compiled.controls) - set(controls)
+        missing = set(self.lowered.controls) - set(controls)
         if missing:
             raise ValueError(f"no value given for the control variable(s) {sorted(missing)}")
-        unknown = set(evidence) - set(self.compiled.evidence)
+        unknown = set(evidence) - set(self.lowered.evidence)
         if unknown:
             raise ValueError(f"{sorted(unknown)} are not evidence variables; evidence: "
-                             f"{list(self.compiled.evidence)}")
+                             f"{list(self.lowered.evidence)}")
         previous = {n: v[rows].ravel() for n, v in self.particles.items()}
         now = {n: self._expand(v, m) for n, v in controls.items()}
         for cpd in self._transition_order:
@@ -600,7 +608,7 @@ class BatchParticleFilter:
     def known(self, rows: ArrayLike | None = None) -> dict[str, np.ndarray]:
         """The known (deterministic given controls) hidden variables' states per run."""
         rows = self._rows(rows)
-        return {n: self.particles[n][rows, 0] for n in self.compiled.known if n in self.particles}
+        return {n: self.particles[n][rows, 0] for n in self.lowered.known if n in self.particles}
 
 
 class ParticleFilter:
@@ -644,9 +652,9 @@ class ParticleFilter:
 
     def step(self, controls: Mapping[str, int | str], evidence: Mapping[str, int | str] | None = None) -> float:
         """Advance one slice; returns the estimated ``log P(e_t | e_1:t-1, u_1:t)``."""
-        compiled = self.batch.compiled
-        controls_index = compiled.controls_index(controls)
-        evidence_index = compiled.evidence_index(evidence or {})
+        lowered = self.batch.lowered
+        controls_index = lowered.controls_index(controls)
+        evidence_index = lowered.evidence_index(evidence or {})
         increment = self.batch.step([0], {n: [v] for n, v in controls_index.items()},
                                     {n: [v] for n, v in evidence_index.items()})
         self._steps += 1

@@ -3,8 +3,8 @@
 Row ``r * A + a`` is agent ``a`` of run ``r``. Each class implements
 :class:`~rocsafe_dbn.inference.protocol.BatchFilter` over those ``R * A`` rows, plus
 :meth:`observe` (each agent moves and reads: one slice of its own model):
-:class:`GridBeliefs` keeps them as rows of one
-:class:`~rocsafe_dbn.inference.BatchGridFilter` (a static single target, known positions: O(1)
+:class:`StaticTargetBeliefs` keeps them as rows of one
+:class:`~rocsafe_dbn.inference.BatchStaticTargetFilter` (a static single target, known positions: O(1)
 per reading); :class:`ExactBeliefs` as one :class:`~rocsafe_dbn.inference.BatchExactFilter` per
 agent (any declared search model); :class:`ParticleBeliefs` as one
 :class:`~rocsafe_dbn.inference.BatchParticleFilter` per agent (models too large for the exact
@@ -21,7 +21,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rocsafe_dbn.inference import BatchExactFilter, BatchGridFilter, BatchParticleFilter, FilterKind
+from rocsafe_dbn.inference import (
+    BatchExactFilter,
+    BatchParticleFilter,
+    BatchStaticTargetFilter,
+    FilterKind,
+)
 from rocsafe_dbn.models.cpds import BinarySensorCPD
 from rocsafe_dbn.models.network import TwoTBN
 
@@ -57,15 +62,15 @@ class _TeamRows:
         team.update(rows, cells, values, self.fpr[readers], self.fnr[readers])
 
 
-class GridBeliefs(_TeamRows):
-    """Every agent's belief as a row of one :class:`BatchGridFilter`."""
+class StaticTargetBeliefs(_TeamRows):
+    """Every agent's belief as a row of one :class:`BatchStaticTargetFilter`."""
 
-    kind = FilterKind.GRID
+    kind = FilterKind.STATIC_TARGET
 
     def __init__(self, prior: np.ndarray, sensors: tuple[BinarySensorCPD | None, ...]) -> None:
         if any(s is None for s in sensors):
-            raise ValueError("the grid fast path needs each agent's binary sensor CPD")
-        self.filt = BatchGridFilter(prior)
+            raise ValueError("the static-target fast path needs each agent's binary sensor CPD")
+        self.filt = BatchStaticTargetFilter(prior)
         self.runs = self.filt.runs
         self.n = prior.shape[1] - 1
         self.fpr = np.array([s.fpr for s in sensors if s is not None])
@@ -269,3 +274,12 @@ class ParticleBeliefs(ExactBeliefs):
 def particle_rng(seed: int, stream: tuple[int, ...], block: int) -> np.random.Generator:
     """The particle filters' own stream of a block (apart from the world's and the search's)."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*stream, block, 2)))
+
+
+def __getattr__(name: str) -> Any:
+    # The name before this release (one more release, with a DeprecationWarning).
+    if name == "GridBeliefs":
+        warnings.warn("rocsafe_dbn.simulation.beliefs.GridBeliefs is deprecated; use "
+                      "StaticTargetBeliefs", DeprecationWarning, stacklevel=2)
+        return StaticTargetBeliefs
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

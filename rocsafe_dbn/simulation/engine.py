@@ -42,7 +42,12 @@ from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import Role
-from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs, ParticleBeliefs, particle_rng
+from rocsafe_dbn.simulation.beliefs import (
+    ExactBeliefs,
+    ParticleBeliefs,
+    StaticTargetBeliefs,
+    particle_rng,
+)
 from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
 from rocsafe_dbn.simulation.scenario import SearchModels, search_models
 from rocsafe_dbn.simulation.team import Team, build_strategy
@@ -50,7 +55,7 @@ from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName
 
-Beliefs = GridBeliefs | ExactBeliefs
+Beliefs = StaticTargetBeliefs | ExactBeliefs
 
 # Strategies that never read the belief: the engine skips computing it for them.
 BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
@@ -209,7 +214,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     beliefs: Beliefs
     extra_evidence: tuple[str, ...] = ()
     if models.filter is FilterKind.GRID:
-        beliefs = GridBeliefs(prior, models.agent_sensors())
+        beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
         world_sensor = models.world_sensors()[0]
         if (compiled and A == 1 and observer is None and models.plain_world
                 and isinstance(world_sensor, BinarySensorCPD)
@@ -370,7 +375,7 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
 
 
 def _compiled_block(config: ExperimentConfig, grid: Grid, strategy: Strategy,
-                    world_sensor: BinarySensorCPD, sprt: SPRT, beliefs: GridBeliefs, block: int,
+                    world_sensor: BinarySensorCPD, sprt: SPRT, beliefs: StaticTargetBeliefs, block: int,
                     targets: np.ndarray, positions: np.ndarray, memory: np.ndarray, K: int,
                     rng: np.random.Generator) -> BlockResult:
     """run_block's loop for a one-agent team, on the compiled kernel."""
@@ -438,7 +443,7 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
 
 def _compiled_team_block(config: ExperimentConfig, models: SearchModels,
                          groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
-                         sprt: SPRT, beliefs: GridBeliefs, block: int, targets: np.ndarray,
+                         sprt: SPRT, beliefs: StaticTargetBeliefs, block: int, targets: np.ndarray,
                          positions: np.ndarray, reading_order: np.ndarray, K: int,
                          rng: np.random.Generator) -> BlockResult:
     """run_block's loop for a team of several agents, on the compiled team kernel."""

@@ -22,12 +22,12 @@ from reference import brute_force_filter
 from rocsafe_dbn.inference import (
     BatchExactFilter,
     BatchFilter,
-    BatchGridFilter,
     BatchParticleFilter,
+    BatchStaticTargetFilter,
     ExactFilter,
     Filter,
-    GridFilter,
     ParticleFilter,
+    StaticTargetFilter,
 )
 from rocsafe_dbn.models import (
     BinarySensor,
@@ -105,12 +105,12 @@ def reference(model, moves):
 
 SINGLE = {
     "exact": lambda model: ExactFilter(model),
-    "grid fast path": lambda model: GridFilter(model),
+    "grid fast path": lambda model: StaticTargetFilter(model),
     "particle": lambda model: ParticleFilter(model, PARTICLES, np.random.default_rng(7)),
 }
 BATCH = {
     "batched exact": lambda model, runs: BatchExactFilter(model, runs),
-    "batched grid fast path": lambda model, runs: BatchGridFilter.from_model(model, runs),
+    "batched grid fast path": lambda model, runs: BatchStaticTargetFilter.from_model(model, runs),
     "batched particle": lambda model, runs: BatchParticleFilter(model, runs, PARTICLES,
                                                                 np.random.default_rng(7)),
 }

@@ -17,16 +17,16 @@ import pytest
 from rocsafe_dbn.inference import (
     BatchExactFilter,
     BatchFilter,
-    BatchGridFilter,
     BatchOccupancyFilter,
     BatchParticleFilter,
+    BatchStaticTargetFilter,
     ExactFilter,
     Filter,
-    GridFilter,
     ParticleFilter,
+    StaticTargetFilter,
 )
 from rocsafe_dbn.models import RandomWalk, search_model
-from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs, ParticleBeliefs
+from rocsafe_dbn.simulation.beliefs import ExactBeliefs, ParticleBeliefs, StaticTargetBeliefs
 from rocsafe_dbn.sprt import SPRT, Decision
 
 FPR, FNR, P = 0.2, 0.15, 0.5
@@ -69,12 +69,12 @@ def test_the_expected_decisions_cover_all_three_outcomes():
 
 def single_filters():
     rng = np.random.default_rng(0)
-    return [ExactFilter(MODEL), GridFilter(MODEL), ParticleFilter(MODEL, 50, rng)]
+    return [ExactFilter(MODEL), StaticTargetFilter(MODEL), ParticleFilter(MODEL, 50, rng)]
 
 
 def batch_filters(runs: int):
     rng = np.random.default_rng(0)
-    return [BatchExactFilter(MODEL, runs), BatchGridFilter.from_model(MODEL, runs),
+    return [BatchExactFilter(MODEL, runs), BatchStaticTargetFilter.from_model(MODEL, runs),
             BatchParticleFilter(MODEL, runs, 50, rng)]
 
 
@@ -171,7 +171,7 @@ def team_beliefs():
     starts = np.zeros((2, 1), dtype=np.int64)
     prior = np.tile(np.r_[np.full(N, P / N), 1 - P], (2, 1))
     sensor = MODEL.transition_cpd("SensorReading")
-    return [GridBeliefs(prior, (sensor,)), ExactBeliefs(models, 2, starts, None),
+    return [StaticTargetBeliefs(prior, (sensor,)), ExactBeliefs(models, 2, starts, None),
             ParticleBeliefs(models, 2, starts, None, 20, np.random.default_rng(0))]
 
 
@@ -200,7 +200,7 @@ def test_the_occupancy_map_answers_the_presence_part_in_the_same_kinds():
 
 
 def test_the_old_spellings_still_work_with_a_deprecation_warning():
-    grid = BatchGridFilter.from_model(MODEL, 2)
+    grid = BatchStaticTargetFilter.from_model(MODEL, 2)
     grid.update([0], [1], [1], FPR, FNR)
     with pytest.warns(DeprecationWarning, match="log_joints"):
         present = grid.log_joint_present
@@ -233,3 +233,26 @@ def test_particle_beliefs_are_normalised_to_the_last_bit():
             np.testing.assert_allclose(belief.sum(axis=1), 1.0, rtol=0, atol=4e-16)
             assert (filt.p_present() <= 1.0).all()
     assert worst <= 1.0
+
+
+def test_the_old_module_and_class_names_still_work_with_a_deprecation_warning():
+    import importlib
+
+    import rocsafe_dbn.inference as inference
+    from rocsafe_dbn.inference import LoweredModel, StaticTargetFilter
+    from rocsafe_dbn.simulation import beliefs
+
+    with pytest.warns(DeprecationWarning, match="StaticTargetFilter"):
+        assert inference.GridFilter is StaticTargetFilter
+    with pytest.warns(DeprecationWarning, match="LoweredModel"):
+        assert inference.CompiledModel is LoweredModel
+    with pytest.warns(DeprecationWarning, match="lowering"):
+        assert importlib.import_module("rocsafe_dbn.inference.compiled").CompiledModel is LoweredModel
+    with pytest.warns(DeprecationWarning, match="static_target"):
+        assert importlib.import_module("rocsafe_dbn.inference.grid").BatchGridFilter is BatchStaticTargetFilter
+    with pytest.warns(DeprecationWarning, match="StaticTargetBeliefs"):
+        assert beliefs.GridBeliefs is StaticTargetBeliefs
+    with pytest.warns(DeprecationWarning, match="lowered"):
+        assert isinstance(ExactFilter(MODEL).compiled, LoweredModel)
+    with pytest.raises(AttributeError, match="Nope"):
+        inference.Nope

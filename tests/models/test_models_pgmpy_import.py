@@ -118,13 +118,13 @@ def test_a_round_tripped_search_model_gets_its_structured_cpds_back(motion):
 
 
 def test_a_round_tripped_search_model_is_searchable():
-    from rocsafe_dbn.inference import BatchExactFilter, FilterKind, GridFilter, filter_kind
+    from rocsafe_dbn.inference import BatchExactFilter, FilterKind, StaticTargetFilter, filter_kind
 
     static = search_model(2, 3, fpr=0.2, fnr=0.15)
     back = round_trip(static)
-    assert filter_kind(back) is FilterKind.GRID
+    assert filter_kind(back) is FilterKind.STATIC_TARGET
     for original, imported in ((ExactFilter(static), ExactFilter(back)),
-                               (GridFilter(static), GridFilter(back))):
+                               (StaticTargetFilter(static), StaticTargetFilter(back))):
         for cell, reading in [(1, 1), (4, 0), (1, 1)]:
             assert imported.update(cell, reading) == pytest.approx(original.update(cell, reading),
                                                                    abs=1e-12)
