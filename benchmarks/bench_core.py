@@ -5,11 +5,11 @@
 
 Rows:
 
-- ``GridFilter`` (the O(1) fast path) at 10^2, 10^4 and 10^6 cells, built from the declared
+- ``StaticTargetFilter`` (the O(1) fast path) at 10^2, 10^4 and 10^6 cells, built from the declared
   ``search_model`` (the 10^6-cell declaration itself takes tens of seconds; its time is printed).
   The time is amortised over many random readings, so it includes the exact O(n) recomputations
   of the running total that the precision rule triggers (their number is shown).
-- ``BatchGridFilter``: runs x cells, one reading per run per call; time per reading per run.
+- ``BatchStaticTargetFilter``: runs x cells, one reading per run per call; time per reading per run.
 - ``ExactFilter`` (the generic filter) on the search model at 10 x 10 and 30 x 30.
 - ``numpy``: the plain O(n) renormalising update of the source, ``b[a] *= hit; b[others] *= miss;
   b /= b.sum()`` (written as ``b *= miss; b[a] *= hit / miss; b /= b.sum()``, the same arithmetic
@@ -35,7 +35,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rocsafe_dbn.inference import BatchGridFilter, ExactFilter, GridFilter
+from rocsafe_dbn.inference import BatchStaticTargetFilter, ExactFilter, StaticTargetFilter
 from rocsafe_dbn.models import search_model
 
 FPR, FNR = 0.2, 0.15
@@ -72,7 +72,7 @@ def time_grid_filter(side: int, readings: int, k: int) -> Row:
     start = time.perf_counter()
     model = search_model(side, side, FPR, FNR)
     built = time.perf_counter() - start
-    filt = GridFilter(model)
+    filt = StaticTargetFilter(model)
     n = side * side
     cells, values = random_readings(n, readings, 1)
     recomputations = []
@@ -91,12 +91,12 @@ def time_grid_filter(side: int, readings: int, k: int) -> Row:
     note = f"{per_1000:.1f} O(n) recomputations per 1000 readings"
     if built > 1.0:
         note += f"; model declared in {built:.1f} s"
-    return Row("GridFilter (fast path)", f"{side}x{side}", n, seconds, note, ("numpy", n))
+    return Row("StaticTargetFilter (fast path)", f"{side}x{side}", n, seconds, note, ("numpy", n))
 
 
 def time_grid_between_recomputations(side: int, k: int) -> Row:
     """The fast path's O(1) step alone: readings taken right after a recomputation."""
-    filt = GridFilter(search_model(side, side, FPR, FNR))
+    filt = StaticTargetFilter(search_model(side, side, FPR, FNR))
     n = side * side
     cells, values = random_readings(n, 200, 2)
 
@@ -110,7 +110,7 @@ def time_grid_between_recomputations(side: int, k: int) -> Row:
         assert filt.recomputations == before
         return elapsed, len(cells)
 
-    return Row("GridFilter.apply, no recomputation", f"{side}x{side}", n, best_of(k, run),
+    return Row("StaticTargetFilter.apply, no recomputation", f"{side}x{side}", n, best_of(k, run),
                "the O(1) step without the amortised recomputations", ("numpy", n))
 
 
@@ -123,13 +123,13 @@ def time_batch(runs: int, n: int, steps: int, k: int) -> Row:
     rows = np.arange(runs)
 
     def run():
-        filt = BatchGridFilter(prior)
+        filt = BatchStaticTargetFilter(prior)
         t0 = time.perf_counter()
         for t in range(steps):
             filt.update(rows, cells[t], values[t], FPR, FNR)
         return time.perf_counter() - t0, steps * runs
 
-    return Row("BatchGridFilter", f"{runs} runs x {n}", n, best_of(k, run), "per reading per run",
+    return Row("BatchStaticTargetFilter", f"{runs} runs x {n}", n, best_of(k, run), "per reading per run",
                ("numpy batch", runs * 100000 + n))
 
 
@@ -310,8 +310,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {row.path} | {row.size} | {fmt_time(row.seconds)} | {ratio} | {row.note} |")
 
     print()
-    fast = {r.cells: r.seconds for r in rows if r.path.startswith("GridFilter (fast")}
-    step = {r.cells: r.seconds for r in rows if r.path.startswith("GridFilter.apply")}
+    fast = {r.cells: r.seconds for r in rows if r.path.startswith("StaticTargetFilter (fast")}
+    step = {r.cells: r.seconds for r in rows if r.path.startswith("StaticTargetFilter.apply")}
     largest = max(fast)
     flat = fast[largest] / fast[100]
     print(f"fast path, amortised: {largest} cells / 100 cells = {flat:.2f}x "

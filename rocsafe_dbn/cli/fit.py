@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.inference.compiled import CompiledModel
+    from rocsafe_dbn.inference.lowering import LoweredModel
     from rocsafe_dbn.learning import fit_complete, fit_em, read_search_log
     from rocsafe_dbn.models import TwoTBN
     from rocsafe_dbn.models.variables import split_reference
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         model.variable(name)
     families = {split_reference(p)[0] for n in args.learn
                 for p in (n, *model.transition_cpd(n).parents)}
-    known = set(CompiledModel(model).known)  # filled in from the actions
+    known = set(LoweredModel(model).known)  # filled in from the actions
     complete = all(name in known or (name in t.values and (t.values[name][1:] >= 0).all())
                    for t in logs for name in families)
     report: dict = {"sequences": len(logs), "readings": int(sum(t.steps for t in logs)),

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocsafe_dbn.inference.compiled import CompiledModel, TransitionOperator, apply_along_axis
+from rocsafe_dbn.inference.lowering import LoweredModel, TransitionOperator, apply_along_axis
 from rocsafe_dbn.learning.data import Trajectory
 from rocsafe_dbn.learning.estimate import estimate, family_cards, family_shape, learnable_cpds
 from rocsafe_dbn.models.cpds import CPD
@@ -69,7 +69,7 @@ def expected_counts(model: TwoTBN, cpds: Sequence[CPD],
     by_length: dict[int, list[Trajectory]] = {}
     for trajectory in trajectories:
         by_length.setdefault(trajectory.steps, []).append(trajectory)
-    compiled = CompiledModel(model)
+    compiled = LoweredModel(model)
     tracked = compiled.tracked
     for group in by_length.values():
         smoothed, known, log_evidence = smooth_batch(compiled, group)
@@ -109,7 +109,7 @@ def _backward_batch(operator: TransitionOperator, messages: np.ndarray) -> np.nd
     return messages
 
 
-def _advance(compiled: CompiledModel, names_known: list[str], key: np.ndarray,
+def _advance(compiled: LoweredModel, names_known: list[str], key: np.ndarray,
              likelihoods: dict[tuple, np.ndarray | None]
              ) -> tuple[dict[str, int], TransitionOperator, np.ndarray | None]:
     """Known values, operator and likelihood of one row key (previous known, controls, evidence)."""
@@ -125,7 +125,7 @@ def _advance(compiled: CompiledModel, names_known: list[str], key: np.ndarray,
     return now, operator, likelihoods[likelihood_key]
 
 
-def smooth_batch(compiled: CompiledModel, trajectories: Sequence[Trajectory]
+def smooth_batch(compiled: LoweredModel, trajectories: Sequence[Trajectory]
                  ) -> tuple[list[np.ndarray], list[dict[str, np.ndarray]], np.ndarray]:
     """Forward-backward for ``R`` sequences of equal length ``T`` at once.
 

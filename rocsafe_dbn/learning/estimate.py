@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import scipy.sparse
 
-from rocsafe_dbn.inference.compiled import CompiledModel
+from rocsafe_dbn.inference.lowering import LoweredModel
 from rocsafe_dbn.learning.data import Trajectory
 from rocsafe_dbn.models.cpds import CPD, BinarySensorCPD, TabularCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
@@ -149,7 +149,7 @@ def _estimate_walk(cpd: TransitionCPD, counts: np.ndarray, c: float) -> Transiti
 def with_known(model: TwoTBN, trajectory: Trajectory) -> Trajectory:
     """``trajectory`` with the known hidden variables (deterministic given the controls, such as
     the search model's ``AgentLoc``) filled in by propagating their rules."""
-    compiled = CompiledModel(model)
+    compiled = LoweredModel(model)
     missing = [n for n in compiled.known if n not in trajectory.values]
     if not missing:
         return trajectory

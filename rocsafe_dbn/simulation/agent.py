@@ -40,7 +40,13 @@ from typing import Any
 
 import numpy as np
 
-from rocsafe_dbn.inference import ExactFilter, FilterKind, ForwardSampler, GridFilter, filter_kind
+from rocsafe_dbn.inference import (
+    ExactFilter,
+    FilterKind,
+    ForwardSampler,
+    StaticTargetFilter,
+    filter_kind,
+)
 from rocsafe_dbn.inference.protocol import Filter
 from rocsafe_dbn.models import (
     BinarySensor,
@@ -168,7 +174,7 @@ class Agent:
     def new_filter(self, start: int) -> Filter:
         """A fresh filter of the agent's model with the drone at cell ``start``."""
         if self.filter_kind is FilterKind.GRID:
-            return GridFilter(self.model)
+            return StaticTargetFilter(self.model)
         assert self.model.layout is not None
         return ExactFilter(self.model, initial={self.model.layout.locations[0]: start})
 

@@ -29,8 +29,8 @@ import math
 import numpy as np
 from numba import njit
 
-from rocsafe_dbn.inference import BatchGridFilter
-from rocsafe_dbn.inference.grid import (
+from rocsafe_dbn.inference import BatchStaticTargetFilter
+from rocsafe_dbn.inference.static_target import (
     EPS,
     REBASE_GAP,
     RECOMPUTE_TOLERANCE,
@@ -331,7 +331,7 @@ def search_block(w, offset, total, error, prior_log_odds, targets, positions, me
     return ttd, found, n_found, distance, readings, truncated, trace[:step]
 
 
-def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets: np.ndarray,
+def run_single_agent(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np.ndarray,
                      positions: np.ndarray, memory: np.ndarray, grid: Grid, strategy: Strategy,
                      model_rates: tuple[float, float], true_rates: tuple[float, float],
                      sprt: SPRT, max_targets: int, max_steps: int, trace_rows: int,
@@ -339,7 +339,7 @@ def run_single_agent(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets:
                      rng: np.random.Generator) -> dict[str, np.ndarray]:
     """:func:`search_block` on the engine's objects: a one-agent team, its strategy (built by
     the engine, one of :data:`STRATEGY_CODES`), a
-    :class:`~rocsafe_dbn.inference.BatchGridFilter` ``filt`` updated in place, the agent's
+    :class:`~rocsafe_dbn.inference.BatchStaticTargetFilter` ``filt`` updated in place, the agent's
     model rates and the world's true rates ``(fpr, fnr)`` (from their sensor CPDs).
 
     Returns the per-run arrays ``ttd``, ``found`` (R, K), ``n_found``, ``distance``,

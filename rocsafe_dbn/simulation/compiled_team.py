@@ -34,8 +34,8 @@ import math
 import numpy as np
 from numba import njit
 
-from rocsafe_dbn.inference import BatchGridFilter
-from rocsafe_dbn.inference.grid import check_open_rates, reading_log_terms
+from rocsafe_dbn.inference import BatchStaticTargetFilter
+from rocsafe_dbn.inference.static_target import check_open_rates, reading_log_terms
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.simulation.compiled_engine import (
     EPSILON_GREEDY,
@@ -331,7 +331,7 @@ def search_team(w, offset, total, error, prior_log_odds, targets, positions, mem
             trace[:step])
 
 
-def run_team(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets: np.ndarray,
+def run_team(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np.ndarray,
              positions: np.ndarray, groups: list[tuple[Strategy, np.ndarray]],
              memories: list[np.ndarray], grid: Grid, model_rates: np.ndarray,
              true_rates: np.ndarray, reading_order: np.ndarray, sprt: SPRT, max_targets: int,

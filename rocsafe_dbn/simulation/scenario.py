@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from rocsafe_dbn.inference.choice import FilterKind, filter_kind
-from rocsafe_dbn.inference.compiled import CompiledModel
+from rocsafe_dbn.inference.lowering import LoweredModel
 from rocsafe_dbn.inference.sampling import ForwardSampler
 from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_model
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
@@ -168,7 +168,7 @@ def _build(config: ExperimentConfig, team: Team) -> SearchModels:
 
 def _target_prior(model: TwoTBN) -> np.ndarray:
     """The model's slice-0 marginal of its hypothesis variable."""
-    compiled = CompiledModel(model)
+    compiled = LoweredModel(model)
     assert model.hypothesis is not None
     joint = compiled.prior()
     axis = compiled.axis(model.hypothesis.variables[0])

@@ -20,7 +20,7 @@ from reference import (
     random_sequence,
 )
 
-from rocsafe_dbn.inference import ExactFilter, GridFilter
+from rocsafe_dbn.inference import ExactFilter, StaticTargetFilter
 from rocsafe_dbn.models import (
     BinarySensor,
     Grid,
@@ -218,7 +218,7 @@ def test_grid_and_exact_filters_agree_with_brute_force(grid, data):
                                min_size=1, max_size=3))
     controls, evidence = search_inputs(model, [start], moves)
     ref = brute_force_filter(model, controls, evidence)
-    fast, exact = GridFilter(model), ExactFilter(model)
+    fast, exact = StaticTargetFilter(model), ExactFilter(model)
     assert_search_filter(fast, ref, 0)
     assert_search_filter(exact, ref, 0)
     for t, (_, cell, reading) in enumerate(moves, start=1):
@@ -234,7 +234,7 @@ def test_grid_filter_agrees_with_exact_filter(grid, data):
     model, _ = search_case(grid, data)
     n = grid[0] * grid[1]
     moves = data.draw(st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, 1)), max_size=40))
-    fast, exact = GridFilter(model), ExactFilter(model)
+    fast, exact = StaticTargetFilter(model), ExactFilter(model)
     for cell, reading in moves:
         a, b = fast.update(cell, reading), exact.update(cell, reading)
         assert a == pytest.approx(b, abs=TOL)
@@ -252,7 +252,7 @@ def test_grid_and_exact_filters_agree_with_pgmpy(grid, data):
                                min_size=1, max_size=5))
     controls, evidence = search_inputs(model, [start], moves)
     ref = pgmpy_filter(model, controls, evidence)
-    fast, exact = GridFilter(model), ExactFilter(model)
+    fast, exact = StaticTargetFilter(model), ExactFilter(model)
     for t, (_, cell, reading) in enumerate(moves, start=1):
         fast.update(cell, reading)
         exact.update(cell, reading)
@@ -269,7 +269,7 @@ def test_two_agents_with_different_sensors_agree_with_pgmpy():
     moves = [(0, 1, 1), (1, 1, 0), (1, 2, 1), (0, 3, 1), (0, 1, 0)]
     controls, evidence = search_inputs(model, [0, 3], moves)
     ref = pgmpy_filter(model, controls, evidence)
-    fast, exact = GridFilter(model), ExactFilter(model)
+    fast, exact = StaticTargetFilter(model), ExactFilter(model)
     for t, (agent, cell, reading) in enumerate(moves, start=1):
         fast.update(cell, reading, agent=agent)
         exact.update(cell, reading, agent=agent)

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from rocsafe_dbn.inference import BatchGridFilter, GridFilter
+from rocsafe_dbn.inference import BatchStaticTargetFilter, StaticTargetFilter
 from rocsafe_dbn.models import search_model
 
 P_PRESENT = 0.5
@@ -34,7 +34,7 @@ def test_a_million_zero_readings_keep_the_log_odds_to_the_closed_form():
     # total would turn subnormal) about a fifth of the way in and ends near -1500.
     fpr, fnr, n = 0.2, 0.7976, 2
     d = math.log(fnr / (1 - fpr))
-    f = GridFilter(search_model(1, n, fpr=fpr, fnr=fnr, p_present=P_PRESENT))
+    f = StaticTargetFilter(search_model(1, n, fpr=fpr, fnr=fnr, p_present=P_PRESENT))
     worst = 0.0
     for m in range(1, 1_000_001):
         f.apply((m - 1) % n, 0, fpr, fnr)
@@ -51,7 +51,7 @@ def test_the_batched_filter_follows_the_closed_form_through_the_subnormal_range(
     fpr, fnr, n, rows = 0.2, 0.15, 3, 4
     d = math.log(fnr / (1 - fpr))
     prior = np.tile(np.r_[np.full(n, P_PRESENT / n), 1 - P_PRESENT], (rows, 1))
-    f = BatchGridFilter(prior)
+    f = BatchStaticTargetFilter(prior)
     everyone = np.arange(rows)
     worst = 0.0
     for m in range(1, 3001):

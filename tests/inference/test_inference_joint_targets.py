@@ -29,7 +29,7 @@ import itertools
 import numpy as np
 import pytest
 
-from rocsafe_dbn.inference import ExactFilter, GridFilter
+from rocsafe_dbn.inference import ExactFilter, StaticTargetFilter
 from rocsafe_dbn.models import Grid, joint_targets_model, search_model
 from rocsafe_dbn.models.builders import BinarySensor
 
@@ -84,7 +84,7 @@ def _joint(readings, k=2):
 
 
 def _single(readings):
-    g = GridFilter(search_model(2, 2, fpr=FPR, fnr=FNR, p_present=P))
+    g = StaticTargetFilter(search_model(2, 2, fpr=FPR, fnr=FNR, p_present=P))
     for cell, reading in readings:
         g.update(cell, reading)
     return g

@@ -28,8 +28,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from rocsafe_dbn.inference import BatchGridFilter, ExactFilter, GridFilter
-from rocsafe_dbn.inference.grid import RECOMPUTE_TOLERANCE
+from rocsafe_dbn.inference import BatchStaticTargetFilter, ExactFilter, StaticTargetFilter
+from rocsafe_dbn.inference.static_target import RECOMPUTE_TOLERANCE
 from rocsafe_dbn.models import (
     BinarySensor,
     Grid,
@@ -119,7 +119,7 @@ def counts_of(readings, n, agents):
 def test_beliefs_stay_normalised_and_non_negative(case):
     rows, cols, sensors, p_present, readings = case
     model = build(rows, cols, sensors, p_present)
-    for filt in (GridFilter(model), ExactFilter(model)):
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         previous = filt.log_evidence
         assert previous == pytest.approx(0.0, abs=1e-15)  # log P(no evidence) = log 1
         for cell, reading, agent in readings:
@@ -143,7 +143,7 @@ def test_batched_beliefs_stay_normalised_and_non_negative(runs, n, seed):
     prior = rng.dirichlet(np.ones(n + 1), size=runs)
     prior[:, rng.integers(0, n)] = 0.0  # a zero cell in every run
     prior /= prior.sum(axis=1, keepdims=True)
-    filt = BatchGridFilter(prior)
+    filt = BatchStaticTargetFilter(prior)
     for _ in range(50):
         rows = np.flatnonzero(rng.random(runs) < 0.7)
         filt.update(rows, rng.integers(0, n, rows.size), rng.integers(0, 2, rows.size),
@@ -171,7 +171,7 @@ def test_order_of_readings_from_several_sensors_does_not_matter(case, random):
     random.shuffle(shuffled)
     expected_belief, expected_log_evidence = normalise_log(log_joint_from_counts(
         uniform_log_prior(rows * cols, p_present), counts_of(readings, rows * cols, 2), sensors))
-    for make in (GridFilter, ExactFilter):
+    for make in (StaticTargetFilter, ExactFilter):
         a, b = make(model), make(model)
         for cell, reading, agent in readings:
             a.update(cell, reading, agent)
@@ -195,7 +195,7 @@ def test_order_of_readings_does_not_matter_batched(n, seed):
     fpr, fnr = rng.uniform(0.01, 0.45, k), rng.uniform(0.01, 0.45, k)
     order = rng.permutation(k)
     prior = rng.dirichlet(np.ones(n + 1))
-    filt = BatchGridFilter(np.stack([prior, prior]))
+    filt = BatchStaticTargetFilter(np.stack([prior, prior]))
     for t in range(k):
         s = order[t]
         filt.update([0, 1], [cells[t], cells[s]], [values[t], values[s]],
@@ -220,8 +220,8 @@ def test_a_zero_prior_cell_stays_zero(case, zero):
     model = build(rows, cols, sensors, p_present).with_cpd(
         TabularCPD("TargetLoc", (), prior), network="initial")
     readings = readings + [(zero, 1, 0)] * 3  # readings at the zero cell too
-    batch = BatchGridFilter(prior[None, :])
-    for filt in (GridFilter(model), ExactFilter(model)):
+    batch = BatchStaticTargetFilter(prior[None, :])
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         for cell, reading, agent in readings:
             filt.update(cell, reading, agent)
             assert filt.belief[zero] == 0.0
@@ -237,7 +237,7 @@ def test_reading_0_with_fnr_0_zeroes_the_cell_for_good(case, cell):
     rows, cols, sensors, p_present, readings = case
     cell %= rows * cols
     model = search_model(rows, cols, fpr=sensors[0][0], fnr=0.0, p_present=p_present)
-    for filt in (GridFilter(model), ExactFilter(model)):
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         filt.update(cell, 0)
         assert filt.belief[cell] == 0.0
         # Later readings, a 1 at that cell included (a false positive), cannot revive it.
@@ -251,7 +251,7 @@ def test_reading_1_with_fpr_0_rules_out_everything_else():
     # Prior 2x2, p_present 0.5; after a 1 at cell 2: P(e, X=2) = 0.125 * 0.9, others 0;
     # log evidence = log(0.1125).
     model = search_model(2, 2, fpr=0.0, fnr=0.1)
-    for filt in (GridFilter(model), ExactFilter(model)):
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         filt.update((1, 0), 1)
         np.testing.assert_array_equal(filt.belief, [0, 0, 1, 0, 0])
         assert filt.p_present == 1.0
@@ -264,7 +264,7 @@ def test_impossible_evidence_is_an_error():
     # 1x2 grid, p_present 1, fpr = fnr = 0 (a perfect sensor). A 0 at cell 0 puts the target
     # at cell 1; a 1 at cell 0 afterwards has probability 0 (P(1 | target elsewhere) = fpr = 0).
     model = search_model(1, 2, fpr=0.0, fnr=0.0, p_present=1.0)
-    for make in (GridFilter, ExactFilter):
+    for make in (StaticTargetFilter, ExactFilter):
         filt = make(model)
         filt.update(0, 0)  # target not at 0: it is at 1
         with pytest.raises(ValueError, match=r"zero probability"):
@@ -272,7 +272,7 @@ def test_impossible_evidence_is_an_error():
 
 
 def test_batched_filter_refuses_zero_rates():
-    filt = BatchGridFilter(np.full((1, 3), 1.0 / 3))
+    filt = BatchStaticTargetFilter(np.full((1, 3), 1.0 / 3))
     with pytest.raises(ValueError, match=r"strictly inside \(0, 1\)"):
         filt.update([0], [0], [0], 0.2, 0.0)
 
@@ -291,7 +291,7 @@ def test_a_million_readings_no_nan_no_drift():
     jumps = (rng.random(steps) < 0.3).tolist()
     random_cells = rng.integers(0, n, steps).tolist()
     values = (rng.random(steps) < fpr).astype(int).tolist()
-    filt = GridFilter(search_model(rows, cols, fpr, fnr, p_present=p_present))
+    filt = StaticTargetFilter(search_model(rows, cols, fpr, fnr, p_present=p_present))
     cells = np.empty(steps, dtype=np.int64)
     update = filt.update
     for t in range(steps):
@@ -331,7 +331,7 @@ def test_batched_runs_of_a_hundred_thousand_readings_no_drift():
     favourite = np.where(target < n, target, rng.integers(0, n, runs))
     p_present = rng.uniform(0.1, 0.9, runs)
     prior = np.column_stack([np.outer(p_present, np.full(n, 1.0 / n)), 1.0 - p_present])
-    filt = BatchGridFilter(prior)
+    filt = BatchStaticTargetFilter(prior)
     all_rows = np.arange(runs)
     counts = np.zeros((runs, n, 2), dtype=np.int64)
     chunk = 10_000
@@ -368,8 +368,8 @@ def test_a_climb_and_descent_of_one_cell_returns_to_the_prior(rate, climbs, cols
     # come back wrong.
     model = search_model(1, cols, fpr=rate, fnr=rate, p_present=p_present)
     prior = np.append(np.full(cols, p_present / cols), 1.0 - p_present)
-    grid = GridFilter(model)
-    batch = BatchGridFilter(prior[None, :])
+    grid = StaticTargetFilter(model)
+    batch = BatchStaticTargetFilter(prior[None, :])
     for reading in [1] * climbs + [0] * climbs:
         grid.update(0, reading)
         batch.update([0], [0], [reading], rate, rate)
@@ -390,7 +390,7 @@ def test_no_target_for_a_long_time_leaves_no_nan():
     # (0, 0, 1) in double precision (e^-906 underflows), and
     #   log P(e) = log 0.5 + 2000 log 0.99 + log(1 + e^-906.9) = log 0.5 + 2000 log 0.99.
     model = search_model(1, 2, fpr=0.01, fnr=0.4)
-    grid, batch = GridFilter(model), BatchGridFilter.from_model(model, runs=1)
+    grid, batch = StaticTargetFilter(model), BatchStaticTargetFilter.from_model(model, runs=1)
     for t in range(2000):
         grid.update(t % 2, 0)
         batch.update([0], [t % 2], [0], 0.01, 0.4)
@@ -419,9 +419,9 @@ def test_one_reading_on_a_2x2_grid_by_hand():
     #   p_present = 29/45, log evidence = log(9/32).
     expected = np.array([17, 4, 4, 4, 16]) / 45
     model = search_model(2, 2, fpr=0.2, fnr=0.15)
-    batch = BatchGridFilter.from_model(model, runs=3)
+    batch = BatchStaticTargetFilter.from_model(model, runs=3)
     batch.update([1], [0], [1], 0.2, 0.15)
-    for filt in (GridFilter(model), ExactFilter(model)):
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         step = filt.update(0, 1)
         np.testing.assert_allclose(filt.belief, expected, rtol=1e-14)
         assert filt.p_present == pytest.approx(29 / 45, rel=1e-14)
@@ -439,7 +439,7 @@ def test_two_readings_on_a_2x2_grid_by_hand():
     #   absent: 0.1 * 0.8 = 0.08; total P(e1, e2) = 0.085 + 0.04 + 0.00375 + 0.08 = 0.20875.
     expected = np.array([0.085, 0.02, 0.02, 0.00375, 0.08]) / 0.20875
     model = search_model(2, 2, fpr=0.2, fnr=0.15)
-    for filt in (GridFilter(model), ExactFilter(model)):
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         filt.update((0, 0), 1)
         filt.update((1, 1), 0)
         np.testing.assert_allclose(filt.belief, expected, rtol=1e-14)
@@ -456,7 +456,7 @@ def test_two_heterogeneous_agents_by_hand():
     #   absent: 0.5 * 0.1 * 0.7 = 0.035; total 0.17625.
     model = grid_search_model(Grid.lattice(1, 2), [BinarySensor(0.1, 0.2), BinarySensor(0.3, 0.05)])
     expected = np.array([0.14, 0.00125, 0.035]) / 0.17625
-    for filt in (GridFilter(model), ExactFilter(model)):
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         filt.update(0, 1, agent=0)
         filt.update(1, 0, agent=1)
         np.testing.assert_allclose(filt.belief, expected, rtol=1e-14)
@@ -475,7 +475,7 @@ def test_likelihood_ratio_identity_on_a_single_cell(fpr, fnr, p_present, reading
     k1, k0 = sum(readings), len(readings) - sum(readings)
     expected = k1 * math.log((1 - fnr) / fpr) + k0 * math.log(fnr / (1 - fpr))
     model = search_model(1, 1, fpr=fpr, fnr=fnr, p_present=p_present)
-    for filt in (GridFilter(model), ExactFilter(model)):
+    for filt in (StaticTargetFilter(model), ExactFilter(model)):
         assert filt.prior_log_odds == pytest.approx(math.log(p_present / (1 - p_present)), rel=1e-12)
         for r in readings:
             filt.update(0, r)
@@ -506,7 +506,7 @@ def test_exact_filter_on_a_moving_target_two_steps_by_hand():
     np.testing.assert_allclose(filt.predict(1),
                                np.array([0.120515625, 0.046546875, 0.08]) / 0.2470625, rtol=1e-14)
     with pytest.raises(ValueError, match=r"static target"):
-        GridFilter(model)
+        StaticTargetFilter(model)
 
 
 # ---- most probable cell and exclusion -------------------------------------------------------
@@ -516,7 +516,7 @@ def test_exact_filter_on_a_moving_target_two_steps_by_hand():
 @given(search_case(max_readings=40, agents=2))
 def test_most_probable_cell_is_the_argmax_of_the_belief(case):
     rows, cols, sensors, p_present, readings = case
-    filt = GridFilter(build(rows, cols, sensors, p_present))
+    filt = StaticTargetFilter(build(rows, cols, sensors, p_present))
     assert filt.most_probable_cell == 0  # a uniform prior: all tie, the lowest index wins
     for cell, reading, agent in readings:
         filt.update(cell, reading, agent)
@@ -527,7 +527,7 @@ def test_most_probable_cell_is_the_argmax_of_the_belief(case):
 
 def test_most_probable_cell_ties_go_to_the_lowest_index():
     # 1x4 grid: a 0 at cells 0 and 1 lowers them; cells 2 and 3 tie at the top -> 2.
-    filt = GridFilter(search_model(1, 4, fpr=0.2, fnr=0.15))
+    filt = StaticTargetFilter(search_model(1, 4, fpr=0.2, fnr=0.15))
     filt.update(0, 0)
     filt.update(1, 0)
     assert filt.most_probable_cell == 2
@@ -542,7 +542,7 @@ def test_exclude_a_cell_by_hand():
     # 2x2 grid, p_present 0.5 (0.125 per cell, absent 0.5); exclude cell 0: renormalise over
     # the rest, 0.875 in all: cells 1..3 get 0.125/0.875 = 1/7, absent 0.5/0.875 = 4/7.
     model = search_model(2, 2, fpr=0.2, fnr=0.15)
-    filt = GridFilter(model)
+    filt = StaticTargetFilter(model)
     filt.exclude(0)
     np.testing.assert_allclose(filt.belief, [0, 1 / 7, 1 / 7, 1 / 7, 4 / 7], rtol=1e-14)
     assert filt.p_present == pytest.approx(3 / 7, rel=1e-14)
@@ -550,7 +550,7 @@ def test_exclude_a_cell_by_hand():
     # A 1 at the excluded cell is a false positive for every remaining state: nothing changes.
     filt.update(0, 1)
     np.testing.assert_allclose(filt.belief, [0, 1 / 7, 1 / 7, 1 / 7, 4 / 7], rtol=1e-14)
-    batch = BatchGridFilter.from_model(model, runs=2)
+    batch = BatchStaticTargetFilter.from_model(model, runs=2)
     batch.exclude([1], [0])
     np.testing.assert_allclose(batch.belief(), [[0.125] * 4 + [0.5], [0, 1 / 7, 1 / 7, 1 / 7, 4 / 7]],
                                rtol=1e-14)
@@ -563,7 +563,7 @@ def test_exclude_zeroes_the_cell_and_renormalises(case, excluded):
     n = rows * cols
     assume(n > 1)
     excluded %= n
-    filt = GridFilter(build(rows, cols, sensors, p_present))
+    filt = StaticTargetFilter(build(rows, cols, sensors, p_present))
     half = len(readings) // 2
     for cell, reading, agent in readings[:half]:
         filt.update(cell, reading, agent)

@@ -12,7 +12,7 @@ import re
 import numpy as np
 import pytest
 
-from rocsafe_dbn.inference import ExactFilter, GridFilter
+from rocsafe_dbn.inference import ExactFilter, StaticTargetFilter
 from rocsafe_dbn.models import (
     BinarySensor,
     BinarySensorCPD,
@@ -356,7 +356,7 @@ def test_round_trip_of_the_hand_declared_model(tmp_path):
 def test_round_trip_keeps_the_grid_fast_path(tmp_path):
     model = search_model(3, 2, fpr=0.2, fnr=0.15, p_present=0.4)
     model.save(tmp_path / "m.json")
-    a, b = GridFilter(model), GridFilter(TwoTBN.load(tmp_path / "m.json"))
+    a, b = StaticTargetFilter(model), StaticTargetFilter(TwoTBN.load(tmp_path / "m.json"))
     for cell, reading in [((1, 1), 1), (0, 0), ((2, 0), 1)]:
         assert a.update(cell, reading) == b.update(cell, reading)
     np.testing.assert_array_equal(a.belief, b.belief)
@@ -379,7 +379,7 @@ def test_with_cpd_swaps_a_sensor_rate_without_rebuilding():
     # One reading of 1 at cell 0 on the 2x2 grid, p_present 0.5 (each cell 0.125, absent 0.5):
     #   cell 0: 0.125 * (1 - 0.1) = 0.1125; cells 1..3: 3 * 0.125 * 0.3 = 0.1125; absent 0.5 * 0.3 = 0.15
     #   total 0.375, so belief = (0.3, 0.1, 0.1, 0.1, 0.4) and log evidence = log(0.375).
-    for filt in (GridFilter(swapped), ExactFilter(swapped)):
+    for filt in (StaticTargetFilter(swapped), ExactFilter(swapped)):
         filt.update(0, 1)
         np.testing.assert_allclose(filt.belief, [0.3, 0.1, 0.1, 0.1, 0.4], rtol=1e-14)
         assert filt.log_evidence == pytest.approx(math.log(0.375), rel=1e-14)
@@ -495,7 +495,7 @@ def test_search_model_on_a_large_grid_needs_no_n_squared_memory():
     assert start.shape == (n,) and start[0] == 1.0 and start.sum() == 1.0
     # One reading of 1 at cell 0, p_present 0.5 spread uniformly (0.5 / n per cell):
     #   unnormalised cell 0: 0.5/n * 0.85; other cells (n - 1) * 0.5/n * 0.2; absent 0.5 * 0.2.
-    filt = GridFilter(model)
+    filt = StaticTargetFilter(model)
     filt.update(0, 1)
     total = 0.5 / n * 0.85 + (n - 1) * 0.5 / n * 0.2 + 0.1
     assert filt.belief[0] == pytest.approx(0.5 / n * 0.85 / total, rel=1e-12)

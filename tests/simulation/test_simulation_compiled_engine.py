@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from records import assert_same_block
 
-from rocsafe_dbn.inference import BatchGridFilter
-from rocsafe_dbn.inference.grid import reading_log_terms
+from rocsafe_dbn.inference import BatchStaticTargetFilter
+from rocsafe_dbn.inference.static_target import reading_log_terms
 from rocsafe_dbn.simulation import compiled_engine, config_from_dict, run_block, teams
 from rocsafe_dbn.simulation.engine import COMPILED_STRATEGIES
 
@@ -103,13 +103,13 @@ def test_the_kernel_covers_exactly_the_strategies_the_engine_sends_it():
 
 @pytest.mark.parametrize("rebase", [False, True])
 def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
-    # _update / _recompute restate BatchGridFilter.update / exclude for one row (A fast path is a second implementation, proven equal:
+    # _update / _recompute restate BatchStaticTargetFilter.update / exclude for one row (A fast path is a second implementation, proven equal:
     # a second implementation proven equal). A random reading sequence on 3 rows of 7
     # cells, with exclusions; with ``rebase`` the positive readings pile up on one cell so
     # that its weight passes REBASE_GAP and the row is rebased.
     rng = np.random.default_rng(8)
     prior = rng.dirichlet(np.ones(8), size=3)
-    reference, replay = BatchGridFilter(prior), BatchGridFilter(prior)
+    reference, replay = BatchStaticTargetFilter(prior), BatchStaticTargetFilter(prior)
     w, offset, total, error = replay.state_arrays()
     fpr, fnr = 0.2, 0.15
     log_miss, delta = reading_log_terms(fpr, fnr)

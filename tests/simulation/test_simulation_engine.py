@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rocsafe_dbn.inference import BatchGridFilter
+from rocsafe_dbn.inference import BatchStaticTargetFilter
 from rocsafe_dbn.models import Grid
 from rocsafe_dbn.simulation import config_from_dict, run_block, run_experiment, teams
 from rocsafe_dbn.simulation.agent import World, agent_from_config, search_once
@@ -305,7 +305,7 @@ def test_lossy_exchange_applies_each_held_reading_exactly_once(shape, agents, co
             expected = belief_from_readings(prior, readings, excluded)
             got = view.beliefs.belief(np.array([r * A + j]))[0]
             np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
-            fresh = BatchGridFilter(prior[None, :])
+            fresh = BatchStaticTargetFilter(prior[None, :])
             for i in order_rng.permutation(len(readings)):
                 cell, value, fpr, fnr = readings[i]
                 fresh.update(np.array([0]), np.array([cell]), np.array([value]), fpr, fnr)
