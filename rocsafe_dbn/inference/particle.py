@@ -37,13 +37,14 @@ tables.
 from __future__ import annotations
 
 import enum
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rocsafe_dbn.inference.compiled import CompiledModel
 from rocsafe_dbn.inference.exact import search_inputs
+from rocsafe_dbn.inference.lowering import LoweredModel
 from rocsafe_dbn.models.cpds import CPD, BinarySensorCPD, StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role, split_reference
@@ -159,8 +160,8 @@ class BatchParticleFilter:
         self.cards = model.cardinalities
         overrides = {name: np.broadcast_to(np.asarray(v, dtype=np.int64), (self.runs,)).copy()
                      for name, v in (initial or {}).items()}
-        # The compiled model only validates names and finds the known variables.
-        self.compiled = CompiledModel(model, {n: int(v[0]) for n, v in overrides.items()})
+        # The lowered model only validates names and finds the known variables.
+        self.lowered = LoweredModel(model, {n: int(v[0]) for n, v in overrides.items()})
         self.exact = conditioned_variables(model, tuple(overrides)) if rao_blackwellise else ()
         self.sampled = tuple(n for n in model.names(Role.HIDDEN) if n not in self.exact)
         self.exact_shape = tuple(self.cards[n] for n in self.exact)
@@ -191,6 +192,13 @@ class BatchParticleFilter:
         self.resampled = np.zeros(self.runs, dtype=np.int64)  # resampling events per run
         self.prior_log_odds = (self._log_odds(np.arange(self.runs)) if model.hypothesis
                                else np.full(self.runs, np.nan))
+
+    @property
+    def compiled(self) -> LoweredModel:
+        """Deprecated: :attr:`lowered` (the model lowered to arrays)."""
+        warnings.warn(f"{type(self).__name__}.compiled is deprecated; use .lowered",
+                      DeprecationWarning, stacklevel=2)
+        return self.lowered
 
     def _target_sampled(self) -> bool:
         hypothesis = self.model.hypothesis
@@ -315,13 +323,13 @@ class BatchParticleFilter:
         """
         rows = np.asarray(rows, dtype=np.int64)
         m, N = len(rows), self.width
-        missing = set(self.compiled.controls) - set(controls)
+        missing = set(self.lowered.controls) - set(controls)
         if missing:
             raise ValueError(f"no value given for the control variable(s) {sorted(missing)}")
-        unknown = set(evidence) - set(self.compiled.evidence)
+        unknown = set(evidence) - set(self.lowered.evidence)
         if unknown:
             raise ValueError(f"{sorted(unknown)} are not evidence variables; evidence: "
-                             f"{list(self.compiled.evidence)}")
+                             f"{list(self.lowered.evidence)}")
         previous = {n: v[rows].ravel() for n, v in self.particles.items()}
         now = {n: self._expand(v, m) for n, v in controls.items()}
         for cpd in self._transition_order:
@@ -439,23 +447,33 @@ class BatchParticleFilter:
 
     # ---- beliefs ------------------------------------------------------------------------
 
-    def weights(self, rows: ArrayLike) -> np.ndarray:
-        """``(m, width)`` normalised particle weights."""
-        return np.exp(self.log_weights[np.asarray(rows, dtype=np.int64)])
+    def _rows(self, rows: ArrayLike | None) -> np.ndarray:
+        return np.arange(self.runs) if rows is None else np.asarray(rows, dtype=np.int64)
 
-    def marginal(self, name: str, rows: ArrayLike) -> np.ndarray:
-        """``(m, card)`` filtered marginal of a hidden variable."""
-        rows = np.asarray(rows, dtype=np.int64)
+    def weights(self, rows: ArrayLike | None = None) -> np.ndarray:
+        """``(m, width)`` normalised particle weights."""
+        return np.exp(self.log_weights[self._rows(rows)])
+
+    def marginal(self, name: str, rows: ArrayLike | None = None) -> np.ndarray:
+        """``(m, card)`` filtered marginal of a hidden variable, each row summing to 1 (and no
+        entry above 1) to the last bit."""
+        rows = self._rows(rows)
         weights = self.weights(rows)
         card = self.cards.get(name, 0)
         if name in self._exact_axis:
             assert self.conditioned is not None
-            return np.einsum("mn,mnk->mk", weights, self._exact_marginal(self.conditioned[rows], name))
-        if name not in self.particles:
+            marginal = np.einsum("mn,mnk->mk", weights,
+                                 self._exact_marginal(self.conditioned[rows], name))
+        elif name not in self.particles:
             raise ValueError(f"{name!r} is not a hidden variable of model {self.model.name!r}")
-        m = len(rows)
-        flat = (np.arange(m)[:, None] * card + self.particles[name][rows]).ravel()
-        return np.bincount(flat, weights=weights.ravel(), minlength=m * card).reshape(m, card)
+        else:
+            m = len(rows)
+            flat = (np.arange(m)[:, None] * card + self.particles[name][rows]).ravel()
+            marginal = np.bincount(flat, weights=weights.ravel(),
+                                   minlength=m * card).reshape(m, card)
+        # exp of normalised log weights sums to 1 only within rounding (1 + 7e-15 was seen):
+        # renormalise, so that x / sum <= 1 holds exactly for every entry.
+        return marginal / marginal.sum(axis=1, keepdims=True)
 
     def _hypothesis(self) -> tuple[str, ...]:
         if self.model.hypothesis is None:
@@ -479,15 +497,15 @@ class BatchParticleFilter:
             p = p * (self.conditioned[rows] * mask).reshape(len(rows), self.width, -1).sum(axis=2)
         return p
 
-    def p_present(self, rows: ArrayLike) -> np.ndarray:
+    def p_present(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m,)`` posterior probability that a target is present."""
-        rows = np.asarray(rows, dtype=np.int64)
+        rows = self._rows(rows)
         absent = (self.weights(rows) * self._absent_per_particle(rows)).sum(axis=1)
         return np.clip(1.0 - absent, 0.0, 1.0)
 
-    def log_joints(self, rows: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """``(log P(e, present), log P(e, absent))`` per run (estimates)."""
-        rows = np.asarray(rows, dtype=np.int64)
+    def log_joints(self, rows: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(log P(e, present), log P(e, absent))`` per run (estimates): what the SPRT reads."""
+        rows = self._rows(rows)
         present = self.p_present(rows)
         with np.errstate(divide="ignore"):
             return (self.log_evidence[rows] + np.log(present),
@@ -497,11 +515,11 @@ class BatchParticleFilter:
         present, absent = self.log_joints(rows)
         return present - absent
 
-    def belief(self, rows: ArrayLike) -> np.ndarray:
+    def belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m, card)`` filtered marginal of the (first) hypothesis variable."""
         return self.marginal(self._hypothesis()[0], rows)
 
-    def predicted_belief(self, rows: ArrayLike) -> np.ndarray:
+    def predicted_belief(self, rows: ArrayLike | None = None) -> np.ndarray:
         """``(m, card)`` the hypothesis variable one step ahead, ``P(X_{t+1} | e_1:t)``, for a
         target that is static or moves by a transition matrix of its own state."""
         name = self._hypothesis()[0]
@@ -514,7 +532,7 @@ class BatchParticleFilter:
         raise ValueError(f"the predicted belief needs {name!r} to be static or to move by its own "
                          f"previous state only, got a {cpd.kind} CPD")
 
-    def most_probable_cells(self, rows: ArrayLike) -> np.ndarray:
+    def most_probable_cells(self, rows: ArrayLike | None = None) -> np.ndarray:
         """Per run, the most probable hypothesis state other than ``absent`` (ties: lowest)."""
         belief = self.belief(rows).copy()
         belief[:, self._absent_value] = -np.inf
@@ -542,6 +560,28 @@ class BatchParticleFilter:
         self._reweight(rows, log_likelihood, f"excluding the found cell {cells.tolist()}")
         self._maybe_resample(rows)
 
+    def update(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
+               fpr: float | np.ndarray, fnr: float | np.ndarray) -> np.ndarray:
+        """Condition runs on a binary reading at target states ``cells`` of this slice (no
+        transition) by a detector of rates ``fpr``/``fnr`` (scalars or one per row); returns
+        the ``(m,)`` log-normaliser estimates."""
+        rows = np.asarray(rows, dtype=np.int64)
+        target = self._hypothesis()[0]
+        card = self.cards[target]
+        cells = np.broadcast_to(np.asarray(cells, dtype=np.int64), rows.shape)
+        readings = np.broadcast_to(np.asarray(readings, dtype=np.int64), rows.shape)
+        rates = np.stack(np.broadcast_arrays(np.asarray(fpr, dtype=float),
+                                             np.asarray(fnr, dtype=float), rows), axis=1)[:, :2]
+        out = np.empty(len(rows))
+        # One detector per distinct pair of rates: its location is the target state itself.
+        unique, inverse = np.unique(rates, axis=0, return_inverse=True)
+        for g, (f, m) in enumerate(unique):
+            pick = np.flatnonzero(inverse.ravel() == g)
+            sensor = BinarySensorCPD("_reading", ("_cell", target), fpr=float(f), fnr=float(m),
+                                     match=tuple(range(card)))
+            out[pick] = self.apply_reading(rows[pick], cells[pick], readings[pick], sensor)
+        return out
+
     def apply_reading(self, rows: ArrayLike, cells: ArrayLike, readings: ArrayLike,
                       sensor: BinarySensorCPD) -> np.ndarray:
         """Condition runs on a reading of ``sensor`` taken at known location states ``cells``
@@ -565,10 +605,10 @@ class BatchParticleFilter:
         self._maybe_resample(rows)
         return increment
 
-    def known(self, rows: ArrayLike) -> dict[str, np.ndarray]:
+    def known(self, rows: ArrayLike | None = None) -> dict[str, np.ndarray]:
         """The known (deterministic given controls) hidden variables' states per run."""
-        rows = np.asarray(rows, dtype=np.int64)
-        return {n: self.particles[n][rows, 0] for n in self.compiled.known if n in self.particles}
+        rows = self._rows(rows)
+        return {n: self.particles[n][rows, 0] for n in self.lowered.known if n in self.particles}
 
 
 class ParticleFilter:
@@ -612,9 +652,9 @@ class ParticleFilter:
 
     def step(self, controls: Mapping[str, int | str], evidence: Mapping[str, int | str] | None = None) -> float:
         """Advance one slice; returns the estimated ``log P(e_t | e_1:t-1, u_1:t)``."""
-        compiled = self.batch.compiled
-        controls_index = compiled.controls_index(controls)
-        evidence_index = compiled.evidence_index(evidence or {})
+        lowered = self.batch.lowered
+        controls_index = lowered.controls_index(controls)
+        evidence_index = lowered.evidence_index(evidence or {})
         increment = self.batch.step([0], {n: [v] for n, v in controls_index.items()},
                                     {n: [v] for n, v in evidence_index.items()})
         self._steps += 1
@@ -635,6 +675,26 @@ class ParticleFilter:
     def ess(self) -> float:
         """Effective sample size of the current weights."""
         return float(self.batch.ess([0])[0])
+
+    @property
+    def prior_log_odds(self) -> float:
+        """The prior log-odds of presence (an estimate when the target is sampled)."""
+        return float(self.batch.prior_log_odds[0])
+
+    @property
+    def log_joint_present(self) -> float:
+        """The estimate of ``log P(e_1:t, target present | u_1:t)``."""
+        return float(self.batch.log_joints([0])[0][0])
+
+    @property
+    def log_joint_absent(self) -> float:
+        """The estimate of ``log P(e_1:t, no target | u_1:t)``."""
+        return float(self.batch.log_joints([0])[1][0])
+
+    def log_joints(self) -> tuple[float, float]:
+        """``(log_joint_present, log_joint_absent)``: what the SPRT reads."""
+        present, absent = self.batch.log_joints([0])
+        return float(present[0]), float(absent[0])
 
     @property
     def known(self) -> dict[str, int]:

@@ -42,7 +42,12 @@ from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import Role
-from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs, ParticleBeliefs, particle_rng
+from rocsafe_dbn.simulation.beliefs import (
+    ExactBeliefs,
+    ParticleBeliefs,
+    StaticTargetBeliefs,
+    particle_rng,
+)
 from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
 from rocsafe_dbn.simulation.scenario import SearchModels, search_models
 from rocsafe_dbn.simulation.team import Team, build_strategy
@@ -50,7 +55,7 @@ from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName
 
-Beliefs = GridBeliefs | ExactBeliefs
+Beliefs = StaticTargetBeliefs | ExactBeliefs
 
 # Strategies that never read the belief: the engine skips computing it for them.
 BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
@@ -209,7 +214,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     beliefs: Beliefs
     extra_evidence: tuple[str, ...] = ()
     if models.filter is FilterKind.GRID:
-        beliefs = GridBeliefs(prior, models.agent_sensors())
+        beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
         world_sensor = models.world_sensors()[0]
         if (compiled and A == 1 and observer is None and models.plain_world
                 and isinstance(world_sensor, BinarySensorCPD)
@@ -255,7 +260,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
         act = np.flatnonzero(agent_active.any(axis=1))
         rows = (act[:, None] * A + agents_index).ravel()
         if needs_belief:
-            belief = beliefs.strategy_belief(rows).reshape(len(act), A, n + 1)
+            belief = beliefs.predicted_belief(rows).reshape(len(act), A, n + 1)
         else:
             belief = np.broadcast_to(np.zeros(()), (len(act), A, n + 1))
         moves = positions[act].copy()
@@ -370,7 +375,7 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
 
 
 def _compiled_block(config: ExperimentConfig, grid: Grid, strategy: Strategy,
-                    world_sensor: BinarySensorCPD, sprt: SPRT, beliefs: GridBeliefs, block: int,
+                    world_sensor: BinarySensorCPD, sprt: SPRT, beliefs: StaticTargetBeliefs, block: int,
                     targets: np.ndarray, positions: np.ndarray, memory: np.ndarray, K: int,
                     rng: np.random.Generator) -> BlockResult:
     """run_block's loop for a one-agent team, on the compiled kernel."""
@@ -438,7 +443,7 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
 
 def _compiled_team_block(config: ExperimentConfig, models: SearchModels,
                          groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
-                         sprt: SPRT, beliefs: GridBeliefs, block: int, targets: np.ndarray,
+                         sprt: SPRT, beliefs: StaticTargetBeliefs, block: int, targets: np.ndarray,
                          positions: np.ndarray, reading_order: np.ndarray, K: int,
                          rng: np.random.Generator) -> BlockResult:
     """run_block's loop for a team of several agents, on the compiled team kernel."""
@@ -477,7 +482,7 @@ def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.nda
     present = decision == Decision.PRESENT
     if present.any():
         p_rows, p_runs, p_agents = rows[present], runs[present], agents[present]
-        cells = beliefs.most_probable(p_rows)
+        cells = beliefs.most_probable_cells(p_rows)
         count = agent_n_found[p_runs, p_agents]
         agent_found[p_runs, p_agents, count] = cells
         agent_correct[p_runs, p_agents, count] = (world.targets(p_runs) == cells[:, None]).any(axis=1)
@@ -521,6 +526,6 @@ def _exchange(config: ExperimentConfig, grid: Grid, beliefs: Beliefs,
             r_idx, j_idx = np.nonzero(gap > level)
             index = before[r_idx, j_idx, k] + level
             run = act[r_idx]
-            beliefs.share(run * A + j_idx, np.full(len(run), k), history_cell[run, k, index],
-                          history_value[run, k, index])
+            beliefs.update(run * A + j_idx, history_cell[run, k, index],
+                           history_value[run, k, index], beliefs.fpr[k], beliefs.fnr[k])
             level += 1
