@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 
+from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
 
 
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
                          for n in args.learn}
     fitted.save(args.output)
     if args.json:
-        print(json.dumps(report))
+        print(strict_json.dumps(report))
         return 0
     print(f"{report['sequences']} logged searches, {report['readings']} readings; "
           f"{'complete data (closed form)' if complete else 'EM, the target hidden'}")

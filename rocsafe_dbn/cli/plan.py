@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
 
+from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
 
 # A depot farther than this from every waypoint is taken for a typing mistake.
@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
             written.append(f"{args.png} (map, PNG)")
 
     if args.json:
-        json.dump(plan.to_dict(), sys.stdout)
+        sys.stdout.write(strict_json.dumps(plan.to_dict()))
         sys.stdout.write("\n")
         for line in written:  # stdout holds the JSON alone
             print(f"wrote {line}", file=sys.stderr)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
 from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
 from rocsafe_dbn.strategies import StrategyName
@@ -90,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         if args.log_readings is not None:
             write_reading_log(config, Path(args.log_readings), args.log_runs)
-        print(json.dumps({"results": [s.to_json() for s in result.summaries]}, indent=2))
+        print(strict_json.dumps({"results": [s.to_json() for s in result.summaries]},
+                                indent=2))
         return 0
     if args.log_readings is not None:
         write_reading_log(config, Path(args.log_readings), args.log_runs)

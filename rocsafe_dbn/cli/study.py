@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
 from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
 
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
                        progress=not args.json, limits=limits,
                        connect_timeout=args.connect_timeout)
     if args.json:
-        print(json.dumps(result.to_json(), indent=2))
+        print(strict_json.dumps(result.to_json(), indent=2))
         return 0
     print(text_table(result))
     if result.loaded_blocks:

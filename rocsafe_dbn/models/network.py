@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn._atomic import atomic_write_text
 from rocsafe_dbn.models.cpds import CPD, cpd_from_dict
 from rocsafe_dbn.models.grid import Grid
@@ -274,7 +275,7 @@ class TwoTBN:
     def save(self, path: str | Path) -> None:
         """Write the model as JSON (written whole, then renamed, so no half file is left)."""
         path = Path(path)
-        atomic_write_text(path, json.dumps(self.to_dict()))
+        atomic_write_text(path, strict_json.dumps(self.to_dict()))
 
     @classmethod
     def load(cls, path: str | Path) -> TwoTBN:

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn._atomic import atomic_path, atomic_write_bytes, remove_stale_temporaries
 from rocsafe_dbn.simulation.engine import BlockResult
 
@@ -135,7 +136,7 @@ class ResultStore:
         remove_stale_temporaries(self.directory)
         config_file = self.directory / "config.json"
         if not config_file.exists():
-            atomic_write_bytes(config_file, json.dumps(config, indent=2, default=str).encode())
+            atomic_write_bytes(config_file, strict_json.dumps(config, indent=2, default=str).encode())
 
     def path(self, label: str, block: int, runs: int) -> Path:
         safe = "".join(ch if ch.isalnum() or ch in "-_+()" else "_" for ch in label)
@@ -184,7 +185,7 @@ class ResultStore:
         arrays = result.arrays()
         identity = self._identity(label, result.block, runs)
         meta = {"identity": identity, "sha256": _checksum(identity, arrays)}
-        arrays[_META] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        arrays[_META] = np.frombuffer(strict_json.dumps(meta).encode(), dtype=np.uint8)
         with atomic_path(path) as temporary, open(temporary, "wb") as handle:
             np.savez(handle, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds too narrowly
 

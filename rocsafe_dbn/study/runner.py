@@ -28,7 +28,6 @@ fingerprint, so editing a study reuses exactly the blocks that are still valid.
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -37,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
+from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn._atomic import atomic_write_text
 from rocsafe_dbn.simulation.config import ExperimentConfig
 from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
@@ -364,4 +364,4 @@ def _write_index(root: Path, study: Study) -> None:
                     "directory": str(_point_root(root, p).relative_to(root) / p.config.fingerprint())}
                    for p in study.points],
     }
-    atomic_write_text(root / "study.json", json.dumps(index, indent=2, default=str))
+    atomic_write_text(root / "study.json", strict_json.dumps(index, indent=2, default=str))
