@@ -21,6 +21,19 @@ from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import Role, Variable, split_reference
 
 FORMAT_VERSION = 1
+MODEL_FORMAT = "rocsafe-dbn/2tbn"
+
+
+class DeclarationError(ValueError):
+    """A bad value of a declared model, with the JSON path of the value in a model file.
+
+    ``path`` is relative to the file's top level (``"transition[3]"``, ``"layout.cells"``);
+    ``str(error)`` is the message without it, as a model built in code reports it.
+    """
+
+    def __init__(self, path: str, message: str) -> None:
+        super().__init__(message)
+        self.path = path
 
 
 @dataclass(frozen=True)
@@ -128,10 +141,14 @@ class TwoTBN:
     # ---- validation ---------------------------------------------------------------------
 
     def _validate(self) -> None:
+        """Check the declaration; a bad value raises a :class:`DeclarationError` whose ``path``
+        names it as a model file's JSON path (``transition[3]``, ``layout.cells``)."""
         names = [v.name for v in self.variables]
         duplicated = {n for n in names if names.count(n) > 1}
         if duplicated:
-            raise ValueError(f"model {self.name!r}: variables declared twice: {sorted(duplicated)}")
+            second = next(i for i, n in enumerate(names) if n in duplicated and n in names[:i])
+            raise DeclarationError(f"variables[{second}].name", f"model {self.name!r}: variables "
+                                   f"declared twice: {sorted(duplicated)}")
         by_name = self.by_name
         hidden = set(self.names(Role.HIDDEN))
         evidence = set(self.names(Role.EVIDENCE))
@@ -140,30 +157,72 @@ class TwoTBN:
             ("transition", self.transition, hidden | evidence),
         ):
             declared = [c.variable for c in cpds]
-            for name in declared:
+            for i, name in enumerate(declared):
+                where = f"{network}[{i}].variable"
                 if name not in by_name:
-                    raise ValueError(f"{network} network: CPD of unknown variable {name!r}")
-                if declared.count(name) > 1:
-                    raise ValueError(f"{network} network: two CPDs of {name!r}")
+                    raise DeclarationError(where, f"{network} network: CPD of unknown variable {name!r}")
+                if name in declared[:i]:
+                    raise DeclarationError(where, f"{network} network: two CPDs of {name!r}")
                 if name not in needs:
-                    raise ValueError(
-                        f"{network} network: {name!r} is a {by_name[name].role.value} variable "
-                        f"and takes no CPD there"
+                    raise DeclarationError(
+                        where, f"{network} network: {name!r} is a {by_name[name].role.value} "
+                               f"variable and takes no CPD there"
                     )
             missing = needs - set(declared)
             if missing:
-                raise ValueError(f"{network} network: no CPD for {sorted(missing)}")
-            for cpd in cpds:
-                self._validate_parents(network, cpd, by_name, hidden, evidence)
+                raise DeclarationError(network, f"{network} network: no CPD for {sorted(missing)}")
+            for i, cpd in enumerate(cpds):
+                try:
+                    self._validate_parents(network, cpd, by_name, hidden, evidence)
+                except DeclarationError:
+                    raise
+                except ValueError as error:
+                    raise DeclarationError(f"{network}[{i}]", str(error)) from None
             cycle = self._find_cycle(cpds)
             if cycle:
-                raise ValueError(f"{network} network has a cycle within the slice: {' -> '.join(cycle)}")
+                raise DeclarationError(
+                    network, f"{network} network has a cycle within the slice: {' -> '.join(cycle)}")
         if self.hypothesis is not None:
-            for name in self.hypothesis.variables:
+            for i, name in enumerate(self.hypothesis.variables):
                 if name not in hidden:
-                    raise ValueError(f"hypothesis variable {name!r} is not a hidden variable")
+                    raise DeclarationError(f"hypothesis.variables[{i}]",
+                                           f"hypothesis variable {name!r} is not a hidden variable")
                 if not 0 <= self.hypothesis.absent < by_name[name].cardinality:
-                    raise ValueError(f"hypothesis: absent state {self.hypothesis.absent} out of range")
+                    raise DeclarationError("hypothesis.absent", f"hypothesis: absent state "
+                                           f"{self.hypothesis.absent} out of range")
+        if self.layout is not None:
+            self._validate_layout(self.layout, by_name)
+
+    @staticmethod
+    def _validate_layout(layout: SearchLayout, by_name: Mapping[str, Variable]) -> None:
+        """The layout against the variables: agent ``j`` is ``(actions[j], locations[j],
+        readings[j])``, a location has one state per cell, an action one ``move_cell_i`` per cell
+        first, a reading is evidence."""
+        n = layout.grid.n_cells
+        counts = {key: len(getattr(layout, key)) for key in ("actions", "locations", "readings")}
+        if len(set(counts.values())) != 1:
+            raise DeclarationError("layout", "layout: actions, locations and readings give one "
+                                   f"variable per agent each, got {counts}")
+        for key, role in (("actions", Role.CONTROL), ("locations", Role.HIDDEN),
+                          ("readings", Role.EVIDENCE)):
+            for j, name in enumerate(getattr(layout, key)):
+                variable = by_name.get(name)
+                where = f"layout.{key}[{j}]"
+                if variable is None:
+                    raise DeclarationError(where, f"layout: {key} name {name!r}, which is not a "
+                                           "variable of the model")
+                if variable.role is not role:
+                    raise DeclarationError(where, f"layout: {key} name {name!r}, a "
+                                           f"{variable.role.value} variable; they must be "
+                                           f"{role.value}")
+                if key == "locations" and variable.cardinality != n:
+                    raise DeclarationError(
+                        "layout.cells", f"layout: {n} cells, but the location variable {name!r} "
+                                        f"has {variable.cardinality} states (one per cell)")
+                if key == "actions" and variable.cardinality < n:
+                    raise DeclarationError(
+                        "layout.cells", f"layout: {n} cells, but the action variable {name!r} has "
+                                        f"{variable.cardinality} states (a move_cell_i per cell)")
 
     @staticmethod
     def _validate_parents(network: str, cpd: CPD, by_name: Mapping[str, Variable],
@@ -217,7 +276,7 @@ class TwoTBN:
 
     def to_dict(self) -> dict[str, Any]:
         data: dict[str, Any] = {
-            "format": "rocsafe-dbn/2tbn",
+            "format": MODEL_FORMAT,
             "version": FORMAT_VERSION,
             "name": self.name,
             "variables": [
@@ -239,38 +298,83 @@ class TwoTBN:
         return data
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> TwoTBN:
-        if data.get("format") != "rocsafe-dbn/2tbn":
-            raise ValueError(f"not a rocsafe-dbn model file (format {data.get('format')!r})")
+    def from_dict(cls, data: Mapping[str, Any], *, world: bool = False) -> TwoTBN:
+        """The model of a file's JSON object (the inverse of :meth:`to_dict`).
+
+        Parameters
+        ----------
+        data:
+            The parsed JSON.
+        world:
+            ``False`` (an agent's model): every binary detector needs rates an agent can search
+            with, ``0 < fpr, fnr < 1`` and ``fpr + fnr < 1``, as the configuration's ``[model]``
+            keys. ``True`` (a simulated world, the truth): any probabilities.
+
+        Raises
+        ------
+        ValueError
+            Naming the JSON path of the first bad value (``variables[2].states``,
+            ``transition[3].values``, ``layout.cells``) and what is allowed.
+        """
+        # pydantic (the file's schema) is imported only when a file is read.
+        from rocsafe_dbn.models.file_format import (
+            check_agent_rates,
+            check_numbers,
+            parse_model_file,
+        )
+
+        if not isinstance(data, Mapping) or data.get("format") != MODEL_FORMAT:
+            got = data.get("format") if isinstance(data, Mapping) else None
+            if isinstance(data, Mapping):
+                raise ValueError(f"not a rocsafe-dbn model file (format {got!r})")
+            parse_model_file(data)  # names what the top level is
         if data.get("version") != FORMAT_VERSION:
             raise ValueError(f"model file version {data.get('version')!r}; this toolkit reads {FORMAT_VERSION}")
+        shape = parse_model_file(data)
         roles = {r.value: r for r in Role}
         variables = []
-        for v in data["variables"]:
-            if v.get("role") not in roles:
-                raise ValueError(f"variable {v.get('name')!r}: role {v.get('role')!r} is not one of {sorted(roles)}")
-            variables.append(Variable(v["name"], tuple(v["states"]), roles[v["role"]]))
+        for i, v in enumerate(shape.variables):
+            try:
+                variables.append(Variable(v.name, tuple(v.states), roles[v.role]))
+            except ValueError as error:
+                raise ValueError(f"variables[{i}]: {error}") from None
+        cpds: dict[str, list[CPD]] = {"initial": [], "transition": []}
+        for network in cpds:
+            for i, (entry, raw) in enumerate(zip(getattr(shape, network), data[network])):
+                where = f"{network}[{i}]"
+                parameters = {k: v for k, v in raw.items() if k not in ("kind", "variable", "parents")}
+                for key, value in parameters.items():
+                    if not (entry.kind == "radiation_sensor" and key == "sensor"):
+                        check_numbers(value, f"{where}.{key}")
+                if not world and network == "transition":
+                    check_agent_rates(entry.kind, parameters, where)
+                try:
+                    cpds[network].append(cpd_from_dict(raw))
+                except (ValueError, TypeError, KeyError, IndexError) as error:
+                    raise ValueError(f"{where}: {error}") from None
         hypothesis = None
-        if "hypothesis" in data:
-            h = data["hypothesis"]
-            hypothesis = Hypothesis(tuple(h["variables"]), int(h["absent"]))
+        if shape.hypothesis is not None:
+            hypothesis = Hypothesis(tuple(shape.hypothesis.variables), shape.hypothesis.absent)
         layout = None
-        if "layout" in data:
-            lay = data["layout"]
-            layout = SearchLayout(
-                grid=Grid.from_cells([tuple(c) for c in lay["cells"]]),
-                actions=tuple(lay["actions"]),
-                locations=tuple(lay["locations"]),
-                readings=tuple(lay["readings"]),
+        if shape.layout is not None:
+            lay = shape.layout
+            try:
+                grid = Grid.from_cells(lay.cells)
+            except ValueError as error:
+                raise ValueError(f"layout.cells: {error}") from None
+            layout = SearchLayout(grid=grid, actions=tuple(lay.actions),
+                                  locations=tuple(lay.locations), readings=tuple(lay.readings))
+        try:
+            return cls(
+                variables=tuple(variables),
+                initial=tuple(cpds["initial"]),
+                transition=tuple(cpds["transition"]),
+                hypothesis=hypothesis,
+                layout=layout,
+                name=shape.name,
             )
-        return cls(
-            variables=tuple(variables),
-            initial=tuple(cpd_from_dict(c) for c in data["initial"]),
-            transition=tuple(cpd_from_dict(c) for c in data["transition"]),
-            hypothesis=hypothesis,
-            layout=layout,
-            name=data.get("name", "model"),
-        )
+        except DeclarationError as error:
+            raise ValueError(f"{error.path}: {error}") from None
 
     def save(self, path: str | Path) -> None:
         """Write the model as JSON (written whole, then renamed, so no half file is left)."""
@@ -278,12 +382,28 @@ class TwoTBN:
         atomic_write_text(path, strict_json.dumps(self.to_dict()))
 
     @classmethod
-    def load(cls, path: str | Path) -> TwoTBN:
+    def load(cls, path: str | Path, *, world: bool = False) -> TwoTBN:
+        """The model saved in ``path`` (:meth:`save`); ``world`` as in :meth:`from_dict`.
+
+        Raises
+        ------
+        ValueError
+            ``"<path>: <JSON path>: <what is wrong>"`` for a file that is not a valid model.
+        """
         try:
-            data = json.loads(Path(path).read_text())
+            text = Path(path).read_text()
+        except UnicodeDecodeError as error:
+            raise ValueError(f"{path}: not a text file ({error.reason})") from None
+        try:
+            data = json.loads(text)
         except json.JSONDecodeError as error:
             raise ValueError(f"{path}: not valid JSON ({error})") from None
-        return cls.from_dict(data)
+        except RecursionError:
+            raise ValueError(f"{path}: its JSON is nested too deeply to read") from None
+        try:
+            return cls.from_dict(data, world=world)
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from None
 
     # ---- export -------------------------------------------------------------------------
 

@@ -177,7 +177,7 @@ def _target_prior(model: TwoTBN) -> np.ndarray:
 
 def _load_search_model(section: str, path: str, agents: int) -> TwoTBN:
     try:
-        model = TwoTBN.load(path)
+        model = TwoTBN.load(path, world=section == "world")
     except (ValueError, KeyError, TypeError) as error:
         raise ValueError(f"{section}.file: {path!r} is not a model file ({error})") from None
     if model.hypothesis is None or model.layout is None:
