@@ -359,7 +359,7 @@ class TwoTBN:
         if shape.layout is not None:
             lay = shape.layout
             try:
-                grid = Grid.from_cells(lay.cells)
+                grid = Grid.from_cells([(row, col) for row, col in lay.cells])
             except ValueError as error:
                 raise ValueError(f"layout.cells: {error}") from None
             layout = SearchLayout(grid=grid, actions=tuple(lay.actions),
