@@ -32,6 +32,8 @@ from rocsafe_dbn.survey.polygon import CRS
 #: Largest distance (metres) allowed between a point read from a file and its lattice
 #: position ``origin + (col * dx, row * dy)``; a larger one means the file was edited.
 LATTICE_MISMATCH_M = 1e-3
+#: Largest row or column index a points file may give (far beyond any survey's lattice).
+MAX_LATTICE_INDEX = 2**31 - 1
 
 
 def points_to_geojson(grid: WaypointGrid) -> dict[str, Any]:
@@ -147,11 +149,18 @@ def points_from_geojson(document: Mapping[str, Any]) -> WaypointGrid:
         i, r, c = cast(list[int], raw)
         if i >= n or seen[i]:
             raise ValueError(f"feature {k} has index {i}: indices must be 0..{n - 1}, each once")
+        for name, value in (("row", r), ("col", c)):
+            if value > MAX_LATTICE_INDEX:
+                raise ValueError(f"feature {k}: property {name!r} is {value}, more than "
+                                 f"{MAX_LATTICE_INDEX} (no lattice is that large)")
         seen[i] = True
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in point[:2]):
+            raise ValueError(f"feature {k} has non-numeric coordinates {point!r}")
         try:
             coords[i] = point[:2]
-        except (TypeError, ValueError):
-            raise ValueError(f"feature {k} has non-numeric coordinates {point!r}") from None
+        except OverflowError:
+            raise ValueError(f"feature {k} has a coordinate too large for a number: "
+                             f"{point[:2]!r}") from None
         cells[i] = (r, c)
     if len(np.unique(cells, axis=0)) != n:
         raise ValueError("the points file lists a (row, col) cell twice")
@@ -224,7 +233,13 @@ def read_points_geojson(path: str | PathLike[str]) -> WaypointGrid:
             document = json.load(handle)
         except json.JSONDecodeError as error:
             raise ValueError(f"{path} is not valid JSON: {error}") from None
-    return points_from_geojson(document)
+        except RecursionError:
+            raise ValueError(f"{path}: its JSON is nested too deeply to read (thousands of "
+                             "levels)") from None
+    try:
+        return points_from_geojson(document)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
 
 
 def write_points_csv(grid: WaypointGrid, path: str | PathLike[str]) -> None:

@@ -45,6 +45,18 @@ class CRS(enum.Enum):
 
 
 def _ring_array(ring: Any, name: str) -> np.ndarray:
+    if isinstance(ring, np.ndarray):
+        if ring.dtype.kind not in "iuf":
+            raise ValueError(f"{name} ring: coordinates must be numbers, got an array of "
+                             f"{ring.dtype}")
+    elif isinstance(ring, Sequence) and not isinstance(ring, str):
+        # NumPy would read "53.2" as 53.2: a coordinate given as text is a mistake upstream.
+        for k, position in enumerate(ring):
+            if isinstance(position, Sequence) and not isinstance(position, str) and not all(
+                    isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+                    for v in position):
+                raise ValueError(f"{name} ring, position {k}: coordinates must be numbers, got "
+                                 f"{list(position)!r}")
     try:
         array = np.array(ring, dtype=float)
     except (TypeError, ValueError):
@@ -353,7 +365,13 @@ def read_polygon_geojson(path: str | PathLike[str], crs: CRS | None = None) -> S
             document = json.load(handle)
         except json.JSONDecodeError as error:
             raise ValueError(f"{path} is not valid JSON: {error}") from None
-    return polygon_from_geojson(document, crs=crs)
+        except RecursionError:
+            raise ValueError(f"{path}: its JSON is nested too deeply to read (thousands of "
+                             "levels); a polygon's coordinates are four levels deep") from None
+    try:
+        return polygon_from_geojson(document, crs=crs)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
 
 
 def polygon_to_geojson(polygon: SurveyPolygon) -> dict[str, Any]:
