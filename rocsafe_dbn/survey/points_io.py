@@ -151,8 +151,8 @@ def points_from_geojson(document: Mapping[str, Any]) -> WaypointGrid:
             raise ValueError(f"feature {k} has index {i}: indices must be 0..{n - 1}, each once")
         for name, value in (("row", r), ("col", c)):
             if value > MAX_LATTICE_INDEX:
-                raise ValueError(f"feature {k}: property {name!r} is {value}, more than "
-                                 f"{MAX_LATTICE_INDEX} (no lattice is that large)")
+                raise ValueError(f"feature {k}: property {name!r} = {value} is too large (a "
+                                 f"lattice index is at most {MAX_LATTICE_INDEX})")
         seen[i] = True
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in point[:2]):
             raise ValueError(f"feature {k} has non-numeric coordinates {point!r}")
