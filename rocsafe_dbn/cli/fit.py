@@ -40,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="most EM iterations (default 200)")
     parser.add_argument("--pseudo-count", type=float, default=0.0,
                         help="Dirichlet pseudo-count (default 0: maximum likelihood)")
-    parser.add_argument("--json", action="store_true", help="print one JSON document")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON document (and no progress bar)")
     parser.set_defaults(func=run)
 
 
@@ -57,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.pseudo_count >= 0:
         raise ValueError(f"--pseudo-count must be >= 0, got {args.pseudo_count}")
     model = TwoTBN.load(args.model)
-    logs = read_search_log(args.logs, model)
+    logs = read_search_log(args.logs, model, progress=not args.json)
     for name in args.learn:
         model.variable(name)
     families = {split_reference(p)[0] for n in args.learn

@@ -13,11 +13,14 @@ state ``c``) and its detector read ``v``. Steps of a run are ``1..T`` with none 
 from __future__ import annotations
 
 import csv
-from collections.abc import Iterable, Mapping, Sequence
+import sys
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
+from tqdm import tqdm
 
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role
@@ -76,20 +79,68 @@ class Trajectory:
                 raise ValueError(f"control {u!r} must be given at every slice 1..T")
 
 
-def read_search_log(path: str | Path, model: TwoTBN) -> list[Trajectory]:
-    """The logged searches of ``path`` as trajectories of ``model`` (a search model), by run.
+#: Rows of a logged search parsed at a time (a chunk holds them as NumPy columns).
+CHUNK_ROWS = 65_536
 
-    Every agent in ``model.layout`` other than the one of a row stays where it is (its action
-    repeats its last cell, from its start for the first step).
+
+@dataclass(frozen=True)
+class LogChunk:
+    """Consecutive rows of a logged search, parsed and checked, as ``(rows,)`` int64 columns.
+
+    Attributes
+    ----------
+    run, step, agent, cell, reading:
+        The row's fields (``agent`` 0 when the file has no agent column).
+    others:
+        ``{variable: (rows,)}`` state indices of the further observed columns, ``-1`` where
+        a row leaves the field empty (not observed).
+    bytes_read:
+        How far into the file the reader is after this chunk (for a progress bar).
     """
+
+    run: np.ndarray
+    step: np.ndarray
+    agent: np.ndarray
+    cell: np.ndarray
+    reading: np.ndarray
+    others: Mapping[str, np.ndarray]
+    bytes_read: int
+
+    def __len__(self) -> int:
+        return len(self.run)
+
+
+def _lines(handle: BinaryIO, counter: list[int]) -> Iterator[str]:
+    """The file's lines as text, counting the bytes taken (a text file cannot tell its
+    position while it is iterated)."""
+    for raw in handle:
+        counter[0] += len(raw)
+        yield raw.decode("utf-8")
+
+
+def read_log_chunks(path: str | Path, model: TwoTBN, chunk_rows: int = CHUNK_ROWS
+                    ) -> Iterator[LogChunk]:
+    """The rows of the logged search ``path``, ``chunk_rows`` at a time, checked against
+    ``model``'s layout; the file is read as the chunks are taken, never whole.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and the line of the first bad row: a row with more or fewer fields
+        than the header, an empty required field, a value that is not an integer or out of
+        range.
+    """
+    if not (isinstance(chunk_rows, int) and chunk_rows >= 1):
+        raise ValueError(f"chunk_rows must be a positive integer, got {chunk_rows!r}")
     layout = model.layout
     if layout is None:
         raise ValueError(f"model {model.name!r} is not a search model (no layout): it cannot "
                          "read logged searches")
     path = Path(path)
-    with path.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        header = reader.fieldnames or []
+    counter = [0]
+    with path.open("rb") as handle:
+        reader = csv.reader(_lines(handle, counter))
+        header = next(reader, [])
         missing = [c for c in LOG_COLUMNS if c not in header]
         if missing:
             raise ValueError(f"{path}: missing column(s) {missing}; a logged search has "
@@ -100,53 +151,133 @@ def read_search_log(path: str | Path, model: TwoTBN) -> list[Trajectory]:
             if name not in by_name or by_name[name].role is Role.CONTROL:
                 raise ValueError(f"{path}: column {name!r} is not an observed variable of model "
                                  f"{model.name!r}")
-        rows: dict[int, list[tuple[int, int, int, int, dict[str, int]]]] = {}
-        for line, record in enumerate(reader, start=2):
-            try:
-                run, step, cell = int(record["run"]), int(record["step"]), int(record["cell"])
-                reading = int(record["reading"])
-                agent = int(record.get("agent") or 0)
-                others = {n: by_name[n].state_index(record[n]) if not record[n].lstrip("-").isdigit()
-                          else int(record[n]) for n in extra if record[n] != ""}
-            except (TypeError, ValueError) as error:
-                raise ValueError(f"{path}, line {line}: {error}") from None
-            if not 0 <= agent < len(layout.actions):
-                raise ValueError(f"{path}, line {line}: agent {agent} out of range "
-                                 f"0..{len(layout.actions) - 1}")
-            if not 0 <= cell < layout.grid.n_cells:
-                raise ValueError(f"{path}, line {line}: cell {cell} out of range "
-                                 f"0..{layout.grid.n_cells - 1}")
-            if reading not in (0, 1):
-                raise ValueError(f"{path}, line {line}: a binary reading is 0 or 1, got {reading}")
-            rows.setdefault(run, []).append((step, agent, cell, reading, others))
-    if not rows:
+        required = [*LOG_COLUMNS, *(["agent"] if "agent" in header else [])]
+        where = {name: header.index(name) for name in (*required, *extra)}
+        n_agents, n_cells = len(layout.actions), layout.grid.n_cells
+        while True:
+            fields: list[list[int]] = []
+            for record in reader:
+                if not record:  # a blank line
+                    continue
+                line = reader.line_num
+                if len(record) != len(header):
+                    raise ValueError(
+                        f"{path}, line {line}: {len(record)} field(s), but the header names "
+                        f"{len(header)} ({', '.join(header)})")
+                try:
+                    values = []
+                    for name in required:
+                        text = record[where[name]]
+                        if text.strip() == "":
+                            raise ValueError(f"the {name!r} field is empty")
+                        values.append(int(text))
+                    for name in extra:
+                        text = record[where[name]]
+                        values.append(-1 if text == "" else
+                                      by_name[name].state_index(text)
+                                      if not text.lstrip("-").isdigit() else int(text))
+                except ValueError as error:
+                    raise ValueError(f"{path}, line {line}: {error}") from None
+                run, step, cell, reading = values[:4]
+                agent = values[4] if "agent" in header else 0
+                if not 0 <= agent < n_agents:
+                    raise ValueError(f"{path}, line {line}: agent {agent} out of range "
+                                     f"0..{n_agents - 1}")
+                if not 0 <= cell < n_cells:
+                    raise ValueError(f"{path}, line {line}: cell {cell} out of range "
+                                     f"0..{n_cells - 1}")
+                if reading not in (0, 1):
+                    raise ValueError(f"{path}, line {line}: a binary reading is 0 or 1, got "
+                                     f"{reading}")
+                if not all(_INT64_MIN <= v <= _INT64_MAX for v in values):
+                    raise ValueError(f"{path}, line {line}: a value is too large for an index")
+                fields.append([run, step, agent, cell, reading,
+                               *values[len(required):]])
+                if len(fields) == chunk_rows:
+                    break
+            if not fields:
+                return
+            columns = np.array(fields, dtype=np.int64).reshape(len(fields), 5 + len(extra))
+            yield LogChunk(run=columns[:, 0], step=columns[:, 1], agent=columns[:, 2],
+                           cell=columns[:, 3], reading=columns[:, 4],
+                           others={n: columns[:, 5 + i] for i, n in enumerate(extra)},
+                           bytes_read=counter[0])
+            if len(fields) < chunk_rows:
+                return
+
+
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
+
+
+def read_search_log(path: str | Path, model: TwoTBN, *, progress: bool = False,
+                    chunk_rows: int = CHUNK_ROWS) -> list[Trajectory]:
+    """The logged searches of ``path`` as trajectories of ``model`` (a search model), by run.
+
+    Every agent in ``model.layout`` other than the one of a row stays where it is (its action
+    repeats its last cell, from its start for the first step).
+
+    The file is read in chunks of ``chunk_rows`` rows (:func:`read_log_chunks`), each kept as
+    NumPy columns, so memory grows by about 50 bytes per reading whatever the text's width;
+    ``progress`` shows a bar of the bytes read on stderr.
+    """
+    path = Path(path)
+    chunks: list[LogChunk] = []
+    with tqdm(total=path.stat().st_size, unit="B", unit_scale=True, file=sys.stderr,
+              desc=f"reading {path.name}", disable=not progress, leave=False) as bar:
+        for chunk in read_log_chunks(path, model, chunk_rows):
+            chunks.append(chunk)
+            bar.update(chunk.bytes_read - bar.n)
+    if not chunks:
         raise ValueError(f"{path}: no logged readings")
-    return [_trajectory(model, rows[run], f"{path}, run {run}") for run in sorted(rows)]
+    names = list(chunks[0].others)
+    run, step, agent, cell, reading = (np.concatenate([getattr(c, key) for c in chunks])
+                                       for key in ("run", "step", "agent", "cell", "reading"))
+    others = {n: np.concatenate([c.others[n] for c in chunks]) for n in names}
+    del chunks
+    # Runs in increasing order, each run's rows by step (stable: as they came in the file).
+    order = np.lexsort((step, run))
+    run, step, agent, cell, reading = (a[order] for a in (run, step, agent, cell, reading))
+    others = {n: v[order] for n, v in others.items()}
+    starts = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
+    ends = np.r_[starts[1:], len(run)]
+    return [_trajectory(model, step[a:b], agent[a:b], cell[a:b], reading[a:b],
+                        {n: v[a:b] for n, v in others.items()}, f"{path}, run {int(run[a])}")
+            for a, b in zip(starts.tolist(), ends.tolist())]
 
 
-def _trajectory(model: TwoTBN, rows: list[tuple[int, int, int, int, dict[str, int]]],
-                where: str) -> Trajectory:
+def _trajectory(model: TwoTBN, steps: np.ndarray, agents: np.ndarray, cells: np.ndarray,
+                readings: np.ndarray, others: Mapping[str, np.ndarray], where: str) -> Trajectory:
+    """One run's rows (sorted by step) as a trajectory."""
     layout = model.layout
     assert layout is not None
-    rows = sorted(rows, key=lambda r: r[0])
-    steps = [r[0] for r in rows]
-    if steps != list(range(1, len(rows) + 1)):
+    T = len(steps)
+    if not np.array_equal(steps, np.arange(1, T + 1)):
+        shown = steps[:10].tolist()
         raise ValueError(f"{where}: steps must be 1..T, each once (one reading per step); got "
-                         f"{steps[:10]}{'...' if len(steps) > 10 else ''}")
-    T = len(rows)
+                         f"{shown}{'...' if T > 10 else ''}")
     values: dict[str, np.ndarray] = {}
+    index = np.arange(1, T + 1)
     for j, action in enumerate(layout.actions):
         start = model.initial_cpd(layout.locations[j])
         first = getattr(start, "point_mass", None)
-        values[action] = np.full(T + 1, -1 if first is None else int(first), dtype=np.int64)
-    for name in (*layout.readings, *(n for r in rows for n in r[4])):
-        values.setdefault(name, np.full(T + 1, -1, dtype=np.int64))
-    for step, agent, cell, reading, others in rows:
-        for j, action in enumerate(layout.actions):
-            values[action][step] = cell if j == agent else values[action][step - 1]
-        values[layout.readings[agent]][step] = reading
-        for name, state in others.items():
-            values[name][step] = state
+        column = np.full(T + 1, -1 if first is None else int(first), dtype=np.int64)
+        mine = agents == j
+        # Agent j's cell at each step: the cell of its last row up to that step (its start
+        # before its first), i.e. a forward fill of the steps it moved at.
+        last = np.maximum.accumulate(np.where(mine, index, 0))
+        column[1:] = np.where(last > 0, cells[np.maximum(last, 1) - 1], column[0])
+        values[action] = column
+    for j, name in enumerate(layout.readings):
+        column = np.full(T + 1, -1, dtype=np.int64)
+        mine = agents == j
+        column[1:][mine] = readings[mine]
+        values[name] = column
+    for name, states in others.items():
+        seen = states != -1
+        if seen.any() or name in values:  # a column only where the run observes it
+            column = values.get(name, np.full(T + 1, -1, dtype=np.int64))
+            column[1:][seen] = states[seen]
+            values[name] = column
     for action in layout.actions:
         if (values[action][1:] < 0).any():
             raise ValueError(f"{where}: an agent that never moves needs a known start cell")

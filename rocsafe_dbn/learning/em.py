@@ -31,6 +31,10 @@ from rocsafe_dbn.models.cpds import CPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role
 
+#: Most entries (sequences x slices x joint states) smoothed at once by the E step: logs of
+#: any length are smoothed in batches of this size, so memory does not grow with the file.
+E_STEP_BATCH_ENTRIES = 2**22
+
 
 @dataclass(frozen=True)
 class EMResult:
@@ -62,7 +66,8 @@ def expected_counts(model: TwoTBN, cpds: Sequence[CPD],
                     trajectories: Sequence[Trajectory]) -> tuple[list[np.ndarray], float]:
     """The E step: expected family counts of ``cpds`` and the total log-likelihood.
 
-    Sequences of the same length are smoothed together (:func:`smooth_batch`).
+    Sequences of the same length are smoothed together (:func:`smooth_batch`), in batches of
+    at most :data:`E_STEP_BATCH_ENTRIES` entries.
     """
     counts = [np.zeros(family_shape(model, cpd)) for cpd in cpds]
     total = 0.0
@@ -71,7 +76,13 @@ def expected_counts(model: TwoTBN, cpds: Sequence[CPD],
         by_length.setdefault(trajectory.steps, []).append(trajectory)
     compiled = CompiledModel(model)
     tracked = compiled.tracked
-    for group in by_length.values():
+    size = int(np.prod(compiled.shape, dtype=np.int64))
+    batches = []
+    for steps, same in by_length.items():
+        # smooth_batch holds ~3 arrays of (R, T + 1, *shape): a batch is bounded, not the file.
+        per_batch = max(1, E_STEP_BATCH_ENTRIES // ((steps + 1) * size))
+        batches += [same[i:i + per_batch] for i in range(0, len(same), per_batch)]
+    for group in batches:
         smoothed, known, log_evidence = smooth_batch(compiled, group)
         total += float(log_evidence.sum())
         for cpd, count in zip(cpds, counts, strict=True):
