@@ -154,56 +154,81 @@ def read_log_chunks(path: str | Path, model: TwoTBN, chunk_rows: int = CHUNK_ROW
         required = [*LOG_COLUMNS, *(["agent"] if "agent" in header else [])]
         where = {name: header.index(name) for name in (*required, *extra)}
         n_agents, n_cells = len(layout.actions), layout.grid.n_cells
+        width, columns = len(header), [where[name] for name in required]
+
+        def parse_row(record: list[str], line: int) -> list[int]:
+            """One row's values, or a ValueError naming its line (the reference for a chunk)."""
+            try:
+                values = []
+                for name in required:
+                    text = record[where[name]]
+                    if text.strip() == "":
+                        raise ValueError(f"the {name!r} field is empty")
+                    values.append(int(text))
+                for name in extra:
+                    text = record[where[name]]
+                    values.append(-1 if text == "" else
+                                  by_name[name].state_index(text)
+                                  if not text.lstrip("-").isdigit() else int(text))
+            except ValueError as error:
+                raise ValueError(f"{path}, line {line}: {error}") from None
+            run, step, cell, reading = values[:4]
+            agent = values[4] if "agent" in header else 0
+            if not 0 <= agent < n_agents:
+                raise ValueError(f"{path}, line {line}: agent {agent} out of range "
+                                 f"0..{n_agents - 1}")
+            if not 0 <= cell < n_cells:
+                raise ValueError(f"{path}, line {line}: cell {cell} out of range "
+                                 f"0..{n_cells - 1}")
+            if reading not in (0, 1):
+                raise ValueError(f"{path}, line {line}: a binary reading is 0 or 1, got "
+                                 f"{reading}")
+            if not all(_INT64_MIN <= v <= _INT64_MAX for v in values):
+                raise ValueError(f"{path}, line {line}: a value is too large for an index")
+            return [run, step, agent, cell, reading, *values[len(required):]]
+
         while True:
-            fields: list[list[int]] = []
+            records: list[list[str]] = []
+            lines: list[int] = []
             for record in reader:
                 if not record:  # a blank line
                     continue
-                line = reader.line_num
-                if len(record) != len(header):
+                if len(record) != width:
                     raise ValueError(
-                        f"{path}, line {line}: {len(record)} field(s), but the header names "
-                        f"{len(header)} ({', '.join(header)})")
-                try:
-                    values = []
-                    for name in required:
-                        text = record[where[name]]
-                        if text.strip() == "":
-                            raise ValueError(f"the {name!r} field is empty")
-                        values.append(int(text))
-                    for name in extra:
-                        text = record[where[name]]
-                        values.append(-1 if text == "" else
-                                      by_name[name].state_index(text)
-                                      if not text.lstrip("-").isdigit() else int(text))
-                except ValueError as error:
-                    raise ValueError(f"{path}, line {line}: {error}") from None
-                run, step, cell, reading = values[:4]
-                agent = values[4] if "agent" in header else 0
-                if not 0 <= agent < n_agents:
-                    raise ValueError(f"{path}, line {line}: agent {agent} out of range "
-                                     f"0..{n_agents - 1}")
-                if not 0 <= cell < n_cells:
-                    raise ValueError(f"{path}, line {line}: cell {cell} out of range "
-                                     f"0..{n_cells - 1}")
-                if reading not in (0, 1):
-                    raise ValueError(f"{path}, line {line}: a binary reading is 0 or 1, got "
-                                     f"{reading}")
-                if not all(_INT64_MIN <= v <= _INT64_MAX for v in values):
-                    raise ValueError(f"{path}, line {line}: a value is too large for an index")
-                fields.append([run, step, agent, cell, reading,
-                               *values[len(required):]])
-                if len(fields) == chunk_rows:
+                        f"{path}, line {reader.line_num}: {len(record)} field(s), but the header "
+                        f"names {width} ({', '.join(header)})")
+                records.append(record)
+                lines.append(reader.line_num)
+                if len(records) == chunk_rows:
                     break
-            if not fields:
+            if not records:
                 return
-            columns = np.array(fields, dtype=np.int64).reshape(len(fields), 5 + len(extra))
-            yield LogChunk(run=columns[:, 0], step=columns[:, 1], agent=columns[:, 2],
-                           cell=columns[:, 3], reading=columns[:, 4],
-                           others={n: columns[:, 5 + i] for i, n in enumerate(extra)},
+            table = _fast_columns(records, columns, n_agents, n_cells) if not extra else None
+            if table is None:  # a bad row (found and named by the reference) or extra columns
+                table = np.array([parse_row(r, line) for r, line in zip(records, lines)],
+                                 dtype=np.int64).reshape(len(records), 5 + len(extra))
+            yield LogChunk(run=table[:, 0], step=table[:, 1], agent=table[:, 2],
+                           cell=table[:, 3], reading=table[:, 4],
+                           others={n: table[:, 5 + i] for i, n in enumerate(extra)},
                            bytes_read=counter[0])
-            if len(fields) < chunk_rows:
+            if len(records) < chunk_rows:
                 return
+
+
+def _fast_columns(records: list[list[str]], columns: list[int], n_agents: int,
+                  n_cells: int) -> np.ndarray | None:
+    """``(rows, 5)`` int64 run, step, agent, cell, reading of rows whose every value is good,
+    converted by NumPy (its text-to-integer cast is Python's ``int``); None if any is not."""
+    try:
+        values = np.array(records, dtype=str)[:, columns].astype(np.int64)
+    except (ValueError, OverflowError):
+        return None
+    agent = values[:, 4] if values.shape[1] > 4 else np.zeros(len(values), dtype=np.int64)
+    cell, reading = values[:, 2], values[:, 3]
+    if ((agent < 0) | (agent >= n_agents) | (cell < 0) | (cell >= n_cells)
+            | ((reading != 0) & (reading != 1))).any():
+        return None
+    return np.column_stack([values[:, 0], values[:, 1], agent, cell, reading])
 
 
 _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
@@ -221,33 +246,47 @@ def read_search_log(path: str | Path, model: TwoTBN, *, progress: bool = False,
     ``progress`` shows a bar of the bytes read on stderr.
     """
     path = Path(path)
-    chunks: list[LogChunk] = []
+    # Per chunk, narrow copies of the columns (25 bytes a row), so the parsed chunk is freed.
+    kept: dict[str, list[np.ndarray]] = {}
+    narrow = {"run": np.int64, "step": np.int64, "agent": np.int32, "cell": np.int32,
+              "reading": np.int8}
     with tqdm(total=path.stat().st_size, unit="B", unit_scale=True, file=sys.stderr,
               desc=f"reading {path.name}", disable=not progress, leave=False) as bar:
         for chunk in read_log_chunks(path, model, chunk_rows):
-            chunks.append(chunk)
+            for key, dtype in narrow.items():
+                kept.setdefault(key, []).append(getattr(chunk, key).astype(dtype))
+            for name, states in chunk.others.items():
+                kept.setdefault(f"others.{name}", []).append(states.copy())
             bar.update(chunk.bytes_read - bar.n)
-    if not chunks:
+    if not kept:
         raise ValueError(f"{path}: no logged readings")
-    names = list(chunks[0].others)
-    run, step, agent, cell, reading = (np.concatenate([getattr(c, key) for c in chunks])
-                                       for key in ("run", "step", "agent", "cell", "reading"))
-    others = {n: np.concatenate([c.others[n] for c in chunks]) for n in names}
-    del chunks
+    columns = {}
+    for key in list(kept):
+        columns[key] = np.concatenate(kept.pop(key))
     # Runs in increasing order, each run's rows by step (stable: as they came in the file).
-    order = np.lexsort((step, run))
-    run, step, agent, cell, reading = (a[order] for a in (run, step, agent, cell, reading))
-    others = {n: v[order] for n, v in others.items()}
-    starts = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
-    ends = np.r_[starts[1:], len(run)]
-    return [_trajectory(model, step[a:b], agent[a:b], cell[a:b], reading[a:b],
+    order = np.lexsort((columns["step"], columns["run"]))
+    for key in columns:
+        columns[key] = columns[key][order]
+    del order
+    run, step, agent, cell, reading = (columns[key] for key in narrow)
+    others = {key[len("others."):]: v for key, v in columns.items() if key.startswith("others.")}
+    first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
+    last = np.r_[first[1:], len(run)]
+    assert model.layout is not None
+    # Each agent's start cell (-1: unknown), the same for every run.
+    starts = [getattr(model.initial_cpd(location), "point_mass", None)
+              for location in model.layout.locations]
+    return [_trajectory(model, [-1 if s is None else int(s) for s in starts], step[a:b],
+                        agent[a:b], cell[a:b], reading[a:b],
                         {n: v[a:b] for n, v in others.items()}, f"{path}, run {int(run[a])}")
-            for a, b in zip(starts.tolist(), ends.tolist())]
+            for a, b in zip(first.tolist(), last.tolist())]
 
 
-def _trajectory(model: TwoTBN, steps: np.ndarray, agents: np.ndarray, cells: np.ndarray,
-                readings: np.ndarray, others: Mapping[str, np.ndarray], where: str) -> Trajectory:
-    """One run's rows (sorted by step) as a trajectory."""
+def _trajectory(model: TwoTBN, starts: Sequence[int], steps: np.ndarray, agents: np.ndarray,
+                cells: np.ndarray, readings: np.ndarray, others: Mapping[str, np.ndarray],
+                where: str) -> Trajectory:
+    """One run's rows (sorted by step) as a trajectory; ``starts[j]`` is agent ``j``'s start
+    cell (``-1``: unknown)."""
     layout = model.layout
     assert layout is not None
     T = len(steps)
@@ -258,9 +297,7 @@ def _trajectory(model: TwoTBN, steps: np.ndarray, agents: np.ndarray, cells: np.
     values: dict[str, np.ndarray] = {}
     index = np.arange(1, T + 1)
     for j, action in enumerate(layout.actions):
-        start = model.initial_cpd(layout.locations[j])
-        first = getattr(start, "point_mass", None)
-        column = np.full(T + 1, -1 if first is None else int(first), dtype=np.int64)
+        column = np.full(T + 1, starts[j], dtype=np.int64)
         mine = agents == j
         # Agent j's cell at each step: the cell of its last row up to that step (its start
         # before its first), i.e. a forward fill of the steps it moved at.
