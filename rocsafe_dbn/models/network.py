@@ -201,27 +201,27 @@ class TwoTBN:
         n = layout.grid.n_cells
         counts = {key: len(getattr(layout, key)) for key in ("actions", "locations", "readings")}
         if len(set(counts.values())) != 1:
-            raise DeclarationError("layout", "layout: actions, locations and readings give one "
-                                   f"variable per agent each, got {counts}")
+            raise DeclarationError("layout", "the layout's actions, locations and readings give "
+                                   f"one variable per agent each, got {counts}")
         for key, role in (("actions", Role.CONTROL), ("locations", Role.HIDDEN),
                           ("readings", Role.EVIDENCE)):
             for j, name in enumerate(getattr(layout, key)):
                 variable = by_name.get(name)
                 where = f"layout.{key}[{j}]"
                 if variable is None:
-                    raise DeclarationError(where, f"layout: {key} name {name!r}, which is not a "
-                                           "variable of the model")
+                    raise DeclarationError(where, f"the layout's {key} name {name!r}, which is not "
+                                           "a variable of the model")
                 if variable.role is not role:
-                    raise DeclarationError(where, f"layout: {key} name {name!r}, a "
+                    raise DeclarationError(where, f"the layout's {key} name {name!r}, a "
                                            f"{variable.role.value} variable; they must be "
                                            f"{role.value}")
                 if key == "locations" and variable.cardinality != n:
                     raise DeclarationError(
-                        "layout.cells", f"layout: {n} cells, but the location variable {name!r} "
+                        "layout.cells", f"{n} cells in the layout, but the location variable {name!r} "
                                         f"has {variable.cardinality} states (one per cell)")
                 if key == "actions" and variable.cardinality < n:
                     raise DeclarationError(
-                        "layout.cells", f"layout: {n} cells, but the action variable {name!r} has "
+                        "layout.cells", f"{n} cells in the layout, but the action variable {name!r} has "
                                         f"{variable.cardinality} states (a move_cell_i per cell)")
 
     @staticmethod
