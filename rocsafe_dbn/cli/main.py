@@ -115,7 +115,9 @@ def user_error_message(error: BaseException, args: argparse.Namespace) -> str | 
 
         return missing_extra_message(error)
     if isinstance(error, RecursionError):
-        return "an input is nested too deeply to read (thousands of levels); check the file"
+        files = _input_files(args)
+        where = " or ".join(files) if files else "an input"
+        return f"{where} is nested too deeply to read (thousands of levels); check the file"
     if isinstance(error, ValueError):
         return str(error)
     if isinstance(error, OverflowError):

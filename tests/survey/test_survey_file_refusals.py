@@ -71,3 +71,12 @@ def test_a_polygon_file_with_text_coordinates_names_the_file(tmp_path, capsys):
     line = _only_line(capsys.readouterr().err)
     assert line.endswith("exterior ring, position 3: coordinates must be numbers, got "
                          "['-9.067', '53.280']") and str(Path(path)) in line
+
+
+def test_any_command_names_the_file_too_deeply_nested_to_read(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("deep.toml").write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    assert main(["simulate", "deep.toml", "--no-store"]) == 2
+    line = _only_line(capsys.readouterr().err)
+    assert "deep.toml is nested too deeply" in line
+    assert not Path("results").exists()
