@@ -210,16 +210,10 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     extra_evidence: tuple[str, ...] = ()
     if models.filter is FilterKind.GRID:
         beliefs = GridBeliefs(prior, models.agent_sensors())
-        world_sensor = models.world_sensors()[0]
-        if (compiled and A == 1 and observer is None and models.plain_world
-                and isinstance(world_sensor, BinarySensorCPD)
-                and team.strategies[0] in COMPILED_STRATEGIES):
-            return _compiled_block(config, grid, groups[0][0], world_sensor, sprt, beliefs,
-                                   block, targets, positions, memories[0], K, rng)
-        reading_order = _team_kernel_readings(config, models, team) if A > 1 else None
+        reading_order = _team_kernel_readings(config, models, team)
         if compiled and observer is None and reading_order is not None:
-            return _compiled_team_block(config, models, groups, memories, sprt, beliefs, block,
-                                        targets, positions, reading_order, K, rng)
+            return _kernel_block(config, models, groups, memories, sprt, beliefs, block,
+                                 targets, positions, reading_order, K, rng)
     else:
         extra_evidence = _check_exact_team(config, models)
         gaussian = config.model.prior is PriorShape.GAUSSIAN
@@ -369,51 +363,10 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
     return extra
 
 
-def _compiled_block(config: ExperimentConfig, grid: Grid, strategy: Strategy,
-                    world_sensor: BinarySensorCPD, sprt: SPRT, beliefs: GridBeliefs, block: int,
-                    targets: np.ndarray, positions: np.ndarray, memory: np.ndarray, K: int,
-                    rng: np.random.Generator) -> BlockResult:
-    """run_block's loop for a one-agent team, on the compiled kernel."""
-    from rocsafe_dbn.simulation.compiled_engine import run_single_agent  # numba: import when used
-
-    runs = len(targets)
-    filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
-    # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
-    # prior); the kernel does not, so check once here with the same routine.
-    sprt.log_statistic(*filt.log_joints(np.arange(runs)), prior_log_odds)
-    record = block == 0  # traces and snapshots are kept for block 0 only
-    trace_rows = min(TRACE_RUNS, runs)
-    out = run_single_agent(
-        filt, prior_log_odds, targets, np.array(positions[:, 0], dtype=np.int64),
-        np.array(memory[:, 0, 0] if memory.shape[2] else np.zeros(runs), dtype=np.int64),
-        grid, strategy, (float(beliefs.fpr[0]), float(beliefs.fnr[0])),
-        (world_sensor.fpr, world_sensor.fnr), sprt, K, config.run.max_steps,
-        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), rng)
-    ttd = out["ttd"]
-    found = out["found"]
-    correct = (found[:, :, None] == targets[:, None, :]).any(axis=2) & (found >= 0)
-    return BlockResult(
-        block=block,
-        ttd=ttd,
-        found=found,
-        n_found=out["n_found"],
-        correct=correct,
-        targets=targets,
-        distance=out["distance"],
-        agent_ttd=ttd[:, None],
-        agent_found=found[:, None, :],
-        agent_n_found=out["n_found"][:, None],
-        truncated=np.asarray(out["truncated"]),
-        readings=out["readings"],
-        trace=out["trace"] if record else np.zeros((0, trace_rows)),
-        snapshots=out["snapshots"] if record else np.full((len(SNAPSHOT_STEPS), grid.n_cells + 1), np.nan),
-    )
-
-
 def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
                           team: Team) -> np.ndarray | None:
-    """The agents in the order the world draws their readings, if the compiled team kernel
-    can replay this team's searches; else None.
+    """The agents in the order the world draws their readings, if the compiled kernel can
+    replay this team's searches; else None.
 
     The kernel restates the built-in static world (targets that stay put, each drone at the
     cell it was sent to, a binary detector per drone whose reading depends on whether a target
@@ -436,33 +389,35 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
     return np.array(order, dtype=np.int64)
 
 
-def _compiled_team_block(config: ExperimentConfig, models: SearchModels,
-                         groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
-                         sprt: SPRT, beliefs: GridBeliefs, block: int, targets: np.ndarray,
-                         positions: np.ndarray, reading_order: np.ndarray, K: int,
-                         rng: np.random.Generator) -> BlockResult:
-    """run_block's loop for a team of several agents, on the compiled team kernel."""
-    from rocsafe_dbn.simulation.compiled_team import run_team  # numba: import when used
+def _kernel_block(config: ExperimentConfig, models: SearchModels,
+                  groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
+                  sprt: SPRT, beliefs: GridBeliefs, block: int, targets: np.ndarray,
+                  positions: np.ndarray, reading_order: np.ndarray, K: int,
+                  rng: np.random.Generator) -> BlockResult:
+    """run_block's loop for a team of any size, on the compiled kernel."""
+    from rocsafe_dbn.simulation import kernels  # numba: import when used
 
     runs = len(targets)
     filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
+    # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
+    # prior); the kernel does not, so check once here with the same routine.
     sprt.log_statistic(*filt.log_joints(np.arange(len(prior_log_odds))), prior_log_odds)
     true_rates = np.array([(s.fpr, s.fnr) for s in models.world_sensors()
                            if isinstance(s, BinarySensorCPD)])  # all are (checked)
-    record = block == 0
+    record = block == 0  # traces and snapshots are kept for block 0 only
     trace_rows = min(TRACE_RUNS, runs)
-    out = run_team(
+    plan, state = kernels.lower(
         filt, prior_log_odds, targets, positions, groups, memories, models.grid,
         np.stack([beliefs.fpr, beliefs.fnr], axis=1), true_rates, reading_order, sprt, K,
         config.run.max_steps, config.comms.model, config.comms.range,
-        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), rng)
-    found = out["agent_found"]
-    correct = (found[..., None] == targets[:, None, None, :]).any(axis=-1) & (found >= 0)
-    snapshots = (out["snapshots"] if record
+        trace_rows if record else 0, SNAPSHOT_STEPS if record else ())
+    out = kernels.run_search(plan, state, rng)
+    snapshots = (out.snapshots if record
                  else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))
-    return _team_result(block, targets, out["agent_ttd"], out["held_at_stop"], found, correct,
-                        out["agent_n_found"], out["distance"], out["n_read"], out["truncated"],
-                        out["trace"] if record else np.zeros((0, trace_rows)), snapshots)
+    return _team_result(block, targets, out.agent_ttd, out.held_at_stop, out.agent_found,
+                        out.agent_correct, out.agent_n_found, out.distance, out.n_read,
+                        kernels.truncated(out),
+                        out.trace if record else np.zeros((0, trace_rows)), snapshots)
 
 
 def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.ndarray,

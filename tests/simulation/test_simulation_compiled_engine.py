@@ -14,7 +14,7 @@ from records import assert_same_block
 
 from rocsafe_dbn.inference import BatchGridFilter
 from rocsafe_dbn.inference.grid import reading_log_terms
-from rocsafe_dbn.simulation import compiled_engine, config_from_dict, run_block, teams
+from rocsafe_dbn.simulation import config_from_dict, kernels, run_block, teams
 from rocsafe_dbn.simulation.engine import COMPILED_STRATEGIES
 
 STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
@@ -55,13 +55,13 @@ VARIANTS = {
 def kernel_calls(monkeypatch):
     """Counts calls of the compiled kernel, so a test can tell it actually ran."""
     calls = []
-    original = compiled_engine.run_single_agent
+    original = kernels.run_search
 
     def spy(*args, **kwargs):
         calls.append(1)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(compiled_engine, "run_single_agent", spy)
+    monkeypatch.setattr(kernels, "run_search", spy)
     return calls
 
 
@@ -98,7 +98,7 @@ def test_the_kernel_agrees_on_the_default_experiment(kernel_calls):
 
 
 def test_the_kernel_covers_exactly_the_strategies_the_engine_sends_it():
-    assert set(compiled_engine.STRATEGY_CODES) == COMPILED_STRATEGIES
+    assert set(kernels.STRATEGY_CODES) == COMPILED_STRATEGIES
 
 
 @pytest.mark.parametrize("rebase", [False, True])
@@ -120,12 +120,12 @@ def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
         cell = 2 if rebase else int(rng.integers(7))
         value = bool(rng.random() < (0.95 if rebase else 0.4))
         reference.update(np.array([row]), np.array([cell]), np.array([value]), fpr, fnr)
-        rebased |= compiled_engine._update(w, offset, total, error, row, cell, value, log_miss,
+        rebased |= kernels._update(w, offset, total, error, row, cell, value, log_miss,
                                            delta, ratio, 7)
         if not rebase and step % 97 == 96:
             reference.exclude(np.array([row]), np.array([cell]))
             w[row, cell] = -np.inf
-            compiled_engine._recompute(w, offset, total, error, row, 7)
+            kernels._recompute(w, offset, total, error, row, 7)
         np.testing.assert_allclose(replay.log_joint_present, reference.log_joint_present,
                                    rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(replay.log_joint_absent, reference.log_joint_absent,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import pytest
 from records import assert_same_block
 
-from rocsafe_dbn.simulation import compiled_team, config_from_dict, run_block, teams
+from rocsafe_dbn.simulation import config_from_dict, kernels, run_block, teams
 
 GRID = {"rows": 5, "cols": 6}
 RUNS = 150
@@ -64,13 +64,13 @@ VARIANTS = {
 def kernel_calls(monkeypatch):
     """Counts calls of the compiled team kernel, so a test can tell it actually ran."""
     calls = []
-    original = compiled_team.run_team
+    original = kernels.run_search
 
     def spy(*args, **kwargs):
         calls.append(1)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(compiled_team, "run_team", spy)
+    monkeypatch.setattr(kernels, "run_search", spy)
     return calls
 
 

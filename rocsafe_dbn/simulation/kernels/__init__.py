@@ -1,0 +1,354 @@
+"""The compiled search kernel: a block's search lowered once to arrays, then run by numba.
+
+Layout (docs/performance.md):
+
+- :mod:`~rocsafe_dbn.simulation.kernels.loop` holds the one compiled loop,
+  :func:`~rocsafe_dbn.simulation.kernels.loop.advance`, for a team of any size, on two records:
+  the block's :class:`~rocsafe_dbn.simulation.kernels.loop.Plan` (read only) and its
+  :class:`~rocsafe_dbn.simulation.kernels.loop.State` (updated in place);
+- this module lowers the engine's objects (a
+  :class:`~rocsafe_dbn.inference.BatchGridFilter`, the strategies, the sensors' rates, the
+  SPRT, a moving target's sparse transition) to those records, checks every index the kernel
+  will read (:func:`check_plan`; numba does not check bounds), and drives the loop chunk by
+  chunk, returning to Python between chunks so that a signal (Ctrl-C) is raised promptly.
+
+The engine decides what reaches the kernel (:func:`~rocsafe_dbn.simulation.engine.run_block`);
+the vectorised loop there is the kernel's reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+
+from rocsafe_dbn.choices import CommsModel
+from rocsafe_dbn.inference import BatchGridFilter
+from rocsafe_dbn.inference.grid import check_open_rates, reading_log_terms
+from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.simulation.kernels.loop import (
+    COST_WEIGHTED,
+    EPSILON_GREEDY,
+    INVERSE_DISTANCE,
+    PERFECT,
+    RANDOM,
+    SACCADIC,
+    SWEEP,
+    Plan,
+    State,
+    _recompute,
+    _update,
+    advance,
+)
+from rocsafe_dbn.sprt import SPRT, Statistic
+from rocsafe_dbn.strategies import Strategy, StrategyName
+from rocsafe_dbn.strategies.cost import CostWeightedStrategy
+from rocsafe_dbn.strategies.greedy import (
+    EpsilonGreedyStrategy,
+    SaccadicStrategy,
+    pairwise_distances,
+)
+from rocsafe_dbn.strategies.sweep import SweepStrategy
+from rocsafe_dbn.strategies.ties import CandidateTable
+
+__all__ = [
+    "STRATEGY_CODES",
+    "KernelInputError",
+    "Plan",
+    "State",
+    "_recompute",
+    "_update",
+    "check_plan",
+    "run_search",
+]
+
+STRATEGY_CODES = {
+    StrategyName.RANDOM: RANDOM,
+    StrategyName.SWEEP: SWEEP,
+    StrategyName.EPSILON_GREEDY: EPSILON_GREEDY,
+    StrategyName.SACCADIC: SACCADIC,
+    StrategyName.COST_WEIGHTED: COST_WEIGHTED,
+}
+# Work (agent-cell visits) per chunk between returns to Python: a chunk takes well under a
+# second, so Ctrl-C is answered promptly, and a block takes few calls.
+CHUNK_WORK = 20_000_000
+
+
+class KernelInputError(ValueError):
+    """A lowered input the kernel would read out of bounds (a bug or a bad model file)."""
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A target's transition lowered to sparse arrays: ``matrix`` ``(n+1, n+1)``
+    column-stochastic (column ``j`` the law of the next state from ``j``, ``absent`` last)."""
+
+    matrix: scipy.sparse.sparray | np.ndarray
+
+    def model_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CSR rows: ``b'(i) = sum_k data[k] b(indices[k])`` for ``k`` in row ``i``."""
+        csr = scipy.sparse.csr_array(self.matrix)
+        csr.eliminate_zeros()
+        return _ints(csr.indptr), _ints(csr.indices), _floats(csr.data)
+
+    def world_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CSC columns with cumulative probabilities, to draw the next state from ``j``."""
+        csc = scipy.sparse.csc_array(self.matrix)
+        csc.eliminate_zeros()
+        csc.sort_indices()
+        data = _floats(csc.data)
+        for j in range(csc.shape[1]):
+            lo, hi = csc.indptr[j], csc.indptr[j + 1]
+            data[lo:hi] = np.cumsum(data[lo:hi])
+        return _ints(csc.indptr), _ints(csc.indices), data
+
+
+def _ints(a: object) -> np.ndarray:
+    # Writable C-contiguous copies of fixed dtypes: numba compiles one specialisation per
+    # argument type (read-only arrays are a type of their own), so every search shares one.
+    return np.array(a, dtype=np.int64, order="C")
+
+
+def _floats(a: object) -> np.ndarray:
+    return np.array(a, dtype=np.float64, order="C")
+
+
+def _table(t: CandidateTable | None, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    if t is None:
+        none = np.zeros((n, 0), dtype=np.int64)
+        return none, np.zeros(n, dtype=np.int64), none.copy(), 1
+    return _ints(t.cells), _ints(t.counts), _ints(t.shell_end), int(t.max_shell)
+
+
+def lower(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets: np.ndarray,
+          positions: np.ndarray, groups: list[tuple[Strategy, np.ndarray]],
+          memories: list[np.ndarray], grid: Grid, model_rates: np.ndarray,
+          true_rates: np.ndarray, reading_order: np.ndarray, sprt: SPRT, max_targets: int,
+          max_steps: int, comms: CommsModel, comms_range: float, trace_rows: int,
+          snapshot_steps: tuple[int, ...], model_motion: Motion | None = None,
+          world_motion: Motion | None = None) -> tuple[Plan, State]:
+    """A block's :class:`Plan` and initial :class:`State` (see :func:`run_search`)."""
+    n = grid.n_cells
+    runs, A = positions.shape
+    model_rates, true_rates = np.asarray(model_rates, float), np.asarray(true_rates, float)
+    check_open_rates(model_rates[:, 0], model_rates[:, 1])
+    agent_code = np.zeros(A, dtype=np.int64)
+    memory = np.zeros((runs, A), dtype=np.int64)
+    group_agents = _ints(np.concatenate([agents for _, agents in groups]))
+    group_start = _ints(np.cumsum([0] + [len(agents) for _, agents in groups]))
+    near = everything = None
+    cycle = np.zeros(1, dtype=np.int64)
+    epsilon = 0.0
+    log_inverse_costs = np.zeros((1, 1))
+    for (strategy, agents), start in zip(groups, memories, strict=True):
+        agent_code[agents] = STRATEGY_CODES[strategy.name]
+        if isinstance(strategy, SweepStrategy):
+            cycle = _ints(strategy.cycle)
+            memory[:, agents] = start[:, :, 0]
+        elif isinstance(strategy, EpsilonGreedyStrategy):
+            near, epsilon = strategy.candidates, float(strategy.epsilon)
+        elif isinstance(strategy, (SaccadicStrategy, CostWeightedStrategy)):
+            # Both list every cell from every origin, nearest first: one table serves both.
+            everything = strategy.candidates
+        if isinstance(strategy, CostWeightedStrategy):
+            costs = strategy.look_cost + strategy.travel_cost * pairwise_distances(grid)
+            log_inverse_costs = -np.log(costs)
+    near_cells, near_count, near_shell_end, near_max_shell = _table(near, n)
+    all_cells, all_count, all_shell_end, all_max_shell = _table(everything, n)
+    log_miss, delta = reading_log_terms(model_rates[:, 0], model_rates[:, 1])  # (A, 2)
+    no_motion = (np.zeros(n + 2, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1))
+    model_sparse = model_motion.model_arrays() if model_motion is not None else no_motion
+    world_sparse = world_motion.world_arrays() if world_motion is not None else no_motion
+    plan = Plan(
+        coordinates=_floats(grid.coordinates), agent_code=agent_code,
+        group_code=_ints([STRATEGY_CODES[s.name] for s, _ in groups]),
+        group_start=group_start, group_agents=group_agents, cycle=cycle,
+        near_cells=near_cells, near_count=near_count, near_shell_end=near_shell_end,
+        near_max_shell=near_max_shell, all_cells=all_cells, all_count=all_count,
+        all_shell_end=all_shell_end, all_max_shell=all_max_shell, epsilon=epsilon,
+        log_inverse_costs=_floats(log_inverse_costs), true_fpr=_floats(true_rates[:, 0]),
+        true_fnr=_floats(true_rates[:, 1]), reading_order=_ints(reading_order),
+        log_miss=_floats(log_miss), delta=_floats(delta), ratio=_floats(np.exp(delta)),
+        prior_log_odds=_floats(prior_log_odds),
+        likelihood=sprt.statistic is Statistic.LIKELIHOOD,
+        log_upper=float(sprt.stop_upper), log_lower=float(sprt.stop_lower),
+        max_steps=int(max_steps), comms=PERFECT if comms is CommsModel.PERFECT else INVERSE_DISTANCE,
+        comms_range=float(comms_range), trace_rows=int(trace_rows),
+        snapshot_steps=_ints(snapshot_steps).reshape(-1),
+        model_moving=model_motion is not None, model_indptr=model_sparse[0],
+        model_indices=model_sparse[1], model_data=model_sparse[2],
+        world_moving=world_motion is not None, world_indptr=world_sparse[0],
+        world_indices=world_sparse[1], world_data=world_sparse[2])
+    w, offset, total, error = filt.state_arrays()
+    K = int(max_targets)
+    rows = runs * A
+    state = State(
+        w=w, offset=offset, total=total, error=error, targets=_ints(targets),
+        positions=_ints(positions), memory=memory,
+        agent_active=np.ones((runs, A), dtype=np.bool_),
+        agent_ttd=np.zeros((runs, A), dtype=np.int64),
+        agent_found=np.full((runs, A, K), -1, dtype=np.int64),
+        agent_correct=np.zeros((runs, A, K), dtype=np.bool_),
+        agent_n_found=np.zeros((runs, A), dtype=np.int64), distance=np.zeros((runs, A)),
+        n_read=np.zeros((runs, A), dtype=np.int64),
+        known=np.zeros((runs, A, A), dtype=np.int64),
+        held_at_stop=np.zeros((runs, A), dtype=np.int64),
+        history_cell=np.zeros((runs, A, 0), dtype=np.int64),
+        history_value=np.zeros((runs, A, 0), dtype=np.bool_),
+        active=np.arange(runs, dtype=np.int64), clock=np.array([0, runs], dtype=np.int64),
+        u_explore=np.zeros((runs, A)), u_uniform=np.zeros((runs, A)),
+        u_choice=np.zeros((runs, A)), values=np.zeros((runs, A), dtype=np.bool_),
+        draws=np.zeros((runs, A, A)), before=np.zeros((A, A), dtype=np.int64),
+        scores=np.zeros(n + 1), spare=np.zeros(n + 1),
+        bounds_stale=np.ones(rows, dtype=np.bool_), upper=np.zeros(rows), lower=np.zeros(rows),
+        top_valid=np.zeros(rows, dtype=np.bool_), top_w=np.zeros(rows),
+        top_count=np.zeros(rows, dtype=np.int64),
+        trace=np.full((0, int(trace_rows)), np.nan),
+        snapshots=np.full((len(snapshot_steps), n + 1), np.nan))
+    return plan, state
+
+
+def _fail(name: str, what: str) -> None:
+    raise KernelInputError(f"compiled search: {name} {what}")
+
+
+def _within(name: str, a: np.ndarray, low: int, high: int) -> None:
+    """Every entry of ``a`` in ``[low, high)``."""
+    if a.size and (a.min() < low or a.max() >= high):
+        _fail(name, f"holds {int(a.min())}..{int(a.max())}, outside {low}..{high - 1}")
+
+
+def _check_table(name: str, cells: np.ndarray, count: np.ndarray, shell_end: np.ndarray,
+                 n: int, needed: bool) -> None:
+    if cells.shape[0] != n or shell_end.shape != cells.shape or count.shape != (n,):
+        _fail(name, f"has shapes {cells.shape}, {count.shape}, {shell_end.shape} for {n} cells")
+    _within(f"{name} counts", count, 0, cells.shape[1] + 1)
+    if needed and (count < 1).any():
+        _fail(name, "lists no candidate for some cell")
+    used = np.arange(cells.shape[1])[None, :] < count[:, None]
+    _within(f"{name} cells", cells[used], 0, n)
+    _within(f"{name} shell ends", shell_end[used], 0, cells.shape[1])
+
+
+def _check_sparse(name: str, indptr: np.ndarray, indices: np.ndarray, n: int) -> None:
+    if indptr.shape != (n + 2,) or indptr[0] != 0 or (np.diff(indptr) < 0).any():
+        _fail(name, f"is not a sparse ({n + 1}, {n + 1}) transition")
+    if indptr[-1] > indices.shape[0]:
+        _fail(name, f"lists {int(indptr[-1])} entries, holds {indices.shape[0]}")
+    _within(f"{name} states", indices[: indptr[-1]], 0, n + 1)
+
+
+def check_plan(plan: Plan, state: State) -> None:
+    """Check every index and shape the kernel reads without bounds checks.
+
+    Raises :class:`KernelInputError` naming the first bad input (a grid whose coordinates do
+    not match the beliefs' cells, a start or target outside the grid, a candidate table or a
+    transition listing a cell that does not exist, ...).
+    """
+    rows, width = state.w.shape
+    n = width - 1
+    runs, A = state.positions.shape
+    if n < 1:
+        _fail("beliefs", f"have {width} states; a search needs at least one cell and 'absent'")
+    if plan.coordinates.shape != (n, 2):
+        _fail("grid", f"has {plan.coordinates.shape[0]} cell coordinates for a {n}-cell model")
+    if rows != runs * A:
+        _fail("beliefs", f"have {rows} rows for {runs} runs of {A} agents")
+    for name in ("offset", "total", "error"):
+        if getattr(state, name).shape != (rows,):
+            _fail(name, f"has shape {getattr(state, name).shape}, not ({rows},)")
+    if plan.prior_log_odds.shape != (rows,):
+        _fail("prior_log_odds", f"has shape {plan.prior_log_odds.shape}, not ({rows},)")
+    _within("start cells", state.positions, 0, n)
+    if state.targets.shape[0] != runs:
+        _fail("targets", f"have {state.targets.shape[0]} rows for {runs} runs")
+    _within("target cells", state.targets, -1, n)
+    if state.agent_found.shape[2] < 1:
+        _fail("max_targets", "is below 1")
+    _within("strategy codes", plan.agent_code, 0, len(STRATEGY_CODES))
+    if plan.agent_code.shape != (A,) or not np.array_equal(np.sort(plan.group_agents), np.arange(A)):
+        _fail("groups", f"do not cover the {A} agents once each")
+    if (plan.group_start.shape != (plan.group_code.shape[0] + 1,) or plan.group_start[0] != 0
+            or plan.group_start[-1] != A or (np.diff(plan.group_start) < 0).any()):
+        _fail("groups", "have inconsistent bounds")
+    for name in ("true_fpr", "true_fnr"):
+        if getattr(plan, name).shape != (A,):
+            _fail(name, f"has shape {getattr(plan, name).shape}, not ({A},)")
+    for name in ("log_miss", "delta", "ratio"):
+        if getattr(plan, name).shape != (A, 2):
+            _fail(name, f"has shape {getattr(plan, name).shape}, not ({A}, 2)")
+    if not np.array_equal(np.sort(plan.reading_order), np.arange(A)):
+        _fail("reading_order", f"is not an order of the {A} agents")
+    codes = set(plan.agent_code.tolist())
+    if SWEEP in codes:
+        if plan.cycle.shape[0] < 1:
+            _fail("sweep path", "is empty")
+        _within("sweep path", plan.cycle, 0, n)
+        _within("sweep memory", state.memory, 0, np.iinfo(np.int64).max)
+    _check_table("epsilon-greedy candidates", plan.near_cells, plan.near_count,
+                 plan.near_shell_end, n, needed=False)
+    _check_table("candidates", plan.all_cells, plan.all_count, plan.all_shell_end, n,
+                 needed=bool(codes & {SACCADIC, COST_WEIGHTED}))
+    if COST_WEIGHTED in codes and plan.log_inverse_costs.shape != (n, n):
+        _fail("travel costs", f"have shape {plan.log_inverse_costs.shape}, not ({n}, {n})")
+    if plan.model_moving:
+        _check_sparse("agents' target transition", plan.model_indptr, plan.model_indices, n)
+    if plan.world_moving:
+        _check_sparse("world's target transition", plan.world_indptr, plan.world_indices, n)
+        if (np.diff(plan.world_indptr) < 1).any():
+            _fail("world's target transition", "has a state with no next state")
+    if state.snapshots.shape != (plan.snapshot_steps.shape[0], n + 1):
+        _fail("snapshots", f"have shape {state.snapshots.shape}")
+    if plan.trace_rows > runs or state.trace.shape[1] != plan.trace_rows:
+        _fail("trace", f"records {plan.trace_rows} rows of {runs} runs")
+
+
+def _grown(a: np.ndarray, axis: int, size: int, fill: object) -> np.ndarray:
+    if a.shape[axis] >= size:
+        return a
+    shape = list(a.shape)
+    shape[axis] = max(size, 2 * a.shape[axis], 64)
+    out = np.full(shape, fill, dtype=a.dtype)
+    out[(slice(None),) * axis + (slice(0, a.shape[axis]),)] = a
+    return out
+
+
+def run_search(plan: Plan, state: State, rng: np.random.Generator,
+               on_chunk: object = None) -> State:
+    """Run a lowered block to its end, chunk by chunk; returns the final :class:`State`
+    (the filter's arrays are updated in place).
+
+    Between chunks control returns to Python, where a pending KeyboardInterrupt is raised;
+    ``on_chunk``, if callable, is called with the state after each chunk.
+    """
+    check_plan(plan, state)
+    A = state.positions.shape[1]
+    n = state.w.shape[1] - 1
+    heavy = plan.model_moving or COST_WEIGHTED in plan.agent_code
+    per_step = A * (n + 1 if heavy else 16)
+    while state.clock[1] > 0 and state.clock[0] < plan.max_steps:
+        step = int(state.clock[0])
+        chunk = int(max(8, min(4096, CHUNK_WORK // max(1, int(state.clock[1]) * per_step))))
+        until = min(step + chunk, plan.max_steps)
+        state = state._replace(trace=_grown(state.trace, 0, until, np.nan))
+        if A > 1:
+            state = state._replace(history_cell=_grown(state.history_cell, 2, until, 0),
+                                   history_value=_grown(state.history_value, 2, until, False))
+        advance(plan, state, rng, until)
+        if callable(on_chunk):
+            on_chunk(state)
+    # Runs stopped by max_steps undecided.
+    left = state.active[: state.clock[1]]
+    searching = state.agent_active[left]
+    state.agent_ttd[left] = np.where(searching, state.clock[0], state.agent_ttd[left])
+    state.held_at_stop[left] = np.where(searching, state.known[left].sum(axis=2),
+                                        state.held_at_stop[left])
+    return state._replace(trace=state.trace[: state.clock[0]])
+
+
+def truncated(state: State) -> np.ndarray:
+    """``(R,)`` runs stopped by ``max_steps`` with an agent still searching."""
+    out = np.zeros(state.positions.shape[0], dtype=bool)
+    out[state.active[: state.clock[1]]] = True
+    return out

@@ -1,0 +1,544 @@
+"""The compiled search loop: one numba kernel for a team of any size (one agent is a team of one).
+
+:func:`advance` runs every search of a block forward by up to a chunk of steps, on two
+records: the block's lowered inputs :class:`Plan` (read only) and its :class:`State` (updated
+in place; the driver in :mod:`~rocsafe_dbn.simulation.kernels` returns to Python between
+chunks, where a pending signal such as Ctrl-C is raised). Per step it draws the same variates
+from the same :class:`numpy.random.Generator` in the same order as the vectorised loop of
+:func:`~rocsafe_dbn.simulation.engine.run_block`:
+
+1. a moving target's steps (one uniform per present target per run still searching);
+2. the strategies' uniforms, group by group in the order of
+   :meth:`~rocsafe_dbn.simulation.team.Team.groups`, each kind of variate as one
+   ``(runs still searching, agents of the group)`` array in row-major order, for stopped
+   agents too (their choices are discarded);
+3. the world's readings, reading variable by reading variable in the world model's slice
+   order, one uniform per run still searching (a stopped agent reads where it stays);
+4. with several agents, the exchange's ``(runs, A, A)`` uniforms, whatever the
+   communication model.
+
+So on a static world the two implementations give the same per-run records (the agreement
+tests prove it record for record). A moving target's step is drawn here from its sparse
+transition (the vectorised loop forward-samples the world model instead), so moving-target
+results agree in distribution, not draw for draw.
+
+What differs is arithmetic, not semantics. The vectorised strategies compare normalised beliefs
+``b_i = exp(w_i) / Z``; the kernel compares the log-weights ``w_i`` (the ties rule
+``b_i >= b_top (1 - TIE_RTOL)`` becomes ``w_i >= w_top + log(1 - TIE_RTOL)``); it updates the
+running total with one exponential instead of two and tests it against
+``exp(threshold + w_absent)`` instead of taking a log per reading. The results differ in the
+last bits (about 1e-13 relative after many readings), far inside the tolerances that decide
+ties (1e-12 relative) and SPRT thresholds (1e-9 absolute).
+
+Knowledge is ``known[r, j, k]``, the number of reader ``k``'s readings agent ``j`` holds (every
+agent's log is a prefix of each reader's readings, see :mod:`~rocsafe_dbn.simulation.engine`);
+a receiver applies reader ``k``'s readings ``known_before .. known_after - 1`` in that order,
+reader by reader, which is the vectorised loop's order for each belief row.
+
+The strategies' rules are restated here (a compiled kernel cannot call the numpy strategies);
+``strategies/`` holds the reference definitions. Every index the kernel reads is checked
+before it runs (:func:`~rocsafe_dbn.simulation.kernels.lowering.check_plan`): numba does not
+check bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from rocsafe_dbn.inference.grid import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE, TINY_TOTAL
+from rocsafe_dbn.strategies.ties import TIE_RTOL
+
+# Strategy codes (numba cannot dispatch on enums; module-level ints are compile-time constants).
+RANDOM, SWEEP, EPSILON_GREEDY, SACCADIC, COST_WEIGHTED = range(5)
+PERFECT, INVERSE_DISTANCE = range(2)  # communication codes
+LOG_TIE = math.log1p(-TIE_RTOL)
+
+
+class Plan(NamedTuple):
+    """A block's search lowered to arrays (read only in the kernel).
+
+    ``n`` cells, ``A`` agents, ``R`` runs, ``T`` targets, ``K`` max targets.
+    """
+
+    coordinates: np.ndarray  # (n, 2) cell centres, cell units
+    agent_code: np.ndarray  # (A,) strategy code of each agent
+    group_code: np.ndarray  # (G,) strategy code of each group
+    group_start: np.ndarray  # (G+1,) group g is group_agents[group_start[g]:group_start[g+1]]
+    group_agents: np.ndarray  # (A,)
+    cycle: np.ndarray  # (L,) the sweep's path
+    near_cells: np.ndarray  # (n, m) epsilon-greedy candidates, nearest first
+    near_count: np.ndarray  # (n,)
+    near_shell_end: np.ndarray  # (n, m)
+    near_max_shell: int
+    all_cells: np.ndarray  # (n, n) every cell from every origin, nearest first
+    all_count: np.ndarray  # (n,)
+    all_shell_end: np.ndarray  # (n, n)
+    all_max_shell: int
+    epsilon: float
+    log_inverse_costs: np.ndarray  # (n, n) cost-weighted's log(1 / cost), or (1, 1)
+    true_fpr: np.ndarray  # (A,) the world's rates
+    true_fnr: np.ndarray  # (A,)
+    reading_order: np.ndarray  # (A,) the agents in the order the world draws their readings
+    log_miss: np.ndarray  # (A, 2) each agent's model log terms for a reading of 0 and of 1
+    delta: np.ndarray  # (A, 2)
+    ratio: np.ndarray  # (A, 2) exp(delta)
+    prior_log_odds: np.ndarray  # (R*A,)
+    likelihood: bool  # the likelihood-ratio statistic (else posterior odds)
+    log_upper: float  # the SPRT's stopping points for the log statistic, tolerance included
+    log_lower: float
+    max_steps: int
+    comms: int  # PERFECT or INVERSE_DISTANCE
+    comms_range: float
+    trace_rows: int
+    snapshot_steps: np.ndarray  # (S,)
+    model_moving: bool  # the agents predict with the sparse transition below
+    model_indptr: np.ndarray  # (n+2,) CSR rows of the agents' (n+1, n+1) column-stochastic matrix
+    model_indices: np.ndarray
+    model_data: np.ndarray
+    world_moving: bool  # the world's targets move by the sparse transition below
+    world_indptr: np.ndarray  # (n+2,) CSC columns: column j lists the next states from j
+    world_indices: np.ndarray
+    world_data: np.ndarray  # cumulative probabilities within each column
+
+
+class State(NamedTuple):
+    """A block's search state, updated in place chunk by chunk (``clock`` = [step, runs left])."""
+
+    w: np.ndarray  # (R*A, n+1) BatchGridFilter state, row r * A + a
+    offset: np.ndarray  # (R*A,)
+    total: np.ndarray
+    error: np.ndarray
+    targets: np.ndarray  # (R, T) the targets' cells now, -1 absent
+    positions: np.ndarray  # (R, A)
+    memory: np.ndarray  # (R, A) sweep cycle indices
+    agent_active: np.ndarray  # (R, A)
+    agent_ttd: np.ndarray  # (R, A)
+    agent_found: np.ndarray  # (R, A, K)
+    agent_correct: np.ndarray  # (R, A, K)
+    agent_n_found: np.ndarray  # (R, A)
+    distance: np.ndarray  # (R, A)
+    n_read: np.ndarray  # (R, A)
+    known: np.ndarray  # (R, A, A)
+    held_at_stop: np.ndarray  # (R, A)
+    history_cell: np.ndarray  # (R, A, capacity >= steps)
+    history_value: np.ndarray
+    active: np.ndarray  # (R,) runs with an agent still searching, first clock[1] entries
+    clock: np.ndarray  # (2,) the step reached, the number of runs still searching
+    u_explore: np.ndarray  # (R, A) scratch
+    u_uniform: np.ndarray
+    u_choice: np.ndarray
+    values: np.ndarray  # (R, A) scratch
+    draws: np.ndarray  # (R, A, A) scratch
+    before: np.ndarray  # (A, A) scratch
+    scores: np.ndarray  # (n+1,) scratch
+    spare: np.ndarray  # (n+1,) scratch
+    bounds_stale: np.ndarray  # (R*A,) w_absent moved since upper/lower were set
+    upper: np.ndarray
+    lower: np.ndarray
+    top_valid: np.ndarray  # (R*A,) top_w, top_count hold for this row's cells
+    top_w: np.ndarray
+    top_count: np.ndarray
+    trace: np.ndarray  # (capacity >= steps, trace_rows)
+    snapshots: np.ndarray  # (S, n+1)
+
+
+@njit(cache=True, error_model="numpy")
+def _top(scores, n):
+    """The largest of ``scores[:n]``, with four running maxima so that the comparisons do not
+    wait on each other (no NaNs here, so the order of comparisons cannot change the result)."""
+    a = b = c = d = -np.inf
+    m = n - n % 4
+    for i in range(0, m, 4):
+        a = max(a, scores[i])
+        b = max(b, scores[i + 1])
+        c = max(c, scores[i + 2])
+        d = max(d, scores[i + 3])
+    for i in range(m, n):
+        a = max(a, scores[i])
+    return max(max(a, b), max(c, d))
+
+
+@njit(cache=True, error_model="numpy")
+def _recompute(w, offset, total, error, r, n):
+    """BatchGridFilter._recompute for one row: rebase on the best cell, re-sum exactly."""
+    top = _top(w[r], n)
+    if not np.isfinite(top):
+        top = 0.0
+    for i in range(n + 1):
+        w[r, i] -= top
+    offset[r] += top
+    s = 0.0
+    for i in range(n):
+        s += math.exp(w[r, i])
+    total[r] = s
+    error[r] = 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")  # per reading: no call overhead
+def _apply(w, offset, total, error, r, cell, lm, step, factor, n):
+    """BatchGridFilter.update for one row given the reading's terms (``log_miss``, ``delta``
+    and ``ratio = exp(delta)`` at the reading): O(1) unless the running total needs renewing
+    (then the row is rebased and ``True`` returned)."""
+    old = w[r, cell]
+    new = old + step
+    offset[r] += lm
+    w[r, cell] = new
+    removed = math.exp(old)
+    added = removed * factor
+    before = total[r]
+    t = before - removed + added
+    bad = not (t > 0.0) or not np.isfinite(t)
+    safe = 1.0 if bad else t
+    error[r] += EPS * (before + removed + added)
+    total[r] = safe
+    if bad or safe < TINY_TOTAL or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
+        _recompute(w, offset, total, error, r, n)
+        return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
+    """:func:`_apply` of a reading ``value`` with the (2,) terms of a reading of 0 and of 1."""
+    v = 1 if value else 0
+    return _apply(w, offset, total, error, r, cell, log_miss[v], delta[v], ratio[v], n)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _read(S, row, cell, lm, step, factor, n):
+    """:func:`_apply` on row ``row`` of the state, keeping the exact maximum of its cells and
+    how many cells equal it (so saccadic needs no O(n) scan while the maximum stays put: cells
+    never read keep bit-identical weights, so equality is the common case)."""
+    w = S.w
+    old = w[row, cell]
+    if _apply(w, S.offset, S.total, S.error, row, cell, lm, step, factor, n):
+        S.bounds_stale[row] = True
+        S.top_valid[row] = False
+    elif S.top_valid[row]:
+        new = w[row, cell]
+        if new > S.top_w[row]:
+            S.top_w[row] = new
+            S.top_count[row] = 1
+        elif new == S.top_w[row]:
+            if old != new:
+                S.top_count[row] += 1
+        elif old == S.top_w[row]:
+            S.top_count[row] -= 1
+            if S.top_count[row] == 0:
+                S.top_valid[row] = False
+
+
+@njit(cache=True, error_model="numpy")
+def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u):
+    """CandidateTable.choose for one agent: the best-scoring candidate, nearest, then at random.
+
+    ``scores`` are log-space; ``top`` the best score over the candidates.
+    """
+    threshold = top + LOG_TIE
+    first = -1
+    for j in range(cand_count[origin]):  # candidates are listed nearest first
+        if scores[cand_cells[origin, j]] >= threshold:
+            first = j
+            break
+    if first < 0:
+        return -1
+    if max_shell == 1:
+        return cand_cells[origin, first]
+    end = shell_end[origin, first]
+    count = 0
+    for j in range(first, end + 1):
+        if scores[cand_cells[origin, j]] >= threshold:
+            count += 1
+    pick = min(int(u * count), max(count - 1, 0))
+    for j in range(first, end + 1):
+        if scores[cand_cells[origin, j]] >= threshold:
+            if pick == 0:
+                return cand_cells[origin, j]
+            pick -= 1
+    return -1
+
+
+# Inlined: a call passing a dozen arrays costs more than the choice itself.
+@njit(cache=True, error_model="numpy", inline="always")
+def _move(P, S, row, r, a, origin, n, u_explore, u_uniform, u_choice):
+    """The next cell of agent ``a`` of run ``r`` (belief row ``row``), as its strategy's
+    ``select`` would choose it with the given uniforms; the sweep's index advances in memory."""
+    code = P.agent_code[a]
+    w = S.w
+    if code == RANDOM:
+        return min(int(u_choice * n), n - 1)
+    if code == SWEEP:
+        length = P.cycle.shape[0]
+        index = S.memory[r, a] % length
+        S.memory[r, a] = (index + 1) % length
+        return P.cycle[index]
+    if code == EPSILON_GREEDY:
+        count = P.near_count[origin]
+        if count == 0:
+            return origin
+        if u_explore < P.epsilon:
+            return P.near_cells[origin, min(int(u_uniform * count), count - 1)]
+        top = -np.inf
+        for j in range(count):  # the best neighbour: _choose reads only the candidates
+            top = max(top, w[row, P.near_cells[origin, j]])
+        return _choose(w[row], origin, P.near_cells, P.near_count, P.near_shell_end,
+                       P.near_max_shell, top, u_choice)
+    if code == SACCADIC:
+        if not S.top_valid[row]:
+            top = _top(w[row], n)
+            count = 0
+            for c in range(n):
+                count += w[row, c] == top
+            S.top_w[row] = top
+            S.top_count[row] = count
+            S.top_valid[row] = True
+        return _choose(w[row], origin, P.all_cells, P.all_count, P.all_shell_end,
+                       P.all_max_shell, S.top_w[row], u_choice)
+    # COST_WEIGHTED: belief per unit cost, in log space
+    scores = S.scores
+    for c in range(n):
+        scores[c] = w[row, c] + P.log_inverse_costs[origin, c]
+    return _choose(scores, origin, P.all_cells, P.all_count, P.all_shell_end, P.all_max_shell,
+                   _top(scores, n), u_choice)
+
+
+@njit(cache=True, error_model="numpy")
+def _predict(P, S, row, n):
+    """The target's motion on one belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the sparse
+    rows of the agents' transition (O(n * neighbours)), then the row rebased."""
+    w = S.w
+    top = -np.inf
+    for c in range(n + 1):
+        top = max(top, w[row, c])
+    if not np.isfinite(top):
+        top = 0.0
+    p, q = S.scores, S.spare
+    for c in range(n + 1):
+        p[c] = math.exp(w[row, c] - top)
+    for i in range(n + 1):
+        acc = 0.0
+        for k in range(P.model_indptr[i], P.model_indptr[i + 1]):
+            acc += P.model_data[k] * p[P.model_indices[k]]
+        q[i] = acc
+    for c in range(n + 1):
+        w[row, c] = math.log(q[c]) if q[c] > 0.0 else -np.inf
+    S.offset[row] += top
+    _recompute(w, S.offset, S.total, S.error, row, n)
+    S.bounds_stale[row] = True
+    S.top_valid[row] = False
+
+
+@njit(cache=True, error_model="numpy")
+def _test(P, S, r, a, step, n):
+    """The SPRT on agent ``a`` of run ``r`` after its reading; sequential localisation on H1.
+    Returns whether the agent searches on."""
+    row = r * S.positions.shape[1] + a
+    w = S.w
+    # The log statistic is log(total) - w_absent (- prior log-odds), so the test compares the
+    # running total with exp(threshold + w_absent (+ prior log-odds)), renewed only when
+    # w_absent moves (rebasing, exclusion, prediction): no log per reading.
+    if S.bounds_stale[row]:
+        base = w[row, n] + (P.prior_log_odds[row] if P.likelihood else 0.0)
+        S.upper[row] = math.exp(P.log_upper + base)
+        S.lower[row] = math.exp(P.log_lower + base)
+        S.bounds_stale[row] = False
+    if S.total[row] >= S.upper[row]:
+        best = 0
+        for c in range(1, n):
+            if w[row, c] > w[row, best]:
+                best = c
+        count = S.agent_n_found[r, a]
+        S.agent_found[r, a, count] = best
+        hit = False
+        for t in range(S.targets.shape[1]):
+            hit = hit or S.targets[r, t] == best
+        S.agent_correct[r, a, count] = hit
+        S.agent_n_found[r, a] = count + 1
+        if count + 1 >= S.agent_found.shape[2]:
+            return False
+        # Condition on "no target at the recorded cell" and search on (docs/concepts/several.md).
+        w[row, best] = -np.inf
+        _recompute(w, S.offset, S.total, S.error, row, n)
+        S.bounds_stale[row] = True
+        S.top_valid[row] = False
+        return True
+    return not S.total[row] <= S.lower[row]
+
+
+@njit(cache=True, error_model="numpy")
+def _held(S, r, a):
+    held = 0
+    for k in range(S.known.shape[2]):
+        held += S.known[r, a, k]
+    return held
+
+
+@njit(cache=True, error_model="numpy")
+def advance(P, S, rng, until):
+    """Run the block's searches on until step ``until`` (or ``P.max_steps``) or until every run
+    has stopped; returns the step reached. ``S`` is updated in place; its history and trace
+    must hold ``until`` steps."""
+    w = S.w
+    n = w.shape[1] - 1
+    A = S.positions.shape[1]
+    active = S.active
+    step = S.clock[0]
+    n_active = S.clock[1]
+    limit = min(until, P.max_steps)
+    u_explore, u_uniform, u_choice = S.u_explore, S.u_uniform, S.u_choice
+    while n_active > 0 and step < limit:
+        step += 1
+        # 1. A moving target steps first (the agents never see where to).
+        if P.world_moving:
+            for i in range(n_active):
+                r = active[i]
+                for t in range(S.targets.shape[1]):
+                    c = S.targets[r, t]
+                    if c >= 0:
+                        u = rng.random()
+                        k = P.world_indptr[c]
+                        end = P.world_indptr[c + 1] - 1
+                        while k < end and P.world_data[k] <= u:
+                            k += 1
+                        S.targets[r, t] = P.world_indices[k]
+        if P.model_moving:
+            for i in range(n_active):
+                r = active[i]
+                for a in range(A):
+                    if S.agent_active[r, a]:
+                        _predict(P, S, r * A + a, n)
+        # 2. The strategies' variates, group by group, as their batched select draws them.
+        for g in range(P.group_code.shape[0]):
+            code = P.group_code[g]
+            first, last = P.group_start[g], P.group_start[g + 1]
+            if code == EPSILON_GREEDY:
+                for i in range(n_active):
+                    for m in range(first, last):
+                        u_explore[i, P.group_agents[m]] = rng.random()
+                for i in range(n_active):
+                    for m in range(first, last):
+                        u_uniform[i, P.group_agents[m]] = rng.random()
+            if code != SWEEP:
+                for i in range(n_active):
+                    for m in range(first, last):
+                        u_choice[i, P.group_agents[m]] = rng.random()
+        # Moves of the agents still searching, from the (predicted) beliefs.
+        for i in range(n_active):
+            r = active[i]
+            for a in range(A):
+                if not S.agent_active[r, a]:
+                    continue
+                origin = S.positions[r, a]
+                cell = _move(P, S, r * A + a, r, a, origin, n, u_explore[i, a],
+                             u_uniform[i, a], u_choice[i, a])
+                dy = P.coordinates[origin, 0] - P.coordinates[cell, 0]
+                dx = P.coordinates[origin, 1] - P.coordinates[cell, 1]
+                S.distance[r, a] += math.sqrt(dy * dy + dx * dx)
+                S.positions[r, a] = cell
+        # 3. The world's readings: reading variable by variable, one uniform per run.
+        for m in range(A):
+            a = P.reading_order[m]
+            for i in range(n_active):
+                r = active[i]
+                cell = S.positions[r, a]
+                hit = False
+                for t in range(S.targets.shape[1]):
+                    if S.targets[r, t] == cell:
+                        hit = True
+                S.values[i, a] = rng.random() < ((1.0 - P.true_fnr[a]) if hit else P.true_fpr[a])
+        # Each run: its searching agents log and apply their own readings, then test.
+        for i in range(n_active):
+            r = active[i]
+            for a in range(A):
+                if not S.agent_active[r, a]:
+                    continue
+                cell = S.positions[r, a]
+                v = 1 if S.values[i, a] else 0
+                slot = S.n_read[r, a]
+                if A > 1:
+                    S.history_cell[r, a, slot] = cell
+                    S.history_value[r, a, slot] = v == 1
+                S.n_read[r, a] = slot + 1
+                S.known[r, a, a] += 1
+                _read(S, r * A + a, cell, P.log_miss[a, v], P.delta[a, v], P.ratio[a, v], n)
+            if r < P.trace_rows and S.agent_active[r, 0]:
+                row = r * A
+                present = S.offset[row] + math.log(S.total[row])
+                absent = S.offset[row] + w[row, n]
+                S.trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
+            if r == 0 and S.agent_active[0, 0]:
+                for s in range(P.snapshot_steps.shape[0]):
+                    if P.snapshot_steps[s] == step:
+                        scale = max(w[0, n], 0.0)  # as BatchGridFilter.belief
+                        norm = S.total[0] * math.exp(-scale) + math.exp(w[0, n] - scale)
+                        for c in range(n + 1):
+                            S.snapshots[s, c] = math.exp(w[0, c] - scale) / norm
+            for a in range(A):
+                if S.agent_active[r, a] and not _test(P, S, r, a, step, n):
+                    S.agent_active[r, a] = False
+                    S.agent_ttd[r, a] = step
+                    S.held_at_stop[r, a] = _held(S, r, a)
+        # 4. One round of messages: sender s's log reaches receiver j with its probability.
+        if A > 1:
+            _exchange(P, S, rng, n_active, n)
+        kept = 0
+        for i in range(n_active):
+            r = active[i]
+            searching = False
+            for a in range(A):
+                searching = searching or S.agent_active[r, a]
+            if searching:
+                active[kept] = r
+                kept += 1
+        n_active = kept
+    S.clock[0] = step
+    S.clock[1] = n_active
+    return step
+
+
+@njit(cache=True, error_model="numpy")
+def _exchange(P, S, rng, n_active, n):
+    """One simultaneous round of messages of every run still searching; each receiver still
+    searching applies the readings it lacked, reader by reader, in order."""
+    A = S.positions.shape[1]
+    active, draws, before, known = S.active, S.draws, S.before, S.known
+    for i in range(n_active):
+        for s in range(A):
+            for j in range(A):
+                draws[i, s, j] = rng.random()
+    for i in range(n_active):
+        r = active[i]
+        for j in range(A):
+            for k in range(A):
+                before[j, k] = known[r, j, k]
+        for s in range(A):
+            for j in range(A):
+                if s == j:
+                    continue
+                if P.comms == INVERSE_DISTANCE:
+                    ps, pj = S.positions[r, s], S.positions[r, j]
+                    d = math.hypot(P.coordinates[ps, 0] - P.coordinates[pj, 0],
+                                   P.coordinates[ps, 1] - P.coordinates[pj, 1])
+                    p = 1.0 if d <= 1.0 else 1.0 / max(d, 1.0)
+                    if d > P.comms_range:
+                        p = 0.0
+                    if not draws[i, s, j] < p:
+                        continue
+                for k in range(A):
+                    if before[s, k] > known[r, j, k]:
+                        known[r, j, k] = before[s, k]
+        for j in range(A):
+            if not S.agent_active[r, j]:
+                continue
+            row = r * A + j
+            for k in range(A):
+                if k == j:
+                    continue
+                for index in range(before[j, k], known[r, j, k]):
+                    v = 1 if S.history_value[r, k, index] else 0
+                    _read(S, row, S.history_cell[r, k, index], P.log_miss[k, v], P.delta[k, v],
+                          P.ratio[k, v], n)
