@@ -34,21 +34,25 @@ from __future__ import annotations
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rocsafe_dbn.inference import FilterKind
 from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
-from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
+from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.models.variables import Role
+from rocsafe_dbn.models.variables import Role, previous
 from rocsafe_dbn.simulation.beliefs import ExactBeliefs, GridBeliefs, ParticleBeliefs, particle_rng
-from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
+from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, FilterChoice, TargetMethod
 from rocsafe_dbn.simulation.scenario import SearchModels, search_models
 from rocsafe_dbn.simulation.team import Team, build_strategy
 from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName
+
+if TYPE_CHECKING:
+    from rocsafe_dbn.simulation.kernels import Motion
 
 Beliefs = GridBeliefs | ExactBeliefs
 
@@ -208,12 +212,15 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
 
     beliefs: Beliefs
     extra_evidence: tuple[str, ...] = ()
+    lowered = _kernel_models(config, models, team) if compiled and observer is None else None
+    if lowered is not None:
+        reading_order, model_motion, world_motion = lowered
+        beliefs = GridBeliefs(prior, models.agent_sensors() if model_motion is None
+                              else _moving_sensors(models))
+        return _kernel_block(config, models, groups, memories, sprt, beliefs, block, targets,
+                             positions, reading_order, K, rng, model_motion, world_motion)
     if models.filter is FilterKind.GRID:
         beliefs = GridBeliefs(prior, models.agent_sensors())
-        reading_order = _team_kernel_readings(config, models, team)
-        if compiled and observer is None and reading_order is not None:
-            return _kernel_block(config, models, groups, memories, sprt, beliefs, block,
-                                 targets, positions, reading_order, K, rng)
     else:
         extra_evidence = _check_exact_team(config, models)
         gaussian = config.model.prior is PriorShape.GAUSSIAN
@@ -363,8 +370,8 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
     return extra
 
 
-def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
-                          team: Team) -> np.ndarray | None:
+def _team_kernel_readings(config: ExperimentConfig, models: SearchModels, team: Team,
+                          moving_targets: bool = False) -> np.ndarray | None:
     """The agents in the order the world draws their readings, if the compiled kernel can
     replay this team's searches; else None.
 
@@ -374,11 +381,15 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
     vectorised loop.
     """
     world = models.world
-    if (not models.plain_world or world.layout is None
-            or not all(s in COMPILED_STRATEGIES for s in team.strategies)):
+    if world.layout is None or not all(s in COMPILED_STRATEGIES for s in team.strategies):
+        return None
+    if not (models.plain_world or (moving_targets and _plain_but_moving(models))):
         return None
     readings = world.layout.readings
+    assert world.hypothesis is not None
     for cpd in world.transition:
+        if moving_targets and cpd.variable in world.hypothesis.variables:
+            continue  # lowered by kernels.target_motion
         if cpd.variable in readings:
             if not (isinstance(cpd, BinarySensorCPD)
                     and np.array_equal(cpd.match, np.arange(models.grid.n_cells))):
@@ -389,11 +400,72 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
     return np.array(order, dtype=np.int64)
 
 
+def _moving_sensors(models: SearchModels) -> tuple[BinarySensorCPD | None, ...]:
+    from rocsafe_dbn.simulation import kernels
+
+    return tuple(kernels.moving_agent_sensors(m) for m in models.agents)
+
+
+def _kernel_models(config: ExperimentConfig, models: SearchModels,
+                   team: Team) -> tuple[np.ndarray, Motion | None, Motion | None] | None:
+    """What the compiled kernel needs of this search, if it can run it: the world's reading
+    order and the agents' and the world's target motions (None: static); else None.
+
+    The agents: the grid fast path's models, or (with ``[model] filter = "auto"``) one target
+    moving by a sparse transition, read by binary detectors at known cells, the same motion for
+    every agent. The world: the built-in one (:attr:`SearchModels.plain_world`) whose targets
+    stay put or share one sparse transition. Several agents on a moving target need perfect
+    communication here (a reading that arrives late is about an earlier position).
+    """
+    from rocsafe_dbn.simulation import kernels
+
+    if models.filter is FilterKind.GRID:
+        model_motion = None
+    elif (models.filter is FilterKind.EXACT and config.model.filter is FilterChoice.AUTO
+          and all(kernels.moving_agent_sensors(m) is not None for m in models.agents)):
+        motions = [kernels.target_motion(m) for m in models.agents]
+        model_motion = motions[0]
+        if any(m is None or (m.matrix != model_motion.matrix).nnz for m in motions):  # type: ignore[union-attr]
+            return None
+    else:
+        return None
+    world_motion = None if models.static_world else kernels.target_motion(models.world)
+    if not models.static_world and world_motion is None:
+        return None
+    if (team.size > 1 and config.comms.model is not CommsModel.PERFECT
+            and (model_motion is not None or world_motion is not None)):
+        return None
+    reading_order = _team_kernel_readings(config, models, team, moving_targets=True)
+    if reading_order is None:
+        return None
+    return reading_order, model_motion, world_motion
+
+
+def _plain_but_moving(models: SearchModels) -> bool:
+    """:attr:`SearchModels.plain_world` but for the targets' motion (checked apart)."""
+    world, layout, n = models.world, models.world.layout, models.grid.n_cells
+    assert layout is not None and world.hypothesis is not None
+    for action, location, reading in zip(layout.actions, layout.locations, layout.readings):
+        move = world.transition_cpd(location)
+        if not (isinstance(move, SwitchCPD) and move.parents == (action, previous(location))
+                and all(src == -1 for src in move.sources[:n])
+                and list(move.constants[:n]) == list(range(n))):
+            return False
+        sensor = world.transition_cpd(reading)
+        if not (isinstance(sensor, BinarySensorCPD) and sensor.location == location
+                and sensor.targets == world.hypothesis.variables
+                and list(sensor.match) == list(range(n))):
+            return False
+    skip = set(layout.readings) | set(world.hypothesis.variables)
+    return all(cpd.deterministic for cpd in world.transition if cpd.variable not in skip)
+
+
 def _kernel_block(config: ExperimentConfig, models: SearchModels,
                   groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
                   sprt: SPRT, beliefs: GridBeliefs, block: int, targets: np.ndarray,
                   positions: np.ndarray, reading_order: np.ndarray, K: int,
-                  rng: np.random.Generator) -> BlockResult:
+                  rng: np.random.Generator, model_motion: Motion | None = None,
+                  world_motion: Motion | None = None) -> BlockResult:
     """run_block's loop for a team of any size, on the compiled kernel."""
     from rocsafe_dbn.simulation import kernels  # numba: import when used
 
@@ -410,7 +482,8 @@ def _kernel_block(config: ExperimentConfig, models: SearchModels,
         filt, prior_log_odds, targets, positions, groups, memories, models.grid,
         np.stack([beliefs.fpr, beliefs.fnr], axis=1), true_rates, reading_order, sprt, K,
         config.run.max_steps, config.comms.model, config.comms.range,
-        trace_rows if record else 0, SNAPSHOT_STEPS if record else ())
+        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), model_motion,
+        world_motion)
     out = kernels.run_search(plan, state, rng)
     snapshots = (out.snapshots if record
                  else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))

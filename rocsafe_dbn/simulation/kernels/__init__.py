@@ -18,6 +18,10 @@ the vectorised loop there is the kernel's reference.
 
 from __future__ import annotations
 
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +30,9 @@ import scipy.sparse
 from rocsafe_dbn.choices import CommsModel
 from rocsafe_dbn.inference import BatchGridFilter
 from rocsafe_dbn.inference.grid import check_open_rates, reading_log_terms
+from rocsafe_dbn.models.cpds import BinarySensorCPD, TransitionCPD
 from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.simulation.kernels.loop import (
     COST_WEIGHTED,
     EPSILON_GREEDY,
@@ -314,30 +320,52 @@ def _grown(a: np.ndarray, axis: int, size: int, fill: object) -> np.ndarray:
     return out
 
 
+@contextmanager
+def _interrupts_between_chunks() -> Iterator[Callable[[], bool]]:
+    """While the kernel runs, Ctrl-C is only noted; the driver raises KeyboardInterrupt
+    between chunks, in plain Python. Raised while numba's dispatcher types a call's
+    arguments (Python code), it had escaped as ``SystemError: ... returned a result with an
+    exception set``. Only the main thread's default handler is replaced."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield lambda: False
+        return
+    noted: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: noted.append(signum))
+    try:
+        yield lambda: bool(noted)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_search(plan: Plan, state: State, rng: np.random.Generator,
-               on_chunk: object = None) -> State:
+               on_chunk: Callable[[State], None] | None = None) -> State:
     """Run a lowered block to its end, chunk by chunk; returns the final :class:`State`
     (the filter's arrays are updated in place).
 
-    Between chunks control returns to Python, where a pending KeyboardInterrupt is raised;
-    ``on_chunk``, if callable, is called with the state after each chunk.
+    Between chunks control returns to Python, where a Ctrl-C noted meanwhile is raised as
+    KeyboardInterrupt; ``on_chunk``, if given, is called with the state after each chunk.
+    Raises :class:`KernelInputError` before the kernel runs if an input is out of bounds.
     """
     check_plan(plan, state)
     A = state.positions.shape[1]
     n = state.w.shape[1] - 1
     heavy = plan.model_moving or COST_WEIGHTED in plan.agent_code
     per_step = A * (n + 1 if heavy else 16)
-    while state.clock[1] > 0 and state.clock[0] < plan.max_steps:
-        step = int(state.clock[0])
-        chunk = int(max(8, min(4096, CHUNK_WORK // max(1, int(state.clock[1]) * per_step))))
-        until = min(step + chunk, plan.max_steps)
-        state = state._replace(trace=_grown(state.trace, 0, until, np.nan))
-        if A > 1:
-            state = state._replace(history_cell=_grown(state.history_cell, 2, until, 0),
-                                   history_value=_grown(state.history_value, 2, until, False))
-        advance(plan, state, rng, until)
-        if callable(on_chunk):
-            on_chunk(state)
+    with _interrupts_between_chunks() as interrupted:
+        while state.clock[1] > 0 and state.clock[0] < plan.max_steps:
+            step = int(state.clock[0])
+            chunk = int(max(8, min(4096, CHUNK_WORK // max(1, int(state.clock[1]) * per_step))))
+            until = min(step + chunk, plan.max_steps)
+            state = state._replace(trace=_grown(state.trace, 0, until, np.nan))
+            if A > 1:
+                state = state._replace(history_cell=_grown(state.history_cell, 2, until, 0),
+                                       history_value=_grown(state.history_value, 2, until, False))
+            advance(plan, state, rng, until)
+            if interrupted():
+                raise KeyboardInterrupt
+            if on_chunk is not None:
+                on_chunk(state)
     # Runs stopped by max_steps undecided.
     left = state.active[: state.clock[1]]
     searching = state.agent_active[left]
@@ -352,3 +380,39 @@ def truncated(state: State) -> np.ndarray:
     out = np.zeros(state.positions.shape[0], dtype=bool)
     out[state.active[: state.clock[1]]] = True
     return out
+
+
+def target_motion(model: TwoTBN) -> Motion | None:
+    """The sparse transition of ``model``'s one moving target variable, or None if it has no
+    single target moving by a :class:`~rocsafe_dbn.models.cpds.TransitionCPD` (several world
+    targets must share one matrix)."""
+    if model.hypothesis is None:
+        return None
+    cpds = [model.transition_cpd(t) for t in model.hypothesis.variables]
+    moving = [c for c in cpds if isinstance(c, TransitionCPD)]
+    if not cpds or len(moving) != len(cpds):
+        return None
+    first = moving[0].matrix
+    if any((c.matrix != first).nnz for c in moving[1:]):
+        return None
+    return Motion(first)
+
+
+def moving_agent_sensors(model: TwoTBN) -> BinarySensorCPD | None:
+    """The agent model's binary detector if the kernel can filter ``model``: one target
+    moving by a sparse transition, ``absent`` last, the agent's position known (the target the
+    only unknown), its reading a binary detector of the target; else None."""
+    from rocsafe_dbn.inference.compiled import CompiledModel
+
+    hypothesis, layout = model.hypothesis, model.layout
+    if (hypothesis is None or layout is None or len(hypothesis.variables) != 1
+            or len(layout.readings) != 1 or target_motion(model) is None):
+        return None
+    target = hypothesis.variables[0]
+    if (CompiledModel(model).tracked != (target,)
+            or hypothesis.absent != model.variable(target).cardinality - 1):
+        return None
+    sensor = model.transition_cpd(layout.readings[0])
+    if not isinstance(sensor, BinarySensorCPD) or sensor.targets != (target,):
+        return None
+    return sensor

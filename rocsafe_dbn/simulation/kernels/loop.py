@@ -208,30 +208,6 @@ def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
     return _apply(w, offset, total, error, r, cell, log_miss[v], delta[v], ratio[v], n)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _read(S, row, cell, lm, step, factor, n):
-    """:func:`_apply` on row ``row`` of the state, keeping the exact maximum of its cells and
-    how many cells equal it (so saccadic needs no O(n) scan while the maximum stays put: cells
-    never read keep bit-identical weights, so equality is the common case)."""
-    w = S.w
-    old = w[row, cell]
-    if _apply(w, S.offset, S.total, S.error, row, cell, lm, step, factor, n):
-        S.bounds_stale[row] = True
-        S.top_valid[row] = False
-    elif S.top_valid[row]:
-        new = w[row, cell]
-        if new > S.top_w[row]:
-            S.top_w[row] = new
-            S.top_count[row] = 1
-        elif new == S.top_w[row]:
-            if old != new:
-                S.top_count[row] += 1
-        elif old == S.top_w[row]:
-            S.top_count[row] -= 1
-            if S.top_count[row] == 0:
-                S.top_valid[row] = False
-
-
 @njit(cache=True, error_model="numpy")
 def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u):
     """CandidateTable.choose for one agent: the best-scoring candidate, nearest, then at random.
@@ -262,250 +238,322 @@ def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u
     return -1
 
 
-# Inlined: a call passing a dozen arrays costs more than the choice itself.
+
+# Helpers on arrays, not on the records: inside a loop, reading an array out of a record at
+# each use cost 6x in a micro-benchmark (numba re-extracts and reference-counts it around
+# every call). Each phase of a step is its own function that unpacks the few fields it
+# uses once: one function holding every array of both records made one-agent blocks 3x
+# slower (the arrays' pointers and strides no longer fit in registers).
 @njit(cache=True, error_model="numpy", inline="always")
-def _move(P, S, row, r, a, origin, n, u_explore, u_uniform, u_choice):
+def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, row, cell, lm,
+          step, factor, n):
+    """:func:`_apply` on one row, keeping the exact maximum of its cells and how many cells
+    equal it (so saccadic needs no O(n) scan while the maximum stays put: cells never read keep
+    bit-identical weights, so equality is the common case)."""
+    old = w[row, cell]
+    if _apply(w, offset, total, error, row, cell, lm, step, factor, n):
+        bounds_stale[row] = True
+        top_valid[row] = False
+    elif top_valid[row]:
+        new = w[row, cell]
+        if new > top_w[row]:
+            top_w[row] = new
+            top_count[row] = 1
+        elif new == top_w[row]:
+            if old != new:
+                top_count[row] += 1
+        elif old == top_w[row]:
+            top_count[row] -= 1
+            if top_count[row] == 0:
+                top_valid[row] = False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _move(code, w, row, r, a, origin, n, u_explore, u_uniform, u_choice, memory, cycle,
+          near_cells, near_count, near_shell_end, near_max_shell, all_cells, all_count,
+          all_shell_end, all_max_shell, epsilon, log_inverse_costs, scores, top_valid, top_w,
+          top_count):
     """The next cell of agent ``a`` of run ``r`` (belief row ``row``), as its strategy's
     ``select`` would choose it with the given uniforms; the sweep's index advances in memory."""
-    code = P.agent_code[a]
-    w = S.w
     if code == RANDOM:
         return min(int(u_choice * n), n - 1)
     if code == SWEEP:
-        length = P.cycle.shape[0]
-        index = S.memory[r, a] % length
-        S.memory[r, a] = (index + 1) % length
-        return P.cycle[index]
+        length = cycle.shape[0]
+        index = memory[r, a] % length
+        memory[r, a] = (index + 1) % length
+        return cycle[index]
     if code == EPSILON_GREEDY:
-        count = P.near_count[origin]
+        count = near_count[origin]
         if count == 0:
             return origin
-        if u_explore < P.epsilon:
-            return P.near_cells[origin, min(int(u_uniform * count), count - 1)]
+        if u_explore < epsilon:
+            return near_cells[origin, min(int(u_uniform * count), count - 1)]
         top = -np.inf
         for j in range(count):  # the best neighbour: _choose reads only the candidates
-            top = max(top, w[row, P.near_cells[origin, j]])
-        return _choose(w[row], origin, P.near_cells, P.near_count, P.near_shell_end,
-                       P.near_max_shell, top, u_choice)
+            top = max(top, w[row, near_cells[origin, j]])
+        return _choose(w[row], origin, near_cells, near_count, near_shell_end, near_max_shell,
+                       top, u_choice)
     if code == SACCADIC:
-        if not S.top_valid[row]:
+        if not top_valid[row]:
             top = _top(w[row], n)
             count = 0
             for c in range(n):
                 count += w[row, c] == top
-            S.top_w[row] = top
-            S.top_count[row] = count
-            S.top_valid[row] = True
-        return _choose(w[row], origin, P.all_cells, P.all_count, P.all_shell_end,
-                       P.all_max_shell, S.top_w[row], u_choice)
+            top_w[row] = top
+            top_count[row] = count
+            top_valid[row] = True
+        return _choose(w[row], origin, all_cells, all_count, all_shell_end, all_max_shell,
+                       top_w[row], u_choice)
     # COST_WEIGHTED: belief per unit cost, in log space
-    scores = S.scores
     for c in range(n):
-        scores[c] = w[row, c] + P.log_inverse_costs[origin, c]
-    return _choose(scores, origin, P.all_cells, P.all_count, P.all_shell_end, P.all_max_shell,
+        scores[c] = w[row, c] + log_inverse_costs[origin, c]
+    return _choose(scores, origin, all_cells, all_count, all_shell_end, all_max_shell,
                    _top(scores, n), u_choice)
 
 
 @njit(cache=True, error_model="numpy")
-def _predict(P, S, row, n):
+def _predict(w, offset, total, error, indptr, indices, data, p, q, row, n):
     """The target's motion on one belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the sparse
     rows of the agents' transition (O(n * neighbours)), then the row rebased."""
-    w = S.w
     top = -np.inf
     for c in range(n + 1):
         top = max(top, w[row, c])
     if not np.isfinite(top):
         top = 0.0
-    p, q = S.scores, S.spare
     for c in range(n + 1):
         p[c] = math.exp(w[row, c] - top)
     for i in range(n + 1):
         acc = 0.0
-        for k in range(P.model_indptr[i], P.model_indptr[i + 1]):
-            acc += P.model_data[k] * p[P.model_indices[k]]
+        for k in range(indptr[i], indptr[i + 1]):
+            acc += data[k] * p[indices[k]]
         q[i] = acc
     for c in range(n + 1):
         w[row, c] = math.log(q[c]) if q[c] > 0.0 else -np.inf
-    S.offset[row] += top
-    _recompute(w, S.offset, S.total, S.error, row, n)
-    S.bounds_stale[row] = True
-    S.top_valid[row] = False
+    offset[row] += top
+    _recompute(w, offset, total, error, row, n)
 
-
-@njit(cache=True, error_model="numpy")
-def _test(P, S, r, a, step, n):
-    """The SPRT on agent ``a`` of run ``r`` after its reading; sequential localisation on H1.
-    Returns whether the agent searches on."""
-    row = r * S.positions.shape[1] + a
-    w = S.w
-    # The log statistic is log(total) - w_absent (- prior log-odds), so the test compares the
-    # running total with exp(threshold + w_absent (+ prior log-odds)), renewed only when
-    # w_absent moves (rebasing, exclusion, prediction): no log per reading.
-    if S.bounds_stale[row]:
-        base = w[row, n] + (P.prior_log_odds[row] if P.likelihood else 0.0)
-        S.upper[row] = math.exp(P.log_upper + base)
-        S.lower[row] = math.exp(P.log_lower + base)
-        S.bounds_stale[row] = False
-    if S.total[row] >= S.upper[row]:
-        best = 0
-        for c in range(1, n):
-            if w[row, c] > w[row, best]:
-                best = c
-        count = S.agent_n_found[r, a]
-        S.agent_found[r, a, count] = best
-        hit = False
-        for t in range(S.targets.shape[1]):
-            hit = hit or S.targets[r, t] == best
-        S.agent_correct[r, a, count] = hit
-        S.agent_n_found[r, a] = count + 1
-        if count + 1 >= S.agent_found.shape[2]:
-            return False
-        # Condition on "no target at the recorded cell" and search on (docs/concepts/several.md).
-        w[row, best] = -np.inf
-        _recompute(w, S.offset, S.total, S.error, row, n)
-        S.bounds_stale[row] = True
-        S.top_valid[row] = False
-        return True
-    return not S.total[row] <= S.lower[row]
 
 
 @njit(cache=True, error_model="numpy")
-def _held(S, r, a):
-    held = 0
-    for k in range(S.known.shape[2]):
-        held += S.known[r, a, k]
-    return held
+def _targets_step(P, S, rng, n_active):
+    """A moving target's step in every run still searching (one uniform per present target)."""
+    indptr, indices, cumulative = P.world_indptr, P.world_indices, P.world_data
+    targets, active = S.targets, S.active
+    for i in range(n_active):
+        r = active[i]
+        for t in range(targets.shape[1]):
+            c = targets[r, t]
+            if c >= 0:
+                u = rng.random()
+                k = indptr[c]
+                end = indptr[c + 1] - 1
+                while k < end and cumulative[k] <= u:
+                    k += 1
+                targets[r, t] = indices[k]
 
 
 @njit(cache=True, error_model="numpy")
-def advance(P, S, rng, until):
-    """Run the block's searches on until step ``until`` (or ``P.max_steps``) or until every run
-    has stopped; returns the step reached. ``S`` is updated in place; its history and trace
-    must hold ``until`` steps."""
-    w = S.w
+def _predict_all(P, S, n_active):
+    """Every searching agent's belief predicted one step of the target's motion."""
+    w, offset, total, error = S.w, S.offset, S.total, S.error
+    agent_active, active = S.agent_active, S.active
+    bounds_stale, top_valid = S.bounds_stale, S.top_valid
+    indptr, indices, data = P.model_indptr, P.model_indices, P.model_data
     n = w.shape[1] - 1
-    A = S.positions.shape[1]
-    active = S.active
-    step = S.clock[0]
-    n_active = S.clock[1]
-    limit = min(until, P.max_steps)
-    u_explore, u_uniform, u_choice = S.u_explore, S.u_uniform, S.u_choice
-    while n_active > 0 and step < limit:
-        step += 1
-        # 1. A moving target steps first (the agents never see where to).
-        if P.world_moving:
-            for i in range(n_active):
-                r = active[i]
-                for t in range(S.targets.shape[1]):
-                    c = S.targets[r, t]
-                    if c >= 0:
-                        u = rng.random()
-                        k = P.world_indptr[c]
-                        end = P.world_indptr[c + 1] - 1
-                        while k < end and P.world_data[k] <= u:
-                            k += 1
-                        S.targets[r, t] = P.world_indices[k]
-        if P.model_moving:
-            for i in range(n_active):
-                r = active[i]
-                for a in range(A):
-                    if S.agent_active[r, a]:
-                        _predict(P, S, r * A + a, n)
-        # 2. The strategies' variates, group by group, as their batched select draws them.
-        for g in range(P.group_code.shape[0]):
-            code = P.group_code[g]
-            first, last = P.group_start[g], P.group_start[g + 1]
-            if code == EPSILON_GREEDY:
-                for i in range(n_active):
-                    for m in range(first, last):
-                        u_explore[i, P.group_agents[m]] = rng.random()
-                for i in range(n_active):
-                    for m in range(first, last):
-                        u_uniform[i, P.group_agents[m]] = rng.random()
-            if code != SWEEP:
-                for i in range(n_active):
-                    for m in range(first, last):
-                        u_choice[i, P.group_agents[m]] = rng.random()
-        # Moves of the agents still searching, from the (predicted) beliefs.
-        for i in range(n_active):
-            r = active[i]
-            for a in range(A):
-                if not S.agent_active[r, a]:
-                    continue
-                origin = S.positions[r, a]
-                cell = _move(P, S, r * A + a, r, a, origin, n, u_explore[i, a],
-                             u_uniform[i, a], u_choice[i, a])
-                dy = P.coordinates[origin, 0] - P.coordinates[cell, 0]
-                dx = P.coordinates[origin, 1] - P.coordinates[cell, 1]
-                S.distance[r, a] += math.sqrt(dy * dy + dx * dx)
-                S.positions[r, a] = cell
-        # 3. The world's readings: reading variable by variable, one uniform per run.
-        for m in range(A):
-            a = P.reading_order[m]
-            for i in range(n_active):
-                r = active[i]
-                cell = S.positions[r, a]
-                hit = False
-                for t in range(S.targets.shape[1]):
-                    if S.targets[r, t] == cell:
-                        hit = True
-                S.values[i, a] = rng.random() < ((1.0 - P.true_fnr[a]) if hit else P.true_fpr[a])
-        # Each run: its searching agents log and apply their own readings, then test.
-        for i in range(n_active):
-            r = active[i]
-            for a in range(A):
-                if not S.agent_active[r, a]:
-                    continue
-                cell = S.positions[r, a]
-                v = 1 if S.values[i, a] else 0
-                slot = S.n_read[r, a]
-                if A > 1:
-                    S.history_cell[r, a, slot] = cell
-                    S.history_value[r, a, slot] = v == 1
-                S.n_read[r, a] = slot + 1
-                S.known[r, a, a] += 1
-                _read(S, r * A + a, cell, P.log_miss[a, v], P.delta[a, v], P.ratio[a, v], n)
-            if r < P.trace_rows and S.agent_active[r, 0]:
-                row = r * A
-                present = S.offset[row] + math.log(S.total[row])
-                absent = S.offset[row] + w[row, n]
-                S.trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
-            if r == 0 and S.agent_active[0, 0]:
-                for s in range(P.snapshot_steps.shape[0]):
-                    if P.snapshot_steps[s] == step:
-                        scale = max(w[0, n], 0.0)  # as BatchGridFilter.belief
-                        norm = S.total[0] * math.exp(-scale) + math.exp(w[0, n] - scale)
-                        for c in range(n + 1):
-                            S.snapshots[s, c] = math.exp(w[0, c] - scale) / norm
-            for a in range(A):
-                if S.agent_active[r, a] and not _test(P, S, r, a, step, n):
-                    S.agent_active[r, a] = False
-                    S.agent_ttd[r, a] = step
-                    S.held_at_stop[r, a] = _held(S, r, a)
-        # 4. One round of messages: sender s's log reaches receiver j with its probability.
-        if A > 1:
-            _exchange(P, S, rng, n_active, n)
-        kept = 0
-        for i in range(n_active):
-            r = active[i]
-            searching = False
-            for a in range(A):
-                searching = searching or S.agent_active[r, a]
-            if searching:
-                active[kept] = r
-                kept += 1
-        n_active = kept
-    S.clock[0] = step
-    S.clock[1] = n_active
-    return step
+    A = agent_active.shape[1]
+    for i in range(n_active):
+        r = active[i]
+        for a in range(A):
+            if agent_active[r, a]:
+                row = r * A + a
+                _predict(w, offset, total, error, indptr, indices, data, S.scores, S.spare,
+                         row, n)
+                bounds_stale[row] = True
+                top_valid[row] = False
 
 
 @njit(cache=True, error_model="numpy")
-def _exchange(P, S, rng, n_active, n):
-    """One simultaneous round of messages of every run still searching; each receiver still
-    searching applies the readings it lacked, reader by reader, in order."""
-    A = S.positions.shape[1]
-    active, draws, before, known = S.active, S.draws, S.before, S.known
+def _strategy_uniforms(P, S, rng, n_active):
+    """The strategies' variates, group by group, as their batched select draws them."""
+    group_code, group_start, group_agents = P.group_code, P.group_start, P.group_agents
+    u_explore, u_uniform, u_choice = S.u_explore, S.u_uniform, S.u_choice
+    for g in range(group_code.shape[0]):
+        code = group_code[g]
+        first, last = group_start[g], group_start[g + 1]
+        if code == EPSILON_GREEDY:
+            for i in range(n_active):
+                for m in range(first, last):
+                    u_explore[i, group_agents[m]] = rng.random()
+            for i in range(n_active):
+                for m in range(first, last):
+                    u_uniform[i, group_agents[m]] = rng.random()
+        if code != SWEEP:
+            for i in range(n_active):
+                for m in range(first, last):
+                    u_choice[i, group_agents[m]] = rng.random()
+
+
+@njit(cache=True, error_model="numpy")
+def _moves(P, S, n_active):
+    """Each searching agent moves, from its (predicted) belief; travel is added up."""
+    agent_code, coordinates, cycle, epsilon = P.agent_code, P.coordinates, P.cycle, P.epsilon
+    near_cells, near_count, near_shell_end = P.near_cells, P.near_count, P.near_shell_end
+    all_cells, all_count, all_shell_end = P.all_cells, P.all_count, P.all_shell_end
+    near_max_shell, all_max_shell = P.near_max_shell, P.all_max_shell
+    log_inverse_costs = P.log_inverse_costs
+    w, positions, memory, agent_active = S.w, S.positions, S.memory, S.agent_active
+    distance, active, scores = S.distance, S.active, S.scores
+    u_explore, u_uniform, u_choice = S.u_explore, S.u_uniform, S.u_choice
+    top_valid, top_w, top_count = S.top_valid, S.top_w, S.top_count
+    n = w.shape[1] - 1
+    A = positions.shape[1]
+    for i in range(n_active):
+        r = active[i]
+        for a in range(A):
+            if not agent_active[r, a]:
+                continue
+            origin = positions[r, a]
+            cell = _move(agent_code[a], w, r * A + a, r, a, origin, n, u_explore[i, a],
+                         u_uniform[i, a], u_choice[i, a], memory, cycle, near_cells,
+                         near_count, near_shell_end, near_max_shell, all_cells, all_count,
+                         all_shell_end, all_max_shell, epsilon, log_inverse_costs, scores,
+                         top_valid, top_w, top_count)
+            dy = coordinates[origin, 0] - coordinates[cell, 0]
+            dx = coordinates[origin, 1] - coordinates[cell, 1]
+            distance[r, a] += math.sqrt(dy * dy + dx * dx)
+            positions[r, a] = cell
+
+
+@njit(cache=True, error_model="numpy")
+def _readings(P, S, rng, n_active):
+    """The world's readings: reading variable by variable, one uniform per run."""
+    reading_order, true_fpr, true_fnr = P.reading_order, P.true_fpr, P.true_fnr
+    positions, targets, values, active = S.positions, S.targets, S.values, S.active
+    for m in range(reading_order.shape[0]):
+        a = reading_order[m]
+        fpr, hit_rate = true_fpr[a], 1.0 - true_fnr[a]
+        for i in range(n_active):
+            r = active[i]
+            cell = positions[r, a]
+            hit = False
+            for t in range(targets.shape[1]):
+                if targets[r, t] == cell:
+                    hit = True
+            values[i, a] = rng.random() < (hit_rate if hit else fpr)
+
+
+@njit(cache=True, error_model="numpy")
+def _own_readings(P, S, n_active, step):
+    """Each searching agent logs and applies its own reading; the trace and snapshots."""
+    log_miss, delta, ratio = P.log_miss, P.delta, P.ratio
+    trace_rows, snapshot_steps = P.trace_rows, P.snapshot_steps
+    w, offset, total, error = S.w, S.offset, S.total, S.error
+    positions, values, agent_active, active = S.positions, S.values, S.agent_active, S.active
+    n_read, known, history_cell, history_value = S.n_read, S.known, S.history_cell, S.history_value
+    bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
+    trace, snapshots = S.trace, S.snapshots
+    n = w.shape[1] - 1
+    A = positions.shape[1]
+    for i in range(n_active):
+        r = active[i]
+        for a in range(A):
+            if not agent_active[r, a]:
+                continue
+            cell = positions[r, a]
+            v = 1 if values[i, a] else 0
+            slot = n_read[r, a]
+            if A > 1:
+                history_cell[r, a, slot] = cell
+                history_value[r, a, slot] = v == 1
+            n_read[r, a] = slot + 1
+            known[r, a, a] += 1
+            _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
+                  r * A + a, cell, log_miss[a, v], delta[a, v], ratio[a, v], n)
+        if r < trace_rows and agent_active[r, 0]:
+            row = r * A
+            present = offset[row] + math.log(total[row])
+            absent = offset[row] + w[row, n]
+            trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
+        if r == 0 and agent_active[0, 0]:
+            for s in range(snapshot_steps.shape[0]):
+                if snapshot_steps[s] == step:
+                    scale = max(w[0, n], 0.0)  # as BatchGridFilter.belief
+                    norm = total[0] * math.exp(-scale) + math.exp(w[0, n] - scale)
+                    for c in range(n + 1):
+                        snapshots[s, c] = math.exp(w[0, c] - scale) / norm
+
+
+@njit(cache=True, error_model="numpy")
+def _tests(P, S, n_active, step):
+    """The SPRT on every agent that just read; sequential localisation on acceptance of H1."""
+    prior_log_odds, likelihood = P.prior_log_odds, P.likelihood
+    log_upper, log_lower = P.log_upper, P.log_lower
+    w, offset, total, error = S.w, S.offset, S.total, S.error
+    targets, agent_active, active, known = S.targets, S.agent_active, S.active, S.known
+    agent_ttd, agent_found, agent_correct = S.agent_ttd, S.agent_found, S.agent_correct
+    agent_n_found, held_at_stop = S.agent_n_found, S.held_at_stop
+    bounds_stale, upper, lower, top_valid = S.bounds_stale, S.upper, S.lower, S.top_valid
+    n = w.shape[1] - 1
+    A = agent_active.shape[1]
+    K = agent_found.shape[2]
+    for i in range(n_active):
+        r = active[i]
+        for a in range(A):
+            if not agent_active[r, a]:
+                continue
+            row = r * A + a
+            # The log statistic is log(total) - w_absent (- prior log-odds), so the test
+            # compares the running total with exp(threshold + w_absent (+ prior log-odds)),
+            # renewed only when w_absent moves (rebasing, exclusion, prediction): no log per
+            # reading. The thresholds include SPRT.decide's tolerance.
+            if bounds_stale[row]:
+                base = w[row, n] + (prior_log_odds[row] if likelihood else 0.0)
+                upper[row] = math.exp(log_upper + base)
+                lower[row] = math.exp(log_lower + base)
+                bounds_stale[row] = False
+            searching = True
+            if total[row] >= upper[row]:
+                best = 0
+                for c in range(1, n):
+                    if w[row, c] > w[row, best]:
+                        best = c
+                count = agent_n_found[r, a]
+                agent_found[r, a, count] = best
+                hit = False
+                for t in range(targets.shape[1]):
+                    hit = hit or targets[r, t] == best
+                agent_correct[r, a, count] = hit
+                agent_n_found[r, a] = count + 1
+                if count + 1 >= K:
+                    searching = False
+                else:  # condition on "no target at the recorded cell" and search on
+                    w[row, best] = -np.inf
+                    _recompute(w, offset, total, error, row, n)
+                    bounds_stale[row] = True
+                    top_valid[row] = False
+            elif total[row] <= lower[row]:
+                searching = False
+            if not searching:
+                agent_active[r, a] = False
+                agent_ttd[r, a] = step
+                held = 0
+                for k in range(A):
+                    held += known[r, a, k]
+                held_at_stop[r, a] = held
+
+
+@njit(cache=True, error_model="numpy")
+def _exchange(P, S, rng, n_active):
+    """One simultaneous round of messages: sender s's log reaches receiver j with its
+    probability; each receiver still searching applies what it lacked, reader by reader."""
+    coordinates, comms, comms_range = P.coordinates, P.comms, P.comms_range
+    log_miss, delta, ratio = P.log_miss, P.delta, P.ratio
+    w, offset, total, error = S.w, S.offset, S.total, S.error
+    positions, agent_active, active, known = S.positions, S.agent_active, S.active, S.known
+    history_cell, history_value, draws, before = S.history_cell, S.history_value, S.draws, S.before
+    bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
+    n = w.shape[1] - 1
+    A = positions.shape[1]
     for i in range(n_active):
         for s in range(A):
             for j in range(A):
@@ -519,12 +567,12 @@ def _exchange(P, S, rng, n_active, n):
             for j in range(A):
                 if s == j:
                     continue
-                if P.comms == INVERSE_DISTANCE:
-                    ps, pj = S.positions[r, s], S.positions[r, j]
-                    d = math.hypot(P.coordinates[ps, 0] - P.coordinates[pj, 0],
-                                   P.coordinates[ps, 1] - P.coordinates[pj, 1])
+                if comms == INVERSE_DISTANCE:
+                    ps, pj = positions[r, s], positions[r, j]
+                    d = math.hypot(coordinates[ps, 0] - coordinates[pj, 0],
+                                   coordinates[ps, 1] - coordinates[pj, 1])
                     p = 1.0 if d <= 1.0 else 1.0 / max(d, 1.0)
-                    if d > P.comms_range:
+                    if d > comms_range:
                         p = 0.0
                     if not draws[i, s, j] < p:
                         continue
@@ -532,13 +580,58 @@ def _exchange(P, S, rng, n_active, n):
                     if before[s, k] > known[r, j, k]:
                         known[r, j, k] = before[s, k]
         for j in range(A):
-            if not S.agent_active[r, j]:
+            if not agent_active[r, j]:
                 continue
             row = r * A + j
             for k in range(A):
                 if k == j:
                     continue
                 for index in range(before[j, k], known[r, j, k]):
-                    v = 1 if S.history_value[r, k, index] else 0
-                    _read(S, row, S.history_cell[r, k, index], P.log_miss[k, v], P.delta[k, v],
-                          P.ratio[k, v], n)
+                    v = 1 if history_value[r, k, index] else 0
+                    _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
+                          row, history_cell[r, k, index], log_miss[k, v], delta[k, v],
+                          ratio[k, v], n)
+
+
+@njit(cache=True, error_model="numpy")
+def _compact(S, n_active):
+    """Keep the runs with an agent still searching, in order; returns their number."""
+    agent_active, active = S.agent_active, S.active
+    kept = 0
+    for i in range(n_active):
+        r = active[i]
+        searching = False
+        for a in range(agent_active.shape[1]):
+            searching = searching or agent_active[r, a]
+        if searching:
+            active[kept] = r
+            kept += 1
+    return kept
+
+
+@njit(cache=True, error_model="numpy")
+def advance(P, S, rng, until):
+    """Run the block's searches on until step ``until`` (or ``P.max_steps``) or until every run
+    has stopped; returns the step reached. ``S`` is updated in place; its history and trace
+    must hold ``until`` steps. Each phase runs over every run still searching."""
+    A = S.positions.shape[1]
+    step = S.clock[0]
+    n_active = S.clock[1]
+    limit = min(until, P.max_steps)
+    while n_active > 0 and step < limit:
+        step += 1
+        if P.world_moving:  # a moving target steps first (the agents never see where to)
+            _targets_step(P, S, rng, n_active)
+        if P.model_moving:
+            _predict_all(P, S, n_active)
+        _strategy_uniforms(P, S, rng, n_active)
+        _moves(P, S, n_active)
+        _readings(P, S, rng, n_active)
+        _own_readings(P, S, n_active, step)
+        _tests(P, S, n_active, step)
+        if A > 1:
+            _exchange(P, S, rng, n_active)
+        n_active = _compact(S, n_active)
+    S.clock[0] = step
+    S.clock[1] = n_active
+    return step

@@ -1,0 +1,87 @@
+"""The compiled kernel on a moving target, against the batched exact filter on the vectorised
+loop (the reference): the two draw the target's steps differently, so they agree in
+distribution, not run for run. Every strategy, with the motion known to the agents and
+ignored by them (they assume a static target)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rocsafe_dbn.simulation import config_from_dict, kernels, run_block, teams
+
+STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
+RUNS = 500
+
+
+@pytest.fixture
+def kernel_calls(monkeypatch):
+    calls = []
+    original = kernels.run_search
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(kernels, "run_search", spy)
+    return calls
+
+
+def within_3_se(a: np.ndarray, b: np.ndarray, name: str) -> None:
+    # Two independent samples: the difference of means has SE sqrt(var_a/n_a + var_b/n_b).
+    a, b = a.astype(float), b.astype(float)
+    se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+    # Seeded, so deterministic; about 40 comparisons at 3 SE: a few seeds in a hundred would
+    # fail one by chance (seed 11 block 1 did, at 3.04 SE for random's TTD; block 2 of the
+    # same seed and 2 x 2000 runs of another agreed within 1.4 SE).
+    assert abs(a.mean() - b.mean()) <= 3 * max(se, 1e-12), (name, a.mean(), b.mean(), se)
+
+
+@pytest.mark.parametrize("motion", ["known", "ignored"])
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_the_kernel_on_a_moving_target_agrees_in_distribution(strategy, motion, kernel_calls):
+    raw = {"grid": {"rows": 4, "cols": 4},
+           "world": {"motion": "random_walk", "stay": 0.8},
+           "model": {"motion": "random_walk" if motion == "known" else "static", "stay": 0.8},
+           "search": {"strategy": strategy},
+           "run": {"runs": RUNS, "block_size": RUNS, "seed": 11, "max_steps": 400}}
+    config = config_from_dict(raw)
+    team = teams(config)[0]
+    compiled = run_block(config, team, 2, RUNS)
+    assert kernel_calls  # the compiled side ran the kernel
+    reference = run_block(config, team, 2, RUNS, compiled=False)
+    assert len(kernel_calls) == 1
+    within_3_se(compiled.ttd, reference.ttd, "ttd")
+    within_3_se(compiled.correct[:, 0], reference.correct[:, 0], "correct")
+    within_3_se(compiled.n_found == 0, reference.n_found == 0, "concluded absent")
+    within_3_se(compiled.distance, reference.distance, "distance")
+
+
+def test_two_agents_on_a_moving_target_with_perfect_comms_agree(kernel_calls):
+    raw = {"grid": {"rows": 4, "cols": 4}, "world": {"motion": "random_walk", "stay": 0.8},
+           "model": {"motion": "random_walk", "stay": 0.8},
+           "search": {"strategy": "saccadic", "agents": 2},
+           "run": {"runs": RUNS, "block_size": RUNS, "seed": 12, "max_steps": 400}}
+    config = config_from_dict(raw)
+    team = teams(config)[0]
+    compiled = run_block(config, team, 2, RUNS)
+    assert kernel_calls
+    reference = run_block(config, team, 2, RUNS, compiled=False)
+    within_3_se(compiled.ttd, reference.ttd, "ttd")
+    within_3_se(compiled.correct[:, 0], reference.correct[:, 0], "correct")
+
+
+def test_a_static_world_is_unchanged_by_the_motion_lowering(kernel_calls):
+    # The agents assume motion, the world is static: the kernel still runs it (and a static
+    # agent model on a static world stays record for record, tests/simulation/
+    # test_simulation_compiled_engine.py).
+    raw = {"grid": {"rows": 4, "cols": 4}, "model": {"motion": "random_walk", "stay": 0.8},
+           "search": {"strategy": "saccadic"},
+           "run": {"runs": RUNS, "block_size": RUNS, "seed": 13, "max_steps": 400}}
+    config = config_from_dict(raw)
+    team = teams(config)[0]
+    compiled = run_block(config, team, 2, RUNS)
+    assert kernel_calls
+    reference = run_block(config, team, 2, RUNS, compiled=False)
+    within_3_se(compiled.ttd, reference.ttd, "ttd")
+    within_3_se(compiled.correct[:, 0], reference.correct[:, 0], "correct")
