@@ -268,49 +268,6 @@ def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, ro
                 top_valid[row] = False
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _move(code, w, row, r, a, origin, n, u_explore, u_uniform, u_choice, memory, cycle,
-          near_cells, near_count, near_shell_end, near_max_shell, all_cells, all_count,
-          all_shell_end, all_max_shell, epsilon, log_inverse_costs, scores, top_valid, top_w,
-          top_count):
-    """The next cell of agent ``a`` of run ``r`` (belief row ``row``), as its strategy's
-    ``select`` would choose it with the given uniforms; the sweep's index advances in memory."""
-    if code == RANDOM:
-        return min(int(u_choice * n), n - 1)
-    if code == SWEEP:
-        length = cycle.shape[0]
-        index = memory[r, a] % length
-        memory[r, a] = (index + 1) % length
-        return cycle[index]
-    if code == EPSILON_GREEDY:
-        count = near_count[origin]
-        if count == 0:
-            return origin
-        if u_explore < epsilon:
-            return near_cells[origin, min(int(u_uniform * count), count - 1)]
-        top = -np.inf
-        for j in range(count):  # the best neighbour: _choose reads only the candidates
-            top = max(top, w[row, near_cells[origin, j]])
-        return _choose(w[row], origin, near_cells, near_count, near_shell_end, near_max_shell,
-                       top, u_choice)
-    if code == SACCADIC:
-        if not top_valid[row]:
-            top = _top(w[row], n)
-            count = 0
-            for c in range(n):
-                count += w[row, c] == top
-            top_w[row] = top
-            top_count[row] = count
-            top_valid[row] = True
-        return _choose(w[row], origin, all_cells, all_count, all_shell_end, all_max_shell,
-                       top_w[row], u_choice)
-    # COST_WEIGHTED: belief per unit cost, in log space
-    for c in range(n):
-        scores[c] = w[row, c] + log_inverse_costs[origin, c]
-    return _choose(scores, origin, all_cells, all_count, all_shell_end, all_max_shell,
-                   _top(scores, n), u_choice)
-
-
 @njit(cache=True, error_model="numpy")
 def _predict(w, offset, total, error, indptr, indices, data, p, q, row, n):
     """The target's motion on one belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the sparse
@@ -413,11 +370,45 @@ def _moves(P, S, n_active):
             if not agent_active[r, a]:
                 continue
             origin = positions[r, a]
-            cell = _move(agent_code[a], w, r * A + a, r, a, origin, n, u_explore[i, a],
-                         u_uniform[i, a], u_choice[i, a], memory, cycle, near_cells,
-                         near_count, near_shell_end, near_max_shell, all_cells, all_count,
-                         all_shell_end, all_max_shell, epsilon, log_inverse_costs, scores,
-                         top_valid, top_w, top_count)
+            # The strategy's rule, written here rather than in a helper: every array passed
+            # to a function, even an inlined one, is reference-counted at each call, which
+            # cost ~300 ns per move.
+            row = r * A + a
+            code = agent_code[a]
+            if code == RANDOM:
+                cell = min(int(u_choice[i, a] * n), n - 1)
+            elif code == SWEEP:
+                index = memory[r, a] % cycle.shape[0]
+                memory[r, a] = (index + 1) % cycle.shape[0]
+                cell = cycle[index]
+            elif code == EPSILON_GREEDY:
+                count = near_count[origin]
+                if count == 0:
+                    cell = origin
+                elif u_explore[i, a] < epsilon:
+                    cell = near_cells[origin, min(int(u_uniform[i, a] * count), count - 1)]
+                else:  # the best neighbour: _choose reads only the candidates
+                    top = -np.inf
+                    for j in range(count):
+                        top = max(top, w[row, near_cells[origin, j]])
+                    cell = _choose(w[row], origin, near_cells, near_count, near_shell_end,
+                                   near_max_shell, top, u_choice[i, a])
+            elif code == SACCADIC:
+                if not top_valid[row]:
+                    top = _top(w[row], n)
+                    count = 0
+                    for c in range(n):
+                        count += w[row, c] == top
+                    top_w[row] = top
+                    top_count[row] = count
+                    top_valid[row] = True
+                cell = _choose(w[row], origin, all_cells, all_count, all_shell_end,
+                               all_max_shell, top_w[row], u_choice[i, a])
+            else:  # COST_WEIGHTED: belief per unit cost, in log space
+                for c in range(n):
+                    scores[c] = w[row, c] + log_inverse_costs[origin, c]
+                cell = _choose(scores, origin, all_cells, all_count, all_shell_end,
+                               all_max_shell, _top(scores, n), u_choice[i, a])
             dy = coordinates[origin, 0] - coordinates[cell, 0]
             dx = coordinates[origin, 1] - coordinates[cell, 1]
             distance[r, a] += math.sqrt(dy * dy + dx * dx)
@@ -467,8 +458,36 @@ def _own_readings(P, S, n_active, step):
                 history_value[r, a, slot] = v == 1
             n_read[r, a] = slot + 1
             known[r, a, a] += 1
-            _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
-                  r * A + a, cell, log_miss[a, v], delta[a, v], ratio[a, v], n)
+            row = r * A + a
+            # _read, written out (see _moves): the filter's O(1) update, then the maximum.
+            old = w[row, cell]
+            new = old + delta[a, v]
+            offset[row] += log_miss[a, v]
+            w[row, cell] = new
+            removed = math.exp(old)
+            added = removed * ratio[a, v]
+            previous = total[row]
+            t = previous - removed + added
+            bad = not (t > 0.0) or not np.isfinite(t)
+            safe = 1.0 if bad else t
+            error[row] += EPS * (previous + removed + added)
+            total[row] = safe
+            if (bad or safe < TINY_TOTAL or error[row] > RECOMPUTE_TOLERANCE * safe
+                    or new > REBASE_GAP):
+                _recompute(w, offset, total, error, row, n)
+                bounds_stale[row] = True
+                top_valid[row] = False
+            elif top_valid[row]:
+                if new > top_w[row]:
+                    top_w[row] = new
+                    top_count[row] = 1
+                elif new == top_w[row]:
+                    if old != new:
+                        top_count[row] += 1
+                elif old == top_w[row]:
+                    top_count[row] -= 1
+                    if top_count[row] == 0:
+                        top_valid[row] = False
         if r < trace_rows and agent_active[r, 0]:
             row = r * A
             present = offset[row] + math.log(total[row])
