@@ -24,8 +24,11 @@ agent, every reading applied O(n) by its reader at once and by the others after 
 exchange). Readings count every agent's.
 
 The last rows search a moving target (a lazy random walk, stay 0.9, 4-neighbours, known to
-the agents): the engine on the batched generic exact filter, against the same per-run loop
-with a sparse transition product before every reading.
+the agents): the engine on the compiled kernel (the transition lowered to a sparse stencil),
+on the batched generic exact filter (``compiled=False``), and two agents with lossy
+(inverse-distance) links, against the same per-run loop with a sparse transition product
+before every reading. All ratios are in-process (CPU time of this process);
+``bench_first_run.py`` times whole processes.
 """
 
 from __future__ import annotations
@@ -151,6 +154,8 @@ def main() -> None:
     parser.add_argument("--agent-runs", type=int, default=10)
     parser.add_argument("--block-size", type=int, default=1000, help="runs per block (the default of [run])")
     parser.add_argument("--moving-runs", type=int, default=1000, help="engine runs, moving target")
+    parser.add_argument("--moving-exact-runs", type=int, default=500,
+                        help="engine runs, moving target, on the batched exact filter")
     parser.add_argument("--moving-loop-runs", type=int, default=100)
     parser.add_argument("--team-runs", type=int, default=2000, help="engine runs per team")
     parser.add_argument("--team-loop-runs", type=int, default=40)
@@ -176,6 +181,8 @@ def main() -> None:
     start = time.perf_counter()
     run_block(warm_team, teams(warm_team)[0], 0, 2)
     print(f"compiled team kernel: {time.perf_counter() - start:.1f} s to compile or load")
+    import os
+    print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"{args.rows} x {args.cols} grid, fpr {config.sensor.fpr}, fnr {config.sensor.fnr}, "
           f"posterior SPRT (stop at P(present) >= {upper:.3f} or <= {lower:.3f})")
     header = (f"{'strategy':<10}{'impl':<12}{'runs':>6}{'readings':>10}{'mean TTD':>10}"
@@ -252,33 +259,44 @@ def main() -> None:
               f"{1:>7}x")
         print(f"{'':<10}compiled / vectorised: {rates['compiled'] / rates['vectorised']:.1f}x")
 
-    moving = config_from_dict({
-        "grid": {"rows": args.rows, "cols": args.cols},
-        "world": {"motion": "random_walk", "stay": 0.9},
-        "model": {"motion": "random_walk", "stay": 0.9},
-        "search": {"strategy": "saccadic"},
-        "run": {"runs": args.moving_runs, "block_size": args.block_size, "seed": args.seed},
-    })
     matrix = RandomWalk(0.9, 4).matrix(grid)
     start = time.process_time()
     ttd = [baseline_run(grid, "saccadic", config.model.fpr, config.model.fnr, upper, lower, rng,
                         motion=matrix, stay=0.9) for _ in range(args.moving_loop_runs)]
     loop_time = time.process_time() - start
     loop_rate = sum(ttd) / loop_time
-    team = teams(moving)[0]
-    start = time.process_time()
-    blocks = [run_block(moving, team, b, size)
-              for b, size in enumerate(block_sizes(args.moving_runs, args.block_size))]
-    engine_time = time.process_time() - start
-    engine_readings = sum(int(block.readings.sum()) for block in blocks)
-    engine_rate = engine_readings / engine_time
-    mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
-    print(f"{'saccadic, moving target (random walk, stay 0.9)':<40}")
-    print(f"{'':<10}{'exact batch':<12}{args.moving_runs:>6}{engine_readings:>10}{mean_ttd:>10.1f}"
-          f"{engine_time:>8.2f}{engine_rate:>12.0f}{engine_rate / loop_rate:>7.0f}x")
+    print("saccadic, moving target (random walk, stay 0.9, known to the agents); ratio to the loop")
+    rates = {}
+    for label, extra, compiled, runs in (
+            ("compiled", {}, True, args.moving_runs),
+            ("exact batch", {}, False, args.moving_exact_runs),
+            ("2, lossy", {"search": {"strategy": "saccadic", "agents": 2},
+                          "comms": {"model": "inverse_distance", "range": 4.0}}, True,
+             args.moving_runs)):
+        moving = config_from_dict({
+            "grid": {"rows": args.rows, "cols": args.cols},
+            "world": {"motion": "random_walk", "stay": 0.9},
+            "model": {"motion": "random_walk", "stay": 0.9},
+            "search": {"strategy": "saccadic"},
+            "run": {"runs": runs, "block_size": args.block_size, "seed": args.seed}, **extra})
+        team = teams(moving)[0]
+        start = time.process_time()
+        try:
+            blocks = [run_block(moving, team, b, size, compiled=compiled)
+                      for b, size in enumerate(block_sizes(runs, args.block_size))]
+        except ValueError as error:
+            print(f"{'':<10}{label:<12} refused: {error}")
+            continue
+        engine_time = time.process_time() - start
+        engine_readings = sum(int(block.readings.sum()) for block in blocks)
+        rates[label] = engine_readings / engine_time
+        mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
+        print(f"{'':<10}{label:<12}{runs:>6}{engine_readings:>10}{mean_ttd:>10.1f}"
+              f"{engine_time:>8.2f}{rates[label]:>12.0f}{rates[label] / loop_rate:>7.0f}x")
     print(f"{'':<10}{'loop':<12}{args.moving_loop_runs:>6}{sum(ttd):>10}{np.mean(ttd):>10.1f}"
           f"{loop_time:>8.2f}{loop_rate:>12.0f}{1:>7}x")
-
+    if "compiled" in rates and "exact batch" in rates:
+        print(f"{'':<10}compiled / exact batch: {rates['compiled'] / rates['exact batch']:.1f}x")
 
 if __name__ == "__main__":
     main()

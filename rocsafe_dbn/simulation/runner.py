@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from rocsafe_dbn.simulation.config import ExperimentConfig
 from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
+from rocsafe_dbn.simulation.kernel_cache import kernel_cached
 from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.team import Team, teams
@@ -66,13 +67,19 @@ def run_experiment(
             else:
                 pending.append((team, block, runs))
     loaded = sum(len(v) for v in done.values())
-    bar = tqdm(total=len(pending) * 1, desc="blocks", unit="block", disable=not progress or not pending,
-               file=sys.stderr)
+    # While numba compiles the kernel (first run after installing), an ETA would be wrong.
+    compiling = bool(progress and pending) and not kernel_cached()
+    bar = tqdm(total=len(pending) * 1, desc="compiling (first run only)" if compiling else "blocks",
+               unit="block", disable=not progress or not pending, file=sys.stderr,
+               bar_format="{desc}: {n_fmt}/{total_fmt} [{elapsed}]" if compiling else None)
 
     def finish(label: str, result: BlockResult) -> None:
         if store:
             store.save(label, result)
         done[label][result.block] = result
+        if bar.desc.startswith("compiling"):
+            bar.set_description("blocks", refresh=False)
+            bar.bar_format = None  # type: ignore[assignment]  # tqdm's own default
         bar.update(1)
 
     try:
