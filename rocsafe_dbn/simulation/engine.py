@@ -414,8 +414,9 @@ def _kernel_models(config: ExperimentConfig, models: SearchModels,
     The agents: the grid fast path's models, or (with ``[model] filter = "auto"``) one target
     moving by a sparse transition, read by binary detectors at known cells, the same motion for
     every agent. The world: the built-in one (:attr:`SearchModels.plain_world`) whose targets
-    stay put or share one sparse transition. Several agents on a moving target need perfect
-    communication here (a reading that arrives late is about an earlier position).
+    stay put or share one sparse transition. Several agents on a moving target may have any
+    communication model: a reading that arrives late (about an earlier position of the target)
+    makes the receiver filter again from its prior with every reading at its own step.
     """
     from rocsafe_dbn.simulation import kernels
 
@@ -431,9 +432,6 @@ def _kernel_models(config: ExperimentConfig, models: SearchModels,
         return None
     world_motion = None if models.static_world else kernels.target_motion(models.world)
     if not models.static_world and world_motion is None:
-        return None
-    if (team.size > 1 and config.comms.model is not CommsModel.PERFECT
-            and (model_motion is not None or world_motion is not None)):
         return None
     reading_order = _team_kernel_readings(config, models, team, moving_targets=True)
     if reading_order is None:

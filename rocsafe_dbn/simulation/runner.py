@@ -74,10 +74,12 @@ def run_experiment(
                bar_format="{desc}: {n_fmt}/{total_fmt} [{elapsed}]" if compiling else None)
 
     def finish(label: str, result: BlockResult) -> None:
+        nonlocal compiling
         if store:
             store.save(label, result)
         done[label][result.block] = result
-        if bar.desc.startswith("compiling"):
+        if compiling:  # the first block is done: the kernel is compiled, an ETA means something
+            compiling = False
             bar.set_description("blocks", refresh=False)
             bar.bar_format = None  # type: ignore[assignment]  # tqdm's own default
         bar.update(1)

@@ -238,8 +238,8 @@ def test_variant_engine_agrees_with_the_reference_loop(tmp_path, variant):
 def test_lossy_messages_about_a_moving_target_are_refused_but_not_about_a_static_one():
     lossy = {"model": "inverse_distance", "range": 3.0}
     moving = config_from_dict({**moving_config(agents=2).to_dict(), "comms": lossy})
-    with pytest.raises(ValueError, match="perfect"):
-        run_block(moving, teams(moving)[0], 0, 10)
+    with pytest.raises(ValueError, match="perfect"):  # the exact filter's loop refuses
+        run_block(moving, teams(moving)[0], 0, 10, compiled=False)
     static = config_from_dict({"grid": {"rows": 3, "cols": 3}, "model": {"filter": "exact"},
                                "search": {"strategy": "saccadic", "agents": 2}, "comms": lossy})
     assert run_block(static, teams(static)[0], 0, 20).ttd.min() >= 1

@@ -85,3 +85,65 @@ def test_a_static_world_is_unchanged_by_the_motion_lowering(kernel_calls):
     reference = run_block(config, team, 2, RUNS, compiled=False)
     within_3_se(compiled.ttd, reference.ttd, "ttd")
     within_3_se(compiled.correct[:, 0], reference.correct[:, 0], "correct")
+
+
+def test_lossy_links_on_a_moving_target_give_each_agent_the_filter_of_what_it_holds(monkeypatch):
+    # With lossy links a reading may arrive steps late; the kernel then filters the receiver
+    # again from its prior. Check every agent still searching at the end (truncated runs)
+    # against a dense numpy forward filter written here: for s = 1..T, predict with the
+    # random walk's matrix, multiply by the likelihood of every reading of step s the agent
+    # holds (reader k's reading i was taken at step i + 1), zero the cells it recorded at s.
+    # Random moves keep the agents apart, so links are lost (saccadic agents flock together).
+    from rocsafe_dbn.models import Grid, RandomWalk
+
+    captured = {}
+    original = kernels.run_search
+
+    def keep(plan, state, rng, on_chunk=None):
+        captured["plan"], captured["state"] = plan, state
+        out = original(plan, state, rng, on_chunk)
+        captured["out"] = out
+        return out
+
+    monkeypatch.setattr(kernels, "run_search", keep)
+    raw = {"grid": {"rows": 3, "cols": 4}, "world": {"motion": "random_walk", "stay": 0.7},
+           "model": {"motion": "random_walk", "stay": 0.7},
+           "search": {"strategy": "random", "agents": 3, "targets": 1, "max_targets": 2},
+           "comms": {"model": "inverse_distance", "range": 1.5},
+           "sprt": {"alpha": 1e-6, "beta": 1e-6},
+           "run": {"runs": 40, "block_size": 40, "seed": 3, "max_steps": 25}}
+    config = config_from_dict(raw)
+    run_block(config, teams(config)[0], 0, 40)
+    out = captured["out"]
+    grid = Grid.lattice(3, 4)
+    n, A = grid.n_cells, 3
+    M = RandomWalk(0.7, 4).matrix(grid).toarray()  # column j: the law of the next state
+    fpr, fnr = config.model.fpr, config.model.fnr
+    T = int(out.clock[0])
+    late_somewhere = False
+    checked = 0
+    for r in range(40):
+        for j in range(A):
+            if not out.agent_active[r, j]:
+                continue
+            if any(out.known[r, j, k] < out.n_read[r, k] for k in range(A)):
+                late_somewhere = True  # it is missing readings another agent took
+            belief = np.append(np.full(n, 0.5 / n), 0.5)
+            for s in range(1, T + 1):
+                belief = M @ belief
+                for k in range(A):
+                    if out.known[r, j, k] > s - 1:
+                        cell = out.history_cell[r, k, s - 1]
+                        value = out.history_value[r, k, s - 1]
+                        likelihood = np.full(n + 1, fpr if value else 1 - fpr)
+                        likelihood[cell] = (1 - fnr) if value else fnr
+                        belief = belief * likelihood
+                for f in range(out.agent_n_found[r, j]):
+                    if out.found_step[r, j, f] == s:
+                        belief[out.agent_found[r, j, f]] = 0.0
+                belief /= belief.sum()
+            w = out.w[r * A + j]
+            kernel = np.exp(w - w.max())
+            np.testing.assert_allclose(kernel / kernel.sum(), belief, rtol=1e-8, atol=1e-12)
+            checked += 1
+    assert checked > 10 and late_somewhere  # links were lost, so readings arrived late

@@ -211,7 +211,9 @@ def lower(filt: BatchGridFilter, prior_log_odds: np.ndarray, targets: np.ndarray
         top_valid=np.zeros(rows, dtype=np.bool_), top_w=np.zeros(rows),
         top_count=np.zeros(rows, dtype=np.int64),
         trace=np.full((0, int(trace_rows)), np.nan),
-        snapshots=np.full((len(snapshot_steps), n + 1), np.nan))
+        snapshots=np.full((len(snapshot_steps), n + 1), np.nan),
+        found_step=np.zeros((runs, A, K), dtype=np.int64), prior_w=w.copy(),
+        prior_offset=offset.copy())
     return plan, state
 
 
@@ -306,6 +308,8 @@ def check_plan(plan: Plan, state: State) -> None:
             _fail("world's target transition", "has a state with no next state")
     if state.snapshots.shape != (plan.snapshot_steps.shape[0], n + 1):
         _fail("snapshots", f"have shape {state.snapshots.shape}")
+    if state.prior_w.shape != state.w.shape or state.found_step.shape != state.agent_found.shape:
+        _fail("re-filter state", "does not match the beliefs")
     if plan.trace_rows > runs or state.trace.shape[1] != plan.trace_rows:
         _fail("trace", f"records {plan.trace_rows} rows of {runs} runs")
 

@@ -144,6 +144,9 @@ class State(NamedTuple):
     top_count: np.ndarray
     trace: np.ndarray  # (capacity >= steps, trace_rows)
     snapshots: np.ndarray  # (S, n+1)
+    found_step: np.ndarray  # (R, A, K) the step at which each returned cell was recorded
+    prior_w: np.ndarray  # (R*A, n+1) the filter's weights before any reading (a re-filter's start)
+    prior_offset: np.ndarray  # (R*A,)
 
 
 @njit(cache=True, error_model="numpy")
@@ -510,7 +513,7 @@ def _tests(P, S, n_active, step):
     w, offset, total, error = S.w, S.offset, S.total, S.error
     targets, agent_active, active, known = S.targets, S.agent_active, S.active, S.known
     agent_ttd, agent_found, agent_correct = S.agent_ttd, S.agent_found, S.agent_correct
-    agent_n_found, held_at_stop = S.agent_n_found, S.held_at_stop
+    agent_n_found, held_at_stop, found_step = S.agent_n_found, S.held_at_stop, S.found_step
     bounds_stale, upper, lower, top_valid = S.bounds_stale, S.upper, S.lower, S.top_valid
     n = w.shape[1] - 1
     A = agent_active.shape[1]
@@ -542,6 +545,7 @@ def _tests(P, S, n_active, step):
                 for t in range(targets.shape[1]):
                     hit = hit or targets[r, t] == best
                 agent_correct[r, a, count] = hit
+                found_step[r, a, count] = step
                 agent_n_found[r, a] = count + 1
                 if count + 1 >= K:
                     searching = False
@@ -562,7 +566,40 @@ def _tests(P, S, n_active, step):
 
 
 @njit(cache=True, error_model="numpy")
-def _exchange(P, S, rng, n_active):
+def _refilter(P, S, r, j, step):
+    """Agent ``j`` of run ``r``'s belief filtered again from its prior over steps 1..``step``:
+    at each step the target's motion, then every reading of that step the agent holds, then
+    the cells it recorded at that step set to zero (products and zeroing commute within a
+    step, so this is the belief it would have had with every reading on time)."""
+    w, offset, total, error = S.w, S.offset, S.total, S.error
+    known, history_cell, history_value = S.known, S.history_cell, S.history_value
+    agent_found, found_step, agent_n_found = S.agent_found, S.found_step, S.agent_n_found
+    log_miss, delta, ratio = P.log_miss, P.delta, P.ratio
+    n = w.shape[1] - 1
+    A = S.positions.shape[1]
+    row = r * A + j
+    for c in range(n + 1):
+        w[row, c] = S.prior_w[row, c]
+    offset[row] = S.prior_offset[row]
+    _recompute(w, offset, total, error, row, n)
+    for s in range(1, step + 1):
+        _predict(w, offset, total, error, P.model_indptr, P.model_indices, P.model_data,
+                 S.scores, S.spare, row, n)
+        for k in range(A):
+            if known[r, j, k] > s - 1:
+                v = 1 if history_value[r, k, s - 1] else 0
+                _apply(w, offset, total, error, row, history_cell[r, k, s - 1], log_miss[k, v],
+                       delta[k, v], ratio[k, v], n)
+        for f in range(agent_n_found[r, j]):
+            if found_step[r, j, f] == s:
+                w[row, agent_found[r, j, f]] = -np.inf
+                _recompute(w, offset, total, error, row, n)
+    S.bounds_stale[row] = True
+    S.top_valid[row] = False
+
+
+@njit(cache=True, error_model="numpy")
+def _exchange(P, S, rng, n_active, step):
     """One simultaneous round of messages: sender s's log reaches receiver j with its
     probability; each receiver still searching applies what it lacked, reader by reader."""
     coordinates, comms, comms_range = P.coordinates, P.comms, P.comms_range
@@ -602,6 +639,17 @@ def _exchange(P, S, rng, n_active):
             if not agent_active[r, j]:
                 continue
             row = r * A + j
+            if P.model_moving:
+                # Reading i of a reader was taken at step i + 1: one that arrives late is
+                # about an earlier position of the target, so the belief is filtered again
+                # from the prior with every reading at its own step.
+                late = False
+                for k in range(A):
+                    late = late or (k != j and before[j, k] < known[r, j, k]
+                                    and before[j, k] < step - 1)
+                if late:
+                    _refilter(P, S, r, j, step)
+                    continue
             for k in range(A):
                 if k == j:
                     continue
@@ -649,7 +697,7 @@ def advance(P, S, rng, until):
         _own_readings(P, S, n_active, step)
         _tests(P, S, n_active, step)
         if A > 1:
-            _exchange(P, S, rng, n_active)
+            _exchange(P, S, rng, n_active, step)
         n_active = _compact(S, n_active)
     S.clock[0] = step
     S.clock[1] = n_active
