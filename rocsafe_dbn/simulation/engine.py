@@ -13,10 +13,11 @@ it and with the batched exact filter otherwise (:mod:`~rocsafe_dbn.simulation.be
 Every step advances all runs that are still searching, vectorised with numpy: the world takes
 one slice (a moving target moves), each strategy chooses for all runs at once from its
 agents' *predicted* beliefs, each drone reads, and the SPRT tests all rows at once. The agents
-never see the world's targets; they receive its evidence variables only. One-agent teams with
-the binary sensor on a static world run the same loop compiled
-(:mod:`~rocsafe_dbn.simulation.compiled_engine`), drawing the same variates in the same
-order, so this loop is their reference.
+never see the world's targets; they receive its evidence variables only. Teams of any size
+with binary detectors on the built-in world run the same loop compiled
+(:mod:`~rocsafe_dbn.simulation.kernels`), drawing the same variates in the same order, so
+this loop is their reference (a moving target's steps are drawn differently there: equal in
+distribution).
 
 A returned cell is correct when a target is in it at the step it is returned (for a static
 target: when it holds one).
@@ -58,7 +59,7 @@ Beliefs = GridBeliefs | ExactBeliefs
 
 # Strategies that never read the belief: the engine skips computing it for them.
 BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
-# The strategies the compiled one-agent kernel implements (compiled_engine.STRATEGY_CODES;
+# The strategies the compiled kernel implements (kernels.STRATEGY_CODES;
 # a test keeps the two equal). A team with another strategy runs on the vectorised loop.
 COMPILED_STRATEGIES = frozenset({StrategyName.RANDOM, StrategyName.SWEEP, StrategyName.EPSILON_GREEDY,
                                  StrategyName.SACCADIC, StrategyName.COST_WEIGHTED})
@@ -187,10 +188,11 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment).
 
     ``observer``, if given, is called with a :class:`StepView` after every step (it draws no
-    random numbers, so results are the same with or without it). A one-agent team with the
-    binary sensor and no observer runs on the compiled kernel of
-    :mod:`~rocsafe_dbn.simulation.compiled_engine` unless ``compiled`` is false; it gives the
-    same results as the vectorised loop below, which is the reference.
+    random numbers, so results are the same with or without it). A search the compiled kernel
+    can lower (:func:`_kernel_models`) and no observer runs on
+    :mod:`~rocsafe_dbn.simulation.kernels` unless ``compiled`` is false; it gives the same
+    results as the vectorised loop below, which is the reference (a moving target: the same
+    distribution).
     """
     if config.search.method is TargetMethod.OCCUPANCY:
         from rocsafe_dbn.simulation.occupancy_engine import (
