@@ -13,10 +13,11 @@ it and with the batched exact filter otherwise (:mod:`~rocsafe_dbn.simulation.be
 Every step advances all runs that are still searching, vectorised with numpy: the world takes
 one slice (a moving target moves), each strategy chooses for all runs at once from its
 agents' *predicted* beliefs, each drone reads, and the SPRT tests all rows at once. The agents
-never see the world's targets; they receive its evidence variables only. One-agent teams with
-the binary sensor on a static world run the same loop compiled
-(:mod:`~rocsafe_dbn.simulation.compiled_engine`), drawing the same variates in the same
-order, so this loop is their reference.
+never see the world's targets; they receive its evidence variables only. Teams of any size
+with binary detectors on the built-in world run the same loop compiled
+(:mod:`~rocsafe_dbn.simulation.kernels`), drawing the same variates in the same order, so
+this loop is their reference (a moving target's steps are drawn differently there: equal in
+distribution).
 
 A returned cell is correct when a target is in it at the step it is returned (for a static
 target: when it holds one).
@@ -34,32 +35,36 @@ from __future__ import annotations
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rocsafe_dbn.inference import FilterKind
 from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
-from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
+from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.models.variables import Role
+from rocsafe_dbn.models.variables import Role, previous
 from rocsafe_dbn.simulation.beliefs import (
     ExactBeliefs,
     ParticleBeliefs,
     StaticTargetBeliefs,
     particle_rng,
 )
-from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, TargetMethod
+from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, FilterChoice, TargetMethod
 from rocsafe_dbn.simulation.scenario import SearchModels, search_models
 from rocsafe_dbn.simulation.team import Team, build_strategy
 from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName
 
+if TYPE_CHECKING:
+    from rocsafe_dbn.simulation.kernels import Motion
+
 Beliefs = StaticTargetBeliefs | ExactBeliefs
 
 # Strategies that never read the belief: the engine skips computing it for them.
 BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
-# The strategies the compiled one-agent kernel implements (compiled_engine.STRATEGY_CODES;
+# The strategies the compiled kernel implements (kernels.STRATEGY_CODES;
 # a test keeps the two equal). A team with another strategy runs on the vectorised loop.
 COMPILED_STRATEGIES = frozenset({StrategyName.RANDOM, StrategyName.SWEEP, StrategyName.EPSILON_GREEDY,
                                  StrategyName.SACCADIC, StrategyName.COST_WEIGHTED})
@@ -188,10 +193,11 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment).
 
     ``observer``, if given, is called with a :class:`StepView` after every step (it draws no
-    random numbers, so results are the same with or without it). A one-agent team with the
-    binary sensor and no observer runs on the compiled kernel of
-    :mod:`~rocsafe_dbn.simulation.compiled_engine` unless ``compiled`` is false; it gives the
-    same results as the vectorised loop below, which is the reference.
+    random numbers, so results are the same with or without it). A search the compiled kernel
+    can lower (:func:`_kernel_models`) and no observer runs on
+    :mod:`~rocsafe_dbn.simulation.kernels` unless ``compiled`` is false; it gives the same
+    results as the vectorised loop below, which is the reference (a moving target: the same
+    distribution).
     """
     if config.search.method is TargetMethod.OCCUPANCY:
         from rocsafe_dbn.simulation.occupancy_engine import (
@@ -213,18 +219,15 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
 
     beliefs: Beliefs
     extra_evidence: tuple[str, ...] = ()
-    if models.filter is FilterKind.GRID:
+    lowered = _kernel_models(config, models, team) if compiled and observer is None else None
+    if lowered is not None:
+        reading_order, model_motion, world_motion = lowered
+        beliefs = StaticTargetBeliefs(prior, models.agent_sensors() if model_motion is None
+                              else _moving_sensors(models))
+        return _kernel_block(config, models, groups, memories, sprt, beliefs, block, targets,
+                             positions, reading_order, K, rng, model_motion, world_motion)
+    if models.filter is FilterKind.STATIC_TARGET:
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
-        world_sensor = models.world_sensors()[0]
-        if (compiled and A == 1 and observer is None and models.plain_world
-                and isinstance(world_sensor, BinarySensorCPD)
-                and team.strategies[0] in COMPILED_STRATEGIES):
-            return _compiled_block(config, grid, groups[0][0], world_sensor, sprt, beliefs,
-                                   block, targets, positions, memories[0], K, rng)
-        reading_order = _team_kernel_readings(config, models, team) if A > 1 else None
-        if compiled and observer is None and reading_order is not None:
-            return _compiled_team_block(config, models, groups, memories, sprt, beliefs, block,
-                                        targets, positions, reading_order, K, rng)
     else:
         extra_evidence = _check_exact_team(config, models)
         gaussian = config.model.prior is PriorShape.GAUSSIAN
@@ -374,51 +377,10 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
     return extra
 
 
-def _compiled_block(config: ExperimentConfig, grid: Grid, strategy: Strategy,
-                    world_sensor: BinarySensorCPD, sprt: SPRT, beliefs: StaticTargetBeliefs, block: int,
-                    targets: np.ndarray, positions: np.ndarray, memory: np.ndarray, K: int,
-                    rng: np.random.Generator) -> BlockResult:
-    """run_block's loop for a one-agent team, on the compiled kernel."""
-    from rocsafe_dbn.simulation.compiled_engine import run_single_agent  # numba: import when used
-
-    runs = len(targets)
-    filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
-    # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
-    # prior); the kernel does not, so check once here with the same routine.
-    sprt.log_statistic(*filt.log_joints(np.arange(runs)), prior_log_odds)
-    record = block == 0  # traces and snapshots are kept for block 0 only
-    trace_rows = min(TRACE_RUNS, runs)
-    out = run_single_agent(
-        filt, prior_log_odds, targets, np.array(positions[:, 0], dtype=np.int64),
-        np.array(memory[:, 0, 0] if memory.shape[2] else np.zeros(runs), dtype=np.int64),
-        grid, strategy, (float(beliefs.fpr[0]), float(beliefs.fnr[0])),
-        (world_sensor.fpr, world_sensor.fnr), sprt, K, config.run.max_steps,
-        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), rng)
-    ttd = out["ttd"]
-    found = out["found"]
-    correct = (found[:, :, None] == targets[:, None, :]).any(axis=2) & (found >= 0)
-    return BlockResult(
-        block=block,
-        ttd=ttd,
-        found=found,
-        n_found=out["n_found"],
-        correct=correct,
-        targets=targets,
-        distance=out["distance"],
-        agent_ttd=ttd[:, None],
-        agent_found=found[:, None, :],
-        agent_n_found=out["n_found"][:, None],
-        truncated=np.asarray(out["truncated"]),
-        readings=out["readings"],
-        trace=out["trace"] if record else np.zeros((0, trace_rows)),
-        snapshots=out["snapshots"] if record else np.full((len(SNAPSHOT_STEPS), grid.n_cells + 1), np.nan),
-    )
-
-
-def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
-                          team: Team) -> np.ndarray | None:
-    """The agents in the order the world draws their readings, if the compiled team kernel
-    can replay this team's searches; else None.
+def _team_kernel_readings(config: ExperimentConfig, models: SearchModels, team: Team,
+                          moving_targets: bool = False) -> np.ndarray | None:
+    """The agents in the order the world draws their readings, if the compiled kernel can
+    replay this team's searches; else None.
 
     The kernel restates the built-in static world (targets that stay put, each drone at the
     cell it was sent to, a binary detector per drone whose reading depends on whether a target
@@ -426,11 +388,15 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
     vectorised loop.
     """
     world = models.world
-    if (not models.plain_world or world.layout is None
-            or not all(s in COMPILED_STRATEGIES for s in team.strategies)):
+    if world.layout is None or not all(s in COMPILED_STRATEGIES for s in team.strategies):
+        return None
+    if not (models.plain_world or (moving_targets and _plain_but_moving(models))):
         return None
     readings = world.layout.readings
+    assert world.hypothesis is not None
     for cpd in world.transition:
+        if moving_targets and cpd.variable in world.hypothesis.variables:
+            continue  # lowered by kernels.target_motion
         if cpd.variable in readings:
             if not (isinstance(cpd, BinarySensorCPD)
                     and np.array_equal(cpd.match, np.arange(models.grid.n_cells))):
@@ -441,33 +407,95 @@ def _team_kernel_readings(config: ExperimentConfig, models: SearchModels,
     return np.array(order, dtype=np.int64)
 
 
-def _compiled_team_block(config: ExperimentConfig, models: SearchModels,
-                         groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
-                         sprt: SPRT, beliefs: StaticTargetBeliefs, block: int, targets: np.ndarray,
-                         positions: np.ndarray, reading_order: np.ndarray, K: int,
-                         rng: np.random.Generator) -> BlockResult:
-    """run_block's loop for a team of several agents, on the compiled team kernel."""
-    from rocsafe_dbn.simulation.compiled_team import run_team  # numba: import when used
+def _moving_sensors(models: SearchModels) -> tuple[BinarySensorCPD | None, ...]:
+    from rocsafe_dbn.simulation import kernels
+
+    return tuple(kernels.moving_agent_sensors(m) for m in models.agents)
+
+
+def _kernel_models(config: ExperimentConfig, models: SearchModels,
+                   team: Team) -> tuple[np.ndarray, Motion | None, Motion | None] | None:
+    """What the compiled kernel needs of this search, if it can run it: the world's reading
+    order and the agents' and the world's target motions (None: static); else None.
+
+    The agents: the grid fast path's models, or (with ``[model] filter = "auto"``) one target
+    moving by a sparse transition, read by binary detectors at known cells, the same motion for
+    every agent. The world: the built-in one (:attr:`SearchModels.plain_world`) whose targets
+    stay put or share one sparse transition. Several agents on a moving target may have any
+    communication model: a reading that arrives late (about an earlier position of the target)
+    makes the receiver filter again from its prior with every reading at its own step.
+    """
+    from rocsafe_dbn.simulation import kernels
+
+    if models.filter is FilterKind.STATIC_TARGET:
+        model_motion = None
+    elif (models.filter is FilterKind.EXACT and config.model.filter is FilterChoice.AUTO
+          and all(kernels.moving_agent_sensors(m) is not None for m in models.agents)):
+        motions = [kernels.target_motion(m) for m in models.agents]
+        model_motion = motions[0]
+        if any(m is None or (m.matrix != model_motion.matrix).nnz for m in motions):  # type: ignore[union-attr]
+            return None
+    else:
+        return None
+    world_motion = None if models.static_world else kernels.target_motion(models.world)
+    if not models.static_world and world_motion is None:
+        return None
+    reading_order = _team_kernel_readings(config, models, team, moving_targets=True)
+    if reading_order is None:
+        return None
+    return reading_order, model_motion, world_motion
+
+
+def _plain_but_moving(models: SearchModels) -> bool:
+    """:attr:`SearchModels.plain_world` but for the targets' motion (checked apart)."""
+    world, layout, n = models.world, models.world.layout, models.grid.n_cells
+    assert layout is not None and world.hypothesis is not None
+    for action, location, reading in zip(layout.actions, layout.locations, layout.readings):
+        move = world.transition_cpd(location)
+        if not (isinstance(move, SwitchCPD) and move.parents == (action, previous(location))
+                and all(src == -1 for src in move.sources[:n])
+                and list(move.constants[:n]) == list(range(n))):
+            return False
+        sensor = world.transition_cpd(reading)
+        if not (isinstance(sensor, BinarySensorCPD) and sensor.location == location
+                and sensor.targets == world.hypothesis.variables
+                and list(sensor.match) == list(range(n))):
+            return False
+    skip = set(layout.readings) | set(world.hypothesis.variables)
+    return all(cpd.deterministic for cpd in world.transition if cpd.variable not in skip)
+
+
+def _kernel_block(config: ExperimentConfig, models: SearchModels,
+                  groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
+                  sprt: SPRT, beliefs: StaticTargetBeliefs, block: int, targets: np.ndarray,
+                  positions: np.ndarray, reading_order: np.ndarray, K: int,
+                  rng: np.random.Generator, model_motion: Motion | None = None,
+                  world_motion: Motion | None = None) -> BlockResult:
+    """run_block's loop for a team of any size, on the compiled kernel."""
+    from rocsafe_dbn.simulation import kernels  # numba: import when used
 
     runs = len(targets)
     filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
+    # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
+    # prior); the kernel does not, so check once here with the same routine.
     sprt.log_statistic(*filt.log_joints(np.arange(len(prior_log_odds))), prior_log_odds)
     true_rates = np.array([(s.fpr, s.fnr) for s in models.world_sensors()
                            if isinstance(s, BinarySensorCPD)])  # all are (checked)
-    record = block == 0
+    record = block == 0  # traces and snapshots are kept for block 0 only
     trace_rows = min(TRACE_RUNS, runs)
-    out = run_team(
+    plan, state = kernels.lower(
         filt, prior_log_odds, targets, positions, groups, memories, models.grid,
         np.stack([beliefs.fpr, beliefs.fnr], axis=1), true_rates, reading_order, sprt, K,
         config.run.max_steps, config.comms.model, config.comms.range,
-        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), rng)
-    found = out["agent_found"]
-    correct = (found[..., None] == targets[:, None, None, :]).any(axis=-1) & (found >= 0)
-    snapshots = (out["snapshots"] if record
+        trace_rows if record else 0, SNAPSHOT_STEPS if record else (), model_motion,
+        world_motion)
+    out = kernels.run_search(plan, state, rng)
+    snapshots = (out.snapshots if record
                  else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))
-    return _team_result(block, targets, out["agent_ttd"], out["held_at_stop"], found, correct,
-                        out["agent_n_found"], out["distance"], out["n_read"], out["truncated"],
-                        out["trace"] if record else np.zeros((0, trace_rows)), snapshots)
+    return _team_result(block, targets, out.agent_ttd, out.held_at_stop, out.agent_found,
+                        out.agent_correct, out.agent_n_found, out.distance, out.n_read,
+                        kernels.truncated(out),
+                        out.trace if record else np.zeros((0, trace_rows)), snapshots)
 
 
 def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.ndarray,
