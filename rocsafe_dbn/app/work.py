@@ -341,6 +341,7 @@ def _replay(config, team) -> dict[str, Any] | None:
     frames: list[np.ndarray] = []
     steps: list[int] = []
     active: list[bool] = []
+    positions: list[list[int]] = []
 
     def observe(view) -> None:
         # Every step up to and including the one at which agent 0 stopped.
@@ -349,6 +350,7 @@ def _replay(config, team) -> dict[str, Any] | None:
         steps.append(int(view.step))
         active.append(bool(view.active[0, 0]))
         frames.append(np.array(view.beliefs.belief(np.array([0]))[0], dtype=float))
+        positions.append([int(c) for c in view.positions[0]])
 
     block = run_block(config, team, 0, 1, observer=observe)
     kept = np.arange(len(frames))
@@ -360,7 +362,11 @@ def _replay(config, team) -> dict[str, Any] | None:
         "steps": [steps[i] for i in kept],
         # Cells' beliefs (the last entry of each belief is "absent"), 4 significant digits.
         "belief": [[float(f"{v:.4g}") for v in row[:-1]] for row in beliefs],
+        # The largest cell belief of the whole run (kept frames or not): the map's fixed scale.
+        "belief_max": float(f"{max(float(f[:-1].max()) for f in frames):.4g}"),
         "presence": (1.0 - beliefs[:, -1]).round(6).tolist(),
+        # Every agent's cell at each kept step (agent 0's belief is the one drawn).
+        "positions": [positions[i] for i in kept],
         "targets": block.targets[0].tolist(),
         "found": [int(c) for c in block.agent_found[0, 0] if c >= 0],
         "ttd": int(block.agent_ttd[0, 0]),  # agent 0's own time to decision

@@ -109,7 +109,8 @@ class StepView:
     ``active`` (R, A) agents still searching; ``known`` (R, A, A) readings of reader ``k``
     held by agent ``j``; ``n_read`` (R, A); ``history_cell``/``history_value`` (R, A, >=
     max n_read) every reader's log (recorded only with several agents); ``agent_found``
-    (R, A, K) and ``agent_n_found`` (R, A); ``beliefs`` the agents' beliefs, row ``r * A + a``.
+    (R, A, K) and ``agent_n_found`` (R, A); ``beliefs`` the agents' beliefs, row ``r * A + a``;
+    ``positions`` (R, A) the cell each agent is over (where it read this step, if it moved).
     """
 
     step: int
@@ -121,6 +122,7 @@ class StepView:
     agent_found: np.ndarray
     agent_n_found: np.ndarray
     beliefs: Beliefs
+    positions: np.ndarray
 
 
 def block_sizes(runs: int, block_size: int) -> list[int]:
@@ -313,7 +315,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
                       history_cell, history_value, rng)
         if observer is not None:
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
-                              agent_found, agent_n_found, beliefs))
+                              agent_found, agent_n_found, beliefs, positions))
 
     truncated = np.asarray(agent_active.any(axis=1))
     agent_ttd[agent_active] = step
