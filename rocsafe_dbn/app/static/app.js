@@ -7,8 +7,10 @@ const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b
                  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
 const $ = (id) => document.getElementById(id);
 const state = {
-  settings: null, vertices: [], markers: [], points: null, depot: null, picking: null,
+  settings: null, vertices: [], holes: [], markers: [], points: null, depot: null, picking: null,
   plan: null, search: null, replayTimer: null,
+  // Bumped by every change of the polygon; a grid, plan or search made of an older scene is stale.
+  scene: 0, gridScene: -1,
 };
 
 // --- the map ----------------------------------------------------------------------------
@@ -29,6 +31,9 @@ const scene = L.polygon([], {color: "#c0392b", weight: 2, fillOpacity: 0.08, int
 const waypointLayer = L.featureGroup().addTo(map);
 const routeLayer = L.featureGroup().addTo(map);
 const depotLayer = L.featureGroup().addTo(map);
+const legend = L.control({position: "topright"});
+legend.onAdd = () => Object.assign(L.DomUtil.create("div", "legend"), {id: "route-legend", hidden: true});
+legend.addTo(map);
 
 // --- talking to the server ------------------------------------------------------------------
 async function api(method, path, body) {
@@ -58,17 +63,36 @@ function clearErrors(section) {
   $(section).querySelectorAll(".error").forEach((e) => { e.textContent = ""; });
 }
 
+// Every action starts from a clean page: an error stays only until the operator acts again.
+function clearAllErrors() {
+  document.querySelectorAll("#panel .error").forEach((e) => { e.textContent = ""; });
+}
+
+function fieldError(field, message) {
+  return Object.assign(new Error(message), {field});
+}
+
 const number = (id) => { const v = $(id).value.trim(); return v !== "" && isFinite(v) ? Number(v) : v; };
 
 // --- 1. scene -------------------------------------------------------------------------------
+const closed = (ring) => [...ring, ring[0]];
+
+// The polygon as GeoJSON (exterior ring, then its holes), or null before it has 3 vertices.
 function polygonGeometry() {
-  const ring = state.vertices.map((p) => [p.lng, p.lat]);
-  return {type: "Polygon", coordinates: [[...ring, ring[0]]]};
+  if (state.vertices.length < 3) return null;
+  const lonlat = (ring) => closed(ring.map((p) => [p.lng, p.lat]));
+  return {type: "Polygon", coordinates: [lonlat(state.vertices), ...state.holes.map(lonlat)]};
 }
 
-function setVertices(latlngs) {
+function drawScene() {
+  scene.setLatLngs(state.holes.length ? [state.vertices, ...state.holes] : state.vertices);
+}
+
+// The exterior ring's vertices (editable) and the holes (kept as loaded; drawn and sent).
+function setVertices(latlngs, holes = []) {
   state.markers.forEach((m) => m.remove());
   state.vertices = latlngs.map((p) => L.latLng(p));
+  state.holes = holes.map((ring) => ring.map((p) => L.latLng(p)));
   state.markers = state.vertices.map((p, i) => vertexMarker(p, i));
   sceneChanged();
 }
@@ -78,10 +102,11 @@ function vertexMarker(latlng, index) {
     icon: L.divIcon({className: "vertex", iconSize: [12, 12]})}).addTo(map);
   marker.on("drag", (e) => {
     state.vertices[state.markers.indexOf(marker)] = e.target.getLatLng();
-    scene.setLatLngs(state.vertices);
+    drawScene();
   });
   marker.on("dragend", sceneChanged);
   marker.on("contextmenu", () => {
+    clearAllErrors();
     const i = state.markers.indexOf(marker);
     state.markers.splice(i, 1)[0].remove();
     state.vertices.splice(i, 1);
@@ -90,10 +115,27 @@ function vertexMarker(latlng, index) {
   return marker;
 }
 
+// What was made of the old scene (its grid, the routes over that grid, a search on its cells,
+// their export links) no longer describes it: take it off the page.
+function invalidate(what) {
+  if (state.points) {
+    state.points = null;
+    waypointLayer.clearLayers();
+    $("grid-info").textContent = `The ${what} changed: grid it again (Plan and Search re-grid it).`;
+    $("grid-warning").textContent = "";
+  }
+  dropPlan();
+  if (state.search && state.search.params.points) dropSearch();
+  showExports();
+  remember();
+}
+
 let measureTimer = null;
 function sceneChanged() {
-  scene.setLatLngs(state.vertices);
+  state.scene += 1;
+  drawScene();
   clearErrors("sec-scene");
+  invalidate("scene");
   const n = state.vertices.length;
   if (n < 3) {
     $("scene-info").textContent = n ? `${n} vertex(es): at least 3 make a polygon` : "No vertices yet.";
@@ -113,25 +155,43 @@ function sceneChanged() {
 }
 
 map.on("click", (e) => {
+  clearAllErrors();
   if (state.picking !== null) { pickDepot(e.latlng); return; }
   state.vertices.push(e.latlng);
   state.markers.push(vertexMarker(e.latlng, state.vertices.length - 1));
   sceneChanged();
 });
 
-$("btn-clear-scene").onclick = () => setVertices([]);
+$("btn-clear-scene").onclick = () => { clearAllErrors(); setVertices([]); };
 
-// The exterior ring of a GeoJSON Polygon, MultiPolygon, Feature or FeatureCollection.
-function exteriorRing(doc) {
+// The rings (exterior first, then the holes) of a GeoJSON Polygon, one-part MultiPolygon,
+// Feature or FeatureCollection, each as open [lat, lon] vertices.
+function polygonRings(doc) {
+  if (doc === null || typeof doc !== "object") throw new Error("expected a GeoJSON object");
   if (doc.type === "FeatureCollection") {
-    const f = doc.features.find((g) => g.geometry && /Polygon$/.test(g.geometry.type));
-    if (!f) throw new Error("the file holds no Polygon feature");
-    return exteriorRing(f.geometry);
+    const found = (doc.features || []).filter((g) => g.geometry && /Polygon$/.test(g.geometry.type));
+    if (found.length !== 1) throw new Error(`the file must hold one Polygon feature, it holds ${found.length}`);
+    return polygonRings(found[0].geometry);
   }
-  if (doc.type === "Feature") return exteriorRing(doc.geometry);
-  if (doc.type === "Polygon") return doc.coordinates[0];
-  if (doc.type === "MultiPolygon") return doc.coordinates[0][0];
-  throw new Error(`expected a GeoJSON Polygon, got ${doc.type}`);
+  if (doc.type === "Feature") return polygonRings(doc.geometry);
+  let rings;
+  if (doc.type === "Polygon") rings = doc.coordinates;
+  else if (doc.type === "MultiPolygon") {
+    if (doc.coordinates.length !== 1) {
+      throw new Error(`the MultiPolygon has ${doc.coordinates.length} parts; the page takes one polygon`);
+    }
+    rings = doc.coordinates[0];
+  } else throw new Error(`expected a GeoJSON Polygon, got ${doc.type}`);
+  return rings.map((ring) => {
+    const open = ring.length > 1 && ring[0][0] === ring.at(-1)[0] && ring[0][1] === ring.at(-1)[1]
+      ? ring.slice(0, -1) : ring;
+    return open.map(([lon, lat]) => [lat, lon]);
+  });
+}
+
+function setPolygon(doc) {
+  const [exterior, ...holes] = polygonRings(doc);
+  setVertices(exterior, holes);
 }
 
 function readFile(input, then, errorId) {
@@ -146,17 +206,15 @@ function readFile(input, then, errorId) {
     .finally(() => { input.value = ""; });
 }
 
-$("polygon-file").onchange = (e) => readFile(e.target, (text) => {
-  const ring = exteriorRing(JSON.parse(text));
-  const open = ring.length > 1 && ring[0][0] === ring.at(-1)[0] && ring[0][1] === ring.at(-1)[1]
-    ? ring.slice(0, -1) : ring;
-  setVertices(open.map(([lon, lat]) => [lat, lon]));
+$("polygon-file").onchange = (e) => { clearAllErrors(); readFile(e.target, (text) => {
+  setPolygon(JSON.parse(text));
   map.fitBounds(scene.getBounds(), {padding: [30, 30]});
-}, "err-polygon");
+}, "err-polygon"); };
 
 // --- 2. grid ----------------------------------------------------------------------------------
 function drawPoints(points) {
   state.points = points;
+  state.gridScene = state.scene;
   waypointLayer.clearLayers();
   for (const f of points.features) {
     const [lon, lat] = f.geometry.coordinates;
@@ -164,19 +222,59 @@ function drawPoints(points) {
       className: "waypoint"}).bindTooltip(`waypoint ${f.properties.index}`).addTo(waypointLayer);
   }
   const [rows, cols] = points.lattice_shape;
-  $("grid-info").textContent = `${points.features.length} waypoints on a ${rows} x ${cols} lattice`;
+  const n = points.features.length;
+  $("grid-info").textContent = `${n} waypoints on a ${rows} x ${cols} lattice`;
   $("spacing-dy").value = points.spacing_m[0];
   $("spacing-dx").value = points.spacing_m[1];
+  const [dy, dx] = points.spacing_m;
+  $("grid-warning").textContent = n === 1
+    ? `Only 1 waypoint: the spacing (${dy} m x ${dx} m) is larger than the scene; make it smaller.`
+    : (rows === 1 || cols === 1)
+      ? `The grid is a single ${rows === 1 ? "row" : "column"}: the ${rows === 1 ? "north-south" : "east-west"} ` +
+        `spacing is larger than the scene.`
+      : "";
+}
+
+// The waypoints of the polygon as it is now (errors as the API's, naming the field).
+async function makeGrid() {
+  const polygon = polygonGeometry();
+  if (!polygon) {
+    throw fieldError("polygon", "Draw a polygon first: click the map at three or more points, or load a GeoJSON file.");
+  }
+  const scene = state.scene;
+  const points = await api("POST", "/api/grid", {polygon,
+    spacing_m: [number("spacing-dy"), number("spacing-dx")]});
+  if (scene !== state.scene) throw fieldError("polygon", "The scene changed while it was being gridded: grid it again.");
+  // A new grid: routes over the old one, and a search on its cells, are stale.
+  dropPlan();
+  if (state.search && state.search.params.points) dropSearch();
+  drawPoints(points);
+  showExports();
+  remember();
+  return points;
+}
+
+const spacingShown = (points) => String(points.spacing_m[0]) === $("spacing-dy").value.trim()
+  && String(points.spacing_m[1]) === $("spacing-dx").value.trim();
+
+// The grid to plan or search on: the one drawn if it still is the scene's at the spacing
+// shown, else the scene gridded again (said in ``note``). Null when there is no scene.
+async function currentGrid(note) {
+  $(note).textContent = "";
+  if (state.points && state.gridScene === state.scene && (state.vertices.length < 3 || spacingShown(state.points))) {
+    return state.points;
+  }
+  if (!polygonGeometry()) return null;
+  const why = state.points ? "the spacing changed since the last grid" : "the scene had no grid, or it changed since the last one";
+  const points = await makeGrid();
+  $(note).textContent = `Gridded the scene first (${why}): ${points.features.length} waypoints.`;
+  return points;
 }
 
 $("btn-grid").onclick = async () => {
-  clearErrors("sec-grid");
-  clearErrors("sec-scene");
+  clearAllErrors();
   try {
-    const points = await api("POST", "/api/grid", {polygon: polygonGeometry(),
-      spacing_m: [number("spacing-dy"), number("spacing-dx")]});
-    routeLayer.clearLayers();
-    drawPoints(points);
+    await makeGrid();
   } catch (error) {
     showError(error, "err-spacing_m");
   }
@@ -270,15 +368,16 @@ function drawDepots() {
   }
 }
 
-$("btn-add-drone").onclick = () => addDrone();
-$("btn-pick-depot").onclick = () => startPicking("shared");
+$("btn-add-drone").onclick = () => { clearAllErrors(); addDrone(); };
+$("btn-pick-depot").onclick = () => { clearAllErrors(); startPicking("shared"); };
 $("btn-clear-depot").onclick = () => {
+  clearAllErrors();
   state.depot = null;
   $("depot-info").textContent = "waypoint 0";
   drawDepots();
 };
 $("drone-file").onchange = (e) => readFile(e.target, async (text) => {
-  clearErrors("sec-fleet");
+  clearAllErrors();
   try {
     setFleet((await api("POST", "/api/drones", {toml: text})).drones);
   } catch (error) {
@@ -302,10 +401,12 @@ function remember() {
   history.replaceState(null, "", ids.length ? `/?${ids.join("&")}` : "/");
 }
 
+// Submit a job, follow it, and show its result unless the scene changed meanwhile (then the
+// result is of a grid no longer on the page, and is not drawn).
 async function runJob(kind, path, body) {
-  const section = `sec-${kind}`;
   const [button, cancel] = [$(`btn-${kind}`), $(`btn-cancel-${kind}`)];
-  clearErrors(section);
+  const scene = state.scene;
+  const onGrid = body.points !== undefined;
   let id;
   try {
     id = (await api("POST", path, body)).job;
@@ -318,8 +419,11 @@ async function runJob(kind, path, body) {
   cancel.onclick = () => api("DELETE", `/api/jobs/${id}`).catch((error) => showError(error, `err-${kind}`));
   try {
     const job = await follow(id, $(`${kind}-progress`), $(`${kind}-status`));
-    if (job.state === "done") await show(job);
-    else $(`err-${kind}`).textContent = job.error || job.state;
+    if (job.state !== "done") $(`err-${kind}`).textContent = job.error || job.state;
+    else if (onGrid && (scene !== state.scene || body.points !== state.points)) {
+      $(`err-${kind}`).textContent = `The grid changed while this ${kind} ran: its result is of the old grid ` +
+        `and is not shown; ${kind} again.`;
+    } else await show(job);
   } finally {
     button.disabled = false;
     cancel.disabled = true;
@@ -333,15 +437,23 @@ async function show(job) {
   showExports();
 }
 
+// The file name a download is saved as: a search's files start with "search" (a plan and a
+// search both export points.geojson; saved to one folder, they must not overwrite each other).
+function downloadName(job, name) {
+  return job.kind === "search" && !name.startsWith("search") ? `search-${name}` : name;
+}
+
 function showExports() {
   const list = $("exports");
   list.innerHTML = "";
-  for (const job of [state.plan, state.search].filter(Boolean)) {
+  const jobs = [state.plan, state.search].filter(Boolean);
+  if (!jobs.length) list.innerHTML = '<li class="info">Plan or search first.</li>';
+  for (const job of jobs) {
     for (const name of job.exports) {
       const a = document.createElement("a");
       a.href = `/api/jobs/${job.id}/export/${name}`;
-      a.download = name;
-      a.textContent = `${job.kind}: ${name}`;
+      a.download = downloadName(job, name);
+      a.textContent = `${job.kind}: ${a.download}`;
       const li = document.createElement("li");
       li.append(a);
       list.append(li);
@@ -358,32 +470,104 @@ function fillTable(table, header, rows) {
 }
 
 // --- 4. plan ----------------------------------------------------------------------------------
-$("btn-plan").onclick = () => {
-  if (!state.points) { $("err-points").textContent = "grid the scene first"; return; }
-  const body = {points: state.points, drones: fleet(), method: $("method").value,
-                time_limit_s: number("time-limit")};
+$("btn-plan").onclick = async () => {
+  clearAllErrors();
+  let points;
+  try {
+    points = await currentGrid("plan-note");
+  } catch (error) { showError(error, "err-spacing_m"); return; }
+  if (!points) {
+    $("err-polygon").textContent = "Draw a polygon first (then Plan grids it), or load a GeoJSON file.";
+    return;
+  }
+  const body = {points, drones: fleet(), method: $("method").value,
+                time_limit_s: number("time-limit"), altitude_m: number("altitude")};
   if (state.depot) body.depot = state.depot;
   if (state.vertices.length >= 3) body.polygon = polygonGeometry();
   return runJob("plan", "/api/plan", body);
 };
 
-async function showPlan(job) {
-  state.plan = job;
-  const routes = await api("GET", `/api/jobs/${job.id}/export/routes.geojson`);
+function dropPlan() {
+  if (!state.plan) return;
+  state.plan = null;
   routeLayer.clearLayers();
+  $("route-legend").hidden = true;
+  for (const id of ["plan-table", "plan-summary", "plan-status", "plan-note"]) $(id).textContent = "";
+  $("plan-progress").value = 0;
+}
+
+// One arrow per leg, at its middle, pointing the way the drone flies it. The angle is taken
+// in the map's (Web Mercator) plane, which is conformal: it does not change with the zoom.
+function arrow(from, to, colour, drone, sortie) {
+  const [a, b] = [map.project(from, 0), map.project(to, 0)];
+  const degrees = Math.atan2(b.y - a.y, b.x - a.x) * 180 / Math.PI;
+  const middle = L.latLng((from[0] + to[0]) / 2, (from[1] + to[1]) / 2);
+  const icon = L.divIcon({className: "arrow", iconSize: [10, 10],
+    html: `<div class="arrow-head" style="transform: rotate(${degrees.toFixed(2)}deg); ` +
+          `border-left-color: ${colour}"></div>`});
+  const marker = L.marker(middle, {icon, interactive: false, keyboard: false}).addTo(routeLayer);
+  Object.assign(marker.getElement().dataset, {drone, sortie, angle: degrees.toFixed(2)});
+}
+
+// Routes drawn per sortie: the surveying legs solid, the flights from and back to the depot
+// dashed, an arrow on every leg, and a mark where a sortie ends for a recharge.
+function drawRoutes(routes, result) {
+  routeLayer.clearLayers();
+  const latlon = (c) => [c[1], c[0]];
+  const where = new Map();
+  const depotOf = new Map();
   for (const f of routes.features) {
     const p = f.properties;
-    const latlon = (c) => [c[1], c[0]];
-    if (p.role === "route") {
-      L.polyline(f.geometry.coordinates.map(latlon), {color: COLOURS[p.drone % 10], weight: 3,
-        className: `route route-${p.drone}`})
-        .bindTooltip(`drone ${p.drone}: ${p.length_m.toFixed(0)} m, ${p.time_s.toFixed(0)} s`).addTo(routeLayer);
-    } else if (p.role === "depot") {
+    if (p.role === "waypoint") where.set(p.index, latlon(f.geometry.coordinates));
+    else if (p.role === "depot") {
+      p.drones.forEach((d) => depotOf.set(d, latlon(f.geometry.coordinates)));
       L.circleMarker(latlon(f.geometry.coordinates), {radius: 7, color: "#000", weight: 2,
         fillColor: "#ffd700", fillOpacity: 1, className: "depot"})
         .bindTooltip(`depot of drone(s) ${p.drones.join(", ")}`).addTo(routeLayer);
     }
   }
+  const legs = result.routes.reduce((n, r) => n + r.sorties.reduce((m, s) => m + s.length + 1, 0), 0);
+  const every = Math.max(1, Math.ceil(legs / 600));  // arrows on a big plan: every k-th leg
+  const rows = [];
+  for (const r of result.routes) {
+    const colour = COLOURS[r.drone % COLOURS.length];
+    const depot = depotOf.get(r.drone);
+    const sorties = r.sorties.filter((s) => s.length).map((s) => s.map((w) => where.get(w)));
+    rows.push(`<div><span class="swatch" style="background: ${colour}"></span>drone ${r.drone}: ` +
+      `${sorties.length} sortie${sorties.length === 1 ? "" : "s"}, ${r.recharges} recharge${r.recharges === 1 ? "" : "s"}, ` +
+      `${r.time_s.toFixed(0)} s</div>`);
+    if (!sorties.length) continue;
+    L.polyline(sorties, {color: colour, weight: 3, className: `route route-${r.drone}`})
+      .bindTooltip(`drone ${r.drone}: ${r.length_m.toFixed(0)} m, ${r.time_s.toFixed(0)} s`).addTo(routeLayer);
+    L.polyline(sorties.flatMap((s) => [[depot, s[0]], [s.at(-1), depot]]), {color: colour, weight: 2,
+      dashArray: "6 5", interactive: false, className: `transit transit-${r.drone}`}).addTo(routeLayer);
+    let leg = 0;
+    sorties.forEach((s, k) => {
+      const path = [depot, ...s, depot];
+      for (let i = 0; i + 1 < path.length; i++, leg++) {
+        if (leg % every === 0) arrow(path[i], path[i + 1], colour, r.drone, k);
+      }
+      if (k + 1 < sorties.length) {
+        const mark = L.marker(s.at(-1), {keyboard: false, icon: L.divIcon({className: "sortie-break",
+          iconSize: [16, 16], html: `<div style="border-color: ${colour}">&#8617;</div>`})})
+          .bindTooltip(`drone ${r.drone}: sortie ${k + 1} ends here; back to the depot to recharge, then sortie ${k + 2}`)
+          .addTo(routeLayer);
+        Object.assign(mark.getElement().dataset, {drone: r.drone, sortie: k});
+      }
+    });
+  }
+  const box = $("route-legend");
+  box.innerHTML = rows.join("") +
+    '<div class="key"><span class="arrow-key">&#9654;</span> direction of flight</div>' +
+    '<div class="key"><span class="dash-key"></span> to and from the depot</div>' +
+    '<div class="key"><span class="break-key">&#8617;</span> end of a sortie: back to recharge</div>' +
+    '<div class="key"><span class="depot-key"></span> depot</div>';
+  box.hidden = false;
+}
+
+async function showPlan(job) {
+  state.plan = job;
+  drawRoutes(await api("GET", `/api/jobs/${job.id}/export/routes.geojson`), job.result);
   const r = job.result;
   fillTable($("plan-table"), ["drone", "waypoints", "sorties", "recharges", "length m", "time s"],
     r.routes.map((d) => [d.drone, d.waypoints.length, d.sorties.length, d.recharges,
@@ -417,14 +601,26 @@ function searchConfig() {
   return config;
 }
 
-$("btn-search").onclick = () => {
-  clearErrors("sec-search");
+$("btn-search").onclick = async () => {
+  clearAllErrors();
   let config;
   try { config = searchConfig(); } catch (error) { showError(error, "err-search"); return; }
   const body = {config};
-  if (state.points) body.points = state.points;
+  try {
+    const points = await currentGrid("search-note");
+    if (points) body.points = points;
+  } catch (error) { showError(error, "err-spacing_m"); return; }
   return runJob("search", "/api/search", body);
 };
+
+function dropSearch() {
+  if (!state.search) return;
+  state.search = null;
+  clearInterval(state.replayTimer);
+  for (const id of ["search-table", "histograms", "search-status", "search-note"]) $(id).textContent = "";
+  $("search-progress").value = 0;
+  $("replay").hidden = true;
+}
 
 async function showSearch(job) {
   state.search = job;
@@ -451,47 +647,137 @@ function svgElement(name, attributes, text) {
   return e;
 }
 
-// A TTD histogram: bars over the bin edges, the count axis scaled to the tallest bar.
+// About ``count`` round tick values (1, 2 or 5 times a power of ten) covering [low, high].
+function ticks(low, high, count) {
+  const raw = (high - low) / Math.max(1, count) || 1;
+  const power = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 5, 10].map((m) => m * power).find((v) => v >= raw);
+  const values = [];
+  for (let v = Math.floor(low / step) * step; v <= high + step * 1e-9; v += step) {
+    if (v >= low - step * 1e-9) values.push(Number(v.toPrecision(12)));
+  }
+  return {values, step};
+}
+
+// A TTD histogram: bars over the bin edges, a count axis from 0 to a round number at or above
+// the tallest bar, and a time axis under the bars.
 function histogram(h) {
-  const [width, height, pad] = [420, 110, 18];
+  const [width, height] = [420, 150];
+  const [left, right, top, bottom] = [40, 12, 18, 32];
   const svg = svgElement("svg", {width, height, class: "ttd-histogram", "data-strategy": h.strategy});
-  const top = Math.max(...h.counts, 1);
-  const span = h.edges.at(-1) - h.edges[0] || 1;
-  const x = (v) => pad + (v - h.edges[0]) / span * (width - 2 * pad);
+  const tallest = Math.max(...h.counts, 1);
+  const y = ticks(0, tallest, 4);
+  const yMax = Math.max(y.values.at(-1), tallest);
+  const [x0, x1] = [h.edges[0], h.edges.at(-1) > h.edges[0] ? h.edges.at(-1) : h.edges[0] + 1];
+  const px = (v) => left + (v - x0) / (x1 - x0) * (width - left - right);
+  const py = (c) => height - bottom - c / yMax * (height - top - bottom);
   h.counts.forEach((c, i) => {
-    const y = (height - pad) * (1 - c / top);
-    svg.append(svgElement("rect", {class: "ttd-bar", x: x(h.edges[i]), y: y + 4,
-      width: Math.max(1, x(h.edges[i + 1]) - x(h.edges[i]) - 1), height: height - pad - y - 4},
-    ));
+    if (c <= 0) return;
+    const [a, b] = [px(h.edges[i]), px(h.edges[i + 1])];
+    svg.append(svgElement("rect", {class: "ttd-bar", x: a, y: py(c), width: Math.max(1, b - a - 1),
+      height: py(0) - py(c), "data-count": c}));
   });
-  svg.append(svgElement("text", {x: pad, y: 12, "font-size": 11}, `${h.strategy}: time to decision (steps)`));
-  svg.append(svgElement("text", {x: pad, y: height - 4, "font-size": 10}, h.edges[0].toFixed(0)));
-  svg.append(svgElement("text", {x: width - pad, y: height - 4, "font-size": 10, "text-anchor": "end"},
-    h.edges.at(-1).toFixed(0)));
+  const axis = svgElement("g", {class: "axis"});
+  axis.append(svgElement("line", {class: "y-axis", x1: left, y1: py(0), x2: left, y2: py(yMax)}));
+  axis.append(svgElement("line", {class: "x-axis", x1: left, y1: py(0), x2: width - right, y2: py(0)}));
+  for (const v of y.values) {
+    axis.append(svgElement("line", {x1: left - 4, y1: py(v), x2: left, y2: py(v)}));
+    axis.append(svgElement("text", {class: "y-tick", x: left - 6, y: py(v) + 3, "text-anchor": "end"}, String(v)));
+  }
+  for (const v of ticks(x0, x1, 6).values) {
+    axis.append(svgElement("line", {x1: px(v), y1: py(0), x2: px(v), y2: py(0) + 4}));
+    axis.append(svgElement("text", {class: "x-tick", x: px(v), y: py(0) + 14, "text-anchor": "middle"}, String(v)));
+  }
+  axis.append(svgElement("text", {x: (left + width - right) / 2, y: height - 4, "text-anchor": "middle"},
+    "time to decision (steps)"));
+  axis.append(svgElement("text", {x: 10, y: (top + height - bottom) / 2, "text-anchor": "middle",
+    transform: `rotate(-90 10 ${(top + height - bottom) / 2})`}, "runs"));
+  axis.append(svgElement("text", {x: left, y: 12, class: "title"}, `${h.strategy}: time to decision`));
+  svg.append(axis);
   return svg;
+}
+
+// The belief map's colours: white (no belief) to dark red (the scale's maximum), through the
+// stops of a sequential map, so that equal beliefs always have equal colours.
+const BELIEF_STOPS = [[255, 255, 255], [252, 187, 161], [251, 106, 74], [203, 24, 29], [103, 0, 13]];
+function beliefColour(value, top) {
+  const t = Math.min(1, Math.max(0, value / top)) * (BELIEF_STOPS.length - 1);
+  const i = Math.min(BELIEF_STOPS.length - 2, Math.floor(t));
+  const [a, b] = [BELIEF_STOPS[i], BELIEF_STOPS[i + 1]];
+  const mix = a.map((v, k) => Math.round(v + (b[k] - v) * (t - i)));
+  return `rgb(${mix.join(", ")})`;
+}
+
+// The colour scale's maximum: the largest belief of a cell over the whole replayed run.
+const beliefMax = (replay) => replay.belief_max || Math.max(...replay.belief.map((f) => Math.max(...f))) || 1;
+
+function drawColourbar(top) {
+  const svg = $("belief-colourbar");
+  const [width, height, left, right] = [420, 34, 10, 40];
+  svg.setAttribute("width", width);
+  svg.setAttribute("height", height);
+  svg.innerHTML = "";
+  const gradient = svgElement("linearGradient", {id: "belief-gradient"});
+  BELIEF_STOPS.forEach((c, i) => gradient.append(svgElement("stop",
+    {offset: `${(100 * i / (BELIEF_STOPS.length - 1)).toFixed(1)}%`, "stop-color": `rgb(${c.join(", ")})`})));
+  const defs = svgElement("defs", {});
+  defs.append(gradient);
+  svg.append(defs);
+  const span = width - left - right;
+  svg.append(svgElement("rect", {x: left, y: 2, width: span, height: 12, fill: "url(#belief-gradient)",
+    stroke: "#999", "stroke-width": 0.5}));
+  for (const [fraction, anchor] of [[0, "start"], [0.5, "middle"], [1, "end"]]) {
+    svg.append(svgElement("text", {class: "colourbar-tick", x: left + fraction * span, y: 27,
+      "text-anchor": anchor, "data-value": fraction * top}, (fraction * top).toPrecision(3)));
+  }
+  svg.append(svgElement("text", {x: width - right + 4, y: 12}, "belief"));
 }
 
 function startReplay(view, index) {
   const replay = view.replays[index];
   const slider = $("replay-step");
+  const play = $("btn-play");
+  clearInterval(state.replayTimer);
+  state.replayTimer = null;
+  play.textContent = "Play";
   slider.max = replay.steps.length - 1;
   slider.value = 0;
-  slider.oninput = () => drawBelief(view, replay, Number(slider.value));
-  $("btn-play").onclick = () => {
-    clearInterval(state.replayTimer);
-    slider.value = 0;
-    state.replayTimer = setInterval(() => {
-      if (Number(slider.value) >= Number(slider.max)) { clearInterval(state.replayTimer); return; }
-      slider.value = Number(slider.value) + 1;
-      drawBelief(view, replay, Number(slider.value));
-    }, 80);
+  const top = beliefMax(replay);
+  drawColourbar(top);
+  slider.oninput = () => drawBelief(view, replay, Number(slider.value), top);
+  // Played in steps per second of the run (frames are subsampled steps of long runs).
+  let origin = null;
+  const anchor = () => { origin = {time: performance.now(), step: replay.steps[Number(slider.value)]}; };
+  const tick = () => {
+    const step = origin.step + Number($("replay-speed").value) * (performance.now() - origin.time) / 1000;
+    let frame = Number(slider.value);
+    while (frame < replay.steps.length - 1 && replay.steps[frame + 1] <= step) frame++;
+    if (frame !== Number(slider.value)) {
+      slider.value = frame;
+      drawBelief(view, replay, frame, top);
+    }
+    if (frame >= replay.steps.length - 1) { clearInterval(state.replayTimer); state.replayTimer = null; play.textContent = "Play"; }
   };
-  drawBelief(view, replay, 0);
+  $("replay-speed").onchange = () => { if (state.replayTimer) anchor(); };
+  play.onclick = () => {
+    if (state.replayTimer) {
+      clearInterval(state.replayTimer);
+      state.replayTimer = null;
+      play.textContent = "Play";
+      return;
+    }
+    if (Number(slider.value) >= Number(slider.max)) { slider.value = 0; drawBelief(view, replay, 0, top); }
+    anchor();
+    play.textContent = "Pause";
+    state.replayTimer = setInterval(tick, 40);
+  };
+  drawBelief(view, replay, 0, top);
 }
 
-// The belief map: one square per search cell (north up), darker for more belief; the true
-// target(s) ringed in red, the cells the run returned outlined in black.
-function drawBelief(view, replay, frame) {
+// The belief map: one square per search cell (north up), coloured on the fixed scale; the
+// drones over their cells (agent 0, whose belief it is, ringed), the true target(s) ringed in
+// red, the cells the run returned outlined at the last step.
+function drawBelief(view, replay, frame, top) {
   const svg = $("belief-map");
   const rows = Math.max(...view.cells.map((c) => c[0])) + 1;
   const cols = Math.max(...view.cells.map((c) => c[1])) + 1;
@@ -501,20 +787,30 @@ function drawBelief(view, replay, frame) {
   svg.setAttribute("viewBox", `0 0 ${cols} ${rows}`);
   svg.innerHTML = "";
   const belief = replay.belief[frame];
-  const top = Math.max(...belief) || 1;
   view.cells.forEach(([r, c], i) => {
-    const level = Math.round(255 * (1 - belief[i] / top));
     svg.append(svgElement("rect", {class: "belief-cell", x: c, y: rows - 1 - r, width: 1, height: 1,
-      fill: `rgb(255, ${level}, ${Math.round(level * 0.6)})`, "data-belief": belief[i]}));
+      fill: beliefColour(belief[i], top), "data-belief": belief[i]}));
   });
+  const centre = (i) => { const [r, c] = view.cells[i]; return [c + 0.5, rows - r - 0.5]; };
   const ring = (cls, i, radius) => {
-    const [r, c] = view.cells[i];
-    svg.append(svgElement("circle", {class: cls, cx: c + 0.5, cy: rows - r - 0.5, r: radius}));
+    const [cx, cy] = centre(i);
+    svg.append(svgElement("circle", {class: cls, cx, cy, r: radius}));
   };
   replay.targets.forEach((i) => ring("target", i, 0.42));
   if (frame === replay.steps.length - 1) replay.found.forEach((i) => ring("found", i, 0.3));
+  const cells = (replay.positions || [])[frame] || [];
+  cells.forEach((cell, a) => {
+    // Drones over one cell are spread around its centre.
+    const shared = cells.filter((c) => c === cell).length > 1;
+    const angle = 2 * Math.PI * a / cells.length;
+    const [cx, cy] = centre(cell);
+    svg.append(svgElement("circle", {class: `drone drone-${a}`, "data-cell": cell,
+      cx: cx + (shared ? 0.2 * Math.cos(angle) : 0), cy: cy + (shared ? 0.2 * Math.sin(angle) : 0),
+      r: 0.17, fill: COLOURS[a % COLOURS.length]}));
+  });
   const t = view.thresholds;
-  $("replay-info").textContent = `step ${replay.steps[frame]} of ${replay.ttd}: belief in presence ` +
+  const who = cells.length > 1 ? `drone 0's belief (${cells.length} drones, dots)` : "the drone (dot)";
+  $("replay-info").textContent = `step ${replay.steps[frame]} of ${replay.ttd}, ${who}: belief in presence ` +
     `${replay.presence[frame].toFixed(3)} (the SPRT stops above ${t.upper.toFixed(3)} or below ` +
     `${t.lower.toFixed(3)})`;
 }
@@ -525,8 +821,7 @@ async function restore(id) {
   if (job.kind === "plan") {
     const points = await api("GET", `/api/jobs/${id}/export/points.geojson`);
     if (job.exports.includes("polygon.geojson")) {
-      const polygon = await api("GET", `/api/jobs/${id}/export/polygon.geojson`);
-      setVertices(exteriorRing(polygon).slice(0, -1).map(([lon, lat]) => [lat, lon]));
+      setPolygon(await api("GET", `/api/jobs/${id}/export/polygon.geojson`));
     }
     drawPoints(points);
     map.fitBounds(waypointLayer.getBounds(), {padding: [30, 30]});
@@ -534,6 +829,7 @@ async function restore(id) {
     setFleet(typeof p.drones === "number" ? Array(p.drones).fill(DRONE_DEFAULTS) : p.drones);
     $("method").value = p.method;
     $("time-limit").value = p.time_limit_s;
+    if (p.altitude_m !== undefined) $("altitude").value = p.altitude_m;
     if (p.depot) { state.depot = p.depot; $("depot-info").textContent = p.depot.join(", "); drawDepots(); }
   }
   if (job.kind === "search") restoreSearchForm(job.params.config);
