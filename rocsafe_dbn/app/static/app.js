@@ -223,7 +223,7 @@ function drawPoints(points) {
   }
   const [rows, cols] = points.lattice_shape;
   const n = points.features.length;
-  $("grid-info").textContent = `${n} waypoints on a ${rows} x ${cols} lattice`;
+  $("grid-info").textContent = `${n} waypoint${n === 1 ? "" : "s"} on a ${rows} x ${cols} lattice`;
   $("spacing-dy").value = points.spacing_m[0];
   $("spacing-dx").value = points.spacing_m[1];
   const [dy, dx] = points.spacing_m;
@@ -443,6 +443,23 @@ function downloadName(job, name) {
   return job.kind === "search" && !name.startsWith("search") ? `search-${name}` : name;
 }
 
+// Save a file under ``name``: through a blob, since a server's Content-Disposition file name
+// would take precedence over the link's ``download`` name.
+async function saveAs(url, name) {
+  try {
+    const response = await fetch(url);
+    if (!response.ok) throw new Error(`${response.status} ${response.statusText}`);
+    const blob = URL.createObjectURL(await response.blob());
+    const a = Object.assign(document.createElement("a"), {href: blob, download: name});
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(blob), 60_000);
+  } catch (error) {
+    $("err-export").textContent = `${name}: ${error.message}`;
+  }
+}
+
 function showExports() {
   const list = $("exports");
   list.innerHTML = "";
@@ -454,6 +471,7 @@ function showExports() {
       a.href = `/api/jobs/${job.id}/export/${name}`;
       a.download = downloadName(job, name);
       a.textContent = `${job.kind}: ${a.download}`;
+      a.onclick = (event) => { event.preventDefault(); saveAs(a.href, a.download); };
       const li = document.createElement("li");
       li.append(a);
       list.append(li);
@@ -552,7 +570,7 @@ function drawRoutes(routes, result) {
           iconSize: [16, 16], html: `<div style="border-color: ${colour}">&#8617;</div>`})})
           .bindTooltip(`drone ${r.drone}: sortie ${k + 1} ends here; back to the depot to recharge, then sortie ${k + 2}`)
           .addTo(routeLayer);
-        Object.assign(mark.getElement().dataset, {drone: r.drone, sortie: k});
+        Object.assign(mark.getElement().dataset, {drone: r.drone, sortie: k, lat: s.at(-1)[0], lon: s.at(-1)[1]});
       }
     });
   }
