@@ -12,6 +12,7 @@ server, and the browser's console must stay free of errors. Screenshots are save
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -459,7 +460,7 @@ def test_altitude_legend_arrows_and_sortie_breaks(server, browser, tmp_path):
     several = 0
     for d in (0, 1):
         stops = [[(float(r["lon"]), float(r["lat"])) for r in sorties[key]] for key in sorted(sorties) if key[0] == d]
-        expected = [mercator_angle(a, b) for path in stops for a, b in zip(path, path[1:])]
+        expected = [mercator_angle(a, b) for path in stops for a, b in itertools.pairwise(path)]
         got = [angle for drone, angle in arrows if drone == d]
         assert len(got) == len(expected)
         for g, e in zip(got, expected):
@@ -530,7 +531,7 @@ def test_belief_map_scale_drones_speed_and_histograms(server, browser):
             assert c <= cx <= c + 1 and rows - 1 - r <= cy <= rows - r
     # More belief, darker; the first step (a near-uniform belief) is not drawn as a peak.
     ordered = sorted(colours)
-    assert all(luminance(colours[a]) >= luminance(colours[b]) for a, b in zip(ordered, ordered[1:]))
+    assert all(luminance(colours[a]) >= luminance(colours[b]) for a, b in itertools.pairwise(ordered))
     assert darkest[0] > darkest[last]
 
     # The replay speed: playing at 10 steps/s, pausing stops it; at 5000 it runs to the end.
