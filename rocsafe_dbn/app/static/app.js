@@ -133,6 +133,8 @@ function invalidate(what) {
 let measureTimer = null;
 function sceneChanged() {
   state.scene += 1;
+  // Below three vertices the polygon is gone, and its holes with it.
+  if (state.vertices.length < 3) state.holes = [];
   drawScene();
   clearErrors("sec-scene");
   invalidate("scene");
@@ -665,11 +667,12 @@ function svgElement(name, attributes, text) {
   return e;
 }
 
-// About ``count`` round tick values (1, 2 or 5 times a power of ten) covering [low, high].
+// About ``count`` round tick values (1, 2 or 5 times a power of ten, whole numbers: counts
+// and steps) covering [low, high].
 function ticks(low, high, count) {
   const raw = (high - low) / Math.max(1, count) || 1;
   const power = 10 ** Math.floor(Math.log10(raw));
-  const step = [1, 2, 5, 10].map((m) => m * power).find((v) => v >= raw);
+  const step = Math.max(1, [1, 2, 5, 10].map((m) => m * power).find((v) => v >= raw));
   const values = [];
   for (let v = Math.floor(low / step) * step; v <= high + step * 1e-9; v += step) {
     if (v >= low - step * 1e-9) values.push(Number(v.toPrecision(12)));
