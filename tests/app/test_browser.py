@@ -487,6 +487,18 @@ def show_frame(driver, frame: int) -> None:
                           frame)
 
 
+def replay_beliefs(server: str, job_id: str, index: int, replay: dict) -> list:
+    """Every frame of a replay: those sent with the job, and the others page by page where the
+    server pages replays (``frames`` is then their count)."""
+    beliefs = list(replay["belief"])
+    total = replay["frames"] if isinstance(replay.get("frames"), int) else len(beliefs)
+    while len(beliefs) < total:
+        page = httpx.get(f"{server}/api/jobs/{job_id}/replays/{index}", params={"start": len(beliefs)}).json()
+        assert page["belief"], page
+        beliefs.extend(page["belief"])
+    return beliefs
+
+
 def test_belief_map_scale_drones_speed_and_histograms(server, browser):
     from selenium.webdriver.support.ui import Select
 
@@ -500,13 +512,16 @@ def test_belief_map_scale_drones_speed_and_histograms(server, browser):
     job = httpx.get(f"{server}/api/jobs/{driver.execute_script('return state.search.id')}").json()
     view = job["view"]
     replay = view["replays"][0]
+    beliefs = replay_beliefs(server, job["id"], 0, replay)
     rows = max(r for r, _ in view["cells"]) + 1
-    top = max(max(frame) for frame in replay["belief"])  # every step of a short run is kept
+    top = max(max(frame) for frame in beliefs)
 
-    # The colourbar runs from 0 to the largest belief of the whole run.
+    # The colourbar runs from 0 to the largest belief of the whole run (of every step, where a
+    # long run's frames are thinned: at least that of the frames kept).
     ticks = driver.execute_script(
         "return [...document.querySelectorAll('#belief-colourbar .colourbar-tick')].map((t) => Number(t.dataset.value))")
-    assert ticks[0] == 0 and ticks[-1] == pytest.approx(top, rel=1e-3)
+    assert ticks[0] == 0 and ticks[-1] == pytest.approx(replay.get("belief_max", top), rel=1e-3)
+    assert ticks[-1] >= top * (1 - 1e-3)
 
     last = len(replay["steps"]) - 1
     colours: dict[float, str] = {}
@@ -516,7 +531,7 @@ def test_belief_map_scale_drones_speed_and_histograms(server, browser):
         cells = driver.execute_script(
             "return [...document.querySelectorAll('rect.belief-cell')].map((r) => [Number(r.dataset.belief),"
             " r.getAttribute('fill')])")
-        assert [b for b, _ in cells] == replay["belief"][frame]
+        assert [b for b, _ in cells] == beliefs[frame]
         for belief, fill_colour in cells:
             # One scale for every frame: a belief has the same colour whenever it occurs.
             assert colours.setdefault(belief, fill_colour) == fill_colour

@@ -655,8 +655,8 @@ async function showSearch(job) {
   select.innerHTML = "";
   job.view.replays.forEach((r, i) => select.append(new Option(r.strategy, i)));
   $("replay").hidden = job.view.replays.length === 0;
-  select.onchange = () => startReplay(job.view, Number(select.value));
-  if (job.view.replays.length) startReplay(job.view, 0);
+  select.onchange = () => startReplay(job, Number(select.value));
+  if (job.view.replays.length) startReplay(job, 0);
 }
 
 const SVG = "http://www.w3.org/2000/svg";
@@ -729,8 +729,6 @@ function beliefColour(value, top) {
   return `rgb(${mix.join(", ")})`;
 }
 
-// The colour scale's maximum: the largest belief of a cell over the whole replayed run.
-const beliefMax = (replay) => replay.belief_max || Math.max(...replay.belief.map((f) => Math.max(...f))) || 1;
 
 function drawColourbar(top) {
   const svg = $("belief-colourbar");
@@ -754,51 +752,91 @@ function drawColourbar(top) {
   svg.append(svgElement("text", {x: width - right + 4, y: 12}, "belief"));
 }
 
-function startReplay(view, index) {
+// A replay's frames: those sent with the job, the others fetched a page at a time when first
+// needed (a server that pages replays gives ``frames``, the count, and ``page_frames``).
+function replayFrames(jobId, index, replay) {
+  const total = typeof replay.frames === "number" ? replay.frames : replay.belief.length;
+  const size = replay.page_frames || total;
+  const frames = new Array(total).fill(null);
+  replay.belief.forEach((b, i) => { frames[i] = b; });
+  const pending = new Map();
+  return {
+    total,
+    frames,
+    get: (i) => frames[i],
+    load(i) {
+      if (frames[i]) return Promise.resolve(frames[i]);
+      const first = Math.floor(i / size) * size;
+      if (!pending.has(first)) {
+        pending.set(first, api("GET", `/api/jobs/${jobId}/replays/${index}?start=${first}&count=${size}`)
+          .then((page) => { page.belief.forEach((b, k) => { frames[page.start + k] = b; }); })
+          .finally(() => pending.delete(first)));
+      }
+      return pending.get(first).then(() => frames[i]);
+    },
+  };
+}
+
+// The colour scale's maximum: the largest belief of a cell over the whole replayed run (from
+// the server, or from the frames when all are at hand; else 1, the largest there can be).
+function beliefMax(replay, store) {
+  if (replay.belief_max) return replay.belief_max;
+  if (store.frames.every(Boolean)) return Math.max(...store.frames.map((f) => Math.max(...f))) || 1;
+  return 1;
+}
+
+function startReplay(job, index) {
+  const view = job.view;
   const replay = view.replays[index];
+  const store = replayFrames(job.id, index, replay);
   const slider = $("replay-step");
   const play = $("btn-play");
+  const last = replay.steps.length - 1;
   clearInterval(state.replayTimer);
   state.replayTimer = null;
   play.textContent = "Play";
-  slider.max = replay.steps.length - 1;
+  slider.max = last;
   slider.value = 0;
-  const top = beliefMax(replay);
+  const top = beliefMax(replay, store);
   drawColourbar(top);
-  slider.oninput = () => drawBelief(view, replay, Number(slider.value), top);
-  // Played in steps per second of the run (frames are subsampled steps of long runs).
+  const show = (frame) => {
+    const belief = store.get(frame);
+    if (belief) { drawBelief(view, replay, frame, belief, top); return; }
+    store.load(frame).then((b) => { if (Number(slider.value) === frame) drawBelief(view, replay, frame, b, top); })
+      .catch((error) => { $("err-search").textContent = `replay: ${error.message}`; });
+  };
+  slider.oninput = () => show(Number(slider.value));
+  // Played in steps of the run per second (a long run's frames are thinned steps); the play
+  // waits for a frame still being fetched.
   let origin = null;
   const anchor = () => { origin = {time: performance.now(), step: replay.steps[Number(slider.value)]}; };
+  const stop = () => { clearInterval(state.replayTimer); state.replayTimer = null; play.textContent = "Play"; };
   const tick = () => {
     const step = origin.step + Number($("replay-speed").value) * (performance.now() - origin.time) / 1000;
     let frame = Number(slider.value);
-    while (frame < replay.steps.length - 1 && replay.steps[frame + 1] <= step) frame++;
+    while (frame < last && replay.steps[frame + 1] <= step && store.get(frame + 1)) frame++;
+    if (frame < last && !store.get(frame + 1)) { store.load(frame + 1).catch(() => {}); anchor(); }
     if (frame !== Number(slider.value)) {
       slider.value = frame;
-      drawBelief(view, replay, frame, top);
+      show(frame);
     }
-    if (frame >= replay.steps.length - 1) { clearInterval(state.replayTimer); state.replayTimer = null; play.textContent = "Play"; }
+    if (frame >= last) stop();
   };
   $("replay-speed").onchange = () => { if (state.replayTimer) anchor(); };
   play.onclick = () => {
-    if (state.replayTimer) {
-      clearInterval(state.replayTimer);
-      state.replayTimer = null;
-      play.textContent = "Play";
-      return;
-    }
-    if (Number(slider.value) >= Number(slider.max)) { slider.value = 0; drawBelief(view, replay, 0, top); }
+    if (state.replayTimer) { stop(); return; }
+    if (Number(slider.value) >= last) { slider.value = 0; show(0); }
     anchor();
     play.textContent = "Pause";
     state.replayTimer = setInterval(tick, 40);
   };
-  drawBelief(view, replay, 0, top);
+  show(0);
 }
 
 // The belief map: one square per search cell (north up), coloured on the fixed scale; the
 // drones over their cells (agent 0, whose belief it is, ringed), the true target(s) ringed in
 // red, the cells the run returned outlined at the last step.
-function drawBelief(view, replay, frame, top) {
+function drawBelief(view, replay, frame, belief, top) {
   const svg = $("belief-map");
   const rows = Math.max(...view.cells.map((c) => c[0])) + 1;
   const cols = Math.max(...view.cells.map((c) => c[1])) + 1;
@@ -807,7 +845,6 @@ function drawBelief(view, replay, frame, top) {
   svg.setAttribute("height", rows * scale);
   svg.setAttribute("viewBox", `0 0 ${cols} ${rows}`);
   svg.innerHTML = "";
-  const belief = replay.belief[frame];
   view.cells.forEach(([r, c], i) => {
     svg.append(svgElement("rect", {class: "belief-cell", x: c, y: rows - 1 - r, width: 1, height: 1,
       fill: beliefColour(belief[i], top), "data-belief": belief[i]}));
