@@ -668,13 +668,14 @@ function svgElement(name, attributes, text) {
 }
 
 // About ``count`` round tick values (1, 2 or 5 times a power of ten, whole numbers: counts
-// and steps) covering [low, high].
-function ticks(low, high, count) {
+// and steps) within [low, high], or from low to the first at or above high when ``cover``.
+function ticks(low, high, count, cover = false) {
   const raw = (high - low) / Math.max(1, count) || 1;
   const power = 10 ** Math.floor(Math.log10(raw));
   const step = Math.max(1, [1, 2, 5, 10].map((m) => m * power).find((v) => v >= raw));
   const values = [];
-  for (let v = Math.floor(low / step) * step; v <= high + step * 1e-9; v += step) {
+  const end = cover ? Math.ceil(high / step - 1e-9) * step : high;
+  for (let v = Math.floor(low / step) * step; v <= end + step * 1e-9; v += step) {
     if (v >= low - step * 1e-9) values.push(Number(v.toPrecision(12)));
   }
   return {values, step};
@@ -687,8 +688,8 @@ function histogram(h) {
   const [left, right, top, bottom] = [40, 12, 18, 32];
   const svg = svgElement("svg", {width, height, class: "ttd-histogram", "data-strategy": h.strategy});
   const tallest = Math.max(...h.counts, 1);
-  const y = ticks(0, tallest, 4);
-  const yMax = Math.max(y.values.at(-1), tallest);
+  const y = ticks(0, tallest, 4, true);
+  const yMax = y.values.at(-1);
   const [x0, x1] = [h.edges[0], h.edges.at(-1) > h.edges[0] ? h.edges.at(-1) : h.edges[0] + 1];
   const px = (v) => left + (v - x0) / (x1 - x0) * (width - left - right);
   const py = (c) => height - bottom - c / yMax * (height - top - bottom);
