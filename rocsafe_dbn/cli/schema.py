@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+
 KINDS = ("simulate", "study", "drones")
 
 
@@ -17,7 +19,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "key, its type, allowed values, range and default. Editors with a TOML "
                     "language server (Taplo, VS Code's Even Better TOML) validate and complete "
                     "files from it. Contradictions between keys are checked when a file is read.",
-        epilog="example: rocsafe-dbn schema simulate > simulate.schema.json",
+        formatter_class=HelpFormatter,
+        epilog=examples("rocsafe-dbn schema simulate",
+                        "rocsafe-dbn schema drones"),
     )
     parser.add_argument("kind", choices=KINDS,
                         help="simulate (a configuration file), study (a study file), drones (a "
