@@ -190,6 +190,7 @@ def _local(latlon: list[float], grid: WaypointGrid, field: str) -> tuple[float, 
 def prepare_plan(body: PlanBody) -> PlanInputs:
     """Check a plan request and build its problem (cheap; the planning is :func:`execute`'s)."""
     from rocsafe_dbn.survey import SurveyProblem, identical_drones
+    from rocsafe_dbn.survey.drones import at_altitude
 
     grid = points_grid(body.points)
     if grid.lonlat is None:
@@ -202,6 +203,8 @@ def prepare_plan(body: PlanBody) -> PlanInputs:
             raise InputError("drones", "give a number of drones or at least one drone object")
         drones = tuple(d.flight() for d in body.drones)  # checked as the request was read
         own = tuple(None if d.depot is None else (d.depot[0], d.depot[1]) for d in body.drones)
+    # The missions' altitude is the one the sorties are timed at (take-off and landing).
+    drones = at_altitude(drones, body.altitude_m)
     depot = (
         (float(grid.xy[0, 0]), float(grid.xy[0, 1]))
         if body.depot is None

@@ -56,7 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
     parser.add_argument("--wpl", metavar="DIR",
                         help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
-    parser.add_argument("--altitude", type=float, default=30.0, metavar="M", help="mission altitude above home (default 30 m)")
+    parser.add_argument("--altitude", type=float, default=None, metavar="M",
+                        help="every drone's flight altitude above home, for the sorties' take-off and "
+                        "landing times and the missions (default: each drone's altitude_m, 30 m)")
     parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
                         help="home (depot) altitude above mean sea level in the missions (default 0 m)")
     parser.add_argument("--map", metavar="PLAN.html", help="write an interactive HTML map")
@@ -128,7 +130,7 @@ def check_outputs(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rocsafe_dbn.spec import DroneFile
-    from rocsafe_dbn.survey.drones import identical_drones
+    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem, plan_routes
 
@@ -155,8 +157,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"{args.points} holds no waypoints")
     if (args.qgc or args.wpl or args.map) and grid.lonlat is None:
         raise ValueError("--qgc, --wpl and --map need WGS84 (lat/lon) points, got planar ones")
-    if not args.altitude > 0:
-        raise ValueError(f"--altitude must be positive (metres above home), got {args.altitude}")
+    if args.altitude is not None:
+        if not 0 < args.altitude < float("inf"):
+            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
+        drones = at_altitude(drones, args.altitude)
     polygon = None
     if args.polygon:
         from rocsafe_dbn.survey.polygon import CRS, read_polygon_geojson
@@ -189,11 +193,11 @@ def run(args: argparse.Namespace) -> int:
         written.append(f"{args.csv} (routes, CSV)")
     if args.qgc:
         written += [f"{path} (QGroundControl mission)" for path in route_export.write_qgc_plans(
-            args.qgc, plan, problem, grid, altitude_m=args.altitude, home_altitude_m=args.home_altitude
+            args.qgc, plan, problem, grid, home_altitude_m=args.home_altitude
         )]
     if args.wpl:
         written += [f"{path} (MAVLink waypoints)" for path in route_export.write_wpl_files(
-            args.wpl, plan, problem, grid, altitude_m=args.altitude, home_altitude_m=args.home_altitude
+            args.wpl, plan, problem, grid, home_altitude_m=args.home_altitude
         )]
     if args.map or args.png:
         from rocsafe_dbn.survey import maps

@@ -5,7 +5,10 @@ A drone flies at ``speed_m_s``, hovers ``sample_time_s`` at every waypoint it vi
 carries a battery lasting ``flight_time_s`` seconds of flying or hovering from full. It
 starts at ``initial_charge`` (a fraction of full) and recharges to full at the depot in
 ``recharge_time_s`` (the time to charge fully). A drone must be back at the depot before its
-charge falls below ``reserve`` (5 %). A table may also give the drone's own ``depot``.
+charge falls below ``reserve`` (5 %). Every sortie takes off and climbs to ``altitude_m`` at
+``climb_rate_m_s`` and descends to land at ``descent_rate_m_s``: air time, counted in the
+sortie's time and charge (:attr:`DroneSpec.takeoff_landing_s`). A table may also give the
+drone's own ``depot``.
 
 To add a key, add one line to :class:`DroneSpec` (a name, a type of
 :mod:`rocsafe_dbn.spec.types` and a default); the checks, messages and schema follow.
@@ -87,6 +90,15 @@ class DroneSpec(BaseModel):
         Charge at the start as a fraction of full, in ``[0, 1]``. Default 1.
     recharge_time_s:
         Time for one recharge to full at the depot, seconds, >= 0. Default 600 s.
+    altitude_m:
+        Flight altitude above the depot, metres, >= 0 (0: take-off and landing are not
+        modelled; no mission can be written). Default 30 m, the exported missions' default.
+    climb_rate_m_s:
+        Vertical speed of the take-off climb, m/s, > 0. Default 3 m/s (PX4's default
+        ``MPC_Z_VEL_MAX_UP``; the missions declare PX4 firmware).
+    descent_rate_m_s:
+        Vertical speed of the descent to land, m/s, > 0. Default 1 m/s (PX4's default
+        ``MPC_Z_VEL_MAX_DN``).
 
     Examples
     --------
@@ -110,6 +122,13 @@ class DroneSpec(BaseModel):
     """Charge at the start, a fraction of full."""
     recharge_time_s: Duration = 600.0
     """Time for one recharge to full at the depot, s."""
+    altitude_m: Duration = 30.0
+    """Flight altitude above the depot, m; every sortie climbs to it and descends from it (0:
+    take-off and landing not modelled)."""
+    climb_rate_m_s: Speed = 3.0
+    """Vertical speed of the take-off climb, m/s (PX4's default MPC_Z_VEL_MAX_UP)."""
+    descent_rate_m_s: Speed = 1.0
+    """Vertical speed of the descent to land, m/s (PX4's default MPC_Z_VEL_MAX_DN)."""
 
     @model_validator(mode="wrap")
     @classmethod
@@ -131,6 +150,12 @@ class DroneSpec(BaseModel):
     def has_battery_limit(self) -> bool:
         """Whether the flight time is finite."""
         return math.isfinite(self.flight_time_s)
+
+    @property
+    def takeoff_landing_s(self) -> float:
+        """Air time of one sortie's vertical legs, seconds: the climb from the depot to
+        ``altitude_m`` and the descent back, ``h / climb_rate + h / descent_rate``."""
+        return self.altitude_m / self.climb_rate_m_s + self.altitude_m / self.descent_rate_m_s
 
     def usable_s(self, charge: float, reserve: float = BATTERY_RESERVE) -> float:
         """Seconds of flying/hovering from ``charge`` before reaching the ``reserve``."""

@@ -8,6 +8,9 @@ The drone file holds one ``[[drone]]`` table per drone::
     flight_time_s = 1200.0
     initial_charge = 0.175
     recharge_time_s = 600.0
+    altitude_m = 30.0
+    climb_rate_m_s = 3.0
+    descent_rate_m_s = 1.0
 
 Every key is optional; ``flight_time_s = inf`` means no battery limit. A table may also give
 the drone's own depot (take-off, recharge and landing point), ``depot = [lat, lon]`` in
@@ -27,6 +30,7 @@ __all__ = [
     "BATTERY_RESERVE",
     "DroneFile",
     "DroneSpec",
+    "at_altitude",
     "identical_drones",
     "load_drone_config",
     "load_drone_file",
@@ -40,6 +44,12 @@ def identical_drones(count: int, spec: DroneSpec | None = None) -> tuple[DroneSp
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         raise ValueError(f"the number of drones must be a positive integer, got {count!r}")
     return (spec if spec is not None else DroneSpec(),) * count
+
+
+def at_altitude(drones: tuple[DroneSpec, ...], altitude_m: float) -> tuple[DroneSpec, ...]:
+    """``drones`` with every ``altitude_m`` set to ``altitude_m`` (``plan --altitude``: the
+    missions' altitude, at which the sorties are then timed); checked as the drone key."""
+    return tuple(DroneSpec(**{**d.to_dict(), "altitude_m": altitude_m}) for d in drones)
 
 
 def parse_drone_file(text: str, source: str = "drone config") -> DroneFile:

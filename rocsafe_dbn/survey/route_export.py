@@ -19,7 +19,8 @@ waypoint with the sample time as hold time (param 1), ``MAV_CMD_NAV_RETURN_TO_LA
 (20). Navigation items use ``frame`` 3 (``MAV_FRAME_GLOBAL_RELATIVE_ALT``, altitude above
 home); the speed change and the return use ``frame`` 2 (``MAV_FRAME_MISSION``), as
 QGroundControl writes them. The home position is the drone's depot at ``home_altitude_m``
-(metres above mean sea level).
+(metres above mean sea level). The altitude is the drone's ``altitude_m``, the one its
+sortie times were planned with (take-off climb and landing descent included).
 
 * QGroundControl plan (``fileType: "Plan"``, ``version: 1``): ``SimpleItem`` items, the
   home as ``plannedHomePosition``; ``drone{k}.plan`` for a drone with one sortie,
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -320,12 +322,32 @@ def wpl_mission(
     return "\n".join(lines) + "\n"
 
 
+def _mission_altitudes(problem: SurveyProblem, altitude_m: float | None) -> list[float]:
+    """Each drone's mission altitude: its ``altitude_m``, which ``altitude_m`` (when given)
+    must equal, since the plan's sortie times and charges hold only at that altitude."""
+    out = []
+    for k, spec in enumerate(problem.drones):
+        if altitude_m is not None and not math.isclose(float(altitude_m), spec.altitude_m, rel_tol=1e-9):
+            raise ValueError(
+                f"altitude {altitude_m!r} m differs from drone {k}'s altitude_m "
+                f"{spec.altitude_m!r} m, at which its sortie times were planned; plan with "
+                f"altitude_m={altitude_m!r} (drone key, or --altitude) or leave the altitude out"
+            )
+        if not spec.altitude_m > 0:
+            raise ValueError(
+                f"drone {k}'s altitude_m is {spec.altitude_m!r}: a mission needs a positive "
+                "altitude above home"
+            )
+        out.append(spec.altitude_m)
+    return out
+
+
 def _write_missions(
     directory: str | PathLike[str],
     plan: RoutePlan,
     problem: SurveyProblem,
     grid: WaypointGrid,
-    altitude_m: float,
+    altitude_m: float | None,
     home_altitude_m: float,
     suffix: str,
     render,
@@ -333,6 +355,7 @@ def _write_missions(
     _check(grid, problem)
     if grid.lonlat is None:
         raise ValueError("mission files need a WGS84 (lat/lon) grid, got a planar one")
+    altitudes = _mission_altitudes(problem, altitude_m)
     if not (isinstance(home_altitude_m, (int, float)) and np.isfinite(home_altitude_m)):
         raise ValueError(f"home altitude must be a finite number of metres, got {home_altitude_m!r}")
     folder = Path(directory)
@@ -343,7 +366,9 @@ def _write_missions(
         home = depot_output_coordinates(grid, problem, route.drone)
         for j, sortie in enumerate(route.sorties):
             stem = f"drone{route.drone}" if len(route.sorties) == 1 else f"drone{route.drone}_sortie{j}"
-            text = render(grid.lonlat[sortie], home, altitude_m, spec.speed_m_s, spec.sample_time_s, home_altitude_m)
+            text = render(
+                grid.lonlat[sortie], home, altitudes[route.drone], spec.speed_m_s, spec.sample_time_s, home_altitude_m
+            )
             (folder / f"{stem}{suffix}").write_text(text, encoding="utf-8")
             written.append(folder / f"{stem}{suffix}")
     return written
@@ -354,19 +379,21 @@ def write_qgc_plans(
     plan: RoutePlan,
     problem: SurveyProblem,
     grid: WaypointGrid,
-    altitude_m: float = 30.0,
+    altitude_m: float | None = None,
     home_altitude_m: float = 0.0,
 ) -> list[Path]:
     """Write one QGroundControl ``.plan`` per drone sortie into ``directory`` (created);
     each mission's home, take-off and return point is that drone's depot, at
-    ``home_altitude_m`` above mean sea level.
+    ``home_altitude_m`` above mean sea level. Missions fly at each drone's ``altitude_m``;
+    ``altitude_m``, when given, must equal it (the plan was timed at that altitude).
 
     Returns the paths written, in drone then sortie order.
 
     Raises
     ------
     ValueError
-        For a planar grid (QGroundControl needs latitude and longitude).
+        For a planar grid (QGroundControl needs latitude and longitude), or an altitude
+        other than the drones' ``altitude_m``.
     """
 
     def render(*args) -> str:
@@ -380,11 +407,12 @@ def write_wpl_files(
     plan: RoutePlan,
     problem: SurveyProblem,
     grid: WaypointGrid,
-    altitude_m: float = 30.0,
+    altitude_m: float | None = None,
     home_altitude_m: float = 0.0,
 ) -> list[Path]:
     """Write one ``QGC WPL 110`` waypoint file per drone sortie into ``directory``
-    (created), named as the ``.plan`` files with the suffix ``.waypoints``.
+    (created), named as the ``.plan`` files with the suffix ``.waypoints``; altitudes as in
+    :func:`write_qgc_plans`.
 
     Returns the paths written, in drone then sortie order.
 

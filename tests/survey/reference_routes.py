@@ -4,7 +4,8 @@ The exact least longest route time of a small instance, written from the problem
 rules and nothing of the package beyond the input types:
 
 * A sortie of drone ``k`` flies depot -> its waypoints in some order -> depot; its air
-  time is ``length / v_k + |S| s_k`` and must not exceed ``(1 - reserve) * F_k`` (full
+  time is ``c_k + length / v_k + |S| s_k`` (``c_k``: take-off climb and landing, 0 unless
+  given) and must not exceed ``(1 - reserve) * F_k`` (full
   battery down to the reserve). Its least length is the Held-Karp dynamic programme over
   subsets (``best[S][j]``: shortest path from the depot through ``S`` ending at ``j``).
 * A drone recharges to full (``R_k``) between sorties, and before its first sortie
@@ -52,13 +53,13 @@ def sortie_lengths(xy: np.ndarray, depot: np.ndarray) -> np.ndarray:
     return out
 
 
-def drone_times(xy, depot, speed, sample, flight, charge0, recharge, reserve=0.05) -> np.ndarray:
+def drone_times(xy, depot, speed, sample, flight, charge0, recharge, lift=0.0, reserve=0.05) -> np.ndarray:
     """Least time of one drone for every bitmask of waypoints (``inf`` if impossible)."""
     n = len(xy)
     full = 1 << n
     lengths = sortie_lengths(xy, depot)
     counts = np.array([bin(S).count("1") for S in range(full)])
-    air = lengths / speed + counts * sample
+    air = lift + lengths / speed + counts * sample
     usable = (1 - reserve) * flight
     usable0 = (charge0 - reserve) * flight
     ok = air <= usable + 1e-9
@@ -103,7 +104,7 @@ def _least_longest(tables: list[np.ndarray], n: int) -> float:
 
 def optimum(xy, depots, drones, reserve=0.05) -> float:
     """Exact least longest route time; ``drones`` are ``(speed, sample, flight, charge0,
-    recharge)`` tuples, ``depots`` one point per drone."""
+    recharge[, lift])`` tuples, ``depots`` one point per drone."""
     table = [drone_times(xy, np.asarray(o, float), *spec, reserve=reserve) for o, spec in zip(depots, drones)]
     return _least_longest(table, len(xy))
 
@@ -137,6 +138,7 @@ def recharge_instance(seed: int):
         depot = np.array([0.0, 0.0]) if rng.random() < 0.5 else np.array([100.0, 100.0])
         specs = tuple(
             DroneSpec(
+                altitude_m=0.0,  # horizontal flight only, as the optimum below
                 speed_m_s=float(rng.choice([4.0, 5.0, 6.0])),
                 sample_time_s=2.0,
                 flight_time_s=float(rng.uniform(150, 300)),

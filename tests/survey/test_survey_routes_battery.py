@@ -87,7 +87,7 @@ def test_the_plan_flies_the_sortie_fitting_the_initial_charge_first():
     # fits the initial charge): 8 + 10 + 60 = 78 s; B first would need a recharge before
     # it too: 10 + 60 + 10 + 8 = 88 s.
     xy = np.array([[-20.0, 0.0], [150.0, 0.0]])
-    spec = DroneSpec(speed_m_s=5.0, sample_time_s=0.0, flight_time_s=70.0, initial_charge=0.3, recharge_time_s=10.0)
+    spec = DroneSpec(altitude_m=0.0, speed_m_s=5.0, sample_time_s=0.0, flight_time_s=70.0, initial_charge=0.3, recharge_time_s=10.0)
     problem = SurveyProblem(xy, (0.0, 0.0), (spec,))
     assert optimum(xy, [(0, 0)], _tuples((spec,))) == pytest.approx(78.0)
     plan = plan_routes(problem, Method.SOLVER, time_limit_s=2.0, backend=Backend.SORTIES)
@@ -176,7 +176,7 @@ def test_two_opt_removes_a_crossing():
 def test_returned_sorties_do_not_cross_themselves(battery):
     rng = np.random.default_rng(5)
     xy = rng.uniform(0, 300, size=(60, 2))
-    spec = DroneSpec(flight_time_s=300.0, recharge_time_s=60.0) if battery else DroneSpec()
+    spec = DroneSpec(altitude_m=0.0, flight_time_s=300.0, recharge_time_s=60.0) if battery else DroneSpec(altitude_m=0.0)
     problem = SurveyProblem(xy, (0.0, 0.0), (spec,) * 2)
     plan = plan_routes(problem, Method.SOLVER, time_limit_s=3.0)
     for route in plan.routes:
@@ -193,11 +193,11 @@ def test_sortie_count_by_hand():
     # with no sampling and a 100 s battery (95 s usable). A sortie reaching rho = 100 m with
     # m waypoints flies >= 200 + (m - 1) m: (200 + m - 1) / 5 <= 95 -> m <= 276: one sortie.
     xy = np.column_stack([100.0 + np.arange(10), np.zeros(10)])
-    spec = DroneSpec(speed_m_s=5.0, sample_time_s=0.0, flight_time_s=100.0)
+    spec = DroneSpec(altitude_m=0.0, speed_m_s=5.0, sample_time_s=0.0, flight_time_s=100.0)
     assert min_sorties(SurveyProblem(xy, (0, 0), (spec,)), 1.0)[0] == 1
     # With 20 s sampling: 40 + 20 m + (m - 1) / 5 <= 95 -> m <= 2.7, so 2 per sortie and
     # ceil(10 / 2) = 5 sorties (at rho = 100 m; farther layers need fewer).
-    spec = DroneSpec(speed_m_s=5.0, sample_time_s=20.0, flight_time_s=100.0, recharge_time_s=50.0)
+    spec = DroneSpec(altitude_m=0.0, speed_m_s=5.0, sample_time_s=20.0, flight_time_s=100.0, recharge_time_s=50.0)
     problem = SurveyProblem(xy, (0, 0), (spec,))
     assert min_sorties(problem, 1.0)[0] == 5
     # Five sorties, four recharges (200 s), 10 x 20 s of sampling. Flown length: MST +

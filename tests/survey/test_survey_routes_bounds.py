@@ -22,7 +22,7 @@ def test_2x3_lattice_one_drone_depot_on_corner():
     # least five unit legs, so T >= 5 (spacing bound: m <= (T - c) / r with r = 1, c = -1).
     # The MST of the six distinct points is 5 as well. The farthest waypoint (2, 1) is
     # sqrt(5) away: 2 sqrt(5) = 4.47. The bound is 5 (the best tour is 6: it must come back).
-    drone = DroneSpec(speed_m_s=1.0, sample_time_s=0.0)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=1.0, sample_time_s=0.0)
     b = lower_bound(SurveyProblem(_lattice(2, 3), (0.0, 0.0), (drone,)))
     assert b.min_spacing_m == 1.0 and b.mst_m == pytest.approx(5.0)
     assert b.farthest_s == pytest.approx(2 * math.sqrt(5))
@@ -37,7 +37,7 @@ def test_2x2_lattice_two_drones_depot_off_grid():
     # waypoints over two drones need floor((T - 1) / 1.5) >= 2 each: T >= 4.
     # Spanning tree: MST = 1 + 3 = 4 m; (4 / 1 + 4 * 0.5) / 2 = 3 s.
     # Farthest: (1, 1) at sqrt(5): 2 sqrt(5) + 0.5 = 4.972 s, the bound.
-    drone = DroneSpec(speed_m_s=1.0, sample_time_s=0.5)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=1.0, sample_time_s=0.5)
     b = lower_bound(SurveyProblem(_lattice(2, 2), (-1.0, 0.0), (drone, drone)))
     assert b.mst_m == pytest.approx(4.0)
     assert b.spanning_tree_s == pytest.approx(3.0, rel=1e-6)
@@ -50,7 +50,7 @@ def test_battery_adds_recharge_time_to_the_bound():
     # One drone, speed 1, no sampling, battery 100 s (95 s usable), recharge 50 s; points
     # at +-40 m: 160 m of flight > 95 s of charge, so at least one recharge:
     # A(T) = max_r min(T - 50 r, 95 + 95 r) >= 160 needs r = 1 and T >= 210.
-    drone = DroneSpec(speed_m_s=1.0, sample_time_s=0.0, flight_time_s=100.0, recharge_time_s=50.0)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=1.0, sample_time_s=0.0, flight_time_s=100.0, recharge_time_s=50.0)
     b = lower_bound(SurveyProblem(np.array([[40.0, 0.0], [-40.0, 0.0]]), (0.0, 0.0), (drone,)))
     assert b.mst_m == pytest.approx(80.0)
     # The spanning tree bound only knows 80 m (it cannot see that both ends need a
@@ -63,7 +63,7 @@ def test_battery_adds_recharge_time_to_the_bound():
 def test_heterogeneous_speeds_use_the_lp():
     # Two drones, no sampling, speeds 1 and 3: total length >= MST = 4 (points at 1..4 on
     # a line from the depot); l1 / 1 <= T, l2 / 3 <= T, l1 + l2 >= 4  ->  T >= 1.
-    slow, fast = DroneSpec(speed_m_s=1.0, sample_time_s=0.0), DroneSpec(speed_m_s=3.0, sample_time_s=0.0)
+    slow, fast = DroneSpec(altitude_m=0.0, speed_m_s=1.0, sample_time_s=0.0), DroneSpec(altitude_m=0.0, speed_m_s=3.0, sample_time_s=0.0)
     xy = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
     b = lower_bound(SurveyProblem(xy, (0.0, 0.0), (slow, fast)))
     assert b.spanning_tree_s == pytest.approx(1.0, rel=1e-6)
@@ -89,6 +89,6 @@ def test_mst_merges_duplicates():
 
 
 def test_unreachable_waypoint_is_reported():
-    drone = DroneSpec(speed_m_s=1.0, flight_time_s=10.0)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=1.0, flight_time_s=10.0)
     with pytest.raises(ValueError, match="waypoint 0 is 100.0 m"):
         lower_bound(SurveyProblem(np.array([[100.0, 0.0]]), (0.0, 0.0), (drone,)))

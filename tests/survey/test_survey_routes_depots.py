@@ -23,7 +23,7 @@ ENDS = [(0.0, 0.0), (7.0, 0.0)]
 
 
 def _line_problem(spec=None):
-    spec = spec if spec is not None else DroneSpec()
+    spec = spec if spec is not None else DroneSpec(altitude_m=0.0)
     return SurveyProblem(LINE, (0.0, 0.0), (spec, spec), depots=ENDS)
 
 
@@ -33,16 +33,16 @@ def _exactly_once(problem, plan):
 
 
 def test_depots_default_to_the_shared_depot_and_are_validated():
-    p = SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(),) * 3)
+    p = SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(altitude_m=0.0),) * 3)
     assert p.depots.shape == (3, 2) and (p.depots == 0).all() and p.shared_depot
-    q = SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(),) * 2, depots=[None, (7.0, 0.0)])
+    q = SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(altitude_m=0.0),) * 2, depots=[None, (7.0, 0.0)])
     assert q.depots.tolist() == [[0.0, 0.0], [7.0, 0.0]] and not q.shared_depot
     # Drone 1's depot is 1 m from waypoint 5 (x = 6) and 6 m from waypoint 0 (x = 1).
     assert q.home_distance[1, 5] == 1.0 and q.home_distance[1, 0] == 6.0
     with pytest.raises(ValueError, match="one entry per drone"):
-        SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(),) * 2, depots=[(0.0, 0.0)])
+        SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(altitude_m=0.0),) * 2, depots=[(0.0, 0.0)])
     with pytest.raises(ValueError, match="depot of drone 1"):
-        SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(),) * 2, depots=[(0.0, 0.0), (np.nan, 0.0)])
+        SurveyProblem(LINE, (0.0, 0.0), (DroneSpec(altitude_m=0.0),) * 2, depots=[(0.0, 0.0), (np.nan, 0.0)])
 
 
 def test_round_robin_from_opposite_ends_takes_halves():
@@ -126,7 +126,7 @@ def test_rooted_forest_delaunay_path_matches_dense():
 def test_battery_drones_recharge_at_their_own_depot():
     # 10 s of flight from full, 5 % reserve: 9.5 s usable; one waypoint costs at least
     # 2 s sampling + legs, so each drone needs several sorties from its own end.
-    spec = DroneSpec(flight_time_s=10.0, recharge_time_s=5.0)
+    spec = DroneSpec(altitude_m=0.0, flight_time_s=10.0, recharge_time_s=5.0)
     problem = _line_problem(spec)
     for method, backend in [(Method.NEAREST, Backend.AUTO), (Method.SOLVER, Backend.ORTOOLS)]:
         plan = plan_routes(problem, method, time_limit_s=1.0, backend=backend)
@@ -149,7 +149,7 @@ def corners():
     polygon = SurveyPolygon.from_lonlat(RING)
     grid = waypoint_grid(polygon, 23.0, 25.0)
     homes = [polygon.projection.to_local(lon, lat) for lon, lat in (RING[0], RING[2])]
-    problem = SurveyProblem(grid.xy, grid.xy[0], (DroneSpec(), DroneSpec()), depots=homes)
+    problem = SurveyProblem(grid.xy, grid.xy[0], (DroneSpec(), DroneSpec()), depots=homes)  # missions at the default 30 m
     plan = plan_routes(problem, Method.NEAREST)
     return grid, problem, plan
 
@@ -220,8 +220,8 @@ def test_tour_split_keeps_the_low_battery_drone_off_a_recharge():
     # only (0.2 s out, 2 s sampling, 0.2 s back = 2.4 s); a recharge costs 600 s.
     # Drone 1: no limit. Best cut of the tour x = 1..6: drone 0 takes x = 1 (2.4 s),
     # drone 1 flies 0 -> 2 -> ... -> 6 -> 0: 12 m at 5 m/s + 5 x 2 s = 12.4 s.
-    low = DroneSpec(flight_time_s=100.0, initial_charge=0.08, recharge_time_s=600.0)
-    problem = SurveyProblem(LINE, (0.0, 0.0), (low, DroneSpec()))
+    low = DroneSpec(altitude_m=0.0, flight_time_s=100.0, initial_charge=0.08, recharge_time_s=600.0)
+    problem = SurveyProblem(LINE, (0.0, 0.0), (low, DroneSpec(altitude_m=0.0)))
     sorties = tour_split_sorties(problem, upper_s=1000.0)
     assert sorties == [[[0]], [[1, 2, 3, 4, 5]]]
     plan = make_plan(problem, sorties, M.SOLVER, "nearest", 0.0, 0.0)
@@ -232,8 +232,8 @@ def test_tour_split_keeps_the_low_battery_drone_off_a_recharge():
 def test_auto_with_batteries_keeps_routes_within_the_initial_charge():
     from rocsafe_dbn.survey.routing.pyvrp_backend import cap_search
 
-    low = DroneSpec(flight_time_s=100.0, initial_charge=0.08, recharge_time_s=600.0)
-    problem = SurveyProblem(LINE, (0.0, 0.0), (low, DroneSpec()))
+    low = DroneSpec(altitude_m=0.0, flight_time_s=100.0, initial_charge=0.08, recharge_time_s=600.0)
+    problem = SurveyProblem(LINE, (0.0, 0.0), (low, DroneSpec(altitude_m=0.0)))
     # From a start with drone 1 doing everything (14.4 s), the limited search may give
     # drone 0 only what fits 3 s: x = 1 (2.4 s); the optimum of the test above, 12.4 s.
     routes = cap_search(problem, [[], [0, 1, 2, 3, 4, 5]], 0.0, 2.0, air_limit_s=[3.0, np.inf])

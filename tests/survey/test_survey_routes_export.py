@@ -28,8 +28,9 @@ RING = [(-9.0671, 53.2782), (-9.0656, 53.2782), (-9.0656, 53.27874), (-9.0671, 5
 def wgs84():
     polygon = SurveyPolygon.from_lonlat(RING)
     grid = waypoint_grid(polygon, 23.0, 25.0)
-    battery = DroneSpec(flight_time_s=60.0, recharge_time_s=60.0)  # needs several sorties
-    problem = SurveyProblem(grid.xy, grid.xy[0], (battery, DroneSpec()))
+    # Planned at the 25 m the missions below are written at.
+    battery = DroneSpec(flight_time_s=60.0, recharge_time_s=60.0, altitude_m=25.0)  # needs several sorties
+    problem = SurveyProblem(grid.xy, grid.xy[0], (battery, DroneSpec(altitude_m=25.0)))
     plan = plan_routes(problem, Method.NEAREST)
     return polygon, grid, problem, plan
 

@@ -80,7 +80,7 @@ def test_battery_round_robin_recharges_and_respects_reserve():
     # Waypoints 40 m east (#0) and 40 m west (#1), tied: #0 first (40 s used). Then #1
     # needs 80 s to reach plus 40 s home = 120 s > 55 s left: home, recharge, then #1.
     xy = np.array([[40.0, 0.0], [-40.0, 0.0]])
-    drone = DroneSpec(speed_m_s=1.0, sample_time_s=0.0, flight_time_s=100.0, recharge_time_s=50.0)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=1.0, sample_time_s=0.0, flight_time_s=100.0, recharge_time_s=50.0)
     problem = SurveyProblem(xy, (0.0, 0.0), (drone,))
     assert round_robin_sorties(problem) == [[[0], [1]]]
     assert split_into_sorties(problem, 0, [0, 1]) == [[0], [1]]
@@ -92,13 +92,13 @@ def test_battery_round_robin_recharges_and_respects_reserve():
 
 def test_low_initial_charge_recharges_first():
     # 17.5% of 100 s leaves 12.5 s usable: the 2 x 10 m round trip (20 s) needs a recharge.
-    drone = DroneSpec(speed_m_s=1.0, sample_time_s=0.0, flight_time_s=100.0, initial_charge=0.175)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=1.0, sample_time_s=0.0, flight_time_s=100.0, initial_charge=0.175)
     problem = SurveyProblem(np.array([[10.0, 0.0]]), (0.0, 0.0), (drone,))
     assert round_robin_sorties(problem) == [[[0]]]
 
 
 def test_out_of_range_waypoint_is_refused():
-    drone = DroneSpec(speed_m_s=1.0, flight_time_s=100.0)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=1.0, flight_time_s=100.0)
     problem = SurveyProblem(np.array([[10.0, 0.0], [60.0, 0.0]]), (0.0, 0.0), (drone,))
     with pytest.raises(ValueError, match="waypoint 1 is 60.0 m"):
         round_robin_sorties(problem)
@@ -108,7 +108,7 @@ def test_earliest_first_gives_work_to_the_free_drone():
     # Drone 0 is slow (0.1 m/s): after its first waypoint its clock is far ahead, so in
     # earliest-first mode the fast drone takes every other waypoint.
     xy = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
-    slow, fast = DroneSpec(speed_m_s=0.1, sample_time_s=0.0), DroneSpec(speed_m_s=10.0, sample_time_s=0.0)
+    slow, fast = DroneSpec(altitude_m=0.0, speed_m_s=0.1, sample_time_s=0.0), DroneSpec(altitude_m=0.0, speed_m_s=10.0, sample_time_s=0.0)
     problem = SurveyProblem(xy, (0.0, 0.0), (slow, fast))
     assert round_robin_sorties(problem, earliest_first=True) == [[[0]], [[1, 2, 3]]]
     assert round_robin_sorties(problem) == [[[0, 2]], [[1, 3]]]

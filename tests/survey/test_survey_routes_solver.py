@@ -52,7 +52,7 @@ def _check(problem, plan):
 
 @pytest.mark.parametrize("k", [1, 2, 3])
 def test_pyvrp_not_worse_than_nearest_on_a_lattice(k):
-    problem = SurveyProblem(_lattice(6, 7), (0.0, 0.0), (DroneSpec(),) * k)
+    problem = SurveyProblem(_lattice(6, 7), (0.0, 0.0), (DroneSpec(altitude_m=0.0),) * k)
     nn = plan_routes(problem, Method.NEAREST)
     solved = plan_routes(problem, Method.SOLVER, time_limit_s=2.0, backend=Backend.PYVRP)
     _check(problem, nn)
@@ -64,9 +64,9 @@ def test_ortools_with_batteries_and_recharges():
     # Three drones as in the source's battery case (1200 s, 1200 s, 2400 s; 17.5 %, 33.3 %, 100 %;
     # 600 s recharge) on a 6 x 8 lattice from a corner depot.
     drones = (
-        DroneSpec(flight_time_s=1200.0, initial_charge=0.175, recharge_time_s=600.0),
-        DroneSpec(flight_time_s=1200.0, initial_charge=0.333, recharge_time_s=600.0),
-        DroneSpec(flight_time_s=2400.0, initial_charge=1.0, recharge_time_s=600.0),
+        DroneSpec(altitude_m=0.0, flight_time_s=1200.0, initial_charge=0.175, recharge_time_s=600.0),
+        DroneSpec(altitude_m=0.0, flight_time_s=1200.0, initial_charge=0.333, recharge_time_s=600.0),
+        DroneSpec(altitude_m=0.0, flight_time_s=2400.0, initial_charge=1.0, recharge_time_s=600.0),
     )
     problem = SurveyProblem(_lattice(6, 8), (0.0, 0.0), drones)
     nn = plan_routes(problem, Method.NEAREST)
@@ -79,7 +79,7 @@ def test_ortools_with_batteries_and_recharges():
 def test_ortools_forced_recharges_are_feasible():
     # 30 waypoints 25 m apart: two drones need >= 30 * (23 / 5 + 2) = 198 s of air time
     # between them, and 95 s usable per charge covers at most 2 x 95 s: more sorties.
-    drone = DroneSpec(speed_m_s=5.0, sample_time_s=2.0, flight_time_s=100.0, recharge_time_s=100.0)
+    drone = DroneSpec(altitude_m=0.0, speed_m_s=5.0, sample_time_s=2.0, flight_time_s=100.0, recharge_time_s=100.0)
     problem = SurveyProblem(_lattice(5, 6), (-10.0, -10.0), (drone, drone))
     plan = plan_routes(problem, Method.SOLVER, time_limit_s=3.0, backend=Backend.ORTOOLS)
     _check(problem, plan)
@@ -87,7 +87,7 @@ def test_ortools_forced_recharges_are_feasible():
 
 
 def test_heterogeneous_drones_pyvrp():
-    drones = (DroneSpec(speed_m_s=3.0, sample_time_s=1.0), DroneSpec(speed_m_s=8.0, sample_time_s=3.0))
+    drones = (DroneSpec(altitude_m=0.0, speed_m_s=3.0, sample_time_s=1.0), DroneSpec(altitude_m=0.0, speed_m_s=8.0, sample_time_s=3.0))
     xy = np.random.default_rng(2).uniform(0, 300, size=(40, 2))
     problem = SurveyProblem(xy, (150.0, 0.0), drones)
     plan = plan_routes(problem, Method.SOLVER, time_limit_s=2.0)
@@ -96,22 +96,22 @@ def test_heterogeneous_drones_pyvrp():
 
 
 def test_plan_dict_has_the_cli_keys():
-    problem = SurveyProblem(_lattice(2, 3), (0.0, 0.0), (DroneSpec(),) * 2)
+    problem = SurveyProblem(_lattice(2, 3), (0.0, 0.0), (DroneSpec(altitude_m=0.0),) * 2)
     d = plan_routes(problem, Method.NEAREST).to_dict()
     assert {"routes", "longest_time_s", "lower_bound_time_s"} <= set(d)
     assert {"drone", "waypoints", "length_m", "time_s", "sorties"} <= set(d["routes"][0])
 
 
 def test_bad_arguments():
-    problem = SurveyProblem(_lattice(2, 2), (0.0, 0.0), (DroneSpec(flight_time_s=1000.0),))
+    problem = SurveyProblem(_lattice(2, 2), (0.0, 0.0), (DroneSpec(altitude_m=0.0, flight_time_s=1000.0),))
     with pytest.raises(ValueError, match="time_limit_s"):
         plan_routes(problem, time_limit_s=0)
     with pytest.raises(ValueError, match="PyVRP"):
         plan_routes(problem, backend=Backend.PYVRP)
     with pytest.raises(ValueError, match="shape"):
-        SurveyProblem(np.zeros((3, 3)), (0.0, 0.0), (DroneSpec(),))
+        SurveyProblem(np.zeros((3, 3)), (0.0, 0.0), (DroneSpec(altitude_m=0.0),))
     with pytest.raises(ValueError, match="depot"):
-        SurveyProblem(np.zeros((3, 2)), (0.0,), (DroneSpec(),))
+        SurveyProblem(np.zeros((3, 2)), (0.0,), (DroneSpec(altitude_m=0.0),))
 
 
 def test_pyvrp_cap_search_finds_the_brute_force_min_max():
@@ -126,8 +126,8 @@ def test_pyvrp_cap_search_finds_the_brute_force_min_max():
     xy = np.random.default_rng(5).uniform(0, 200, size=(7, 2))
     depot = np.array([100.0, -20.0])
     drones = (
-        DroneSpec(speed_m_s=3.0, sample_time_s=1.0),
-        DroneSpec(speed_m_s=8.0, sample_time_s=6.0),
+        DroneSpec(altitude_m=0.0, speed_m_s=3.0, sample_time_s=1.0),
+        DroneSpec(altitude_m=0.0, speed_m_s=8.0, sample_time_s=6.0),
     )
     problem = SurveyProblem(xy, depot, drones)
 

@@ -2,8 +2,8 @@
 
 Notation: waypoints ``w_1..w_n``, drone ``k`` with depot ``o_k`` (all ``o_k`` equal for a
 shared depot; ``O`` = the set of distinct depots), speed ``v_k``, sample time ``s_k``,
-recharge time ``R_k``, usable air time ``u0_k`` from its initial charge and ``u_k`` from
-full (down to the reserve). A plan with longest route time ``T`` gives every drone at
+recharge time ``R_k``, take-off and landing time ``c_k`` per sortie, usable air time
+``u0_k`` from its initial charge and ``u_k`` from full (down to the reserve). A plan with longest route time ``T`` gives every drone at
 most ``T`` seconds.
 
 *Air time available.* With ``r`` recharges drone ``k`` spends ``r R_k`` seconds charging
@@ -13,7 +13,7 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
 1. *Farthest waypoint* (the least round trip). If drone ``k`` visits ``w_i``, the sortie
    holding ``w_i`` is a closed walk ``o_k -> ... -> w_i -> ... -> o_k``, at least
    ``2 d(o_k, w_i)`` long (triangle inequality on each half), so it needs
-   ``t_k(i) = 2 d(o_k, w_i) / v_k + s_k`` seconds of air time in one sortie, plus ``R_k``
+   ``t_k(i) = c_k + 2 d(o_k, w_i) / v_k + s_k`` seconds of air time in one sortie, plus ``R_k``
    if that exceeds ``u0_k`` (it must recharge first); ``t_k(i) = inf`` if it exceeds
    ``u_k`` (out of range). Some drone visits ``w_i`` and its route takes at least
    ``t_k(i)``, so ``T >= min_k t_k(i)`` for every ``i``: ``T >= max_i min_k t_k(i)``. With
@@ -30,7 +30,9 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
    ``{O*, w_1..w_n}`` no longer than the forest, so the total flown length
    ``sum_k l_k >= MST*``, the MST of the merged graph (:func:`rooted_mst_length`); for a
    shared depot ``MST*`` is the MST of ``{o, w_1..w_n}``. With
-   ``m_k`` waypoints for drone ``k``, ``l_k / v_k + m_k s_k <= A_k(T)``, ``sum m_k = n``.
+   ``m_k`` waypoints for drone ``k``, ``l_k / v_k + m_k s_k + c_k [m_k > 0] <= A_k(T)``,
+   ``sum m_k = n``; since ``m_k <= n``, ``[m_k > 0] >= m_k / n`` keeps it linear:
+   ``l_k / v_k + m_k (s_k + c_k / n) <= A_k(T)``.
    ``T`` is feasible only if this linear programme in ``(l_k, m_k) >= 0`` is; ``T >=`` the
    least such ``T`` (bisection; feasibility is monotone in ``T`` since ``A_k`` is
    non-decreasing). For identical drones without battery limits this is
@@ -44,8 +46,8 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
    changes together are ``>= delta`` (triangle inequality through ``o_k``) and the first
    and last are ``>= d0_k``, so
    ``l_k >= (m_k - 1) delta + 2 d0_k`` and its air time is ``>= m_k r_k + c_k`` with
-   ``r_k = delta / v_k + s_k``, ``c_k = (2 d0_k - delta) / v_k``. Hence
-   ``m_k <= floor((A_k(T) - c_k) / r_k)`` (or 0), and ``T`` is feasible only if these
+   ``r_k = delta / v_k + s_k``, ``e_k = c_k + (2 d0_k - delta) / v_k`` (one sortie's
+   take-off and landing at least). Hence ``m_k <= floor((A_k(T) - e_k) / r_k)`` (or 0), and ``T`` is feasible only if these
    capacities sum to at least ``n``.
 
 4. *Sorties forced by the batteries* (the recharges they imply). Let ``r_i`` be the
@@ -54,9 +56,9 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
    a. *How many sorties.* A sortie that visits ``m`` waypoints at least ``rho`` from
       every depot flies out to the first of them (``>= rho``), between them
       (``m - 1`` legs ``>= delta``) and back from the last (``>= rho``), and samples
-      each, so its air time is ``>= (2 rho + (m - 1) delta) / v_k + m s_k``, which must
-      be ``<= u_k``: ``m <= c(rho) = max_k floor((u_k - (2 rho - delta) / v_k) /
-      (delta / v_k + s_k))``. The ``|F(rho)|`` waypoints with ``r_i >= rho`` need at
+      each, and takes off and lands, so its air time is
+      ``>= c_k + (2 rho + (m - 1) delta) / v_k + m s_k``, which must be ``<= u_k``:
+      ``m <= c(rho) = max_k floor((u_k - c_k - (2 rho - delta) / v_k) / (delta / v_k + s_k))``. The ``|F(rho)|`` waypoints with ``r_i >= rho`` need at
       least ``ceil(|F(rho)| / c(rho))`` sorties, so every plan has
       ``Q >= Q* = max_rho ceil(|F(rho)| / c(rho))`` sorties (``rho`` over the ``r_i``).
    b. *How far they fly.* Drop the last leg (last waypoint -> depot) of every sortie:
@@ -73,8 +75,8 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
       ``q - 1`` times (``q`` if its first sortie does not fit the initial charge), so its
       air time is at most ``B_k(T, q) = max(min(T - (q - 1) R_k, u0_k + (q - 1) u_k),
       min(T - q R_k, q u_k))`` (``0`` for ``q = 0``).
-   Since ``l_k / v_k + m_k s_k <= B_k(T, q_k)`` and ``v_k <= v_max``, ``s_k >= s_min``,
-   summing gives ``L(Q) / v_max + n s_min <= sum_k B_k(T, q_k)`` with
+   Since ``l_k / v_k + m_k s_k + q_k c_k <= B_k(T, q_k)`` and ``v_k <= v_max``,
+   ``s_k >= s_min``, summing gives ``L(Q) / v_max + n s_min <= sum_k (B_k(T, q_k) - q_k c_k)`` with
    ``Q = sum_k q_k >= Q*``. ``T`` is feasible only if some such ``(q_k)`` exists (a
    dynamic programme over the drones on ``Q``); ``T >=`` the least feasible ``T``
    (bisection; ``B_k`` is non-decreasing in ``T``). Without battery limits ``Q* = 1``
@@ -236,7 +238,8 @@ def _farthest_bound(problem: SurveyProblem) -> float:
     u0 = np.array([d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones])[:, None]
     u = np.array([d.usable_s(1.0, problem.reserve) for d in problem.drones])[:, None]
     R = np.array([d.recharge_time_s for d in problem.drones])[:, None]
-    need = 2 * problem.home_distance / v + s
+    c = np.array([d.takeoff_landing_s for d in problem.drones])[:, None]
+    need = c + 2 * problem.home_distance / v + s
     t = np.where(need > u0 + 1e-9, need + R, need)
     t = np.where(need > u + 1e-9, np.inf, t)
     best = t.min(axis=0)
@@ -248,8 +251,8 @@ def _farthest_bound(problem: SurveyProblem) -> float:
             f"waypoint {i} is {problem.home_distance[:, i].min():.1f} m from the nearest depot: no drone "
             f"can fly there and back and sample it on a full battery (down to the "
             f"{problem.reserve:.0%} reserve): drone {k} needs {flight:.1f} s of flight + "
-            f"{s[k, 0]:g} s of sampling but has {u[k, 0]:.1f} s usable; raise flight_time_s or "
-            f"lower sample_time_s"
+            f"{s[k, 0]:g} s of sampling + {c[k, 0]:g} s of take-off and landing but has {u[k, 0]:.1f} s usable; raise flight_time_s or "
+            f"lower sample_time_s or altitude_m"
         )
     return float(best.max())
 
@@ -273,7 +276,8 @@ def _bisect(feasible, hi: float) -> float:
 def _spanning_tree_bound(problem: SurveyProblem, mst: float, hi: float) -> float:
     K, n = problem.k, problem.n
     v = np.array([d.speed_m_s for d in problem.drones])
-    s = np.array([d.sample_time_s for d in problem.drones])
+    # A drone with m_k > 0 waypoints flies at least one sortie: c_k [m_k > 0] >= c_k m_k / n.
+    s = np.array([d.sample_time_s + d.takeoff_landing_s / n for d in problem.drones])
     # Variables (l_1..l_K, m_1..m_K); constraints l_k/v_k + m_k s_k <= A_k, -sum l <= -mst,
     # -sum m <= -n.
     A = np.zeros((K + 2, 2 * K))
@@ -294,9 +298,10 @@ def _spacing_bound(problem: SurveyProblem, delta: float, hi: float) -> float:
     d0 = problem.home_distance.min(axis=1)
     v = np.array([d.speed_m_s for d in problem.drones])
     s = np.array([d.sample_time_s for d in problem.drones])
+    lift = np.array([d.takeoff_landing_s for d in problem.drones])
     r = delta / v + s
-    c = (2 * d0 - delta) / v
-    first = 2 * d0 / v + s  # air time of a drone's first waypoint: m_k >= 1 needs this
+    c = lift + (2 * d0 - delta) / v
+    first = lift + 2 * d0 / v + s  # air time of a drone's first waypoint: m_k >= 1 needs this
 
     def feasible(T: float) -> bool:
         a = _air_available(problem, T)
@@ -321,7 +326,7 @@ def _capacity(problem: SurveyProblem, rho: float, delta: float) -> float:
         if not math.isfinite(u):
             return math.inf
         per = delta / d.speed_m_s + d.sample_time_s
-        room = u - (2 * rho - delta) / d.speed_m_s
+        room = u - d.takeoff_landing_s - (2 * rho - delta) / d.speed_m_s
         if room < per - 1e-9:
             continue  # cannot even reach and sample one waypoint this far out
         cap = max(cap, math.inf if per <= 0 else math.floor(room / per + 1e-9))
@@ -374,7 +379,10 @@ def _sortie_bound(problem: SurveyProblem, mst: float, q_min: int, reach_m: float
         for d in problem.drones:
             R = d.recharge_time_s
             q_max = n if R <= 0 else min(n, int(T // R) + 1)
-            budgets = np.array([_sortie_budget(d, problem, T, q) for q in range(q_max + 1)])
+            # Every sortie takes off and lands: q of them spend q c_k of the budget.
+            budgets = np.array(
+                [_sortie_budget(d, problem, T, q) - q * d.takeoff_landing_s for q in range(q_max + 1)]
+            )
             new = np.full(n + 1, -math.inf)
             for q, b in enumerate(budgets.tolist()):
                 if b == -math.inf:

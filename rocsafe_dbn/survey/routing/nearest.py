@@ -238,8 +238,10 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
         if earliest_first:
             turn = min((k for k in range(K) if not out_of_range[k]), key=lambda k: (clock[k], k))
         spec = problem.drones[turn]
+        c = spec.takeoff_landing_s  # paid when a sortie starts: its climb and its landing
         w, d = index.nearest(here[turn])
-        need = _air_s(spec, d + home_dist[turn, w], 1)
+        start_c = c if at_depot[turn] else 0.0
+        need = start_c + _air_s(spec, d + home_dist[turn, w], 1)
         if need > left[turn] and not at_depot[turn]:
             # Fly home and recharge; then take the nearest waypoint from the depot.
             sorties[turn].append([])
@@ -248,7 +250,8 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
             here[turn], at_depot[turn] = homes[turn], True
             left[turn] = spec.usable_s(1.0, problem.reserve)
             w, d = index.nearest(homes[turn])
-            need = _air_s(spec, 2 * d, 1)
+            start_c = c
+            need = c + _air_s(spec, 2 * d, 1)
         if need > left[turn] and at_depot[turn]:
             full = spec.usable_s(1.0, problem.reserve)
             if need <= full:
@@ -268,10 +271,10 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
                 continue
         idle = 0
         out_of_range = [False] * K
-        clock[turn] += _air_s(spec, d, 1)
+        clock[turn] += start_c + _air_s(spec, d, 1)
         index.remove(w)
         sorties[turn][-1].append(w)
-        left[turn] -= _air_s(spec, d, 1)
+        left[turn] -= start_c + _air_s(spec, d, 1)
         here[turn], at_depot[turn] = xy[w], False
         turn = (turn + 1) % K
     return [[s for s in drone if s] for drone in sorties]
@@ -294,21 +297,23 @@ def split_into_sorties(problem: SurveyProblem, drone: int, order: Sequence[int])
     xy, dist0 = problem.xy, problem.home_distance[drone]
     full = spec.usable_s(1.0, problem.reserve)
     left = spec.usable_s(spec.initial_charge, problem.reserve)
+    c = spec.takeoff_landing_s  # paid when a sortie starts
     sorties: list[list[int]] = [[]]
     prev = None
     for w in (int(i) for i in order):
         leg = dist0[w] if prev is None else float(np.linalg.norm(xy[w] - xy[prev]))
-        if _air_s(spec, leg + dist0[w], 1) > left:
-            if _air_s(spec, 2 * dist0[w], 1) > full:
+        start_c = c if prev is None else 0.0
+        if start_c + _air_s(spec, leg + dist0[w], 1) > left:
+            if c + _air_s(spec, 2 * dist0[w], 1) > full:
                 raise ValueError(
                     f"waypoint {w} is {dist0[w]:.1f} m from its depot: drone {drone} cannot "
                     "reach it and return within its battery"
                 )
             if sorties[-1]:
                 sorties.append([])
-            left, leg = full, dist0[w]
+            left, leg, start_c = full, dist0[w], c
         sorties[-1].append(w)
-        left -= _air_s(spec, leg, 1)
+        left -= start_c + _air_s(spec, leg, 1)
         prev = w
     return [s for s in sorties if s]
 
@@ -352,26 +357,27 @@ def tour_split_sorties(problem: SurveyProblem, upper_s: float, lower_s: float = 
     def stretch(k: int, order: list[int], legs: list[float], i: int, T: float) -> tuple[int, list[list[int]]]:
         """Longest stretch ``order[i:j]`` drone ``k`` flies within ``T``: (j, sorties)."""
         spec, home = specs[k], homes[k]
-        v, s, R = spec.speed_m_s, spec.sample_time_s, spec.recharge_time_s
+        v, s, R, c = spec.speed_m_s, spec.sample_time_s, spec.recharge_time_s, spec.takeoff_landing_s
         left, t, prev = start_left[k], 0.0, -1
         sorties: list[list[int]] = []
         j = i
         while j < len(order):
             w = order[j]
+            # A sortie's climb and landing (c) are paid when it starts.
             if prev < 0:
-                leg = home[w]
-                if (2 * home[w]) / v + s > left:  # first sortie needs a recharge first
-                    if 2 * home[w] / v + s > full[k]:
+                leg, start_c = home[w], c
+                if c + (2 * home[w]) / v + s > left:  # first sortie needs a recharge first
+                    if c + 2 * home[w] / v + s > full[k]:
                         break
                     t, left = t + R, full[k]
             else:
-                leg = legs[j - 1]
-            new_t, new_left = t + leg / v + s, left - leg / v - s
+                leg, start_c = legs[j - 1], 0.0
+            new_t, new_left = t + start_c + leg / v + s, left - start_c - leg / v - s
             if new_left < home[w] / v - 1e-12:  # cannot get home from w: recharge first
-                if prev < 0 or 2 * home[w] / v + s > full[k]:
+                if prev < 0 or c + 2 * home[w] / v + s > full[k]:
                     break
                 t = t + home[prev] / v + R
-                new_t, new_left = t + home[w] / v + s, full[k] - home[w] / v - s
+                new_t, new_left = t + c + home[w] / v + s, full[k] - c - home[w] / v - s
                 if new_t + home[w] / v > T:
                     break
                 sorties.append([])

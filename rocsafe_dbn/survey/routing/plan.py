@@ -8,8 +8,10 @@ drones share ``SurveyProblem.depot``, and ``SurveyProblem.depots`` gives each it
 A drone's route is a sequence of *sorties*; each sortie leaves the drone's depot, visits
 its waypoints in order and returns there. Between consecutive sorties the drone recharges to full
 (``recharge_time_s``); before the first sortie it recharges only if its initial charge
-cannot cover that sortie. Route time = flight at speed + ``sample_time_s`` at every
-waypoint + recharge time. Charge is spent by flying and hovering alike
+cannot cover that sortie. A sortie's air time is its take-off climb to ``altitude_m`` and
+its descent and landing (:attr:`~rocsafe_dbn.survey.drones.DroneSpec.takeoff_landing_s`)
++ horizontal flight at speed + ``sample_time_s`` at every waypoint; route time = the
+sorties' air time + recharge time. Charge is spent by climbing, flying and hovering alike
 (``flight_time_s`` seconds from full) and may never fall below the reserve (5 %) away
 from the depot.
 """
@@ -151,13 +153,16 @@ class DroneRoute:
     length_m:
         Flown distance, depot legs included, metres.
     air_time_s:
-        Flying plus sampling time, seconds.
+        Take-off, flying, sampling and landing time, seconds.
     time_s:
         ``air_time_s`` plus recharge time.
     min_charge:
         Lowest charge fraction on the route (on landing), 1.0 without a battery limit.
     battery_ok:
         Whether the charge never falls below the reserve away from the depot.
+    sortie_air_s:
+        Air time of every sortie, seconds: take-off and climb, horizontal flight,
+        sampling, descent and landing (what each exported mission takes to fly).
     """
 
     drone: int
@@ -168,6 +173,7 @@ class DroneRoute:
     time_s: float
     min_charge: float
     battery_ok: bool
+    sortie_air_s: tuple[float, ...] = ()
 
     @property
     def waypoints(self) -> np.ndarray:
@@ -220,6 +226,7 @@ class RoutePlan:
                     "length_m": round(r.length_m, 3),
                     "time_s": round(r.time_s, 3),
                     "sorties": [s.tolist() for s in r.sorties],
+                    "sortie_times_s": [round(a, 3) for a in r.sortie_air_s],
                     "recharges": r.recharges,
                 }
                 for r in self.routes
@@ -248,10 +255,12 @@ def evaluate_route(problem: SurveyProblem, drone: int, sorties: Sequence[Sequenc
     charge = spec.initial_charge
     min_charge = 1.0 if not spec.has_battery_limit else charge
     ok = True
+    airs = []
     for number, sortie in enumerate(clean):
         path = np.vstack([depot, xy[sortie], depot])
         sortie_len = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        sortie_air = sortie_len / spec.speed_m_s + len(sortie) * spec.sample_time_s
+        sortie_air = spec.takeoff_landing_s + sortie_len / spec.speed_m_s + len(sortie) * spec.sample_time_s
+        airs.append(sortie_air)
         if spec.has_battery_limit:
             used = sortie_air / spec.flight_time_s
             if number > 0 or charge - used < problem.reserve - 1e-12:
@@ -273,6 +282,7 @@ def evaluate_route(problem: SurveyProblem, drone: int, sorties: Sequence[Sequenc
         time_s=air + recharges * spec.recharge_time_s,
         min_charge=float(min_charge),
         battery_ok=ok,
+        sortie_air_s=tuple(airs),
     )
 
 

@@ -19,7 +19,8 @@ Times are integer centiseconds inside PyVRP (``_SCALE``); every plan is re-evalu
 in floating point by :func:`~rocsafe_dbn.survey.routing.plan.evaluate_route`.
 Heterogeneous drones become one vehicle type per distinct (spec, depot) pair: its own
 duration matrix (``profile``, one per distinct spec: leg time at its speed plus its
-sample time on arrival at a waypoint) and its own start and end depot (PyVRP's
+sample time on arrival at a waypoint, and the take-off and landing time on the leg out of the
+depot) and its own start and end depot (PyVRP's
 multi-depot ``start_depot``/``end_depot``), so drones at distinct depots are modelled
 natively.
 """
@@ -83,6 +84,8 @@ def _build(problem: SurveyProblem):
     for spec in specs:
         dur = dist / spec.speed_m_s
         dur[:, P:] += spec.sample_time_s
+        # Each route (a sortie) leaves its depot once: its take-off and landing time.
+        dur[:P, P:] += spec.takeoff_landing_s
         np.fill_diagonal(dur, 0.0)
         matrices.append(np.rint(dur * _SCALE).astype(np.int64))
     locations = [pyvrp.Location(x=float(x), y=float(y)) for x, y in pts]

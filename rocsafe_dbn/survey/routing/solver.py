@@ -7,7 +7,8 @@ drone with a finite flight time, a few optional *recharge nodes* (duplicates of 
 drone's depot) only that drone may use.
 
 * ``Time`` dimension, per-vehicle transits in centiseconds: flight at the drone's speed
-  plus its sample time when leaving a waypoint, plus its recharge time when leaving one
+  plus its sample time when leaving a waypoint, plus its take-off and landing time on an
+  arc from a depot (or recharge node) to a waypoint (once per sortie), plus its recharge time when leaving one
   of its recharge nodes. Objective: the sum of route times plus a global-span cost on
   the end times (the longest route), weighted so that the span dominates.
 * ``Charge`` dimension (battery drones): cumul = remaining charge in 1/10000 of full,
@@ -76,6 +77,10 @@ def solve_ortools(
         leave = np.zeros(nodes)
         leave[W:R] = spec.sample_time_s
         air = dist / spec.speed_m_s + leave[:, None]
+        # Every sortie leaves a depot (start or recharge node) for a waypoint once: its
+        # take-off climb and its landing descent are counted on that arc.
+        depot_rows = np.r_[0:K, R:nodes]
+        air[np.ix_(depot_rows, np.arange(W, R))] += spec.takeoff_landing_s
         service = np.zeros(nodes)
         for j, o in enumerate(owner):
             if o == k:
@@ -93,7 +98,8 @@ def solve_ortools(
 
     horizon = int(dist[:K, W:R].max(axis=0).sum() * 2 / min(d.speed_m_s for d in problem.drones) * _SCALE)
     horizon += int(
-        sum((d.sample_time_s * n + d.recharge_time_s * (extra[k] + 1)) for k, d in enumerate(problem.drones))
+        sum((d.sample_time_s * n + (d.recharge_time_s + d.takeoff_landing_s) * (extra[k] + 1))
+            for k, d in enumerate(problem.drones))
         * _SCALE
     )
     routing.AddDimensionWithVehicleTransits(time_cb, 0, horizon, True, "Time")
@@ -153,7 +159,7 @@ def solve_ortools(
         if spec.has_battery_limit and initial[k]:
             first = [k, *[w + W for w in initial[k][0]], k]
             air = sum(dist[a, b] for a, b in itertools.pairwise(first)) / spec.speed_m_s
-            air += len(initial[k][0]) * spec.sample_time_s
+            air += len(initial[k][0]) * spec.sample_time_s + spec.takeoff_landing_s
             if air > spec.usable_s(spec.initial_charge, problem.reserve):
                 used = set(warm[k])
                 spare = [R + j for j, o in enumerate(owner) if o == k and R + j not in used]

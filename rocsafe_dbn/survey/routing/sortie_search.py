@@ -9,7 +9,8 @@ never to leave its start on recharge instances). Notation as in
 initial charge (both down to the reserve).
 
 *Route time of a drone.* A sortie ``S`` of drone ``k`` takes
-``a_k(S) = len(o_k, S, o_k) / v_k + |S| s_k`` seconds of air time and needs
+``a_k(S) = c_k + len(o_k, S, o_k) / v_k + |S| s_k`` seconds of air time (``c_k`` the
+take-off climb and the landing descent) and needs
 ``a_k(S) <= u_k``. With ``q`` sorties the drone recharges between them, and once more
 before the first unless some sortie fits the initial charge (``a_k <= u0_k``; that one
 is flown first), so its time is ``sum a_k + R_k (q - 1 + [no sortie fits u0_k])``: it
@@ -102,6 +103,7 @@ class _Fleet:
         self.x, self.y = pts[:, 0].tolist(), pts[:, 1].tolist()
         self.v = [d.speed_m_s for d in problem.drones]
         self.s = [d.sample_time_s for d in problem.drones]
+        self.c = [d.takeoff_landing_s for d in problem.drones]
         self.R = [d.recharge_time_s for d in problem.drones]
         self.u = [d.usable_s(1.0, problem.reserve) for d in problem.drones]
         self.u0 = [d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones]
@@ -122,7 +124,7 @@ def _sortie_air(fleet: _Fleet, k: int, sortie: Sequence[int]) -> float:
     home = fleet.n + k
     nodes = [home, *sortie, home]
     length = sum(fleet.d(a, b) for a, b in itertools.pairwise(nodes))
-    return length / fleet.v[k] + len(sortie) * fleet.s[k]
+    return fleet.c[k] + length / fleet.v[k] + len(sortie) * fleet.s[k]
 
 
 def plan_time(fleet: _Fleet, routes: Sequence[Sequence[Sequence[int]]]) -> tuple[float, bool]:
@@ -147,7 +149,7 @@ def _stretch_times(fleet: _Fleet, k: int, tour: np.ndarray, legs: np.ndarray, i:
     ``min(h[1] - R, h[0])``.
     """
     n = len(tour)
-    v, s, R, u, u0 = fleet.v[k], fleet.s[k], fleet.R[k], fleet.u[k], fleet.u0[k]
+    v, s, R, u, u0, c = fleet.v[k], fleet.s[k], fleet.R[k], fleet.u[k], fleet.u0[k], fleet.c[k]
     home = np.hypot(np.asarray(fleet.x[: fleet.n])[tour] - fleet.x[fleet.n + k],
                     np.asarray(fleet.y[: fleet.n])[tour] - fleet.y[fleet.n + k])
     cum = np.concatenate([[0.0], np.cumsum(legs)])  # cum[p]: tour length from t_0 to t_p
@@ -161,19 +163,19 @@ def _stretch_times(fleet: _Fleet, k: int, tour: np.ndarray, legs: np.ndarray, i:
         # No battery limit: one sortie is never longer than several (triangle inequality).
         j = i
         while j < n:
-            air = (home[i] + cum[j] - cum[i] + home[j]) / v + (j + 1 - i) * s
+            air = c + (home[i] + cum[j] - cum[i] + home[j]) / v + (j + 1 - i) * s
             if air > T:
                 break
             j += 1
         return j, ([list(tour[i:j])] if j > i else [])
     for j in range(i + 1, n + 1):
         # Sorties tour[c:j] for c in [lo, j): air time, vectorised over c.
-        while lo < j and (home[lo] + cum[j - 1] - cum[lo] + home[j - 1]) / v + (j - lo) * s > u - _TOL:
+        while lo < j and c + (home[lo] + cum[j - 1] - cum[lo] + home[j - 1]) / v + (j - lo) * s > u - _TOL:
             lo += 1
         if lo == j:
             break
         cs = np.arange(lo, j)
-        air = (home[cs] + cum[j - 1] - cum[cs] + home[j - 1]) / v + (j - cs) * s
+        air = c + (home[cs] + cum[j - 1] - cum[cs] + home[j - 1]) / v + (j - cs) * s
         fit = air <= u0 - _TOL
         h0 = np.asarray(h[0][lo:j])
         h1 = np.asarray(h[1][lo:j])
@@ -311,7 +313,7 @@ class _Search:
             cum.append(run)
             prev = w
         length = run + f.d(prev, home)
-        return cum, length, length / f.v[k] + len(seq) * f.s[k]
+        return cum, length, f.c[k] + length / f.v[k] + len(seq) * f.s[k]
 
     def _account(self, sid: int, sign: int) -> None:
         k = self.owner[sid]
@@ -391,7 +393,7 @@ class _Search:
                 count[ok] -= 1
                 fitting[ok] -= f.fits(ok, self.air[sid])
             if m:
-                air = length / f.v[k] + m * f.s[k]
+                air = f.c[k] + length / f.v[k] + m * f.s[k]
                 if air > f.u[k] - _TOL:
                     return math.inf
                 total[k] += air
