@@ -22,7 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="uniform waypoint grid over a GeoJSON polygon",
         description=(
             "Lay waypoints DY metres apart north-south and DX metres apart east-west over "
-            "the polygon, from its bounding box's minimum corner; points on the boundary are "
+            "the polygon, from its bounding box's minimum corner (the source's method), or "
+            "centred in the bounding box with --anchor centre; points on the boundary are "
             "included. GeoJSON is read as WGS84 lon/lat (spacing measured on the ellipsoid) "
             "unless --planar is given. Without -o/--csv a summary is printed and nothing is "
             "written."
@@ -75,6 +76,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="points this close outside the polygon (metres) count as on its boundary "
         "(default 0.5%% of the smaller spacing)",
     )
+    parser.add_argument(
+        "--anchor",
+        choices=["corner", "centre"],
+        default="corner",
+        help="where the lattice sits in the polygon's bounding box: at its minimum corner "
+        "(default, the source's method) or centred, the leftover strip split between both "
+        "edges (less of the boundary left uncovered)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -118,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.max_memory < float("inf"):
         raise ValueError(f"--max-memory must be a positive number of GiB, got {args.max_memory}")
     grid = waypoint_grid(polygon, dy, dx, max_points=max_points, max_memory_gib=args.max_memory,
-                         tolerance_m=args.tolerance)
+                         tolerance_m=args.tolerance, anchor=args.anchor)
     for line in _summary(grid):
         print(line)
     if args.output:

@@ -1,13 +1,18 @@
 """Uniform waypoint grids over survey polygons.
 
-Candidates form a lattice in local planar metres anchored at the minimum corner of
-the polygon's bounding box::
+Candidates form a lattice in local planar metres over the polygon's bounding box::
 
-    x[col] = x_min + col * dx,    y[row] = y_min + row * dy,
-    col = 0 .. n_cols - 1,        row = 0 .. n_rows - 1,
+    x[col] = x0 + col * dx,    y[row] = y0 + row * dy,
+    col = 0 .. n_cols - 1,     row = 0 .. n_rows - 1,
 
-with ``n_cols = floor((x_max - x_min) / dx) + 1`` (and the same for rows), so the
-first row and the first column lie on the bounding box, which touches the polygon.
+with ``n_cols = floor((x_max - x_min) / dx) + 1`` (and the same for rows). Where the
+lattice sits (:class:`Anchor`): ``CORNER``, the source's method and the default, puts
+``(x0, y0)`` at the bounding box's minimum corner, so the first row and the first column
+lie on the bounding box, which touches the polygon, and the leftover
+``(x_max - x_min) - (n_cols - 1) dx`` is a strip along the far (east and north) edges;
+``CENTRE`` centres the lattice in the bounding box, ``x0 = x_min + leftover / 2``, so the
+leftover is split between both edges and no point of the polygon is farther from a
+waypoint than with the corner anchor's far strip (measured in ``docs/survey.md``).
 A candidate is kept if the polygon *covers* it (inside or on the boundary, to within
 ``tolerance_m``), tested with shapely 2's vectorised ``contains_xy`` on the polygon
 grown by the tolerance.
@@ -24,6 +29,7 @@ then by column (west to east).
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -48,6 +54,22 @@ MAX_CANDIDATES_PER_POINT = 10
 #: outside the polygon count as on its boundary (see the module docstring).
 BOUNDARY_TOLERANCE_FRACTION = 0.005
 
+class Anchor(enum.Enum):
+    """Where the candidate lattice sits in the polygon's bounding box (module docstring)."""
+
+    CORNER = "corner"  # the source's method: cell (0, 0) at the minimum corner
+    CENTRE = "centre"  # centred: the leftover strip split between both edges
+
+    @classmethod
+    def parse(cls, value: Anchor | str) -> Anchor:
+        """``value`` as an :class:`Anchor` (``"center"`` is accepted for ``"centre"``)."""
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, str) and value.lower() in ("corner", "centre", "center"):
+            return cls.CENTRE if value.lower() != "corner" else cls.CORNER
+        raise ValueError(f"anchor must be 'corner' or 'centre', got {value!r}")
+
+
 # Candidates tested per call of contains_xy: bounds the temporary memory.
 _CHUNK = 1 << 20
 
@@ -71,7 +93,8 @@ class WaypointGrid:
     spacing:
         ``(dy, dx)`` in metres: north-south step between rows, east-west step between columns.
     origin:
-        ``(x, y)`` local metres of lattice cell ``(0, 0)``, the bounding box's minimum corner.
+        ``(x, y)`` local metres of lattice cell ``(0, 0)``: the bounding box's minimum
+        corner for :attr:`Anchor.CORNER`, half the leftover inside it for :attr:`Anchor.CENTRE`.
     shape:
         ``(n_rows, n_cols)`` of the candidate lattice over the bounding box.
     crs:
@@ -150,7 +173,8 @@ def _check_spacing(name: str, value: object) -> float:
 
 
 def boundary_tolerance(dy: float, dx: float) -> float:
-    """The default boundary tolerance for spacings ``dy``, ``dx``: 1 % of the smaller, metres.
+    """The default boundary tolerance for spacings ``dy``, ``dx``: 0.5 % of the smaller
+    (:data:`BOUNDARY_TOLERANCE_FRACTION`), metres.
 
     >>> boundary_tolerance(23, 25)
     0.115
@@ -166,6 +190,7 @@ def waypoint_grid(
     max_points: int = DEFAULT_MAX_POINTS,
     max_memory_gib: float = 8.0,
     tolerance_m: float | None = None,
+    anchor: Anchor | str = "corner",
 ) -> WaypointGrid:
     """The uniformly spaced waypoints inside a polygon or on its boundary.
 
@@ -196,6 +221,11 @@ def waypoint_grid(
         Points at most this far outside the polygon (metres) count as on its boundary;
         ``None`` (the default) for :func:`boundary_tolerance` ``(dy, dx)``, 0.5 % of the
         smaller spacing.
+    anchor:
+        Where the lattice sits in the bounding box (:class:`Anchor` or its value):
+        ``"corner"`` (the default, the source's method: cell ``(0, 0)`` at the minimum
+        corner) or ``"centre"`` (the lattice centred, the leftover split between both
+        edges, which leaves less of the boundary uncovered).
 
     Returns
     -------
@@ -237,6 +267,7 @@ def waypoint_grid(
     ):
         raise ValueError(f"tolerance_m must be positive and finite, got {tolerance_m!r}")
 
+    anchor = Anchor.parse(anchor)
     local = polygon.local_shape
     x_min, y_min, x_max, y_max = local.bounds
     # Floats first: a tiny spacing over a big box must not build a huge int silently.
@@ -264,16 +295,21 @@ def waypoint_grid(
             "raise max_points"
         )
     n_rows, n_cols = int(rows_f), int(cols_f)
+    x0, y0 = float(x_min), float(y_min)
+    if anchor is Anchor.CENTRE:
+        # Half the leftover on each side (it is within -tolerance_m of 0 at the least).
+        x0 += 0.5 * ((x_max - x_min) - (n_cols - 1) * dx)
+        y0 += 0.5 * ((y_max - y_min) - (n_rows - 1) * dy)
 
     grown = local.buffer(tolerance_m, quad_segs=4)
     shapely.prepare(grown)
-    col_x = x_min + np.arange(n_cols) * dx
+    col_x = x0 + np.arange(n_cols) * dx
     rows_per_chunk = max(1, _CHUNK // n_cols)
     kept_rows: list[np.ndarray] = []
     kept_cols: list[np.ndarray] = []
     for r0 in range(0, n_rows, rows_per_chunk):
         r1 = min(n_rows, r0 + rows_per_chunk)
-        row_y = y_min + np.arange(r0, r1) * dy
+        row_y = y0 + np.arange(r0, r1) * dy
         inside = shapely.contains_xy(
             grown, np.tile(col_x, r1 - r0), np.repeat(row_y, n_cols)
         ).reshape(r1 - r0, n_cols)
@@ -286,7 +322,7 @@ def waypoint_grid(
             f"no lattice point at spacing dy={dy!r}, dx={dx!r} m falls inside the polygon "
             f"(bounding box {x_max - x_min:.6g} m x {y_max - y_min:.6g} m); use a smaller spacing"
         )
-    xy = np.column_stack([x_min + cells[:, 1] * dx, y_min + cells[:, 0] * dy])
+    xy = np.column_stack([x0 + cells[:, 1] * dx, y0 + cells[:, 0] * dy])
     lonlat = None
     if polygon.projection is not None:
         lonlat = np.column_stack(polygon.projection.to_lonlat(xy[:, 0], xy[:, 1]))
@@ -295,7 +331,7 @@ def waypoint_grid(
         xy=xy,
         lonlat=lonlat,
         spacing=(dy, dx),
-        origin=(float(x_min), float(y_min)),
+        origin=(x0, y0),
         shape=(n_rows, n_cols),
         crs=polygon.crs,
         projection=polygon.projection,

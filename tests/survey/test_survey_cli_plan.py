@@ -68,7 +68,9 @@ def test_piping_into_a_closed_reader_prints_no_traceback(sydney_points):
 
 def test_sortie_backend_from_the_command_line(sydney_points, tmp_path, capsys):
     config = tmp_path / "drones.toml"
-    config.write_text("[[drone]]\nflight_time_s = 80.0\nrecharge_time_s = 30.0\n\n[[drone]]\nflight_time_s = 80.0\n")
+    # Flown at 5 m: the default 30 m climb and landing (40 s) would leave too little of 80 s.
+    config.write_text("[[drone]]\nflight_time_s = 80.0\nrecharge_time_s = 30.0\naltitude_m = 5.0\n\n"
+                      "[[drone]]\nflight_time_s = 80.0\naltitude_m = 5.0\n")
     code = cli_main.main(
         ["plan", str(sydney_points), "--drone-config", str(config), "--backend", "sorties",
          "--time-limit", "2", "--json", "--wpl", str(tmp_path / "wpl")]

@@ -12,13 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pyproj import Geod
+from reference_routes import drone_tuples, optimum, recharge_instance
 
 from rocsafe_dbn.cli.main import main
 from rocsafe_dbn.survey import DroneSpec, Method, SurveyProblem, plan_routes
 from rocsafe_dbn.survey.routing.bounds import lower_bound
 from rocsafe_dbn.survey.routing.plan import evaluate_route
-
-from reference_routes import drone_tuples, optimum, recharge_instance
 
 REGION = Path(__file__).resolve().parents[2] / "experiments" / "survey" / "regions" / "rectangle.geojson"
 RESERVE = 0.05

@@ -29,7 +29,8 @@ def wgs84():
     polygon = SurveyPolygon.from_lonlat(RING)
     grid = waypoint_grid(polygon, 23.0, 25.0)
     # Planned at the 25 m the missions below are written at.
-    battery = DroneSpec(flight_time_s=60.0, recharge_time_s=60.0, altitude_m=25.0)  # needs several sorties
+    # 90 s (60 s before take-off and landing were timed): still several sorties.
+    battery = DroneSpec(flight_time_s=90.0, recharge_time_s=60.0, altitude_m=25.0)
     problem = SurveyProblem(grid.xy, grid.xy[0], (battery, DroneSpec(altitude_m=25.0)))
     plan = plan_routes(problem, Method.NEAREST)
     return polygon, grid, problem, plan
