@@ -19,13 +19,16 @@ DRONES_JSON = [
     {"speed_m_s": 4.0, "sample_time_s": 1.0},
     {"flight_time_s": 300.0, "initial_charge": 0.5, "recharge_time_s": 120.0, "depot": [53.2790, -9.0650]},
 ]
+# The file flies at the 40 m both plans below are made at (the exported drones.toml keeps it).
 DRONES_TOML = """
 [[drone]]
 speed_m_s = 4.0
 sample_time_s = 1.0
+altitude_m = 40.0
 
 [[drone]]
 flight_time_s = 300.0
+altitude_m = 40.0
 initial_charge = 0.5
 recharge_time_s = 120.0
 depot = [53.2790, -9.0650]
