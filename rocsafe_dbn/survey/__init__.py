@@ -9,7 +9,7 @@ from rocsafe_dbn.survey.drones import (
     load_drone_file,
 )
 from rocsafe_dbn.survey.geodesy import LocalProjection, geodesic_distance
-from rocsafe_dbn.survey.grid import WaypointGrid, waypoint_grid
+from rocsafe_dbn.survey.grid import Anchor, WaypointGrid, waypoint_grid
 from rocsafe_dbn.survey.points_io import (
     points_to_geojson,
     read_points_geojson,
@@ -29,6 +29,7 @@ from rocsafe_dbn.survey.routing import Backend, Method, RoutePlan, SurveyProblem
 
 __all__ = [
     "CRS",
+    "Anchor",
     "Backend",
     "DroneFile",
     "DroneSpec",
