@@ -10,6 +10,10 @@ recharge) on the rectangle. As in the source, the rectangle's drones sit at dist
 corners: drone ``k`` starts and ends at the polygon's corner ``k`` (in the source's
 order). The triangle, the hexagon and the battery case (described as "start and finish
 at one depot") use one depot, the region's first polygon corner.
+
+The source timed horizontal flight and sampling only, so by default the drones here take off
+and land in no time (``altitude_m = 0``); ``--altitude 30`` adds the climb and descent of each
+sortie as the toolkit's own plans count them.
 """
 
 from __future__ import annotations
@@ -37,8 +41,8 @@ def _battery_drones():
     )
 
 
-def run(out: Path, time_limit_s: float) -> list[dict]:
-    from rocsafe_dbn.survey.drones import identical_drones
+def run(out: Path, time_limit_s: float, altitude_m: float = 0.0) -> list[dict]:
+    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
     from rocsafe_dbn.survey.grid import waypoint_grid
     from rocsafe_dbn.survey.maps import write_plan_png
     from rocsafe_dbn.survey.polygon import read_polygon_geojson
@@ -52,7 +56,7 @@ def run(out: Path, time_limit_s: float) -> list[dict]:
         polygon = read_polygon_geojson(REGIONS / f"{name}.geojson")
         grid = waypoint_grid(polygon, *SPACING[name])
         corners = [polygon.projection.to_local(*c) for c in polygon.exterior]
-        drones = _battery_drones() if variant else identical_drones(k)
+        drones = at_altitude(_battery_drones() if variant else identical_drones(k), altitude_m)
         at_corners = name == "rectangle" and not variant
         depots = [corners[j] for j in range(k)] if at_corners else None
         problem = SurveyProblem(grid.xy, np.array(corners[0], dtype=float), drones, depots=depots)
@@ -94,8 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/survey"))
     parser.add_argument("--time-limit", type=float, default=20.0, help="solver seconds per case")
+    parser.add_argument("--altitude", type=float, default=0.0, metavar="M",
+                        help="survey altitude, metres (default 0: the source's model, take-off "
+                             "and landing not timed)")
     args = parser.parse_args(argv)
-    run(args.out, args.time_limit)
+    run(args.out, args.time_limit, args.altitude)
     print((args.out / "survey_routes.md").read_text())
     return 0
 
