@@ -13,14 +13,17 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_serializer, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_serializer, model_validator
 
 from rocsafe_dbn.spec import DroneTable, ExperimentSpec
 
 __all__ = [
+    "MAX_DRONES",
+    "MAX_SEED",
     "DroneBody",
     "DroneFileBody",
     "GridBody",
+    "InputError",
     "PlanBody",
     "SceneBody",
     "SearchBody",
@@ -30,8 +33,30 @@ __all__ = [
 # never see them), and no strings or booleans standing in for numbers.
 Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Integer = Annotated[int, Field(strict=True)]
+# Seeds are non-negative and fit an unsigned 63-bit integer (numpy's and the solvers' seeds).
+MAX_SEED = 2**63 - 1
+Seed = Annotated[int, Field(strict=True, ge=0, le=MAX_SEED)]
+#: Most drones one plan request may give (the number form and the list alike).
+MAX_DRONES = 50
 # Pairs arrive as JSON arrays: a list of exactly two numbers.
 Pair = Annotated[list[Number], Field(min_length=2, max_length=2)]
+
+
+class InputError(ValueError):
+    """A request value the toolkit refused.
+
+    Raised in a body's validator, it reaches the client as it is (a 422 naming ``field``),
+    not as pydantic's wording.
+
+    Attributes
+    ----------
+    field:
+        The request field it came from, dotted (``"drones.1.speed_m_s"``).
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 class _Body(BaseModel):
@@ -66,13 +91,14 @@ class PlanBody(_Body):
     """``POST /api/plan``: routes for a fleet over a waypoint grid."""
 
     points: dict[str, Any] = Field(description="points FeatureCollection, as POST /api/grid returns")
-    drones: Annotated[int, Field(strict=True, ge=1, le=50)] | list[DroneBody] = Field(
-        description="a number of default drones, or one object per drone"
+    drones: (Annotated[int, Field(strict=True, ge=1, le=MAX_DRONES)]
+             | Annotated[list[DroneBody], Field(max_length=MAX_DRONES)]) = Field(
+        description=f"a number of default drones, or one object per drone (at most {MAX_DRONES})"
     )
     method: Literal["nearest", "solver"] = "solver"
     backend: Literal["auto", "ortools", "pyvrp"] = "auto"
     time_limit_s: Annotated[float, Field(strict=True, gt=0, le=3600, allow_inf_nan=False)] = 10.0
-    seed: Integer = 0
+    seed: Seed = 0
     depot: Pair | None = Field(default=None, description="shared depot [lat, lon]; default waypoint 0")
     altitude_m: Annotated[float, Field(strict=True, gt=0, le=10_000, allow_inf_nan=False)] = Field(
         default=30.0, description="mission altitude above home for the QGroundControl files"
@@ -80,6 +106,20 @@ class PlanBody(_Body):
     polygon: dict[str, Any] | None = Field(
         default=None, description="survey polygon (GeoJSON, lon/lat) to draw on the exported map"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _flight_times(cls, data: Any) -> Any:
+        # A drone's endurance must be positive (null is no limit); said of the key itself.
+        drones = data.get("drones") if isinstance(data, dict) else None
+        if not isinstance(drones, list) or len(drones) > MAX_DRONES:
+            return data  # the list's length is refused as the field is read
+        for k, drone in enumerate(drones):
+            value = drone.get("flight_time_s") if isinstance(drone, dict) else None
+            if isinstance(value, int | float) and not isinstance(value, bool) and not value > 0:
+                raise InputError(f"drones.{k}.flight_time_s",
+                                 f"must be greater than 0 (null for no battery limit), got {value}")
+        return data
 
 
 class SearchBody(_Body):
@@ -97,11 +137,26 @@ class SearchBody(_Body):
     points: dict[str, Any] | None = Field(
         default=None, description="points FeatureCollection: search the surveyed grid"
     )
+    model: dict[str, Any] | None = Field(
+        default=None,
+        description="the agents' declared search model, as `TwoTBN.save` writes it (the "
+        "`[model] file` of a configuration file; the server opens no file a request names)",
+    )
+    world: dict[str, Any] | None = Field(
+        default=None, description="the simulated world's declared model (the `[world] file`), likewise"
+    )
 
     @model_validator(mode="before")
     @classmethod
-    def _surveyed_grid(cls, data: Any) -> Any:
-        if not isinstance(data, dict) or not isinstance(data.get("points"), dict):
+    def _surveyed_grid(cls, data: Any, info: ValidationInfo) -> Any:
+        if not isinstance(data, dict):
+            return data
+        from rocsafe_dbn.app import work
+
+        # Before the configuration is validated (which would open a [model] file it names) and
+        # before the points are read: the file keys refused, the sizes counted.
+        work.check_request(data, (info.context or {}).get("limits", work.SEARCH_LIMITS))
+        if not isinstance(data.get("points"), dict):
             return data
         config = data.get("config", {})
         if not isinstance(config, dict) or "grid" in config:

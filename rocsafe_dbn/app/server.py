@@ -1,14 +1,18 @@
 """The mission designer's web server: one page and a JSON API (FastAPI on uvicorn).
 
 Every error is a JSON object ``{"error": message, "field": name}`` (``field`` when one
-request field is to blame), with a 4xx status for bad input: 400 malformed JSON, 404
-unknown job or export, 409 an export of an unfinished job, 413 a body over the size
-limit, 422 a value the schema or the toolkit refused.
+request field is to blame), with a 4xx status for bad input: 400 malformed JSON or a Host
+header the server does not answer to, 401 a missing or wrong token, 404 unknown job or
+export, 408 a body sent too slowly, 409 an export of an unfinished job, 413 a body over
+the size limit, 422 a value the schema or the toolkit refused, 429 a full job queue.
 """
 
 from __future__ import annotations
 
+import asyncio
+import hmac
 import math
+import tempfile
 import time
 from collections.abc import Awaitable, Callable, MutableMapping
 from contextlib import asynccontextmanager
@@ -16,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
@@ -24,7 +28,7 @@ from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rocsafe_dbn.app import work
-from rocsafe_dbn.app.jobs import JobManager, ProgressProbe
+from rocsafe_dbn.app.jobs import JobManager, ProgressProbe, QueueFull
 from rocsafe_dbn.app.schemas import (
     DroneBody,
     DroneFileBody,
@@ -34,7 +38,10 @@ from rocsafe_dbn.app.schemas import (
     SearchBody,
 )
 
-__all__ = ["AppSettings", "create_app"]
+__all__ = ["LOOPBACK_HOSTS", "AppSettings", "create_app"]
+
+#: Host names that always reach this machine only.
+LOOPBACK_HOSTS = frozenset({"localhost", "127.0.0.1", "::1"})
 
 STATIC = Path(__file__).parent / "static"
 
@@ -59,15 +66,35 @@ class AppSettings:
         Largest waypoint grid ``POST /api/grid`` makes.
     max_running:
         Jobs that run at once.
+    max_queued:
+        Jobs that may wait for a slot (a submission beyond is a 429).
     search_limits:
         Largest search job.
+    plan_limits:
+        Largest plan job.
+    token:
+        Required on every request (``?token=``, an ``Authorization: token ...`` header or
+        the cookie the server sets when the token came in the address); ``None``: none.
+    allowed_hosts:
+        Host header values answered (without port); ``None``: any.
+    data_dir:
+        Folder under which the jobs' files are kept (default
+        :func:`rocsafe_dbn.app.jobs.default_data_dir`).
+    body_timeout_s:
+        Seconds a client has to send a whole request body (a slower one is a 408).
     """
 
     tiles: str | None = None
     max_body_bytes: int = 8_000_000
     max_points: int = 20_000
     max_running: int = 2
+    max_queued: int = 32
     search_limits: work.SearchLimits = work.SEARCH_LIMITS
+    plan_limits: work.PlanLimits = work.PLAN_LIMITS
+    token: str | None = None
+    allowed_hosts: frozenset[str] | None = LOOPBACK_HOSTS
+    data_dir: Path | None = None
+    body_timeout_s: float = 30.0
 
 
 def _error(status: int, message: str, field: str | None = None) -> JSONResponse:
@@ -94,9 +121,10 @@ class BodyLimit:
     a client that sends no Content-Length, or a false one, is held to the limit too.
     """
 
-    def __init__(self, app: Callable[..., Awaitable[None]], limit: int) -> None:
+    def __init__(self, app: Callable[..., Awaitable[None]], limit: int, timeout_s: float = 30.0) -> None:
         self.app = app
         self.limit = limit
+        self.timeout_s = timeout_s
 
     async def __call__(self, scope: MutableMapping[str, Any], receive, send) -> None:
         if scope["type"] != "http" or scope["method"] in ("GET", "HEAD", "OPTIONS"):
@@ -109,8 +137,14 @@ class BodyLimit:
                 await too_big(scope, receive, send)
                 return
         chunks, size, more = [], 0, True
+        deadline = asyncio.get_running_loop().time() + self.timeout_s
         while more:
-            message = await receive()
+            try:  # a client that trickles its body is not waited for
+                message = await asyncio.wait_for(receive(), deadline - asyncio.get_running_loop().time())
+            except (TimeoutError, ValueError):
+                slow = _error(408, f"the request body did not arrive within {self.timeout_s:g} s", "body")
+                await slow(scope, receive, send)
+                return
             if message["type"] == "http.disconnect":
                 return
             chunk = message.get("body", b"")
@@ -131,6 +165,78 @@ class BodyLimit:
             return {"type": "http.request", "body": body, "more_body": False}
 
         await self.app(scope, replay, send)
+
+
+class Guard:
+    """ASGI middleware: the Host check (against DNS rebinding) and the token.
+
+    A request whose Host header (port aside) is not one of ``allowed_hosts`` is a 400. With
+    a ``token``, every request must carry it: as ``?token=`` in the address (the server then
+    sets a cookie, so that the page's own requests carry it), an ``Authorization: token
+    ...`` (or ``Bearer ...``) header, or that cookie; otherwise a 401.
+    """
+
+    def __init__(self, app: Callable[..., Awaitable[None]], token: str | None,
+                 allowed_hosts: frozenset[str] | None) -> None:
+        self.app = app
+        self.token = token
+        self.allowed = None if allowed_hosts is None else frozenset(h.lower() for h in allowed_hosts)
+
+    async def __call__(self, scope: MutableMapping[str, Any], receive, send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+        host = _host_name(headers.get("host", ""))
+        if self.allowed is not None and host not in self.allowed:
+            refused = _error(400, f"this server does not answer to Host {host!r} (it answers to "
+                             f"{', '.join(sorted(self.allowed))})", "host")
+            await refused(scope, receive, send)
+            return
+        if self.token is None:
+            await self.app(scope, receive, send)
+            return
+        cookie_name = f"rocsafe_dbn_token_{(scope.get('server') or ('', 0))[1]}"
+        from urllib.parse import parse_qs
+
+        given = parse_qs(scope.get("query_string", b"").decode("latin-1")).get("token", [None])[-1]
+        from_query = given is not None
+        if given is None:
+            scheme, _, value = headers.get("authorization", "").partition(" ")
+            if scheme.lower() in ("token", "bearer"):
+                given = value.strip()
+        if given is None:
+            from http.cookies import CookieError, SimpleCookie
+
+            try:
+                jar = SimpleCookie(headers.get("cookie", ""))
+            except CookieError:
+                jar = SimpleCookie()
+            given = jar[cookie_name].value if cookie_name in jar else None
+        if given is None or not hmac.compare_digest(given.encode(), self.token.encode()):
+            missing = _error(401, "this server needs its token: open the address it printed "
+                             "(…/?token=...), or send an Authorization: token ... header", "token")
+            await missing(scope, receive, send)
+            return
+        if not from_query:
+            await self.app(scope, receive, send)
+            return
+        cookie = f"{cookie_name}={self.token}; Path=/; HttpOnly; SameSite=Strict".encode("latin-1")
+
+        async def send_with_cookie(message: MutableMapping[str, Any]) -> None:
+            if message["type"] == "http.response.start":
+                message = {**message, "headers": [*message.get("headers", []), (b"set-cookie", cookie)]}
+            await send(message)
+
+        await self.app(scope, receive, send_with_cookie)
+
+
+def _host_name(header: str) -> str:
+    """The host of a Host header, without its port (``[::1]:8765`` -> ``::1``)."""
+    header = header.strip().lower()
+    if header.startswith("["):
+        return header[1:].split("]", 1)[0]
+    return header.rsplit(":", 1)[0] if header.count(":") == 1 else header
 
 
 def _plan_probe(time_limit_s: float, method: str) -> ProgressProbe:
@@ -156,7 +262,8 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        manager_box["jobs"] = JobManager(max_running=settings.max_running)
+        manager_box["jobs"] = JobManager(max_running=settings.max_running, max_queued=settings.max_queued,
+                                         data_dir=settings.data_dir)
         try:
             yield
         finally:
@@ -177,6 +284,11 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors: list[dict[str, Any]] = [dict(e) for e in exc.errors()]
+        for e in errors:
+            # A server check run as the body was read (sizes, file keys): its own field and words.
+            reason = (e.get("ctx") or {}).get("error") if isinstance(e.get("ctx"), dict) else None
+            if isinstance(reason, work.InputError):
+                return _error(422, f"{reason.field}: {reason}", reason.field)
         # Of a union's failed branches, the deepest error is the one about the value given.
         errors.sort(key=lambda e: -len(e.get("loc", ())))
         first = errors[0] if errors else {"loc": (), "msg": "invalid request", "type": ""}
@@ -213,6 +325,12 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     @app.exception_handler(work.InputError)
     async def refused(request: Request, exc: work.InputError) -> JSONResponse:
         return _error(422, f"{exc.field}: {exc}", exc.field)
+
+    @app.exception_handler(QueueFull)
+    async def queue_full(request: Request, exc: QueueFull) -> JSONResponse:
+        response = _error(429, str(exc))
+        response.headers["Retry-After"] = "5"
+        return response
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -266,7 +384,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
 
     @app.post("/api/plan", status_code=202, summary="Start planning routes; returns the job id")
     def api_plan(body: PlanBody) -> dict[str, str]:
-        inputs = work.prepare_plan(body)
+        inputs = work.prepare_plan(body, settings.plan_limits)
         params = body.model_dump(exclude={"points", "polygon"})
         job = jobs().submit(
             "plan", body.model_dump(), params, work.plan_exports(inputs.polygon is not None),
@@ -276,10 +394,15 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
 
     @app.post("/api/search", status_code=202, summary="Start a Monte Carlo search experiment; returns the job id")
     def api_search(body: SearchBody) -> dict[str, str]:
-        config = work.prepare_search(body, settings.search_limits)
-        params = {"config": config.to_dict(), "points": body.points is not None}
+        with tempfile.TemporaryDirectory(dir=jobs().root) as uploads:  # declared models, checked
+            config = work.prepare_search(body, settings.search_limits, Path(uploads))
+        shown = config.to_dict()
+        for section in ("model", "world"):
+            if shown[section].get("file"):
+                shown[section]["file"] = f"{section}.json"  # as the exported search.toml names it
+        params = {"config": shown, "points": body.points is not None}
         job = jobs().submit(
-            "search", body.model_dump(), _finite(params), work.search_exports(body.points is not None),
+            "search", body.model_dump(), _finite(params), work.search_exports(body),
             _search_probe(work.search_blocks(config)),
         )
         return {"job": job.id}
@@ -295,9 +418,29 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
             raise StarletteHTTPException(404, f"no job {job_id!r} (jobs are kept while the server runs)")
         return job
 
+    def _document(job) -> dict[str, Any]:
+        snapshot = job.snapshot()
+        document = snapshot.to_json()
+        if snapshot.state.value == "done":
+            document["result"] = work.read_result(snapshot.directory)
+            document["view"] = work.read_view(snapshot.directory) if snapshot.kind == "search" else {}
+        return document
+
     @app.get("/api/jobs/{job_id}", summary="A job's state, progress, result and error")
     def api_job(job_id: str) -> dict[str, Any]:
-        return _job(job_id).snapshot().to_json()
+        return _document(_job(job_id))
+
+    @app.get("/api/jobs/{job_id}/replays/{index}",
+             summary="A page of a search job's belief replay (frames start .. start + count)")
+    def api_replay(job_id: str, index: int, start: int = Query(0, ge=0),
+                   count: int | None = Query(None, ge=1)) -> dict[str, Any]:
+        snapshot = _job(job_id).snapshot()
+        if snapshot.state.value != "done":
+            raise StarletteHTTPException(409, f"job {job_id} is {snapshot.state.value}, not done")
+        try:
+            return work.replay_page(snapshot.directory, index, start, count)
+        except KeyError:
+            raise StarletteHTTPException(404, f"job {job_id} has no replay {index}") from None
 
     @app.delete("/api/jobs/{job_id}", summary="Cancel a job (stops its worker process)")
     def api_cancel(job_id: str) -> dict[str, Any]:
@@ -307,7 +450,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         deadline = time.time() + 5
         while not job.snapshot().state.finished and time.time() < deadline:
             time.sleep(0.05)
-        return job.snapshot().to_json()
+        return _document(job)
 
     @app.get("/api/jobs/{job_id}/export/{name}", summary="One export file of a finished job")
     def api_export(job_id: str, name: str) -> FileResponse:
@@ -328,7 +471,9 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     _BODIES: dict[str, type[BaseModel]] = {"/api/scene": SceneBody, "/api/grid": GridBody, "/api/plan": PlanBody,
                "/api/search": SearchBody, "/api/drones": DroneFileBody}
 
-    app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
+    # Added last, so it runs first: nothing is read from a client that may not ask.
+    app.add_middleware(Guard, token=settings.token, allowed_hosts=settings.allowed_hosts)
     return app
 
 

@@ -24,9 +24,18 @@ from typing import Any
 
 import numpy as np
 
-from rocsafe_dbn.app.schemas import GridBody, PlanBody, SceneBody, SearchBody
+from rocsafe_dbn.app.schemas import (
+    MAX_DRONES,
+    MAX_SEED,
+    GridBody,
+    InputError,
+    PlanBody,
+    SceneBody,
+    SearchBody,
+)
 from rocsafe_dbn.app.tomlwrite import dumps as toml_dumps
-from rocsafe_dbn.spec import DroneFile
+from rocsafe_dbn.spec import DroneFile, ExperimentSpec
+from rocsafe_dbn.spec.experiment import MODEL_BUILDER_KEYS
 from rocsafe_dbn.survey import (
     CRS,
     SurveyPolygon,
@@ -38,10 +47,13 @@ from rocsafe_dbn.survey import (
 from rocsafe_dbn.survey.points_io import points_from_geojson
 
 __all__ = [
+    "PLAN_LIMITS",
     "SEARCH_LIMITS",
     "InputError",
     "PlanInputs",
+    "PlanLimits",
     "SearchLimits",
+    "check_request",
     "execute",
     "make_grid",
     "measure_scene",
@@ -49,6 +61,9 @@ __all__ = [
     "prepare_plan",
     "prepare_search",
     "read_drone_file",
+    "read_result",
+    "read_view",
+    "replay_page",
     "search_exports",
 ]
 
@@ -56,36 +71,72 @@ __all__ = [
 # and longitude swapped), as ``rocsafe-dbn plan`` does.
 DEPOT_MAX_M = 50_000.0
 
-# Steps of the replayed run kept for the page's belief map (longer runs are subsampled).
+# Steps of the replayed run kept for the page's belief map (longer runs are thinned).
 REPLAY_FRAMES = 300
+
+# Numbers of belief in one page of a replay (a page is whole frames; at least one).
+REPLAY_PAGE_VALUES = 200_000
 
 # Bins of the TTD histograms.
 HISTOGRAM_BINS = 30
 
 
-class InputError(ValueError):
-    """A request value the toolkit refused.
+@dataclass(frozen=True)
+class SearchLimits:
+    """What one search job may ask for (a local server shares two cores).
 
     Attributes
     ----------
-    field:
-        The request field it came from, dotted (``"drones.1.speed_m_s"``).
+    max_runs, max_cells, max_steps, max_agents, max_targets, max_particles:
+        Upper bounds on ``[run] runs``, the grid's cells, ``[run] max_steps``, the agents
+        (``[search] agents`` or ``[[agent]]`` tables), ``[search] targets`` /
+        ``max_targets`` and ``[model] particles``.
+    max_memory_gib:
+        Estimated memory of the experiment (the toolkit's estimate, before anything is built).
     """
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(message)
-        self.field = field
-
-
-@dataclass(frozen=True)
-class SearchLimits:
-    """What one search job may ask for (a local server shares two cores)."""
 
     max_runs: int = 100_000
     max_cells: int = 10_000
+    max_steps: int = 100_000
+    max_agents: int = 20
+    max_targets: int = 100
+    max_particles: int = 10_000
+    max_memory_gib: float = 2.0
 
 
 SEARCH_LIMITS = SearchLimits()
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    """What one plan job may ask for.
+
+    Attributes
+    ----------
+    max_points:
+        Waypoints of a plan (counted before the points are read).
+    max_memory_gib:
+        Estimated memory of the planner: its distance matrices and the solver's tables grow
+        with the square of the waypoints and depots (:data:`PLAN_PAIR_BYTES` per pair).
+    """
+
+    max_points: int = 20_000
+    max_memory_gib: float = 1.0
+
+
+PLAN_LIMITS = PlanLimits()
+
+# Bytes per (waypoint or depot) pair a plan holds at its peak: measured 3.4 GB for 10,201
+# points with OR-Tools (33 bytes a pair), rounded up.
+PLAN_PAIR_BYTES = 40
+
+GIB = 1024**3
+
+# A job's worker checks its request again (to build it) against no limit of its own: the
+# server's, which may differ from the defaults, were checked when the job was accepted.
+_WORKER_PLAN_LIMITS = PlanLimits(max_points=2**62, max_memory_gib=1e12)
+_WORKER_SEARCH_LIMITS = SearchLimits(max_runs=2**62, max_cells=2**62, max_steps=2**62, max_agents=2**62,
+                                     max_targets=2**62, max_particles=2**62, max_memory_gib=1e12)
 
 
 # --- scene and grid ----------------------------------------------------------------------
@@ -127,6 +178,12 @@ def read_drone_file(text: str) -> dict[str, Any]:
         parsed = DroneFile.parse(text, source="drone file")
     except ValueError as error:
         raise InputError("toml", str(error)) from None
+    except RecursionError:
+        raise InputError("toml", "the drone file is nested too deeply to read; a drone file is "
+                         "[[drone]] tables of numbers") from None
+    if len(parsed.drones) > MAX_DRONES:
+        raise InputError("toml", f"the drone file has {len(parsed.drones)} drones; a plan takes at "
+                         f"most {MAX_DRONES}")
     drones = []
     for spec, depot in zip(parsed.drones, parsed.depots):
         item: dict[str, Any] = spec.to_dict()
@@ -187,11 +244,32 @@ def _local(latlon: list[float], grid: WaypointGrid, field: str) -> tuple[float, 
     return float(x), float(y)
 
 
-def prepare_plan(body: PlanBody) -> PlanInputs:
-    """Check a plan request and build its problem (cheap; the planning is :func:`execute`'s)."""
+def _count_points(document: Mapping[str, Any], limits: PlanLimits, drones: int) -> None:
+    """Refuse a points document over the limits by counting its features (nothing is read)."""
+    features = document.get("features")
+    n = len(features) if isinstance(features, list) else 0
+    if n > limits.max_points:
+        raise InputError("points", f"{n} waypoints; this server plans at most {limits.max_points}")
+    need = PLAN_PAIR_BYTES * (n + drones + 1) ** 2
+    if need > limits.max_memory_gib * GIB:
+        raise InputError(
+            "points",
+            f"planning {n} waypoints for {drones} drone(s) needs about {need / GIB:.3g} GiB of memory "
+            f"(the planner's tables grow with the square of the waypoints), above this server's "
+            f"{limits.max_memory_gib:g} GiB; plan a coarser grid or split the area",
+        )
+
+
+def prepare_plan(body: PlanBody, limits: PlanLimits = PLAN_LIMITS) -> PlanInputs:
+    """Check a plan request and build its problem (cheap; the planning is :func:`execute`'s).
+
+    The waypoints are counted and the planner's memory estimated before any is read; a fleet
+    that cannot reach a waypoint and come back on a full battery is refused here too.
+    """
     from rocsafe_dbn.survey import SurveyProblem, identical_drones
     from rocsafe_dbn.survey.drones import at_altitude
 
+    _count_points(body.points, limits, body.drones if isinstance(body.drones, int) else len(body.drones))
     grid = points_grid(body.points)
     if grid.lonlat is None:
         raise InputError("points", "the app plans WGS84 (lon/lat) points, got planar ones")
@@ -216,7 +294,17 @@ def prepare_plan(body: PlanBody) -> PlanInputs:
     if body.backend == "pyvrp" and any(d.has_battery_limit for d in drones):
         raise InputError("backend", "the pyvrp backend does not model battery limits; use auto or ortools")
     # SurveyProblem takes any sequence of points for the depots (typed as it stores them).
-    problem = SurveyProblem(grid.xy, np.asarray(depot), drones, depots=depots)  # type: ignore[arg-type]
+    try:
+        problem = SurveyProblem(grid.xy, np.asarray(depot), drones, depots=depots)  # type: ignore[arg-type]
+    except ValueError as error:
+        raise InputError("drones", str(error)) from None
+    if problem.has_battery_limits:
+        from rocsafe_dbn.survey.routing import lower_bound
+
+        try:  # the bound refuses a waypoint that no drone can reach and come back from
+            lower_bound(problem)
+        except ValueError as error:
+            raise InputError("drones", str(error)) from None
     polygon = _polygon(body.polygon) if body.polygon is not None else None
     return PlanInputs(grid, problem, polygon, own)
 
@@ -244,7 +332,7 @@ def _run_plan(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, An
     from rocsafe_dbn.survey.maps import write_plan_html
 
     body = PlanBody.model_validate(payload)
-    inputs = prepare_plan(body)
+    inputs = prepare_plan(body, _WORKER_PLAN_LIMITS)
     plan = plan_routes(
         inputs.problem,
         Method(body.method),
@@ -287,32 +375,168 @@ def plan_exports(has_polygon: bool) -> list[str]:
 
 # --- searches ------------------------------------------------------------------------------
 
+# Integer keys of a configuration with their server limit (``SearchLimits`` attribute).
+_CAPPED_KEYS = (
+    ("run", "runs", "max_runs"),
+    ("run", "max_steps", "max_steps"),
+    ("search", "agents", "max_agents"),
+    ("search", "targets", "max_targets"),
+    ("search", "max_targets", "max_targets"),
+    ("model", "particles", "max_particles"),
+)
 
-def prepare_search(body: SearchBody, limits: SearchLimits = SEARCH_LIMITS):
+# Uploaded declared models: request field -> the configuration section that names its file.
+_MODEL_UPLOADS = {"model": "model", "world": "world"}
+
+
+def _config_error(error: ValueError) -> InputError:
+    return InputError("config", str(error))
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_sizes(data: Mapping[str, Any], limits: SearchLimits) -> None:
+    """Refuse a configuration over the server's limits from its raw values (nothing built).
+
+    Only integers are compared here; any other type is left to the configuration's own
+    checks, which name the key and the type expected.
+    """
+    for section, key, limit_name in _CAPPED_KEYS:
+        table = data.get(section)
+        value = table.get(key) if isinstance(table, dict) else None
+        limit = getattr(limits, limit_name)
+        if _is_int(value) and value > limit:
+            raise InputError(f"config.{section}.{key}", f"must be at most {limit} on this server, got {value}")
+    run = data.get("run")
+    seed = run.get("seed") if isinstance(run, dict) else None
+    if isinstance(seed, int) and not isinstance(seed, bool) and not 0 <= seed <= MAX_SEED:
+        raise InputError("config.run.seed", f"must be an integer in 0..{MAX_SEED} (2**63 - 1), got {seed}")
+    agents = data.get("agent")
+    if isinstance(agents, list) and len(agents) > limits.max_agents:
+        raise InputError("config.agent", f"{len(agents)} [[agent]] tables; this server allows at most "
+                         f"{limits.max_agents}")
+    strategies = (data.get("search") or {}).get("strategy") if isinstance(data.get("search"), dict) else None
+    if isinstance(strategies, list) and len(strategies) > 4 * 8:
+        raise InputError("config.search.strategy", f"{len(strategies)} strategies; list each at most once")
+    grid = data.get("grid")
+    if isinstance(grid, dict):
+        cells = grid.get("cells")
+        if isinstance(cells, list):
+            n, shape = len(cells), f"{len(cells)} cells"
+        else:
+            rows, cols = grid.get("rows", 10), grid.get("cols", 10)
+            n = rows * cols if _is_int(rows) and _is_int(cols) and rows > 0 and cols > 0 else 0
+            shape = f"{rows} x {cols} = {n} cells"
+        if n > limits.max_cells:
+            raise InputError("config.grid", f"the search grid has {shape}; this server allows at "
+                             f"most {limits.max_cells}")
+
+
+def _refuse_files(data: Mapping[str, Any]) -> None:
+    # The API opens no path a client names: the answer is the same whether it exists or not.
+    for section in ("model", "world"):
+        table = data.get(section)
+        if isinstance(table, dict) and "file" in table:
+            raise InputError(
+                f"config.{section}.file",
+                f"the server opens no file a request names; send the declared model itself as the "
+                f"request's {section!r} (the JSON object `TwoTBN.save` writes) and leave out "
+                f"[{section}] file",
+            )
+
+
+def check_request(data: Mapping[str, Any], limits: SearchLimits = SEARCH_LIMITS) -> None:
+    """Refuse a search request over the limits, or naming a model file, from its raw values.
+
+    Called on the request as read (:class:`~rocsafe_dbn.app.schemas.SearchBody`), before its
+    configuration is validated: that validation would open a ``[model] file`` it names, and
+    the surveyed grid's points are read only once they are counted.
+    """
+    config = data.get("config")
+    if isinstance(config, dict):
+        _refuse_files(config)
+        _check_sizes(config, limits)
+        for name, section in _MODEL_UPLOADS.items():
+            table = config.get(section)
+            given = [k for k in MODEL_BUILDER_KEYS[section] if isinstance(table, dict) and k in table]
+            if data.get(name) is not None and given:
+                raise InputError(f"config.{section}", f"the request's {name!r} declares the whole "
+                                 f"model; remove {', '.join(repr(k) for k in given)} (or the model)")
+    _count_cells(data.get("points"), limits)
+
+
+def _count_cells(points: Any, limits: SearchLimits) -> None:
+    """Refuse a surveyed grid over the limits by counting its features (nothing is read)."""
+    features = points.get("features") if isinstance(points, dict) else None
+    if isinstance(features, list) and len(features) > limits.max_cells:
+        raise InputError("points", f"{len(features)} waypoints; this server searches at most "
+                         f"{limits.max_cells} cells")
+
+
+def _write_uploads(body: SearchBody, data: dict[str, Any], uploads: Path | None) -> None:
+    """Write the request's declared models as ``<uploads>/<name>.json`` and name them as the
+    configuration's ``[model] file`` / ``[world] file`` (in place of the builder keys)."""
+    from rocsafe_dbn.models.network import TwoTBN
+
+    for name, section in _MODEL_UPLOADS.items():
+        document = getattr(body, name)
+        if document is None:
+            continue
+        try:
+            TwoTBN.from_dict(document)
+        except RecursionError:
+            raise InputError(name, "the model is nested too deeply to read") from None
+        except (ValueError, KeyError, TypeError, AttributeError) as error:
+            raise InputError(name, f"not a declared model ({type(error).__name__}: {error})") from None
+        if uploads is None:
+            raise InputError(name, "a declared model needs a folder to be written to")
+        path = uploads / f"{name}.json"
+        path.write_text(json.dumps(document), encoding="utf-8")
+        table = {k: v for k, v in data[section].items() if k not in MODEL_BUILDER_KEYS[section]}
+        data[section] = {**table, "file": str(path)}
+
+
+def prepare_search(body: SearchBody, limits: SearchLimits = SEARCH_LIMITS, uploads: Path | None = None):
     """The experiment configuration of a search request (checked as the request was read),
     within this server's limits.
 
     With ``points``, the search runs on the surveyed grid (its cells are the configuration's
     ``[grid] cells``, see :class:`~rocsafe_dbn.app.schemas.SearchBody`); a configuration that
-    gives another grid of its own is refused.
+    gives another grid of its own is refused. Sizes are checked from the values before
+    anything is built; a declared model comes as the request's ``model`` or ``world``, written
+    into ``uploads`` and named as the configuration's ``[model] file`` / ``[world] file``.
 
     Returns
     -------
     rocsafe_dbn.spec.ExperimentSpec
     """
+    from rocsafe_dbn.simulation.limits import Limits, SizeLimitError, check_size
+
     config = body.config
+    data = config.to_dict()
+    # The request was checked against the default limits as it was read; these are the server's.
+    _check_sizes(data, limits)
+    _count_cells(body.points, limits)
     if body.points is not None:
         surveyed = tuple(tuple(cell) for cell in points_grid(body.points).cells.tolist())
         if config.grid.cells != surveyed:
             raise InputError("config.grid", "give either points (search the surveyed grid) or "
                              "[grid] in the configuration, not both")
-    if config.run.runs > limits.max_runs:
-        raise InputError("config.run.runs", f"must be at most {limits.max_runs} on this server, "
-                         f"got {config.run.runs}")
-    cells = len(_cells(config))
-    if cells > limits.max_cells:
-        raise InputError("config.grid", f"the search grid has {cells} cells; this server allows at "
-                         f"most {limits.max_cells}")
+    if body.model is not None or body.world is not None:
+        _write_uploads(body, data, uploads)
+        try:
+            config = ExperimentSpec.from_dict(data)
+        except ValueError as error:
+            raise _config_error(error) from None
+    try:
+        check_size(config, Limits(max_cells=limits.max_cells, max_memory_gib=limits.max_memory_gib))
+    except SizeLimitError as error:
+        # The toolkit's message names the command-line options; the server's limits are fixed.
+        reason = str(error).split("; ")[0]
+        raise InputError("config", f"{reason}; this server allows {limits.max_memory_gib:g} GiB "
+                         f"and {limits.max_cells} cells") from None
     return config
 
 
@@ -331,73 +555,115 @@ def _histogram(ttd: np.ndarray) -> dict[str, list]:
     return {"edges": edges.tolist(), "counts": counts.tolist()}
 
 
-def _replay(config, team) -> dict[str, Any] | None:
-    """Agent 0's belief at every step of one run of ``team`` (block 0, a run of its own),
-    until it stopped.
+class _FirstRun:
+    """Observer of block 0: agent 0's belief in run 0 at every step until it stopped, thinned
+    as it goes to at most :data:`REPLAY_FRAMES` frames (every ``stride``-th step, and the
+    last), so that a long run never holds more than that in memory."""
 
-    Returns ``None`` for the occupancy method, whose engine takes no observer.
-    """
-    from rocsafe_dbn.simulation import TargetMethod, run_block
+    def __init__(self) -> None:
+        self.frames: list[np.ndarray] = []
+        self.steps: list[int] = []
+        self.stride = 1
+        self.last: tuple[int, np.ndarray] | None = None
+        self.stopped = False
 
-    if config.search.method is TargetMethod.OCCUPANCY:
-        return None
-    frames: list[np.ndarray] = []
-    steps: list[int] = []
-    active: list[bool] = []
-    positions: list[list[int]] = []
-
-    def observe(view) -> None:
-        # Every step up to and including the one at which agent 0 stopped.
-        if steps and not active[-1]:
+    def __call__(self, view) -> None:
+        if self.stopped:
             return
-        steps.append(int(view.step))
-        active.append(bool(view.active[0, 0]))
-        frames.append(np.array(view.beliefs.belief(np.array([0]))[0], dtype=float))
-        positions.append([int(c) for c in view.positions[0]])
+        step = int(view.step)
+        belief = np.array(view.beliefs.belief(np.array([0]))[0], dtype=float)
+        self.last = (step, belief)
+        if (step - 1) % self.stride == 0:
+            self.steps.append(step)
+            self.frames.append(belief)
+            if len(self.frames) >= REPLAY_FRAMES:
+                self.steps, self.frames = self.steps[::2], self.frames[::2]
+                self.stride *= 2
+        if not view.active[0, 0]:
+            self.stopped = True
 
-    block = run_block(config, team, 0, 1, observer=observe)
-    kept = np.arange(len(frames))
-    if len(frames) > REPLAY_FRAMES:
-        kept = np.unique(np.linspace(0, len(frames) - 1, REPLAY_FRAMES).round().astype(int))
-    beliefs = np.array([frames[i] for i in kept])
-    return {
-        "strategy": team.label,
-        "steps": [steps[i] for i in kept],
-        # Cells' beliefs (the last entry of each belief is "absent"), 4 significant digits.
-        "belief": [[float(f"{v:.4g}") for v in row[:-1]] for row in beliefs],
-        # The largest cell belief of the whole run (kept frames or not): the map's fixed scale.
-        "belief_max": float(f"{max(float(f[:-1].max()) for f in frames):.4g}"),
-        "presence": (1.0 - beliefs[:, -1]).round(6).tolist(),
-        # Every agent's cell at each kept step (agent 0's belief is the one drawn).
-        "positions": [positions[i] for i in kept],
-        "targets": block.targets[0].tolist(),
-        "found": [int(c) for c in block.agent_found[0, 0] if c >= 0],
-        "ttd": int(block.agent_ttd[0, 0]),  # agent 0's own time to decision
-    }
+    def result(self) -> tuple[list[int], np.ndarray]:
+        steps, frames = list(self.steps), list(self.frames)
+        if self.last is not None and (not steps or steps[-1] != self.last[0]):
+            steps.append(self.last[0])
+            frames.append(self.last[1])
+        return steps, np.array(frames)
+
+
+def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
+    """Run the experiment, recording the page's replay from run 0 of its own block 0.
+
+    Block 0 of every team is simulated first with an observer (which draws no random
+    numbers, so the block is the one the experiment would have simulated) and stored; the
+    experiment then loads it from the store like any block simulated before, and simulates
+    the others. No search is run beyond the experiment's own.
+
+    Returns
+    -------
+    (ExperimentResult, replays)
+        ``replays``: per team, run 0's frames (``None`` for the occupancy method, whose
+        engine takes no observer).
+    """
+    from rocsafe_dbn.simulation import ResultStore, TargetMethod, run_block, run_experiment, teams
+    from rocsafe_dbn.simulation.engine import block_sizes
+
+    replays: list[dict[str, Any] | None] = []
+    first_runs = block_sizes(config.run.runs, config.run.block_size)[0]
+    saved = ResultStore(store, config.fingerprint(), config.to_dict())
+    for team in teams(config):
+        if config.search.method is TargetMethod.OCCUPANCY:
+            replays.append(None)
+            continue
+        observer = _FirstRun()
+        block = run_block(config, team, 0, first_runs, observer=observer)
+        saved.save(team.label, block)
+        steps, frames = observer.result()
+        replays.append({
+            "strategy": team.label,
+            "steps": steps,
+            "frames": frames,
+            "targets": block.targets[0].tolist(),
+            "found": [int(c) for c in block.agent_found[0, 0] if c >= 0],
+            "ttd": int(block.agent_ttd[0, 0]),  # agent 0's own time to decision
+        })
+    result = run_experiment(config, out=store, workers=1, progress=False)
+    return result, replays
 
 
 def _run_search(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    from rocsafe_dbn.simulation import run_experiment, teams
-
-    body = SearchBody.model_validate(payload)
-    config = prepare_search(body)
+    body = SearchBody.model_validate(payload, context={"limits": _WORKER_SEARCH_LIMITS})
+    config = prepare_search(body, _WORKER_SEARCH_LIMITS, uploads=directory)
     # The result store doubles as the progress meter: one file per finished block.
     store = directory / "store"
-    result = run_experiment(config, out=store, workers=1, progress=False)
+    result, replays = _search(config, store)
     document = {"results": [s.to_json() for s in result.summaries]}
     out = directory / "exports"
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
-    (out / "search.toml").write_text(toml_dumps(config.to_dict()), encoding="utf-8")
+    exported = config.to_dict()
+    for name, section in _MODEL_UPLOADS.items():
+        if getattr(body, name) is not None:  # beside search.toml, named relative to it
+            shutil.copyfile(directory / f"{name}.json", out / f"{name}.json")
+            exported[section]["file"] = f"{name}.json"
+    (out / "search.toml").write_text(toml_dumps(exported), encoding="utf-8")
     if body.points is not None:
         (out / "points.geojson").write_text(json.dumps(body.points) + "\n", encoding="utf-8")
     shutil.rmtree(store, ignore_errors=True)
+    kept: list[dict[str, Any]] = []
+    for replay in replays:
+        if replay is None:
+            continue
+        frames = replay.pop("frames")
+        # Cells' beliefs (the last entry of each belief is "absent") on disk, paged on request.
+        np.save(directory / f"replay-{len(kept)}.npy", frames[:, :-1].astype(np.float32))
+        kept.append({**replay, "presence": (1.0 - frames[:, -1]).round(6).tolist(),
+                     "frames": len(frames)})
     view = {
         "cells": _cells(config),
         "histograms": [
             {"strategy": rec.label, **_histogram(rec.arrays["ttd"])} for rec in result.records
         ],
-        "replays": [r for r in (_replay(config, team) for team in teams(config)) if r is not None],
+        "replays": kept,
         "thresholds": _thresholds(config),
     }
     return document, view
@@ -429,23 +695,83 @@ def search_blocks(config) -> int:
     return len(teams(config)) * per_team
 
 
-def search_exports(has_points: bool) -> list[str]:
+def search_exports(body: SearchBody) -> list[str]:
     """The export files of a search job."""
-    return ["results.json", "search.toml"] + (["points.geojson"] if has_points else [])
+    names = ["results.json", "search.toml"] + (["points.geojson"] if body.points is not None else [])
+    return names + [f"{name}.json" for name in _MODEL_UPLOADS if getattr(body, name) is not None]
+
+
+# --- job results on disk -----------------------------------------------------------------------
+
+RESULT_FILE = "result.json"
+VIEW_FILE = "view.json"
+
+
+def replay_page_frames(n_cells: int) -> int:
+    """Frames of a belief replay in one page: about :data:`REPLAY_PAGE_VALUES` numbers."""
+    return max(1, REPLAY_PAGE_VALUES // max(1, n_cells))
+
+
+def read_result(directory: Path) -> dict[str, Any] | None:
+    """A finished job's result document, or ``None`` if it has none."""
+    path = Path(directory) / RESULT_FILE
+    return json.loads(path.read_text(encoding="utf-8")) if path.exists() else None
+
+
+def replay_page(directory: Path, index: int, start: int, count: int | None = None) -> dict[str, Any]:
+    """Frames ``start .. start + count`` of replay ``index`` of a finished search job (at
+    most a page; only those frames are read from the file).
+
+    Raises
+    ------
+    KeyError
+        No such replay.
+    """
+    path = Path(directory) / f"replay-{index}.npy"
+    if index < 0 or not path.exists():
+        raise KeyError(index)
+    frames = np.load(path, mmap_mode="r")
+    total, n_cells = frames.shape
+    page = replay_page_frames(n_cells)
+    count = page if count is None else max(0, min(count, page))
+    start = max(0, min(start, total))
+    chunk = np.asarray(frames[start:start + count], dtype=float)
+    return {
+        "start": start,
+        "frames": int(total),
+        "page_frames": page,
+        # 4 significant digits: what the map can show, and a third of the bytes.
+        "belief": [[float(f"{v:.4g}") for v in row] for row in chunk],
+    }
+
+
+def read_view(directory: Path) -> dict[str, Any] | None:
+    """A finished job's view document, each replay with its first page of frames."""
+    path = Path(directory) / VIEW_FILE
+    if not path.exists():
+        return None
+    view = json.loads(path.read_text(encoding="utf-8"))
+    for k, replay in enumerate(view.get("replays", [])):
+        page = replay_page(directory, k, 0)
+        replay["belief"] = page["belief"]
+        replay["page_frames"] = page["page_frames"]
+    return view
 
 
 # --- the worker-process entry point ----------------------------------------------------------
 
 
-def execute(kind: str, payload: Mapping[str, Any], directory: str) -> tuple[dict[str, Any], dict[str, Any]]:
+def execute(kind: str, payload: Mapping[str, Any], directory: str) -> None:
     """Run one job: ``kind`` ``"plan"`` or ``"search"`` on a request body already checked by
-    :func:`prepare_plan` / :func:`prepare_search`.
-
-    Returns
-    -------
-    (result, view)
-        ``result``: the document ``rocsafe-dbn plan --json`` / ``simulate --json`` prints;
-        ``view``: what the page draws besides (histograms, the replayed belief), JSON-ready.
+    :func:`prepare_plan` / :func:`prepare_search`, writing into ``directory``: the export
+    files (``exports/``), ``result.json`` (the document ``rocsafe-dbn plan --json`` /
+    ``simulate --json`` prints) and ``view.json`` (what the page draws besides: histograms,
+    the replayed belief, whose frames are in ``replay-K.npy``).
     """
     runners = {"plan": _run_plan, "search": _run_search}
-    return runners[kind](payload, Path(directory))
+    folder = Path(directory)
+    result, view = runners[kind](payload, folder)
+    for name, document in ((VIEW_FILE, view), (RESULT_FILE, result)):  # the result last: done
+        temporary = folder / f".{name}.tmp"
+        temporary.write_text(json.dumps(document), encoding="utf-8")
+        temporary.replace(folder / name)

@@ -31,7 +31,8 @@ def polygon_geometry(latlon=RECTANGLE) -> dict:
 @pytest.fixture(scope="module")
 def client():
     settings = AppSettings(max_body_bytes=BODY_LIMIT, max_points=POINT_LIMIT, max_running=2)
-    with TestClient(create_app(settings)) as test_client:
+    # The server answers to loopback Host names only (TestClient says "testserver" by default).
+    with TestClient(create_app(settings), base_url="http://localhost") as test_client:
         yield test_client
 
 
