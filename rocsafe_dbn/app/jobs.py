@@ -218,6 +218,13 @@ def _child(kind: str, directory: str, server_pid: int, conn: multiprocessing.con
         conn.close()
 
 
+def _start_fork_server() -> None:
+    from multiprocessing import forkserver
+
+    with contextlib.suppress(Exception):  # a failure shows when a job starts
+        forkserver.ensure_running()
+
+
 def _folder_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
 
@@ -270,6 +277,8 @@ class JobManager:
         self._context.set_forkserver_preload(
             ["rocsafe_dbn.app.work", "rocsafe_dbn.survey.routing", "rocsafe_dbn.simulation"]
         )
+        # Start the fork server now, so that the first job does not wait for its imports.
+        threading.Thread(target=_start_fork_server, name="fork-server-start", daemon=True).start()
         self._runners = [threading.Thread(target=self._runner, name=f"job-runner-{k}", daemon=True)
                          for k in range(max_running)]
         for thread in self._runners:
@@ -398,13 +407,14 @@ class JobManager:
         process = self._context.Process(
             target=_child, args=(job.kind, str(job.directory), os.getpid(), sender), daemon=True
         )
-        with job.lock:
-            if job.state.finished:
-                return
-            job.state = JobState.RUNNING
-            job.started = time.time()
-        process.start()
+        if job.state.finished:
+            return
+        process.start()  # the first start waits for the fork server to import the toolkit
         sender.close()  # the child holds the only writer: EOF once it exits
+        with job.lock:
+            if not job.state.finished:  # else cancelled while the process started
+                job.state = JobState.RUNNING
+                job.started = time.time()
         message = None
         try:
             while message is None:
@@ -414,7 +424,7 @@ class JobManager:
                     if process.is_alive():
                         process.kill()
                         process.join()
-                    job._finish(JobState.CANCELLED, error="cancelled")
+                    job._finish(JobState.CANCELLED, error="cancelled")  # a no-op if cancelled queued
                     self._free(job)
                     return
                 if receiver.poll(_POLL_S):

@@ -290,7 +290,9 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
             if isinstance(reason, work.InputError):
                 return _error(422, f"{reason.field}: {reason}", reason.field)
         # Of a union's failed branches, the deepest error is the one about the value given.
-        errors.sort(key=lambda e: -len(e.get("loc", ())))
+        # Among equally deep ones, a wrong type is the branch that was not meant (a list given
+        # where a number or a list is allowed is about the list).
+        errors.sort(key=lambda e: (-len(e.get("loc", ())), str(e.get("type", "")).endswith("_type")))
         first = errors[0] if errors else {"loc": (), "msg": "invalid request", "type": ""}
         if first.get("type") == "json_invalid":
             ctx = first.get("ctx")
@@ -447,7 +449,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         job = _job(job_id)
         jobs().cancel(job_id)
         # The monitor stops the process within a poll; report the state after that.
-        deadline = time.time() + 5
+        deadline = time.time() + 15
         while not job.snapshot().state.finished and time.time() < deadline:
             time.sleep(0.05)
         return _document(job)

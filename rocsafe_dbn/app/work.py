@@ -412,7 +412,7 @@ def _check_sizes(data: Mapping[str, Any], limits: SearchLimits) -> None:
     run = data.get("run")
     seed = run.get("seed") if isinstance(run, dict) else None
     if isinstance(seed, int) and not isinstance(seed, bool) and not 0 <= seed <= MAX_SEED:
-        raise InputError("config.run.seed", f"must be an integer in 0..{MAX_SEED} (2**63 - 1), got {seed}")
+        raise InputError("config.run.seed", f"must be a non-negative integer of at most {MAX_SEED} (2**63 - 1), got {seed}")
     agents = data.get("agent")
     if isinstance(agents, list) and len(agents) > limits.max_agents:
         raise InputError("config.agent", f"{len(agents)} [[agent]] tables; this server allows at most "
