@@ -50,6 +50,11 @@ ProgressProbe = Callable[[Path, float], float]
 _POLL_S = 0.1
 _WATCHDOG_S = 0.5
 
+# What the fork server imports once for every job (a plan's exports draw with matplotlib's
+# colour maps: 0.8 s a job when each worker imported it).
+_PRELOAD = ["rocsafe_dbn.app.work", "rocsafe_dbn.survey.routing", "rocsafe_dbn.simulation",
+            "rocsafe_dbn.survey.route_export", "rocsafe_dbn.survey.maps", "matplotlib.colors"]
+
 REQUEST_FILE = "request.json"
 PARAMS_FILE = "params.json"
 
@@ -274,9 +279,7 @@ class JobManager:
         self._closed = False
         self._context = multiprocessing.get_context("forkserver")
         # Imported once by the fork server, then shared by every job it forks.
-        self._context.set_forkserver_preload(
-            ["rocsafe_dbn.app.work", "rocsafe_dbn.survey.routing", "rocsafe_dbn.simulation"]
-        )
+        self._context.set_forkserver_preload(_PRELOAD)
         # Start the fork server now, so that the first job does not wait for its imports.
         threading.Thread(target=_start_fork_server, name="fork-server-start", daemon=True).start()
         self._runners = [threading.Thread(target=self._runner, name=f"job-runner-{k}", daemon=True)
