@@ -336,6 +336,9 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400 and str(exc.detail) == "There was an error parsing the body":
+            # FastAPI's words for a body json cannot read (one nested deeper than it goes).
+            return _error(400, "the body could not be read as JSON (is it nested too deeply?)", "body")
         return _error(exc.status_code, str(exc.detail))
 
     @app.exception_handler(Exception)

@@ -385,6 +385,9 @@ _CAPPED_KEYS = (
     ("model", "particles", "max_particles"),
 )
 
+# Strategies one search may compare (each is a team simulated in full).
+MAX_STRATEGIES = 32
+
 # Uploaded declared models: request field -> the configuration section that names its file.
 _MODEL_UPLOADS = {"model": "model", "world": "world"}
 
@@ -418,8 +421,9 @@ def _check_sizes(data: Mapping[str, Any], limits: SearchLimits) -> None:
         raise InputError("config.agent", f"{len(agents)} [[agent]] tables; this server allows at most "
                          f"{limits.max_agents}")
     strategies = (data.get("search") or {}).get("strategy") if isinstance(data.get("search"), dict) else None
-    if isinstance(strategies, list) and len(strategies) > 4 * 8:
-        raise InputError("config.search.strategy", f"{len(strategies)} strategies; list each at most once")
+    if isinstance(strategies, list) and len(strategies) > MAX_STRATEGIES:
+        raise InputError("config.search.strategy", f"{len(strategies)} strategies; a search compares "
+                         f"at most {MAX_STRATEGIES}")
     grid = data.get("grid")
     if isinstance(grid, dict):
         cells = grid.get("cells")
