@@ -51,9 +51,10 @@ _POLL_S = 0.1
 _WATCHDOG_S = 0.5
 
 # What the fork server imports once for every job (a plan's exports draw with matplotlib's
-# colour maps: 0.8 s a job when each worker imported it).
+# colour maps: 0.8 s a job when each worker imported it; the warm-up compiles the kernels).
 _PRELOAD = ["rocsafe_dbn.app.work", "rocsafe_dbn.survey.routing", "rocsafe_dbn.simulation",
-            "rocsafe_dbn.survey.route_export", "rocsafe_dbn.survey.maps", "matplotlib.colors"]
+            "rocsafe_dbn.survey.route_export", "rocsafe_dbn.survey.maps", "matplotlib.colors",
+            "rocsafe_dbn.app.warmup"]
 
 REQUEST_FILE = "request.json"
 PARAMS_FILE = "params.json"

@@ -559,10 +559,15 @@ def _histogram(ttd: np.ndarray) -> dict[str, list]:
     return {"edges": edges.tolist(), "counts": counts.tolist()}
 
 
+class _RunZeroStopped(Exception):
+    """Raised by :class:`_FirstRun` to end a replayed block once run 0 has stopped."""
+
+
 class _FirstRun:
     """Observer of block 0: agent 0's belief in run 0 at every step until it stopped, thinned
     as it goes to at most :data:`REPLAY_FRAMES` frames (every ``stride``-th step, and the
-    last), so that a long run never holds more than that in memory."""
+    last), so that a long run never holds more than that in memory. At run 0's last step
+    it raises :class:`_RunZeroStopped`: the rest of the block is not needed."""
 
     def __init__(self) -> None:
         self.frames: list[np.ndarray] = []
@@ -585,6 +590,7 @@ class _FirstRun:
                 self.stride *= 2
         if not view.active[0, 0]:
             self.stopped = True
+            raise _RunZeroStopped
 
     def result(self) -> tuple[list[int], np.ndarray]:
         steps, frames = list(self.steps), list(self.frames)
@@ -595,12 +601,12 @@ class _FirstRun:
 
 
 def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
-    """Run the experiment, recording the page's replay from run 0 of its own block 0.
+    """Run the experiment, and the page's replay of its run 0.
 
-    Block 0 of every team is simulated first with an observer (which draws no random
-    numbers, so the block is the one the experiment would have simulated) and stored; the
-    experiment then loads it from the store like any block simulated before, and simulates
-    the others. No search is run beyond the experiment's own.
+    The experiment runs as ``rocsafe-dbn simulate`` runs it. The replay is run 0 of its block
+    0: that block is simulated again on the vectorised loop (which gives the same runs as the
+    compiled kernels) with an observer, and cut short at run 0's last step; its outcome (time
+    to decision, targets, cells found) is taken from the experiment's records.
 
     Returns
     -------
@@ -608,29 +614,32 @@ def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
         ``replays``: per team, run 0's frames (``None`` for the occupancy method, whose
         engine takes no observer).
     """
-    from rocsafe_dbn.simulation import ResultStore, TargetMethod, run_block, run_experiment, teams
+    from rocsafe_dbn.simulation import TargetMethod, run_block, run_experiment, teams
     from rocsafe_dbn.simulation.engine import block_sizes
 
-    replays: list[dict[str, Any] | None] = []
+    result = run_experiment(config, out=store, workers=1, progress=False)
     first_runs = block_sizes(config.run.runs, config.run.block_size)[0]
-    saved = ResultStore(store, config.fingerprint(), config.to_dict())
+    records = {rec.label: rec for rec in result.records}
+    replays: list[dict[str, Any] | None] = []
     for team in teams(config):
         if config.search.method is TargetMethod.OCCUPANCY:
             replays.append(None)
             continue
         observer = _FirstRun()
-        block = run_block(config, team, 0, first_runs, observer=observer)
-        saved.save(team.label, block)
+        try:
+            run_block(config, team, 0, first_runs, observer=observer)
+        except _RunZeroStopped:
+            pass
         steps, frames = observer.result()
+        arrays = records[team.label].arrays
         replays.append({
             "strategy": team.label,
             "steps": steps,
             "frames": frames,
-            "targets": block.targets[0].tolist(),
-            "found": [int(c) for c in block.agent_found[0, 0] if c >= 0],
-            "ttd": int(block.agent_ttd[0, 0]),  # agent 0's own time to decision
+            "targets": arrays["targets"][0].tolist(),
+            "found": [int(c) for c in arrays["agent_found"][0, 0] if c >= 0],
+            "ttd": int(arrays["agent_ttd"][0, 0]),  # agent 0's own time to decision
         })
-    result = run_experiment(config, out=store, workers=1, progress=False)
     return result, replays
 
 

@@ -1,5 +1,5 @@
-"""The page's belief replay: run 0 of the experiment itself, no search beyond the experiment's
-own, and read from disk a page at a time."""
+"""The page's belief replay: run 0 of the experiment itself (equal to the experiment's trace of
+run 0), simulated no further than run 0's last step, and read from disk a page at a time."""
 
 from __future__ import annotations
 
@@ -22,25 +22,38 @@ CONFIG = {
 }
 
 
-def test_the_replay_is_run_0_of_the_experiment_and_no_search_is_added(tmp_path, monkeypatch):
+def test_the_replay_is_run_0_of_the_experiment(tmp_path, monkeypatch):
     import rocsafe_dbn.simulation as simulation
     import rocsafe_dbn.simulation.runner as runner
 
-    # Every block the job simulates goes through run_block; count them.
-    calls: list[tuple[str, int]] = []
+    # Every block goes through run_block: the experiment's (through the runner) and the
+    # replay's (run 0 of block 0 again, cut short at its last step); count them apart.
+    experiment: list[tuple[str, int]] = []
+    replayed: list[tuple[str, int, int]] = []
     original = simulation.run_block
 
-    def counted(config, team, block, runs, *args, **kwargs):
-        calls.append((team.label, block))
+    def in_experiment(config, team, block, runs, *args, **kwargs):
+        experiment.append((team.label, block))
         return original(config, team, block, runs, *args, **kwargs)
 
-    monkeypatch.setattr(simulation, "run_block", counted)
-    monkeypatch.setattr(runner, "run_block", counted)
+    def in_replay(config, team, block, runs, *args, observer=None, **kwargs):
+        steps: list[int] = []
+
+        def watch(view):
+            steps.append(view.step)
+            observer(view)
+
+        try:
+            return original(config, team, block, runs, *args, observer=watch, **kwargs)
+        finally:
+            replayed.append((team.label, block, steps[-1]))
+
+    monkeypatch.setattr(runner, "run_block", in_experiment)
+    monkeypatch.setattr(simulation, "run_block", in_replay)
     body = SearchBody(config=CONFIG).model_dump()
     work.execute("search", body, str(tmp_path))
-    # 2 strategies x 3 blocks of 20 runs: each simulated exactly once.
-    assert sorted(calls) == sorted((s, b) for s in ("saccadic", "random") for b in range(3))
-
+    # 2 strategies x 3 blocks of 20 runs: each simulated once for the experiment.
+    assert sorted(experiment) == sorted((s, b) for s in ("saccadic", "random") for b in range(3))
     monkeypatch.undo()
     # The experiment as `rocsafe-dbn simulate` runs it (no observer, the compiled kernel).
     expected = run_experiment(config_from_dict(json.loads(json.dumps(CONFIG))), progress=False)
@@ -61,6 +74,8 @@ def test_the_replay_is_run_0_of_the_experiment_and_no_search_is_added(tmp_path, 
         # Every step of the run while it is short enough (the replay thins longer runs).
         if replay["ttd"] <= work.REPLAY_FRAMES:
             assert replay["steps"] == list(range(1, replay["ttd"] + 1))
+    # The replay simulated block 0 once per strategy, only up to run 0's last step.
+    assert replayed == [(r["strategy"], 0, r["ttd"]) for r in view["replays"]]
 
 
 def test_a_long_run_is_thinned_evenly_and_keeps_its_last_step():
@@ -75,8 +90,10 @@ def test_a_long_run_is_thinned_evenly_and_keeps_its_last_step():
 
     observer = work._FirstRun()
     last = 5457  # the length of the run that took 7 minutes to replay
-    for step in range(1, last + 1):
-        observer(View(step, step < last))
+    for step in range(1, last):
+        observer(View(step, True))
+    with pytest.raises(work._RunZeroStopped):  # the rest of the block is not needed
+        observer(View(last, False))
     observer(View(last + 1, False))  # after it stopped: ignored
     steps, frames = observer.result()
     assert len(steps) <= work.REPLAY_FRAMES + 1 and steps[-1] == last
