@@ -176,12 +176,13 @@ def _alive(pid: int) -> bool:
 
 
 def remove_stale(data_dir: Path) -> list[Path]:
-    """Delete the job folders of servers that are gone (named by their pid); the folders removed."""
+    """Delete the job folders of servers that are gone (``<pid>-<suffix>``); the folders removed."""
     removed: list[Path] = []
     if not data_dir.is_dir():
         return removed
     for entry in data_dir.iterdir():
-        if entry.is_dir() and entry.name.isdigit() and int(entry.name) != os.getpid() and not _alive(int(entry.name)):
+        pid = entry.name.split("-", 1)[0]
+        if entry.is_dir() and pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
             shutil.rmtree(entry, ignore_errors=True)
             removed.append(entry)
     return removed
@@ -268,8 +269,9 @@ class JobManager:
             data_dir = Path(data_dir) if data_dir is not None else default_data_dir()
             data_dir.mkdir(parents=True, exist_ok=True)
             remove_stale(data_dir)
-            root = data_dir / str(os.getpid())
-            shutil.rmtree(root, ignore_errors=True)
+            # The pid names the server (for the next start's clean-up); the suffix tells apart
+            # the managers of one process (tests make several).
+            root = data_dir / f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
         self.max_running, self.max_queued = max_running, max_queued

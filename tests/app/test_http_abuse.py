@@ -45,6 +45,12 @@ def points(http) -> dict:
     return response.json()
 
 
+def jobs_folder(data, pid: int):
+    """The server's own folder under its data folder (named by its pid)."""
+    (folder,) = data.glob(f"{pid}-*")
+    return folder
+
+
 def refused(response: httpx.Response, field: str, words: str = "") -> dict:
     assert response.status_code == 422, response.text
     error = response.json()
@@ -129,19 +135,20 @@ def test_the_queue_is_bounded_and_a_cancelled_job_is_freed_at_once(http, points,
     assert full.status_code == 429, full.text
     assert full.headers["retry-after"] and "retry" in full.json()["error"]
     wait_state(http, server.base, first, "running")
-    folder = server.data / str(server.process.pid) / first
+    root = jobs_folder(server.data, server.process.pid)
+    folder = root / first
     assert (folder / "request.json").exists()
     for job_id in (second, first):
         assert http.delete(f"/api/jobs/{job_id}").json()["state"] == "cancelled"
         # Freed at once: only the small parameters file is left of it.
-        assert sorted(p.name for p in (server.data / str(server.process.pid) / job_id).iterdir()) == ["params.json"]
+        assert sorted(p.name for p in (root / job_id).iterdir()) == ["params.json"]
     # A place is free again.
     quick = http.post("/api/plan", json={"points": points, "drones": 1, "method": "nearest"})
     assert quick.status_code == 202
     done = wait_job(http, server.base, quick.json()["job"])
     assert done["state"] == "done" and done["result"]["routes"]
     # The result is on disk, read back for every GET.
-    on_disk = json.loads((server.data / str(server.process.pid) / done["id"] / "result.json").read_text())
+    on_disk = json.loads((root / done["id"] / "result.json").read_text())
     assert on_disk == done["result"]
 
 
@@ -153,15 +160,14 @@ def test_kill_9_of_the_server_stops_its_workers_and_the_next_start_cleans_its_fo
             wait_state(client, served.base, job, "running")
         family = served.children()
         assert family, "the job runs in a process of its own"
-        folder = tmp_path / str(served.process.pid)
-        assert folder.is_dir()
+        folder = jobs_folder(tmp_path, served.process.pid)
         served.process.kill()
         served.process.wait()
         _, alive = psutil.wait_procs(family, timeout=20)
         assert not alive, f"processes outlived the server: {[p.pid for p in alive]}"
     with serve("--data-dir", str(tmp_path)) as again:
         assert not folder.exists()
-        assert (tmp_path / str(again.process.pid)).is_dir()
+        assert jobs_folder(tmp_path, again.process.pid).is_dir()
 
 
 # --- 4. slow clients -----------------------------------------------------------------------------------
@@ -319,3 +325,21 @@ def test_the_largest_seed_plans(http, points, server):
     response = http.post("/api/plan", json=body)
     assert response.status_code == 202, response.text
     assert wait_job(http, server.base, response.json()["job"])["state"] == "done"
+
+
+def test_sigterm_stops_the_server_and_its_jobs(points, tmp_path):
+    long = {"points": points, "drones": 2, "method": "solver", "time_limit_s": 300.0}
+    with serve("--data-dir", str(tmp_path)) as served:
+        with httpx.Client(base_url=served.base, timeout=TIMEOUT) as http:
+            job = http.post("/api/plan", json=long).json()["job"]
+            wait_state(http, served.base, job, "running")
+            refused(http.post("/api/search", json={"config": {"grid": {"rows": 10**9, "cols": 10**9}}}),
+                    "config.grid")
+        family = served.children()
+        folder = jobs_folder(tmp_path, served.process.pid)
+        served.process.terminate()
+        # The unchecked server ignored SIGTERM; uvicorn stops, then dies of the signal it caught.
+        assert served.process.wait(60) in (0, -15)
+        _, alive = psutil.wait_procs(family, timeout=20)
+        assert not alive
+        assert not folder.exists()  # the stop was clean: the job manager removed its files
