@@ -30,6 +30,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from rocsafe_dbn.app import work
 from rocsafe_dbn.app.jobs import JobManager, ProgressProbe, QueueFull
 from rocsafe_dbn.app.schemas import (
+    MAX_DRONES,
     DroneBody,
     DroneFileBody,
     GridBody,
@@ -372,6 +373,10 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
             "max_points": settings.max_points,
             "max_body_bytes": settings.max_body_bytes,
             "max_runs": settings.search_limits.max_runs,
+            "max_cells": settings.search_limits.max_cells,
+            "max_drones": MAX_DRONES,
+            "max_queued": settings.max_queued,
+            "token_required": settings.token is not None,
             "strategies": [s.value for s in StrategyName],
         }
 

@@ -94,6 +94,7 @@ def test_twenty_clients_of_grids_and_plans_with_cancels(tmp_path):
             assert http.get("/api/settings").status_code == 200
         time.sleep(1.0)
         after = served.rss()
+        print(f"server RSS {before / 2**20:.0f} MiB before the load, {after / 2**20:.0f} MiB after")
         assert after <= 1.2 * before, f"RSS {before / 2**20:.0f} MiB before, {after / 2**20:.0f} MiB after"
         # No worker is left once the jobs are over: the workers are the fork server's
         # children, and it has none left (the server's own children are the fork server and
