@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+
 # What a slow or greedy client may hold (see docs/app.md, "Limits").
 MAX_CONNECTIONS = 32  # connections and requests at once; beyond, uvicorn answers 503
 KEEP_ALIVE_S = 5  # an idle connection is closed after this
@@ -17,8 +19,6 @@ GRACEFUL_SHUTDOWN_S = 5  # requests still open after this are dropped at Ctrl-C 
 
 WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 
-from rocsafe_dbn.cli._help import HelpFormatter, examples
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -26,6 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=HelpFormatter,
         epilog=examples(
             'rocsafe-dbn serve --open                 # then the page at http://localhost:8765/',
+            'rocsafe-dbn serve --host 0.0.0.0         # other machines too: open the ?token= address it prints',
         ),
         help="the mission designer: draw the scene, grid it, plan routes, search, export (web app)",
         description=(
