@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_serializer, model_validator
 
 from rocsafe_dbn.spec import DroneTable, ExperimentSpec
+from rocsafe_dbn.spec.experiment import MODEL_BUILDER_KEYS
 
 __all__ = [
     "MAX_DRONES",
@@ -171,8 +172,13 @@ class SearchBody(_Body):
 
     @field_serializer("config")
     def _plain_config(self, config: ExperimentSpec) -> dict[str, Any]:
-        # The configuration as its file would give it (it reads back as the same).
-        return config.to_dict()
+        # The configuration as its file would give it (it reads back as the same): a section
+        # whose model is uploaded lists no builder keys (they are refused beside an upload).
+        data = config.to_dict()
+        for name in ("model", "world"):
+            if getattr(self, name) is not None:
+                data[name] = {k: v for k, v in data[name].items() if k not in MODEL_BUILDER_KEYS[name]}
+        return data
 
 
 class DroneFileBody(_Body):
