@@ -566,14 +566,17 @@ class _RunZeroStopped(Exception):
 class _FirstRun:
     """Observer of block 0: agent 0's belief in run 0 at every step until it stopped, thinned
     as it goes to at most :data:`REPLAY_FRAMES` frames (every ``stride``-th step, and the
-    last), so that a long run never holds more than that in memory. At run 0's last step
-    it raises :class:`_RunZeroStopped`: the rest of the block is not needed."""
+    last), so that a long run never holds more than that in memory, with every agent's cell
+    at those steps and the largest cell belief of every step. At run 0's last step it raises
+    :class:`_RunZeroStopped`: the rest of the block is not needed."""
 
     def __init__(self) -> None:
         self.frames: list[np.ndarray] = []
         self.steps: list[int] = []
+        self.positions: list[list[int]] = []
         self.stride = 1
-        self.last: tuple[int, np.ndarray] | None = None
+        self.last: tuple[int, np.ndarray, list[int]] | None = None
+        self.belief_max = 0.0
         self.stopped = False
 
     def __call__(self, view) -> None:
@@ -581,23 +584,37 @@ class _FirstRun:
             return
         step = int(view.step)
         belief = np.array(view.beliefs.belief(np.array([0]))[0], dtype=float)
-        self.last = (step, belief)
+        cells = [int(c) for c in view.positions[0]]
+        self.last = (step, belief, cells)
+        self.belief_max = max(self.belief_max, float(belief[:-1].max()))  # kept frame or not
         if (step - 1) % self.stride == 0:
             self.steps.append(step)
             self.frames.append(belief)
+            self.positions.append(cells)
             if len(self.frames) >= REPLAY_FRAMES:
                 self.steps, self.frames = self.steps[::2], self.frames[::2]
+                self.positions = self.positions[::2]
                 self.stride *= 2
         if not view.active[0, 0]:
             self.stopped = True
             raise _RunZeroStopped
 
-    def result(self) -> tuple[list[int], np.ndarray]:
-        steps, frames = list(self.steps), list(self.frames)
+    def _with_last(self) -> tuple[list[int], list[np.ndarray], list[list[int]]]:
+        steps, frames, positions = list(self.steps), list(self.frames), list(self.positions)
         if self.last is not None and (not steps or steps[-1] != self.last[0]):
             steps.append(self.last[0])
             frames.append(self.last[1])
+            positions.append(self.last[2])
+        return steps, frames, positions
+
+    def result(self) -> tuple[list[int], np.ndarray]:
+        """The kept steps and agent 0's belief at each."""
+        steps, frames, _ = self._with_last()
         return steps, np.array(frames)
+
+    def cells(self) -> list[list[int]]:
+        """Every agent's cell at each kept step."""
+        return self._with_last()[2]
 
 
 def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
@@ -636,6 +653,10 @@ def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
             "strategy": team.label,
             "steps": steps,
             "frames": frames,
+            # Every agent's cell at each kept step (agent 0's belief is the one drawn).
+            "positions": observer.cells(),
+            # The largest cell belief of the whole run: the map's fixed colour scale.
+            "belief_max": float(f"{observer.belief_max:.4g}"),
             "targets": arrays["targets"][0].tolist(),
             "found": [int(c) for c in arrays["agent_found"][0, 0] if c >= 0],
             "ttd": int(arrays["agent_ttd"][0, 0]),  # agent 0's own time to decision

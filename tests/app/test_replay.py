@@ -83,6 +83,7 @@ def test_a_long_run_is_thinned_evenly_and_keeps_its_last_step():
         def __init__(self, step: int, active: bool) -> None:
             self.step = step
             self.active = np.array([[active]])
+            self.positions = np.array([[0]])  # every agent's cell (run 0's row)
             self.beliefs = self
 
         def belief(self, rows):
