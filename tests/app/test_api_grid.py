@@ -102,8 +102,11 @@ def test_drone_file_is_read_into_drone_objects(client):
     response = client.post("/api/drones", json={"toml": DRONE_FILE})
     assert response.status_code == 200
     first, second = response.json()["drones"]
+    # The file's keys, and the keys it leaves out at their documented defaults (take-off and
+    # landing: 30 m at 3 m/s up, 1 m/s down).
     assert first == {"speed_m_s": 4.0, "sample_time_s": 2.0, "flight_time_s": 1200.0,
-                     "initial_charge": 0.175, "recharge_time_s": 600.0, "depot": None}
+                     "initial_charge": 0.175, "recharge_time_s": 600.0, "altitude_m": 30.0,
+                     "climb_rate_m_s": 3.0, "descent_rate_m_s": 1.0, "depot": None}
     assert second["flight_time_s"] is None  # no battery limit
     assert second["depot"] == [53.2790, -9.0650]
 
