@@ -39,8 +39,8 @@ import time
 import numpy as np
 
 from rocsafe_dbn.models import Grid, RandomWalk
-from rocsafe_dbn.simulation import config_from_dict, run_block, teams
-from rocsafe_dbn.simulation.agent import World, agent_from_config, search_once
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block, teams
+from rocsafe_dbn.simulation.agent import Agent, World, search_once
 from rocsafe_dbn.simulation.engine import block_sizes
 from rocsafe_dbn.sprt import SPRT
 
@@ -174,12 +174,12 @@ def main() -> None:
 
     warm = config_from_dict({"grid": {"rows": 2, "cols": 2}, "run": {"runs": 2, "block_size": 2}})
     start = time.perf_counter()
-    run_block(warm, teams(warm)[0], 0, 2)
+    run_block(build_scenario(warm), teams(warm)[0], 0, 2)
     print(f"compiled kernel: {time.perf_counter() - start:.1f} s to compile or load (once per process)")
     warm_team = config_from_dict({"grid": {"rows": 2, "cols": 2}, "search": {"agents": 2},
                                   "run": {"runs": 2, "block_size": 2}})
     start = time.perf_counter()
-    run_block(warm_team, teams(warm_team)[0], 0, 2)
+    run_block(build_scenario(warm_team), teams(warm_team)[0], 0, 2)
     print(f"compiled team kernel: {time.perf_counter() - start:.1f} s to compile or load")
     import os
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -198,7 +198,7 @@ def main() -> None:
 
         for impl, compiled in (("compiled", True), ("vectorised", False)):
             start = time.process_time()
-            blocks = [run_block(config, team, b, size, compiled=compiled)
+            blocks = [run_block(build_scenario(config), team, b, size, compiled=compiled)
                       for b, size in enumerate(block_sizes(args.engine_runs, args.block_size))]
             engine_time = time.process_time() - start
             engine_readings = sum(int(block.readings.sum()) for block in blocks)
@@ -210,7 +210,7 @@ def main() -> None:
         print(f"{'':<10}{'loop':<12}{args.loop_runs:>6}{sum(ttd):>10}{np.mean(ttd):>10.1f}"
               f"{loop_time:>8.2f}{loop_rate:>12.0f}{1:>7}x")
 
-        agent = agent_from_config(config, team.label)
+        agent = Agent.from_scenario(build_scenario(config), team.label)
         start = time.process_time()
         agent_ttd = []
         for _ in range(args.agent_runs):
@@ -245,7 +245,7 @@ def main() -> None:
         rates = {}
         for impl, compiled in (("compiled", True), ("vectorised", False)):
             start = time.process_time()
-            blocks = [run_block(team_config, team, b, size, compiled=compiled)
+            blocks = [run_block(build_scenario(team_config), team, b, size, compiled=compiled)
                       for b, size in enumerate(block_sizes(args.team_runs, args.block_size))]
             engine_time = time.process_time() - start
             engine_readings = sum(int(block.readings.sum()) for block in blocks)
@@ -282,7 +282,7 @@ def main() -> None:
         team = teams(moving)[0]
         start = time.process_time()
         try:
-            blocks = [run_block(moving, team, b, size, compiled=compiled)
+            blocks = [run_block(build_scenario(moving), team, b, size, compiled=compiled)
                       for b, size in enumerate(block_sizes(runs, args.block_size))]
         except ValueError as error:
             print(f"{'':<10}{label:<12} refused: {error}")

@@ -69,17 +69,16 @@ def test_the_search_stack_imports_only_numpy(module):
 
 def test_building_the_default_models_needs_no_scipy_or_networkx():
     modules = loaded_after(
-        "from rocsafe_dbn.simulation import default_config, teams\n"
-        "from rocsafe_dbn.simulation.scenario import search_models\n"
+        "from rocsafe_dbn.simulation import build_scenario, default_config, teams\n"
         "config = default_config()\n"
-        "search_models(config, teams(config)[0])")
+        "build_scenario(config).models_of(teams(config)[0])")
     assert heavy(modules) == []
 
 
 def test_a_vectorised_block_runs_without_heavy_imports():
     # The compiled kernel loads numba; the vectorised loop (the reference) loads nothing heavy.
     modules = loaded_after(
-        "from rocsafe_dbn.simulation import default_config, teams, run_block\n"
+        "from rocsafe_dbn.simulation import build_scenario, default_config, teams, run_block\n"
         "config = default_config()\n"
-        "run_block(config, teams(config)[0], 0, 20, compiled=False)")
+        "run_block(build_scenario(config), teams(config)[0], 0, 20, compiled=False)")
     assert heavy(modules) == []

@@ -328,15 +328,15 @@ def _histogram(ttd: np.ndarray) -> dict[str, list]:
     return {"edges": edges.tolist(), "counts": counts.tolist()}
 
 
-def _replay(config, team) -> dict[str, Any] | None:
-    """Agent 0's belief at every step of one run of ``team`` (block 0, a run of its own),
-    until it stopped.
+def _replay(scenario, team) -> dict[str, Any] | None:
+    """Agent 0's belief at every step of one run of ``team`` of the built ``scenario`` (block 0,
+    a run of its own), until it stopped.
 
     Returns ``None`` for the occupancy method, whose engine takes no observer.
     """
     from rocsafe_dbn.simulation import TargetMethod, run_block
 
-    if config.search.method is TargetMethod.OCCUPANCY:
+    if scenario.method is TargetMethod.OCCUPANCY:
         return None
     frames: list[np.ndarray] = []
     steps: list[int] = []
@@ -352,7 +352,7 @@ def _replay(config, team) -> dict[str, Any] | None:
         frames.append(np.array(view.beliefs.belief(np.array([0]))[0], dtype=float))
         positions.append([int(c) for c in view.positions[0]])
 
-    block = run_block(config, team, 0, 1, observer=observe)
+    block = run_block(scenario, team, 0, 1, observer=observe)
     kept = np.arange(len(frames))
     if len(frames) > REPLAY_FRAMES:
         kept = np.unique(np.linspace(0, len(frames) - 1, REPLAY_FRAMES).round().astype(int))
@@ -374,13 +374,15 @@ def _replay(config, team) -> dict[str, Any] | None:
 
 
 def _run_search(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    from rocsafe_dbn.simulation import run_experiment, teams
+    from rocsafe_dbn.simulation import run_experiment
+    from rocsafe_dbn.simulation.scenario import build_scenario
 
     body = SearchBody.model_validate(payload)
     config = prepare_search(body)
+    scenario = build_scenario(config)  # built once: the experiment and the replays share it
     # The result store doubles as the progress meter: one file per finished block.
     store = directory / "store"
-    result = run_experiment(config, out=store, workers=1, progress=False)
+    result = run_experiment(scenario, out=store, workers=1, progress=False)
     document = {"results": [s.to_json() for s in result.summaries]}
     out = directory / "exports"
     out.mkdir(parents=True, exist_ok=True)
@@ -394,7 +396,7 @@ def _run_search(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, 
         "histograms": [
             {"strategy": rec.label, **_histogram(rec.arrays["ttd"])} for rec in result.records
         ],
-        "replays": [r for r in (_replay(config, team) for team in teams(config)) if r is not None],
+        "replays": [r for r in (_replay(scenario, team) for team in scenario.teams) if r is not None],
         "thresholds": _thresholds(config),
     }
     return document, view

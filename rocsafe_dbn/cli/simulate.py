@@ -49,7 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.simulation import run_experiment
+    from rocsafe_dbn.simulation import build_scenario, run_experiment
+    from rocsafe_dbn.simulation.limits import check_size
     from rocsafe_dbn.simulation.report import text_table, write_figures
     from rocsafe_dbn.spec import ExperimentSpec
 
@@ -80,20 +81,26 @@ def run(args: argparse.Namespace) -> int:
         changes["seed"] = args.seed
     if changes:
         config = config.replace_run(**changes)
+    # Sized, then built (every cross-field check), before anything is written or shown.
+    check_size(config, limits, args.workers)
+    scenario = build_scenario(config)
+    if args.log_readings is not None and scenario.n_agents != 1:
+        raise ValueError("--log-readings logs one-agent searches; the configuration has "
+                         f"{scenario.n_agents} agents")
     out = None if args.no_store else Path(args.out)
-    result = run_experiment(config, out=out, workers=args.workers, progress=not args.json,
+    result = run_experiment(scenario, out=out, workers=args.workers, progress=not args.json,
                             limits=limits)
     figures = []
     if out is not None and not args.no_plots:
-        figures = write_figures(result, out / config.fingerprint() / "figures")
+        figures = write_figures(result, out / scenario.fingerprint / "figures")
     if args.json:
         if args.log_readings is not None:
-            write_reading_log(config, Path(args.log_readings), args.log_runs)
+            write_reading_log(scenario, Path(args.log_readings), args.log_runs)
         print(strict_json.dumps({"results": [s.to_json() for s in result.summaries]},
                                 indent=2))
         return 0
     if args.log_readings is not None:
-        write_reading_log(config, Path(args.log_readings), args.log_runs)
+        write_reading_log(scenario, Path(args.log_readings), args.log_runs)
     print(text_table(result))
     if result.loaded_blocks:
         print(f"\n(resumed: {result.loaded_blocks} block(s) loaded from {out})", file=sys.stderr)
@@ -102,24 +109,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_reading_log(config, path: Path, runs: int) -> None:
-    """``runs`` searches of the configuration's first strategy by the one-run reference loop
+def write_reading_log(scenario, path: Path, runs: int) -> None:
+    """``runs`` searches of the scenario's first strategy by the one-run reference loop
     (worlds sampled from the declared world model, starts uniform), written as a logged search."""
     import numpy as np
 
     from rocsafe_dbn.learning.data import write_search_log
-    from rocsafe_dbn.simulation.agent import agent_from_config, search_once, world_from_config
+    from rocsafe_dbn.simulation.agent import Agent, World, search_once
 
-    if config.n_agents != 1:
+    if scenario.n_agents != 1:
         raise ValueError("--log-readings logs one-agent searches; the configuration has "
-                         f"{config.n_agents} agents")
-    world = world_from_config(config)
-    agent = agent_from_config(config, config.search.strategy[0])
-    rng = np.random.default_rng(np.random.SeedSequence(config.run.seed, spawn_key=(7, 7)))
+                         f"{scenario.n_agents} agents")
+    world = World.from_scenario(scenario)
+    agent = Agent.from_scenario(scenario, scenario.teams[0].strategies[0])
+    rng = np.random.default_rng(np.random.SeedSequence(scenario.run.seed, spawn_key=(7, 7)))
     rows = []
     for run in range(runs):
         result = search_once(world, agent, int(rng.integers(world.grid.n_cells)), rng,
-                             max_steps=config.run.max_steps)
+                             max_steps=scenario.run.max_steps)
         rows += [(run, step + 1, int(cell), int(value))
                  for step, (cell, value) in enumerate(zip(result.cells, result.readings))]
     write_search_log(path, rows)

@@ -15,7 +15,9 @@ from rocsafe_dbn.simulation.config import (
 from rocsafe_dbn.simulation.engine import BlockResult, run_block
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
-from rocsafe_dbn.simulation.team import Team, teams
+from rocsafe_dbn.simulation.scenario import build_scenario, teams
+from rocsafe_dbn.simulation.scenario_types import Scenario, SearchModels
+from rocsafe_dbn.simulation.team import Team
 
 __all__ = [
     "Agent",
@@ -27,6 +29,8 @@ __all__ = [
     "RadiationSensor",
     "Records",
     "ResultStore",
+    "Scenario",
+    "SearchModels",
     "SearchResult",
     "SensorKind",
     "Summary",
@@ -34,6 +38,7 @@ __all__ = [
     "Team",
     "World",
     "agent_from_config",
+    "build_scenario",
     "calibrate",
     "config_from_dict",
     "default_config",

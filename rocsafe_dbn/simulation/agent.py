@@ -35,6 +35,8 @@ Examples
 
 from __future__ import annotations
 
+import importlib
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -60,9 +62,7 @@ from rocsafe_dbn.models import (
 )
 from rocsafe_dbn.models.sensors import SensorRates
 from rocsafe_dbn.models.variables import Role
-from rocsafe_dbn.simulation.config import ExperimentConfig
-from rocsafe_dbn.simulation.scenario import search_models, target_motion
-from rocsafe_dbn.simulation.team import build_strategy, teams
+from rocsafe_dbn.simulation.scenario_types import Scenario
 from rocsafe_dbn.sprt import SPRT, Decision, Statistic
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, select_one
 
@@ -109,6 +109,11 @@ class World:
         if model.layout is None:
             raise ValueError(f"world model {model.name!r} declares no agent layout")
         return cls(model.layout.grid, model=model)
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> World:
+        """The world of a built scenario (its first team's), as the engine samples it."""
+        return cls.from_model(scenario.models[0].world)
 
     @property
     def sampler(self) -> ForwardSampler:
@@ -211,6 +216,34 @@ class Agent:
             sprt=SPRT(0.1, 0.15, Statistic.POSTERIOR) if sprt is None else sprt,
             max_targets=max_targets,
             filter=filter,
+        )
+
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, strategy: str | StrategyName,
+                      world: World | None = None) -> Agent:
+        """The agent a built scenario describes, with the model the engine gives agent 0.
+
+        The strategy is the scenario's (built with it when a team uses it). The Gaussian prior
+        is centred on the world's first target, so it needs ``world`` (the experimenter's prior
+        knowledge, not something the agent observes).
+        """
+        name = StrategyName(strategy)
+        model = scenario.models[0].agents[0]
+        grid = scenario.grid
+        if scenario.prior.shape is PriorShape.GAUSSIAN:
+            if world is None or not world.targets:
+                raise ValueError("a gaussian prior is centred on the world's first target: pass a world with one")
+            row, col = grid.coordinates[world.targets[0]]
+            model = grid_search_model(
+                grid, [scenario.teams[0].sensors[0]], scenario.prior.p_present, PriorShape.GAUSSIAN,
+                prior_mean=(float(row), float(col)), prior_variance=scenario.prior.variance,
+                motion=scenario.target_motion)
+        return cls(
+            model=model,
+            strategy=scenario.strategy(name),
+            sprt=scenario.sprt,
+            max_targets=scenario.target_limit,
         )
 
 
@@ -331,36 +364,25 @@ def search_once(
 
 
 def agent_from_config(
-    config: ExperimentConfig, strategy: str | StrategyName, world: World | None = None
+    config: Any, strategy: str | StrategyName, world: World | None = None
 ) -> Agent:
-    """The agent an experiment configuration describes, with the model the engine gives it.
-
-    The Gaussian prior is centred on the world's first target, so it needs ``world`` (the
-    experimenter's prior knowledge, not something the agent observes).
-    """
-    name = StrategyName(strategy)
-    single = config.with_strategies([name.value])
-    team = teams(single)[0]
-    models = search_models(single, team)
-    model = models.agents[0]
-    grid = models.grid
-    if config.model.prior is PriorShape.GAUSSIAN:
-        if world is None or not world.targets:
-            raise ValueError("a gaussian prior is centred on the world's first target: pass a world with one")
-        row, col = grid.coordinates[world.targets[0]]
-        model = grid_search_model(
-            grid, [team.sensors[0]], config.model.p_present, PriorShape.GAUSSIAN,
-            prior_mean=(float(row), float(col)), prior_variance=config.model.prior_variance,
-            motion=target_motion(config.model))
-    return Agent(
-        model=model,
-        strategy=build_strategy(name, grid, config),
-        sprt=SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic),
-        max_targets=config.search.target_limit,
-    )
+    """Deprecated: ``Agent.from_scenario(build_scenario(config), strategy, world)``."""
+    warnings.warn("agent_from_config is deprecated; use "
+                  "Agent.from_scenario(build_scenario(config), strategy, world)",
+                  DeprecationWarning, stacklevel=2)
+    return Agent.from_scenario(_built(config.with_strategies([StrategyName(strategy).value])),
+                               strategy, world)
 
 
-def world_from_config(config: ExperimentConfig) -> World:
-    """The world an experiment configuration declares (one agent), as the engine samples it."""
-    team = teams(config)[0]
-    return World.from_model(search_models(config, team).world)
+def world_from_config(config: Any) -> World:
+    """Deprecated: ``World.from_scenario(build_scenario(config))``."""
+    warnings.warn("world_from_config is deprecated; use World.from_scenario(build_scenario(config))",
+                  DeprecationWarning, stacklevel=2)
+    return World.from_scenario(_built(config))
+
+
+def _built(config: Any) -> Scenario:
+    # The deprecated entry points take an ExperimentConfig. The builder is looked up when they are
+    # called, so that this module, below the builder, never imports it (nor the configuration).
+    builder = importlib.import_module("rocsafe_dbn.simulation.scenario")
+    return builder.build_scenario(config)  # type: ignore[no-any-return]

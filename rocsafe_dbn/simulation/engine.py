@@ -6,7 +6,9 @@ two streams derived with :class:`numpy.random.SeedSequence` from ``(seed, *strea
 so a block's results depend on the configuration, the team and the block index only, never
 on how blocks are grouped into batches or spread over processes.
 
-Both sides of a run are declared models (:mod:`~rocsafe_dbn.simulation.scenario`): the truth
+Everything a block needs comes from the built :class:`~rocsafe_dbn.simulation.scenario_types.Scenario`
+(:func:`~rocsafe_dbn.simulation.scenario.build_scenario`, made once per experiment): this module
+reads no configuration. Both sides of a run are declared models: the truth
 is forward-sampled from the world model (:class:`~rocsafe_dbn.simulation.world.WorldRuns`),
 and each agent filters its own model, on the grid fast path when the model's structure allows
 it and with the batched exact filter otherwise (:mod:`~rocsafe_dbn.simulation.beliefs`).
@@ -39,6 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rocsafe_dbn.choices import CommsModel, FilterChoice, TargetMethod
 from rocsafe_dbn.inference import FilterKind
 from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
@@ -50,9 +53,13 @@ from rocsafe_dbn.simulation.beliefs import (
     StaticTargetBeliefs,
     particle_rng,
 )
-from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig, FilterChoice, TargetMethod
-from rocsafe_dbn.simulation.scenario import SearchModels, search_models
-from rocsafe_dbn.simulation.team import Team, build_strategy
+from rocsafe_dbn.simulation.scenario_types import (
+    CommsSettings,
+    PriorSettings,
+    Scenario,
+    SearchModels,
+)
+from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName
@@ -154,7 +161,7 @@ def draw_starts(team: Team, runs: int, n: int, rng: np.random.Generator) -> np.n
     return np.where(team.starts >= 0, team.starts, random_starts)
 
 
-def agent_priors(config: ExperimentConfig, models: SearchModels, targets: np.ndarray) -> np.ndarray:
+def agent_priors(prior: PriorSettings, models: SearchModels, targets: np.ndarray) -> np.ndarray:
     """The agents' prior over the target ``(R * A, n+1)``, row ``r * A + a``.
 
     Each agent's model gives its prior; with ``[model] prior = "gaussian"`` the spatial shape
@@ -162,33 +169,15 @@ def agent_priors(config: ExperimentConfig, models: SearchModels, targets: np.nda
     ``prior_variance * I`` in cell units (the experimenter's prior knowledge).
     """
     runs, grid = len(targets), models.grid
-    if config.model.prior is PriorShape.GAUSSIAN and targets.shape[1] and (targets[:, 0] >= 0).all():
-        p = config.model.p_present
-        shape = gaussian_cell_priors(grid, grid.coordinates[targets[:, 0]], config.model.prior_variance)
-        prior = np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
-        return np.repeat(prior, len(models.agents), axis=0)
+    if prior.shape is PriorShape.GAUSSIAN and targets.shape[1] and (targets[:, 0] >= 0).all():
+        p = prior.p_present
+        shape = gaussian_cell_priors(grid, grid.coordinates[targets[:, 0]], prior.variance)
+        joint = np.concatenate([p * shape, np.full((runs, 1), 1.0 - p)], axis=1)
+        return np.repeat(joint, len(models.agents), axis=0)
     return np.tile(models.target_priors, (runs, 1))
 
 
-_STRATEGIES: dict[tuple[ExperimentConfig, StrategyName], tuple[Grid, Strategy]] = {}
-
-
-def block_strategy(name: StrategyName, grid: Grid, config: ExperimentConfig) -> Strategy:
-    """The strategy ``name`` of ``config`` on ``grid``, built once per process.
-
-    Strategies are frozen and hold no per-run state, so every block can share one; building
-    one costs O(n^2 log n) (the candidate tables), which small blocks would otherwise pay
-    each time.
-    """
-    cached = _STRATEGIES.get((config, name))
-    if cached is None or cached[0] is not grid:
-        if len(_STRATEGIES) > 64:
-            _STRATEGIES.clear()
-        cached = _STRATEGIES[(config, name)] = (grid, build_strategy(name, grid, config))
-    return cached[1]
-
-
-def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
+def run_block(scenario: Scenario, team: Team, block: int, runs: int,
               stream: tuple[int, ...] = (),
               observer: Callable[[StepView], None] | None = None,
               compiled: bool = True) -> BlockResult:
@@ -201,42 +190,43 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     results as the vectorised loop below, which is the reference (a moving target: the same
     distribution).
     """
-    if config.search.method is TargetMethod.OCCUPANCY:
+    if scenario.method is TargetMethod.OCCUPANCY:
         from rocsafe_dbn.simulation.occupancy_engine import (
             run_occupancy_block,  # imports this module
         )
-        return run_occupancy_block(config, team, block, runs, stream)
-    models = search_models(config, team)
+        return run_occupancy_block(scenario, team, block, runs, stream)
+    models = scenario.models_of(team)
     grid = models.grid
     n, A = grid.n_cells, team.size
-    K = config.search.target_limit
-    sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
-    world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
+    K = scenario.target_limit
+    sprt = scenario.sprt
+    world_rng, rng = block_rngs(scenario.run.seed, stream, block, team.label)
     positions = draw_starts(team, runs, n, world_rng)
     world = WorldRuns(models.world, positions, world_rng, sampler=models.world_sampler)
     targets = world.targets()
-    prior = agent_priors(config, models, targets)
-    groups = [(block_strategy(s, grid, config), agents) for s, agents in team.groups()]
+    prior = agent_priors(scenario.prior, models, targets)
+    groups = [(scenario.strategies[s], agents) for s, agents in team.groups()]
     memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
 
     beliefs: Beliefs
     extra_evidence: tuple[str, ...] = ()
-    lowered = _kernel_models(config, models, team) if compiled and observer is None else None
+    lowered = (_kernel_models(scenario.filter_choice, models, team) if compiled and observer is None
+               else None)
     if lowered is not None:
         reading_order, model_motion, world_motion = lowered
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors() if model_motion is None
                               else _moving_sensors(models))
-        return _kernel_block(config, models, groups, memories, sprt, beliefs, block, targets,
+        return _kernel_block(scenario, models, groups, memories, sprt, beliefs, block, targets,
                              positions, reading_order, K, rng, model_motion, world_motion)
     if models.filter is FilterKind.STATIC_TARGET:
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
     else:
-        extra_evidence = _check_exact_team(config, models)
-        gaussian = config.model.prior is PriorShape.GAUSSIAN
+        extra_evidence = _check_exact_team(scenario.comms, models)
+        gaussian = scenario.prior.shape is PriorShape.GAUSSIAN
         if models.filter is FilterKind.PARTICLE:
             beliefs = ParticleBeliefs(models.agents, runs, positions,
                                       prior[::A] if gaussian else None, models.particles,
-                                      particle_rng(config.run.seed, stream, block))
+                                      particle_rng(scenario.run.seed, stream, block))
         else:
             beliefs = ExactBeliefs(models.agents, runs, positions, prior[::A] if gaussian else None)
     prior_log_odds = beliefs.prior_log_odds
@@ -260,7 +250,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
     needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
 
     step = 0
-    while agent_active.any() and step < config.run.max_steps:
+    while agent_active.any() and step < scenario.run.max_steps:
         step += 1
         act = np.flatnonzero(agent_active.any(axis=1))
         rows = (act[:, None] * A + agents_index).ravel()
@@ -314,7 +304,7 @@ def run_block(config: ExperimentConfig, team: Team, block: int, runs: int,
             held_at_stop[runs_m[stopped], a_idx[stopped]] = known[runs_m[stopped], a_idx[stopped]].sum(axis=1)
 
         if A > 1:
-            _exchange(config, grid, beliefs, act, positions, agent_active, known,
+            _exchange(scenario.comms, grid, beliefs, act, positions, agent_active, known,
                       history_cell, history_value, rng)
         if observer is not None:
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
@@ -356,9 +346,13 @@ def _team_result(block: int, targets: np.ndarray, agent_ttd: np.ndarray,
     )
 
 
-def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[str, ...]:
+def _check_exact_team(comms: CommsSettings, models: SearchModels) -> tuple[str, ...]:
     """What the batched exact filter needs of a team; returns the evidence beyond each
-    agent's target reading that the world hands it (a GPS reading, say)."""
+    agent's target reading that the world hands it (a GPS reading, say).
+
+    :func:`~rocsafe_dbn.simulation.scenario.build_scenario` makes the same checks for every
+    search the compiled kernel cannot run, so a configuration is refused before anything is
+    written; here they guard the loop when it is forced (``compiled=False``, an observer)."""
     A = len(models.agents)
     agent = models.agents[0]
     assert agent.layout is not None
@@ -366,7 +360,7 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
     assert agent.hypothesis is not None
     static = isinstance(agent.transition_cpd(agent.hypothesis.variables[0]), StaticCPD)
     if A > 1:
-        if config.comms.model is not CommsModel.PERFECT and not static:
+        if comms.model is not CommsModel.PERFECT and not static:
             raise ValueError("several agents searching for a moving target need perfect "
                              "communication ([comms] model = \"perfect\"): a reading that arrives "
                              "late is about an earlier position of the target")
@@ -379,7 +373,7 @@ def _check_exact_team(config: ExperimentConfig, models: SearchModels) -> tuple[s
     return extra
 
 
-def _team_kernel_readings(config: ExperimentConfig, models: SearchModels, team: Team,
+def _team_kernel_readings(models: SearchModels, team: Team,
                           moving_targets: bool = False) -> np.ndarray | None:
     """The agents in the order the world draws their readings, if the compiled kernel can
     replay this team's searches; else None.
@@ -415,7 +409,7 @@ def _moving_sensors(models: SearchModels) -> tuple[BinarySensorCPD | None, ...]:
     return tuple(kernels.moving_agent_sensors(m) for m in models.agents)
 
 
-def _kernel_models(config: ExperimentConfig, models: SearchModels,
+def _kernel_models(choice: FilterChoice, models: SearchModels,
                    team: Team) -> tuple[np.ndarray, Motion | None, Motion | None] | None:
     """What the compiled kernel needs of this search, if it can run it: the world's reading
     order and the agents' and the world's target motions (None: static); else None.
@@ -431,7 +425,7 @@ def _kernel_models(config: ExperimentConfig, models: SearchModels,
 
     if models.filter is FilterKind.STATIC_TARGET:
         model_motion = None
-    elif (models.filter is FilterKind.EXACT and config.model.filter is FilterChoice.AUTO
+    elif (models.filter is FilterKind.EXACT and choice is FilterChoice.AUTO
           and all(kernels.moving_agent_sensors(m) is not None for m in models.agents)):
         motions = [kernels.target_motion(m) for m in models.agents]
         model_motion = motions[0]
@@ -442,7 +436,7 @@ def _kernel_models(config: ExperimentConfig, models: SearchModels,
     world_motion = None if models.static_world else kernels.target_motion(models.world)
     if not models.static_world and world_motion is None:
         return None
-    reading_order = _team_kernel_readings(config, models, team, moving_targets=True)
+    reading_order = _team_kernel_readings(models, team, moving_targets=True)
     if reading_order is None:
         return None
     return reading_order, model_motion, world_motion
@@ -467,7 +461,7 @@ def _plain_but_moving(models: SearchModels) -> bool:
     return all(cpd.deterministic for cpd in world.transition if cpd.variable not in skip)
 
 
-def _kernel_block(config: ExperimentConfig, models: SearchModels,
+def _kernel_block(scenario: Scenario, models: SearchModels,
                   groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
                   sprt: SPRT, beliefs: StaticTargetBeliefs, block: int, targets: np.ndarray,
                   positions: np.ndarray, reading_order: np.ndarray, K: int,
@@ -488,7 +482,7 @@ def _kernel_block(config: ExperimentConfig, models: SearchModels,
     plan, state = kernels.lower(
         filt, prior_log_odds, targets, positions, groups, memories, models.grid,
         np.stack([beliefs.fpr, beliefs.fnr], axis=1), true_rates, reading_order, sprt, K,
-        config.run.max_steps, config.comms.model, config.comms.range,
+        scenario.run.max_steps, scenario.comms.model, scenario.comms.range,
         trace_rows if record else 0, SNAPSHOT_STEPS if record else (), model_motion,
         world_motion)
     out = kernels.run_search(plan, state, rng)
@@ -527,19 +521,19 @@ def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.nda
     agent_ttd[runs[absent], agents[absent]] = step
 
 
-def _exchange(config: ExperimentConfig, grid: Grid, beliefs: Beliefs,
+def _exchange(comms: CommsSettings, grid: Grid, beliefs: Beliefs,
               act: np.ndarray, positions: np.ndarray, agent_active: np.ndarray, known: np.ndarray,
               history_cell: np.ndarray, history_value: np.ndarray, rng: np.random.Generator) -> None:
     """One simultaneous round of messages; each active agent applies the readings it lacked."""
     A = known.shape[1]
     pos = positions[act]
     draws = rng.random((len(act), A, A))  # drawn whatever the model, to keep streams aligned
-    if config.comms.model is CommsModel.PERFECT:
+    if comms.model is CommsModel.PERFECT:
         arrive = np.ones((len(act), A, A), dtype=bool)
     else:
         d = grid.distance(pos[:, :, None], pos[:, None, :])
         p = np.where(d <= 1.0, 1.0, 1.0 / np.maximum(d, 1.0))
-        p = np.where(d > config.comms.range, 0.0, p)
+        p = np.where(d > comms.range, 0.0, p)
         arrive = draws < p
     arrive |= np.eye(A, dtype=bool)  # arrive[r, i, j]: i's log reaches j
     before = known[act]

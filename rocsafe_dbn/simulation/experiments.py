@@ -12,6 +12,7 @@ from rocsafe_dbn.simulation.config import ExperimentConfig, config_from_dict, lo
 from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.report import COLUMNS, markdown_table, rows, write_csv, write_figures
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
+from rocsafe_dbn.simulation.scenario import build_scenario
 
 
 @dataclass(frozen=True)
@@ -51,19 +52,22 @@ def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: in
     ``out/summary.csv`` gather every table. ``<name>`` is the configuration's path below the
     directory given (``single_target/p_present_0.25``). Blocks are stored in ``out/store`` and
     a rerun resumes. Every configuration is validated, and its size checked against
-    ``limits``, before the first is run.
+    ``limits``, and built (:func:`~rocsafe_dbn.simulation.scenario.build_scenario`, which makes
+    every cross-field check) before the first is run.
     """
-    # Every configuration is read and checked first: a bad one is reported before any runs.
+    # Every configuration is read, checked and built first: a bad one is reported before any
+    # runs and before anything is written.
     configs = [(path, _with_runs(load_config(path), runs)) for path in find_configs(paths)]
     for _, config in configs:
         check_size(config, limits)
+    scenarios = [(path, build_scenario(config)) for path, config in configs]
     done: list[ExperimentRun] = []
-    for path, config in configs:
+    for path, scenario in scenarios:
         base = next((p for p in paths if p.is_dir() and path.is_relative_to(p)), path.parent)
         name = str(path.relative_to(base).with_suffix(""))
         if progress:
             print(f"== {name}", flush=True)
-        result = run_experiment(config, out=out / "store", workers=workers, progress=progress,
+        result = run_experiment(scenario, out=out / "store", workers=workers, progress=progress,
                                 limits=limits)
         directory = out / name
         directory.mkdir(parents=True, exist_ok=True)

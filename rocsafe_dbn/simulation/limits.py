@@ -1,6 +1,7 @@
 """Size checks made before anything is allocated or written: grid cells, memory, study points.
 
-An experiment's memory is estimated from its configuration alone (nothing is built):
+An experiment's memory is estimated from its configuration alone (nothing is built), or from
+its built :class:`~rocsafe_dbn.simulation.scenario_types.Scenario` (the same figures):
 
 - each worker process holds one block of beliefs, ``block_size x agents x (cells + 1)``
   float64 values, with room for the update's temporaries (x 4), and, for the strategies that
@@ -19,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 from rocsafe_dbn.simulation.config import ExperimentConfig
+from rocsafe_dbn.simulation.scenario_types import Scenario
 from rocsafe_dbn.strategies import StrategyName
 
 __all__ = ["DEFAULT_LIMITS", "Limits", "SizeLimitError", "check_size", "estimated_memory"]
@@ -83,6 +85,38 @@ class MemoryEstimate:
         return self.workers * (self.block + self.pairwise) + self.records
 
 
+@dataclass(frozen=True)
+class _Figures:
+    """What the estimate reads of an experiment: the same from a configuration and a scenario."""
+
+    cells: int
+    shape: str  # how the grid's size was given, for the message
+    agents: int
+    strategies: frozenset[StrategyName]
+    teams: int
+    block_size: int
+    runs: int
+    target_limit: int
+    targets: int
+
+
+def _figures(experiment: ExperimentConfig | Scenario) -> _Figures:
+    if isinstance(experiment, Scenario):
+        n = experiment.grid.n_cells
+        return _Figures(n, f"the grid's {n} cells", experiment.n_agents,
+                        frozenset(s for t in experiment.teams for s in t.strategies),
+                        len(experiment.teams), experiment.run.block_size, experiment.run.runs,
+                        experiment.target_limit, experiment.targets)
+    config = experiment
+    strategies = ({a.strategy or config.search.strategy[0] for a in config.agent} if config.agent
+                  else set(config.search.strategy))
+    shape = ("grid.cells" if config.grid.cells is not None
+             else f"grid.rows x grid.cols = {config.grid.rows} x {config.grid.cols}")
+    return _Figures(n_cells(config), shape, config.n_agents, frozenset(strategies),
+                    1 if config.agent else len(config.search.strategy), config.run.block_size,
+                    config.run.runs, config.search.target_limit, config.search.targets)
+
+
 def n_cells(config: ExperimentConfig) -> int:
     """Cells of the configured grid (``rows x cols``, or the explicit ``cells``)."""
     if config.grid.cells is not None:
@@ -90,32 +124,30 @@ def n_cells(config: ExperimentConfig) -> int:
     return config.grid.rows * config.grid.cols
 
 
-def estimated_memory(config: ExperimentConfig, workers: int = 1) -> MemoryEstimate:
-    """The memory ``config`` needs run on ``workers`` processes (see the module docstring)."""
-    n = n_cells(config)
-    agents = config.n_agents
-    strategies = ({a.strategy or config.search.strategy[0] for a in config.agent} if config.agent
-                  else set(config.search.strategy))
-    n_teams = 1 if config.agent else len(config.search.strategy)
-    block_runs = min(config.run.block_size, config.run.runs)
+def estimated_memory(experiment: ExperimentConfig | Scenario, workers: int = 1) -> MemoryEstimate:
+    """The memory an experiment (its configuration or its scenario) needs run on ``workers``
+    processes (see the module docstring)."""
+    f = _figures(experiment)
+    n, agents = f.cells, f.agents
+    block_runs = min(f.block_size, f.runs)
     block = block_runs * agents * (n + 1) * 8 * BELIEF_TEMPORARIES
-    pairwise = n * n * PAIR_BYTES if strategies & PAIRWISE_STRATEGIES else 0
-    k, t = config.search.target_limit, config.search.targets
+    pairwise = n * n * PAIR_BYTES if f.strategies & PAIRWISE_STRATEGIES else 0
+    k, t = f.target_limit, f.targets
     per_run = 8 * (6 + 2 * t + 3 * agents + agents * k) + k
-    records = 2 * config.run.runs * n_teams * per_run
+    records = 2 * f.runs * f.teams * per_run
     return MemoryEstimate(block=block, pairwise=pairwise, records=records,
-                          workers=max(1, min(workers, n_teams * -(-config.run.runs
-                                                                   // config.run.block_size))))
+                          workers=max(1, min(workers, f.teams * -(-f.runs // f.block_size))))
 
 
-def check_size(config: ExperimentConfig, limits: Limits = DEFAULT_LIMITS, workers: int = 1,
+def check_size(experiment: ExperimentConfig | Scenario, limits: Limits = DEFAULT_LIMITS, workers: int = 1,
                where: str = "") -> MemoryEstimate:
-    """Refuse ``config`` if it is larger than ``limits``; nothing is allocated to find out.
+    """Refuse an experiment larger than ``limits``; nothing is allocated to find out.
 
     Parameters
     ----------
-    config
-        A validated configuration.
+    experiment
+        A validated configuration (checked before anything is built), or a built
+        :class:`~rocsafe_dbn.simulation.scenario_types.Scenario`.
     limits
         The bounds (see :class:`Limits`).
     workers
@@ -134,21 +166,20 @@ def check_size(config: ExperimentConfig, limits: Limits = DEFAULT_LIMITS, worker
         Naming the size, the limit and the option that raises it.
     """
     prefix = f"{where}: " if where else ""
-    n = n_cells(config)
+    f = _figures(experiment)
+    n = f.cells
     if n > limits.max_cells:
-        shape = ("grid.cells" if config.grid.cells is not None
-                 else f"grid.rows x grid.cols = {config.grid.rows} x {config.grid.cols}")
-        raise SizeLimitError(f"{prefix}{shape} = {n} cells is above the limit of "
+        raise SizeLimitError(f"{prefix}{f.shape} = {n} cells is above the limit of "
                              f"{limits.max_cells} cells; use a coarser grid, or raise the limit "
                              f"with --max-cells N")
-    estimate = estimated_memory(config, workers)
+    estimate = estimated_memory(experiment, workers)
     if estimate.total > limits.max_memory_gib * GIB:
-        parts = [f"blocks of {min(config.run.block_size, config.run.runs)} runs x "
-                 f"{config.n_agents} agent(s) x {n + 1} belief states: "
+        parts = [f"blocks of {min(f.block_size, f.runs)} runs x "
+                 f"{f.agents} agent(s) x {n + 1} belief states: "
                  f"{_gib(estimate.block)} per worker"]
         if estimate.pairwise:
             parts.append(f"{n} x {n} distance tables: {_gib(estimate.pairwise)} per worker")
-        parts.append(f"records of {config.run.runs} runs per strategy: {_gib(estimate.records)}")
+        parts.append(f"records of {f.runs} runs per strategy: {_gib(estimate.records)}")
         raise SizeLimitError(
             f"{prefix}this experiment needs about {_gib(estimate.total)} of memory "
             f"({'; '.join(parts)}), above the limit of {limits.max_memory_gib:g} GiB; lower "

@@ -10,7 +10,9 @@ with probability ``p_present`` (the single-target SPRT's question, "is a target 
 of each cell), and a Gaussian prior lowers the cells far from its mean. With several agents
 and perfect communication every reading reaches every agent at once, so the team shares one
 map (addition of log-odds commutes: the order of fused readings cannot matter); lossy
-communication is not supported by this method and is refused.
+communication is not supported by this method and is refused when the scenario is built
+(:func:`~rocsafe_dbn.simulation.scenario.build_scenario`, with the other checks this method
+needs: a static target, binary detectors).
 
 Stopping rule: a per-cell SPRT. After every step each undecided cell's statistic is compared
 with Wald's thresholds ``A = (1 - beta) / alpha`` and ``B = beta / (1 - alpha)``: the cell is
@@ -45,7 +47,6 @@ import numpy as np
 
 from rocsafe_dbn.inference import BatchOccupancyFilter
 from rocsafe_dbn.models.builders import PriorShape
-from rocsafe_dbn.simulation.config import CommsModel, ExperimentConfig
 from rocsafe_dbn.simulation.engine import (
     BELIEF_FREE,
     SNAPSHOT_STEPS,
@@ -55,21 +56,21 @@ from rocsafe_dbn.simulation.engine import (
     block_rngs,
     draw_starts,
 )
-from rocsafe_dbn.simulation.scenario import SearchModels, search_models
-from rocsafe_dbn.simulation.team import Team, build_strategy
+from rocsafe_dbn.simulation.scenario_types import PriorSettings, Scenario, SearchModels
+from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Statistic
 
 UNDECIDED, OCCUPIED, CLEARED = 0, 1, 2
 
 
-def occupancy_priors(config: ExperimentConfig, models: SearchModels, targets: np.ndarray) -> np.ndarray:
+def occupancy_priors(prior: PriorSettings, models: SearchModels, targets: np.ndarray) -> np.ndarray:
     """``(R, n)`` prior occupancy of each cell: ``p_present * s_i / max_j s_j`` (module docstring)."""
     n = models.grid.n_cells
-    if config.model.prior is PriorShape.UNIFORM:
-        return np.full((len(targets), n), config.model.p_present)
-    shape = agent_priors(config, models, targets)[:: len(models.agents), :n]
-    return config.model.p_present * shape / shape.max(axis=1, keepdims=True)
+    if prior.shape is PriorShape.UNIFORM:
+        return np.full((len(targets), n), prior.p_present)
+    shape = agent_priors(prior, models, targets)[:: len(models.agents), :n]
+    return prior.p_present * shape / shape.max(axis=1, keepdims=True)
 
 
 def strategy_belief(p_occupied: np.ndarray, decided: np.ndarray) -> np.ndarray:
@@ -82,33 +83,25 @@ def strategy_belief(p_occupied: np.ndarray, decided: np.ndarray) -> np.ndarray:
     return weights / weights.sum(axis=1, keepdims=True)
 
 
-def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: int,
+def run_occupancy_block(scenario: Scenario, team: Team, block: int, runs: int,
                         stream: tuple[int, ...] = ()) -> BlockResult:
-    """Simulate ``runs`` occupancy-map searches of ``team`` (block ``block``); see the module."""
+    """Simulate ``runs`` occupancy-map searches of ``team`` (block ``block`` of ``scenario``);
+    see the module."""
     A = team.size
-    if A > 1 and config.comms.model is not CommsModel.PERFECT:
-        raise ValueError(
-            f'[search] method = "occupancy" supports several agents only with perfect '
-            f'communication ([comms] model = "perfect"), got {config.comms.model.value!r}'
-        )
-    models = search_models(config, team)
-    if not models.static_world:
-        raise ValueError('[search] method = "occupancy" needs a static target ([world] motion = "static")')
+    models = scenario.models_of(team)
     grid = models.grid
-    n, K = grid.n_cells, config.search.target_limit
-    sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
-    world_rng, rng = block_rngs(config.run.seed, stream, block, team.label)
+    n, K = grid.n_cells, scenario.target_limit
+    sprt = scenario.sprt
+    world_rng, rng = block_rngs(scenario.run.seed, stream, block, team.label)
     positions = draw_starts(team, runs, n, world_rng)
     world = WorldRuns(models.world, positions, world_rng, sampler=models.world_sampler)
     targets = world.targets()
-    sensors = models.agent_sensors()
-    if any(s is None for s in sensors):
-        raise ValueError('[search] method = "occupancy" needs binary detectors in the agents\' models')
+    sensors = models.agent_sensors()  # binary detectors (checked when the scenario was built)
     model_fpr = np.array([s.fpr for s in sensors if s is not None])
     model_fnr = np.array([s.fnr for s in sensors if s is not None])
 
-    filt = BatchOccupancyFilter(occupancy_priors(config, models, targets))
-    groups = [(build_strategy(s, grid, config), agents) for s, agents in team.groups()]
+    filt = BatchOccupancyFilter(occupancy_priors(scenario.prior, models, targets))
+    groups = [(scenario.strategies[s], agents) for s, agents in team.groups()]
     memories = [s.initial_memory(positions[:, agents], rng) for s, agents in groups]
     needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
 
@@ -125,7 +118,7 @@ def run_occupancy_block(config: ExperimentConfig, team: Team, block: int, runs: 
 
     step = 0
     _decide(sprt, filt, np.arange(runs), decided, found, n_found, active, ttd, step, K)
-    while active.any() and step < config.run.max_steps:
+    while active.any() and step < scenario.run.max_steps:
         step += 1
         act = np.flatnonzero(active)
         if needs_belief:

@@ -12,7 +12,6 @@ import numpy as np
 from rocsafe_dbn._atomic import atomic_path
 from rocsafe_dbn.simulation.engine import SNAPSHOT_STEPS
 from rocsafe_dbn.simulation.runner import ExperimentResult
-from rocsafe_dbn.sprt import SPRT
 
 COLUMNS = ("strategy", "runs", "mean_ttd", "sd_ttd", "false_negative_rate", "wrong_location_rate",
            "mean_distance", "undecided_rate", "disagreement_rate")
@@ -37,14 +36,14 @@ def text_table(result: ExperimentResult) -> str:
         lines.append(f"{s.strategy:<28}{s.runs:>6}{s.mean_ttd:>10.2f}{s.sd_ttd:>9.2f}"
                      f"{s.false_negative_rate:>9.3f}{s.wrong_location_rate:>10.3f}{s.mean_distance:>10.1f}")
     lines.append(UNITS_NOTE)
-    k = result.config.search.target_limit
-    if k > 1 or result.config.n_agents > 1:
+    k = result.scenario.target_limit
+    if k > 1 or result.scenario.n_agents > 1:
         for s in result.summaries:
             lines.append(f"\n{s.strategy}: decision matrix (rows: cells returned 0..{k}; "
                          f"columns: correctly localised 0..{k})")
             for i, row in enumerate(s.decision_matrix):
                 lines.append(f"  {i}: " + " ".join(f"{v:6.3f}" for v in row))
-            if result.config.n_agents > 1:
+            if result.scenario.n_agents > 1:
                 lines.append(f"  agents disagreed in {s.disagreement_rate:.3f} of runs")
     return "\n".join(lines)
 
@@ -76,13 +75,11 @@ def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -
     """TTD histograms, belief traces and belief maps of every team as PNG files."""
     from rocsafe_dbn.plotting import belief_maps, belief_traces, save, ttd_histograms
     from rocsafe_dbn.simulation.engine import agent_priors
-    from rocsafe_dbn.simulation.scenario import search_models
-    from rocsafe_dbn.simulation.team import teams
 
-    config = result.config
-    sprt = SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic)
-    models = search_models(config, teams(config)[0])  # the grid and prior the agents searched with
-    prior = agent_priors(config, models, np.full((1, 1), -1))[0]
+    scenario = result.scenario
+    sprt = scenario.sprt
+    models = scenario.models[0]  # the grid and prior the agents searched with
+    prior = agent_priors(scenario.prior, models, np.full((1, 1), -1))[0]
     prior_log_odds = math.log((1.0 - prior[-1]) / prior[-1])  # p_present strictly inside (0, 1)
     grid = models.grid
     written = [save(ttd_histograms(result.records), directory / f"{prefix}ttd_histograms.png")]

@@ -1,10 +1,16 @@
 """Run an experiment: every team, every block, serially or on local worker processes,
-with a progress bar and the results streamed into a :class:`ResultStore`."""
+with a progress bar and the results streamed into a :class:`ResultStore`.
+
+The scenario is built once (:func:`~rocsafe_dbn.simulation.scenario.build_scenario`), which makes
+every check that can refuse the configuration, before the store is created or a progress bar
+shown; worker processes receive it once, when they start.
+"""
 
 from __future__ import annotations
 
 import signal
 import sys
+import warnings
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -13,38 +19,67 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from rocsafe_dbn.simulation.config import ExperimentConfig
+from rocsafe_dbn.simulation.config import ExperimentConfig, config_from_dict
 from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
 from rocsafe_dbn.simulation.kernel_cache import kernel_cached
 from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
-from rocsafe_dbn.simulation.team import Team, teams
+from rocsafe_dbn.simulation.scenario import build_scenario
+from rocsafe_dbn.simulation.scenario_types import Scenario
+from rocsafe_dbn.simulation.team import Team
 
 
 @dataclass(frozen=True)
 class ExperimentResult:
-    config: ExperimentConfig
+    """An experiment's records and per-team summaries, with the scenario they came from."""
+
+    scenario: Scenario
     records: tuple[Records, ...]
     summaries: tuple[Summary, ...]
     simulated_blocks: int
     loaded_blocks: int
 
+    @property
+    def config(self) -> ExperimentConfig:
+        """Deprecated: the configuration, read back from ``scenario.settings``."""
+        warnings.warn("ExperimentResult.config is deprecated; read ExperimentResult.scenario",
+                      DeprecationWarning, stacklevel=2)
+        return config_from_dict(self.scenario.settings)
 
-def _task(config: ExperimentConfig, team: Team, block: int, runs: int,
-          stream: tuple[int, ...]) -> tuple[str, BlockResult]:
-    return team.label, run_block(config, team, block, runs, stream)
+
+# A worker process's scenarios, installed once when it starts (worker_pool's ``scenarios``):
+# tasks name a scenario by its index, so a scenario with large strategy tables crosses to a
+# worker once, not with every block.
+_WORKER_SCENARIOS: tuple[Scenario, ...] = ()
+
+
+def _install(scenarios: tuple[Scenario, ...]) -> None:
+    global _WORKER_SCENARIOS
+    _ignore_sigint()
+    _WORKER_SCENARIOS = scenarios
+
+
+def worker_scenario(index: int) -> Scenario:
+    """Scenario ``index`` of those this worker process was started with."""
+    return _WORKER_SCENARIOS[index]
+
+
+def _task(team: Team, block: int, runs: int, stream: tuple[int, ...]) -> tuple[str, BlockResult]:
+    return team.label, run_block(worker_scenario(0), team, block, runs, stream)
 
 
 def run_experiment(
-    config: ExperimentConfig,
+    scenario: Scenario | ExperimentConfig,
     out: str | Path | None = None,
     workers: int = 1,
     progress: bool = True,
     stream: tuple[int, ...] = (),
     limits: Limits = DEFAULT_LIMITS,
 ) -> ExperimentResult:
-    """Simulate ``config.run.runs`` searches of every team of ``config``.
+    """Simulate ``scenario.run.runs`` searches of every team of ``scenario``.
 
+    ``scenario`` is a built :class:`~rocsafe_dbn.simulation.scenario_types.Scenario`, or an
+    experiment configuration, which is then checked against ``limits`` and built first.
     Results are identical for a given configuration whatever ``workers`` is: each block has
     its own random streams (see :mod:`rocsafe_dbn.simulation.engine`). The size of the
     experiment is checked against ``limits`` before the store is created; on an exception
@@ -52,12 +87,14 @@ def run_experiment(
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
-    check_size(config, limits, workers)
-    store = ResultStore(out, config.fingerprint(), config.to_dict()) if out is not None else None
-    sizes = block_sizes(config.run.runs, config.run.block_size)
+    check_size(scenario, limits, workers)
+    if not isinstance(scenario, Scenario):
+        scenario = build_scenario(scenario)  # every refusal happens here, before the store
+    store = ResultStore(out, scenario.fingerprint, scenario.settings) if out is not None else None
+    sizes = block_sizes(scenario.run.runs, scenario.run.block_size)
     done: dict[str, dict[int, BlockResult]] = {}
     pending: list[tuple[Team, int, int]] = []
-    all_teams = teams(config)
+    all_teams = scenario.teams
     for team in all_teams:
         done[team.label] = {}
         for block, runs in enumerate(sizes):
@@ -87,18 +124,18 @@ def run_experiment(
     try:
         if workers == 1:
             for team, block, runs in pending:
-                finish(*_task(config, team, block, runs, stream))
+                finish(team.label, run_block(scenario, team, block, runs, stream))
         elif pending:
-            with worker_pool(workers) as pool:
-                futures = [pool.submit(_task, config, team, block, runs, stream)
+            with worker_pool(workers, (scenario,)) as pool:
+                futures = [pool.submit(_task, team, block, runs, stream)
                            for team, block, runs in pending]
                 for future in as_completed(futures):
                     finish(*future.result())
     finally:
         bar.close()
     records = tuple(Records.from_blocks(t.label, done[t.label].values()) for t in all_teams)
-    summaries = tuple(summarise(r, config.search.target_limit) for r in records)
-    return ExperimentResult(config, records, summaries, len(pending), loaded)
+    summaries = tuple(summarise(r, scenario.target_limit) for r in records)
+    return ExperimentResult(scenario, records, summaries, len(pending), loaded)
 
 
 def _ignore_sigint() -> None:
@@ -108,15 +145,19 @@ def _ignore_sigint() -> None:
 
 
 @contextmanager
-def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+def worker_pool(workers: int,
+                scenarios: tuple[Scenario, ...] = ()) -> Iterator[ProcessPoolExecutor]:
     """Local worker processes that stop at once when the caller fails or is interrupted.
+
+    Each process starts with ``scenarios`` (:func:`worker_scenario` reads them), so tasks need
+    not carry them.
 
     A plain ``with ProcessPoolExecutor()`` waits, on the way out of an exception, for every
     queued task to run; here queued tasks are cancelled and running ones are stopped (their
     blocks were not stored yet, so nothing is lost that a rerun does not redo), and the
     exception goes on.
     """
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_install, initargs=(scenarios,))
     try:
         yield pool
     except BaseException:

@@ -1,126 +1,190 @@
-"""From configuration to declared models: the world (the truth) and each agent's model.
+"""From configuration to the built scenario: the one place where the configuration's sections
+become models, strategies and settings (docs/concepts/simulation.md).
 
-This is the one place where the configuration's sections become models; everything after it
-(the engine, the reference loop, the result records) reads the models, never the sections:
-a sensor's rates are those of its CPD, the target's motion that of its transition CPD.
+:func:`build_scenario` makes, once per experiment, everything a run needs: the grid, the teams,
+the world model and each agent's model, the priors, the sensors (as the models' CPDs), the
+SPRT, the strategies, the target method and limit, the comms model and the run settings, as a
+frozen, picklable :class:`~rocsafe_dbn.simulation.scenario_types.Scenario`. Every check that
+involves several sections is made here, before anything is written: a model file that does not
+fit the team, a world and a model on different grids, agents whose models need different
+filters, several agents on a moving target with lossy comms, the occupancy method on a moving
+target. Everything after it (the engine, the kernels, the reference loop, the result records)
+reads the scenario, never the sections: a sensor's rates are those of its CPD, the target's
+motion that of its transition CPD.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from pathlib import Path
+import dataclasses
+import warnings
+from typing import Any
 
 import numpy as np
 
+from rocsafe_dbn.choices import CommsModel, FilterChoice, Motion, SensorKind, TargetMethod
 from rocsafe_dbn.inference.choice import FilterKind, filter_kind
-from rocsafe_dbn.inference.lowering import LoweredModel
-from rocsafe_dbn.inference.sampling import ForwardSampler
 from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_model
-from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
+from rocsafe_dbn.models.cpds import StaticCPD
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.models.variables import previous
-from rocsafe_dbn.simulation.config import (
-    ExperimentConfig,
-    FilterChoice,
-    ModelConfig,
-    Motion,
-    WorldConfig,
+from rocsafe_dbn.models.sensors import BinarySensor, SensorRates
+from rocsafe_dbn.models.variables import Role
+from rocsafe_dbn.simulation.config import ExperimentConfig, ModelConfig, WorldConfig
+from rocsafe_dbn.simulation.engine import _kernel_models
+from rocsafe_dbn.simulation.scenario_types import (
+    CommsSettings,
+    PriorSettings,
+    RunSettings,
+    Scenario,
+    SearchModels,
 )
-from rocsafe_dbn.simulation.team import Team, config_grid
+from rocsafe_dbn.simulation.team import Team
+from rocsafe_dbn.sprt import SPRT
+from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, strategy_parameters
+
+__all__ = ["Scenario", "SearchModels", "build_scenario", "build_strategy", "config_grid",
+           "modelled_rates", "target_motion", "teams"]
 
 
-@dataclass(frozen=True, eq=False)
-class SearchModels:
-    """Both sides of a simulated search, declared.
+def build_scenario(config: ExperimentConfig) -> Scenario:
+    """The built scenario of ``config``: every model, strategy and setting a run needs.
 
-    Attributes
+    Parameters
     ----------
-    grid:
-        The cells both models are on.
-    world:
-        The truth: forward-sampled for every run (its hypothesis variables are the targets).
-    agents:
-        One search model per agent (a single-agent model with a hypothesis and a layout).
-    filter:
-        The filter the agents' models get (:func:`~rocsafe_dbn.inference.filter_kind`).
+    config
+        A validated experiment configuration (each section checked on its own).
 
-    The world's sampler and each agent's prior over its target are derived once here, not
-    per block.
+    Returns
+    -------
+    Scenario
+        Frozen and picklable; the engine, the runners and :class:`~rocsafe_dbn.simulation.agent.Agent`
+        take it.
+
+    Raises
+    ------
+    ValueError
+        On a contradiction between sections (the message names the keys), a model file that
+        cannot be read or does not fit the team; raised before anything is written.
+
+    Examples
+    --------
+    >>> from rocsafe_dbn.simulation import default_config
+    >>> scenario = build_scenario(default_config().with_strategies(["saccadic", "sweep"]))
+    >>> [t.label for t in scenario.teams], scenario.grid.n_cells, scenario.models[0].filter.value
+    (['saccadic', 'sweep'], 100, 'grid')
     """
-
-    grid: Grid
-    world: TwoTBN
-    agents: tuple[TwoTBN, ...]
-    filter: FilterKind
-    particles: int = 1000  # per agent and run, when ``filter`` is the particle filter
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "world_sampler", ForwardSampler(self.world))
-        object.__setattr__(self, "target_priors", np.stack([_target_prior(m) for m in self.agents]))
-
-    world_sampler: ForwardSampler = field(init=False, repr=False)
-    target_priors: np.ndarray = field(init=False, repr=False)  # (A, n+1), each agent's prior
-
-    @property
-    def static_world(self) -> bool:
-        """Whether every target of the world stays where it starts."""
-        assert self.world.hypothesis is not None
-        return all(isinstance(self.world.transition_cpd(t), StaticCPD)
-                   for t in self.world.hypothesis.variables)
-
-    @property
-    def plain_world(self) -> bool:
-        """Whether the world is the source's own: static targets, each drone exactly on the cell
-        it was sent to, and a binary detector per drone reading that cell (what the compiled
-        kernels restate; any other world runs on the vectorised loop)."""
-        world, layout = self.world, self.world.layout
-        assert layout is not None and world.hypothesis is not None
-        if not self.static_world:
-            return False
-        n = self.grid.n_cells
-        for action, location, reading in zip(layout.actions, layout.locations, layout.readings):
-            move = world.transition_cpd(location)
-            if not (isinstance(move, SwitchCPD) and move.parents == (action, previous(location))
-                    and all(src == -1 for src in move.sources[:n])
-                    and list(move.constants[:n]) == list(range(n))):
-                return False
-            sensor = world.transition_cpd(reading)
-            if not (isinstance(sensor, BinarySensorCPD) and sensor.location == location
-                    and sensor.targets == world.hypothesis.variables
-                    and list(sensor.match) == list(range(n))):
-                return False
-        readings = set(layout.readings)
-        return all(cpd.deterministic for cpd in world.transition
-                   if cpd.variable not in readings and cpd.variable not in world.hypothesis.variables)
-
-    def agent_sensors(self) -> tuple[BinarySensorCPD | None, ...]:
-        """Each agent's reading CPD if it is the binary detector of its target, else None."""
-        out = []
-        for model in self.agents:
-            assert model.layout is not None
-            cpd = model.transition_cpd(model.layout.readings[0])
-            out.append(cpd if isinstance(cpd, BinarySensorCPD) else None)
-        return tuple(out)
-
-    def world_sensors(self) -> tuple[object, ...]:
-        """The world's reading CPD of each agent."""
-        assert self.world.layout is not None
-        return tuple(self.world.transition_cpd(r) for r in self.world.layout.readings)
-
-
-_CACHE: dict[tuple[ExperimentConfig, str, tuple[float, ...]], SearchModels] = {}
+    all_teams = tuple(teams(config))
+    built: dict[Any, SearchModels] = {}
+    models = []
+    for team in all_teams:
+        key: Any = (team.size, team.sensors, team.true_sensors)
+        try:
+            hash(key)
+        except TypeError:  # a sensor that cannot be hashed: build per team
+            key = team.label
+        if key not in built:
+            built[key] = _checked(config, team, _build(config, team))
+        models.append(built[key])
+    grid = models[0].grid
+    shared = {"epsilon": config.search.epsilon, "radius": config.search.radius,
+              "look_cost": config.search.look_cost, "travel_cost": config.search.travel_cost}
+    names = sorted({s for t in all_teams for s in t.strategies}, key=list(StrategyName).index)
+    return Scenario(
+        grid=grid,
+        teams=all_teams,
+        models=tuple(models),
+        strategies={name: build_strategy(name, grid, config) for name in names},
+        strategy_parameters=shared,
+        prior=PriorSettings(config.model.prior, config.model.p_present, config.model.prior_variance),
+        target_motion=target_motion(config.model),
+        filter_choice=config.model.filter,
+        sprt=SPRT(config.sprt.alpha, config.sprt.beta, config.sprt.statistic),
+        method=config.search.method,
+        target_limit=config.search.target_limit,
+        targets=config.search.targets,
+        comms=CommsSettings(config.comms.model, config.comms.range),
+        run=RunSettings(config.run.runs, config.run.seed, config.run.block_size, config.run.max_steps),
+        fingerprint=config.fingerprint(),
+        settings=config.to_dict(),
+    )
 
 
 def search_models(config: ExperimentConfig, team: Team) -> SearchModels:
-    """The declared world and agent models of ``config`` for ``team`` (built once per process,
-    and again whenever a model file the configuration names has changed on disk)."""
-    files = tuple(Path(f).stat().st_mtime_ns for f in (config.world.file, config.model.file) if f)
-    key = (config, team.label, files)
-    if key not in _CACHE:
-        if len(_CACHE) > 16:
-            _CACHE.clear()
-        _CACHE[key] = _build(config, team)
-    return _CACHE[key]
+    """Deprecated: ``build_scenario(config).models_of(team)``."""
+    warnings.warn("search_models(config, team) is deprecated; use "
+                  "build_scenario(config).models_of(team)", DeprecationWarning, stacklevel=2)
+    return build_scenario(config).models_of(team)
+
+
+def config_grid(config: ExperimentConfig) -> Grid:
+    """The grid ``[grid]`` declares: its explicit cells, or the ``rows x cols`` lattice."""
+    if config.grid.cells is not None:
+        return Grid.from_cells(list(config.grid.cells))
+    return Grid.lattice(config.grid.rows, config.grid.cols)
+
+
+def modelled_rates(config: ExperimentConfig) -> tuple[float, float]:
+    """The agents' shared sensor model ``(fpr, fnr)``: ``[model]``, or with
+    ``calibrated = true`` what the true sensor implies (for the radiation sensor, the
+    grid-average rates of :func:`~rocsafe_dbn.models.radiation.calibrate`)."""
+    if not config.model.calibrated:
+        return config.model.fpr, config.model.fnr
+    if config.sensor.kind is SensorKind.BINARY:
+        return config.sensor.fpr, config.sensor.fnr
+    from rocsafe_dbn.models.radiation import calibrate
+
+    rates = calibrate(radiation_sensor(config), config_grid(config))
+    # Keep the fast path's rates strictly inside (0, 1).
+    clip = lambda p: float(min(max(p, 1e-9), 1.0 - 1e-9))  # noqa: E731
+    return clip(rates.fpr_mean), clip(rates.fnr)
+
+
+def radiation_sensor(config: ExperimentConfig) -> Any:
+    from rocsafe_dbn.models.radiation import RadiationSensor
+
+    return RadiationSensor(**dataclasses.asdict(config.radiation))
+
+
+def teams(config: ExperimentConfig) -> list[Team]:
+    """The teams an experiment compares: one per listed strategy, or the one declared team."""
+    grid = config_grid(config)
+    model_fpr, model_fnr = modelled_rates(config)
+    radiation = radiation_sensor(config) if config.sensor.kind is SensorKind.RADIATION else None
+
+    def true_sensor(fpr: float | None, fnr: float | None) -> Any:
+        if radiation is not None:
+            return radiation
+        return SensorRates(config.sensor.fpr if fpr is None else fpr,
+                           config.sensor.fnr if fnr is None else fnr)
+
+    if config.agent:
+        strategies = tuple(a.strategy or config.search.strategy[0] for a in config.agent)
+        label = strategies[0].value if len(set(strategies)) == 1 else "mixed(" + "+".join(
+            s.value for s in strategies) + ")"
+        return [Team(
+            label=label,
+            strategies=strategies,
+            sensors=tuple(BinarySensor(model_fpr if a.fpr is None else a.fpr,
+                                       model_fnr if a.fnr is None else a.fnr) for a in config.agent),
+            true_sensors=tuple(true_sensor(a.true_fpr, a.true_fnr) for a in config.agent),
+            starts=np.array([-1 if a.start is None else grid.index(a.start) for a in config.agent],
+                            dtype=np.int64),
+        )]
+    k = config.search.agents
+    return [Team(
+        label=s.value,
+        strategies=(s,) * k,
+        sensors=(BinarySensor(model_fpr, model_fnr),) * k,
+        true_sensors=(true_sensor(None, None),) * k,
+        starts=np.full(k, -1, dtype=np.int64),
+    ) for s in config.search.strategy]
+
+
+def build_strategy(name: StrategyName, grid: Grid, config: ExperimentConfig) -> Strategy:
+    """The strategy ``name`` with its parameters taken from the ``[search]`` section."""
+    shared = {"epsilon": config.search.epsilon, "radius": config.search.radius,
+              "look_cost": config.search.look_cost, "travel_cost": config.search.travel_cost}
+    params = {k: v for k, v in shared.items() if k in strategy_parameters(name)}
+    return make_strategy(name, grid, **params)
 
 
 def target_motion(section: WorldConfig | ModelConfig) -> RandomWalk | None:
@@ -166,15 +230,6 @@ def _build(config: ExperimentConfig, team: Team) -> SearchModels:
     return SearchModels(grid, world, agents, kind, config.model.particles)
 
 
-def _target_prior(model: TwoTBN) -> np.ndarray:
-    """The model's slice-0 marginal of its hypothesis variable."""
-    compiled = LoweredModel(model)
-    assert model.hypothesis is not None
-    joint = compiled.prior()
-    axis = compiled.axis(model.hypothesis.variables[0])
-    return joint.sum(axis=tuple(i for i in range(joint.ndim) if i != axis))
-
-
 def _load_search_model(section: str, path: str, agents: int) -> TwoTBN:
     try:
         model = TwoTBN.load(path, world=section == "world")
@@ -194,3 +249,43 @@ def _load_search_model(section: str, path: str, agents: int) -> TwoTBN:
 
 def _same_cells(a: Grid, b: Grid) -> bool:
     return a.n_cells == b.n_cells and bool(np.array_equal(a.coordinates, b.coordinates))
+
+
+def _checked(config: ExperimentConfig, team: Team, models: SearchModels) -> SearchModels:
+    """``models`` after the checks that involve the team, the method and the comms; with the
+    evidence the exact filters need besides each agent's target reading."""
+    A = team.size
+    if config.search.method is TargetMethod.OCCUPANCY:
+        if A > 1 and config.comms.model is not CommsModel.PERFECT:
+            raise ValueError(
+                f'[search] method = "occupancy" supports several agents only with perfect '
+                f'communication ([comms] model = "perfect"), got {config.comms.model.value!r}'
+            )
+        if not models.static_world:
+            raise ValueError('[search] method = "occupancy" needs a static target ([world] motion = "static")')
+        if any(s is None for s in models.agent_sensors()):
+            raise ValueError('[search] method = "occupancy" needs binary detectors in the agents\' models')
+        return models
+    if models.filter is FilterKind.STATIC_TARGET:
+        if any(s is None for s in models.agent_sensors()):
+            raise ValueError("the static-target fast path needs each agent's binary sensor CPD")
+        return models
+    # The compiled kernel also runs some searches the exact filter's loop refuses (several
+    # agents on a moving target with lossy comms); the loop's checks apply to the others.
+    kernel = _kernel_models(config.model.filter, models, team) is not None
+    agent = models.agents[0]
+    assert agent.layout is not None and agent.hypothesis is not None
+    extra = tuple(e for e in agent.names(Role.EVIDENCE) if e != agent.layout.readings[0])
+    static = isinstance(agent.transition_cpd(agent.hypothesis.variables[0]), StaticCPD)
+    if A > 1 and not kernel:
+        if config.comms.model is not CommsModel.PERFECT and not static:
+            raise ValueError("several agents searching for a moving target need perfect "
+                             "communication ([comms] model = \"perfect\"): a reading that arrives "
+                             "late is about an earlier position of the target")
+        if extra or any(s is None for s in models.agent_sensors()):
+            raise ValueError("several agents on the exact filter need binary detectors at known "
+                             "cells (their readings are shared); use one agent for this model")
+    missing = [e for e in extra if e not in models.world.by_name]
+    if missing:
+        raise ValueError(f"the agents' model reads {missing}, which the world model does not produce")
+    return dataclasses.replace(models, extra_evidence=extra)

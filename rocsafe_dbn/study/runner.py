@@ -9,6 +9,11 @@ only on the point's configuration, its index, the team and the block, never on w
 how blocks are grouped into tasks (``blocks_per_task``) or on the order they finish: serial, local
 and cluster runs are bit-identical (on the same numpy).
 
+Scenarios. Every point's scenario is built once, before anything is written
+(:func:`~rocsafe_dbn.simulation.scenario.build_scenario`, which makes every cross-field check),
+and handed to the workers: local worker processes receive all of them when they start, a Dask
+cluster receives each once (scattered) and its tasks name it.
+
 Tasks. A task simulates a few blocks of one team of one point and returns them; it reads and
 writes nothing else, and its Dask key is a hash of everything its result depends on, so a task
 that Dask reruns after a worker died (or that two clients submit) gives the same result. Only the
@@ -38,7 +43,6 @@ from tqdm import tqdm
 
 from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn._atomic import atomic_write_text
-from rocsafe_dbn.simulation.config import ExperimentConfig
 from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
 from rocsafe_dbn.simulation.limits import (
     DEFAULT_LIMITS,
@@ -49,8 +53,10 @@ from rocsafe_dbn.simulation.limits import (
     estimated_memory,
 )
 from rocsafe_dbn.simulation.results import Records, ResultStore, summarise
-from rocsafe_dbn.simulation.runner import ExperimentResult
-from rocsafe_dbn.simulation.team import Team, teams
+from rocsafe_dbn.simulation.runner import ExperimentResult, worker_scenario
+from rocsafe_dbn.simulation.scenario import build_scenario
+from rocsafe_dbn.simulation.scenario_types import Scenario
+from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.study.spec import Study, StudyPoint
 
 if TYPE_CHECKING:
@@ -95,20 +101,27 @@ class _Task:
     blocks: tuple[tuple[int, int], ...]  # (block index, runs)
 
 
-def simulate_blocks(config: ExperimentConfig, team: Team, blocks: tuple[tuple[int, int], ...],
+def simulate_blocks(scenario: Scenario, team: Team, blocks: tuple[tuple[int, int], ...],
                     stream: tuple[int, ...]) -> list[BlockResult]:
     """The work of one task: ``run_block`` for each ``(block, runs)``. Pure: its result depends
     on its arguments only, so rerunning it (a retry, a second client) is harmless."""
-    return [run_block(config, team, block, runs, stream) for block, runs in blocks]
+    return [run_block(scenario, team, block, runs, stream) for block, runs in blocks]
 
 
-def simulate_blocks_on_dask_worker(config: ExperimentConfig, team: Team,
+def _simulate_on_process(point: int, team: Team, blocks: tuple[tuple[int, int], ...],
+                         stream: tuple[int, ...]) -> list[BlockResult]:
+    """:func:`simulate_blocks` in a local worker process, on the point's scenario the process
+    was started with."""
+    return simulate_blocks(worker_scenario(point), team, blocks, stream)
+
+
+def simulate_blocks_on_dask_worker(scenario: Scenario, team: Team,
                                    blocks: tuple[tuple[int, int], ...],
                                    stream: tuple[int, ...]) -> list[BlockResult]:
     """:func:`simulate_blocks` as a Dask task: the same result, with the worker's allocator
     first set up for the engine (:func:`keep_large_arrays_on_the_heap`)."""
     keep_large_arrays_on_the_heap()
-    return simulate_blocks(config, team, blocks, stream)
+    return simulate_blocks(scenario, team, blocks, stream)
 
 
 def keep_large_arrays_on_the_heap() -> None:
@@ -195,6 +208,7 @@ def run_study(
         raise SizeLimitError(f"the study's records need about {records_bytes / GIB:.3g} GiB of "
                              f"memory, above the limit of {limits.max_memory_gib:g} GiB; sweep "
                              f"fewer points or runs, or raise the limit with --max-memory GIB")
+    scenarios = {p.index: _built(p) for p in study.points}
     owned = None
     if isinstance(scheduler, str):
         owned = scheduler = connect(scheduler, connect_timeout)
@@ -204,16 +218,17 @@ def run_study(
         if root is not None:
             root.mkdir(parents=True, exist_ok=True)
             for point in study.points:
-                stores[point.index] = ResultStore(_point_root(root, point), point.config.fingerprint(),
-                                                  point.config.to_dict())
+                stores[point.index] = ResultStore(_point_root(root, point),
+                                                  scenarios[point.index].fingerprint,
+                                                  scenarios[point.index].settings)
             _write_index(root, study)
 
-        point_teams = {p.index: teams(p.config) for p in study.points}
+        point_teams = {p.index: scenarios[p.index].teams for p in study.points}
         done: dict[tuple[int, str], dict[int, BlockResult]] = {}
         tasks: list[_Task] = []
         for point in study.points:
             store = stores.get(point.index)
-            sizes = block_sizes(point.config.run.runs, point.config.run.block_size)
+            sizes = block_sizes(scenarios[point.index].run.runs, scenarios[point.index].run.block_size)
             for team in point_teams[point.index]:
                 have = done.setdefault((point.index, team.label), {})
                 missing = []
@@ -228,7 +243,6 @@ def run_study(
         loaded = sum(len(v) for v in done.values())
         simulated = sum(len(t.blocks) for t in tasks)
 
-        configs = {p.index: p.config for p in study.points}
         bar = tqdm(total=simulated, desc="study", unit="block", file=sys.stderr,
                    disable=not progress or not tasks)
 
@@ -244,28 +258,28 @@ def run_study(
         try:
             if scheduler is None and workers == 1:
                 for task in tasks:
-                    finish(task, simulate_blocks(configs[task.point], task.team, task.blocks,
+                    finish(task, simulate_blocks(scenarios[task.point], task.team, task.blocks,
                                                  (task.point,)))
             elif tasks and scheduler is None:
-                for task, results in _run_on_processes(tasks, configs, workers):
+                for task, results in _run_on_processes(tasks, scenarios, workers):
                     finish(task, results)
             elif tasks and scheduler is not None:
-                for task, results in _run_on_dask(tasks, configs, scheduler, retries):
+                for task, results in _run_on_dask(tasks, scenarios, scheduler, retries):
                     finish(task, results)
         finally:
             bar.close()
 
         points = []
         for point in study.points:
-            config = point.config
+            scenario = scenarios[point.index]
             records = tuple(Records.from_blocks(t.label, done[(point.index, t.label)].values())
                             for t in point_teams[point.index])
-            summaries = tuple(summarise(r, config.search.target_limit) for r in records)
-            sizes = block_sizes(config.run.runs, config.run.block_size)
+            summaries = tuple(summarise(r, scenario.target_limit) for r in records)
+            sizes = block_sizes(scenario.run.runs, scenario.run.block_size)
             n_blocks = len(sizes) * len(records)
             point_simulated = sum(len(t.blocks) for t in tasks if t.point == point.index)
             points.append(PointResult(point, ExperimentResult(
-                config, records, summaries, point_simulated, n_blocks - point_simulated)))
+                scenario, records, summaries, point_simulated, n_blocks - point_simulated)))
         return StudyResult(study, tuple(points), simulated, loaded)
     finally:
         if owned is not None:
@@ -284,21 +298,24 @@ def connect(address: str, timeout: float = 30.0) -> Client:
                          f"locally") from None
 
 
-def _run_on_processes(tasks: list[_Task], configs: dict[int, ExperimentConfig],
+def _run_on_processes(tasks: list[_Task], scenarios: dict[int, Scenario],
                       workers: int) -> Iterator[tuple[_Task, list[BlockResult]]]:
-    """Run every task on local worker processes; yield ``(task, results)`` as they finish."""
+    """Run every task on local worker processes (each started with every point's scenario);
+    yield ``(task, results)`` as they finish."""
     from concurrent.futures import as_completed
 
     from rocsafe_dbn.simulation.runner import worker_pool
 
-    with worker_pool(workers) as pool:
-        futures = {pool.submit(simulate_blocks, configs[t.point], t.team, t.blocks, (t.point,)): t
+    # Point indices are 0 .. len - 1, so a point's index is its scenario's place.
+    ordered = tuple(scenarios[i] for i in range(len(scenarios)))
+    with worker_pool(workers, ordered) as pool:
+        futures = {pool.submit(_simulate_on_process, t.point, t.team, t.blocks, (t.point,)): t
                    for t in tasks}
         for future in as_completed(futures):
             yield futures[future], future.result()
 
 
-def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig],
+def _run_on_dask(tasks: list[_Task], scenarios: dict[int, Scenario],
                  scheduler: str | Client,
                  retries: int) -> Iterator[tuple[_Task, list[BlockResult]]]:
     """Submit every task and yield ``(task, results)`` as they finish, in any order."""
@@ -311,13 +328,17 @@ def _run_on_dask(tasks: list[_Task], configs: dict[int, ExperimentConfig],
         client, owned = Client(scheduler, set_as_default=False), True
     try:
         _check_versions(client)
+        # Each point's scenario crosses to the cluster once; its tasks name it.
+        needed = sorted({t.point for t in tasks})
+        shipped = dict(zip(needed, client.scatter([scenarios[i] for i in needed], hash=False)))
         futures = {}
         for task in tasks:
-            config = configs[task.point]
+            scenario = scenarios[task.point]
             # The key names everything the result depends on: a resubmitted or retried task is
             # recognised as the same computation.
-            token = tokenize(config.fingerprint(), task.point, task.team.label, task.blocks)
-            future = client.submit(simulate_blocks_on_dask_worker, config, task.team, task.blocks,
+            token = tokenize(scenario.fingerprint, task.point, task.team.label, task.blocks)
+            future = client.submit(simulate_blocks_on_dask_worker, shipped[task.point], task.team,
+                                   task.blocks,
                                    (task.point,), key=f"simulate_blocks-{token}", pure=True,
                                    retries=retries)
             futures[future] = task
@@ -365,3 +386,11 @@ def _write_index(root: Path, study: Study) -> None:
                    for p in study.points],
     }
     atomic_write_text(root / "study.json", strict_json.dumps(index, indent=2, default=str))
+
+
+def _built(point: StudyPoint) -> Scenario:
+    """The scenario of ``point``; a refusal names the point."""
+    try:
+        return build_scenario(point.config)
+    except ValueError as error:
+        raise ValueError(f"[sweep] point {point.index + 1} ({point.label()}): {error}") from None

@@ -14,7 +14,7 @@ from records import assert_same_block
 
 from rocsafe_dbn.inference import BatchStaticTargetFilter
 from rocsafe_dbn.inference.static_target import reading_log_terms
-from rocsafe_dbn.simulation import config_from_dict, kernels, run_block, teams
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block, teams
 from rocsafe_dbn.simulation.engine import COMPILED_STRATEGIES
 
 STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
@@ -76,8 +76,8 @@ def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str, ke
     team = teams(config)[0]
     # Block 0 records traces and snapshots; block 3 does not.
     for block in (0, 3):
-        compiled = run_block(config, team, block, 200, compiled=True)
-        vectorised = run_block(config, team, block, 200, compiled=False)
+        compiled = run_block(build_scenario(config), team, block, 200, compiled=True)
+        vectorised = run_block(build_scenario(config), team, block, 200, compiled=False)
         assert_same_block(compiled, vectorised)
     assert len(kernel_calls) == 2  # the compiled side ran the kernel, the other side did not
     assert compiled.ttd.min() >= 1
@@ -92,8 +92,8 @@ def test_the_kernel_agrees_on_the_default_experiment(kernel_calls):
     config = config_from_dict({"search": {"strategy": ["random", "saccadic"]},
                                "run": {"runs": 300, "block_size": 300, "seed": 5}})
     for team in teams(config):
-        assert_same_block(run_block(config, team, 0, 300, compiled=True),
-                          run_block(config, team, 0, 300, compiled=False))
+        assert_same_block(run_block(build_scenario(config), team, 0, 300, compiled=True),
+                          run_block(build_scenario(config), team, 0, 300, compiled=False))
     assert len(kernel_calls) == 2
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import pytest
 from records import assert_same_block
 
-from rocsafe_dbn.simulation import config_from_dict, kernels, run_block, teams
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block, teams
 
 GRID = {"rows": 5, "cols": 6}
 RUNS = 150
@@ -89,8 +89,8 @@ def check(config, blocks=(0,)) -> None:
     team = teams(config)[0]
     assert team.size > 1
     for block in blocks:
-        assert_same_block(run_block(config, team, block, RUNS, compiled=True),
-                          run_block(config, team, block, RUNS, compiled=False))
+        assert_same_block(run_block(build_scenario(config), team, block, RUNS, compiled=True),
+                          run_block(build_scenario(config), team, block, RUNS, compiled=False))
 
 
 @pytest.mark.parametrize("comms", list(COMMS))
@@ -107,7 +107,7 @@ def test_the_team_kernel_agrees_on_every_variant(team: str, variant: str, kernel
     config = make_config(TEAMS[team], VARIANTS[variant])
     check(config)
     assert len(kernel_calls) == 1
-    result = run_block(config, teams(config)[0], 0, RUNS)
+    result = run_block(build_scenario(config), teams(config)[0], 0, RUNS)
     if variant == "tiny error bounds, two targets":
         assert result.agent_ttd.max() > 64  # past the logs' first capacity
     if variant == "truncated by max_steps":
@@ -120,8 +120,8 @@ def test_the_team_kernel_agrees_on_the_default_grid(kernel_calls):
         config = config_from_dict({"search": {"strategy": strategy, "agents": 3},
                                    "run": {"runs": 200, "block_size": 200, "seed": 5}})
         team = teams(config)[0]
-        assert_same_block(run_block(config, team, 0, 200, compiled=True),
-                          run_block(config, team, 0, 200, compiled=False))
+        assert_same_block(run_block(build_scenario(config), team, 0, 200, compiled=True),
+                          run_block(build_scenario(config), team, 0, 200, compiled=False))
     assert len(kernel_calls) == 2
 
 
@@ -129,5 +129,5 @@ def test_an_observer_keeps_a_team_on_the_vectorised_loop(kernel_calls):
     config = make_config(TEAMS["2 saccadic"])
     team = teams(config)[0]
     seen = []
-    run_block(config, team, 0, 20, observer=lambda view: seen.append(view.step))
+    run_block(build_scenario(config), team, 0, 20, observer=lambda view: seen.append(view.step))
     assert seen and not kernel_calls

@@ -15,7 +15,7 @@ from rocsafe_dbn.simulation import (
     default_config,
     load_config,
 )
-from rocsafe_dbn.simulation.team import teams
+from rocsafe_dbn.simulation.scenario import teams
 from rocsafe_dbn.sprt import Statistic
 from rocsafe_dbn.strategies import StrategyName
 

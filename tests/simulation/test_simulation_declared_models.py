@@ -19,9 +19,14 @@ import pytest
 
 from rocsafe_dbn.inference import FilterKind
 from rocsafe_dbn.models import BinarySensor, Grid, grid_search_model, search_model, world_model
-from rocsafe_dbn.simulation import config_from_dict, run_block, run_experiment, teams
-from rocsafe_dbn.simulation.agent import Agent, agent_from_config, search_once, world_from_config
-from rocsafe_dbn.simulation.scenario import search_models
+from rocsafe_dbn.simulation import (
+    build_scenario,
+    config_from_dict,
+    run_block,
+    run_experiment,
+    teams,
+)
+from rocsafe_dbn.simulation.agent import Agent, World, search_once
 
 Z = 4.0
 
@@ -59,11 +64,11 @@ def test_the_exact_filter_forced_on_a_static_model_gives_the_fast_path_records(s
     fast = config_from_dict(base)
     exact = config_from_dict({**base, "model": {"filter": "exact"}})
     team_fast, team_exact = teams(fast)[0], teams(exact)[0]
-    assert search_models(fast, team_fast).filter is FilterKind.GRID
-    assert search_models(exact, team_exact).filter is FilterKind.EXACT
+    assert build_scenario(fast).models_of(team_fast).filter is FilterKind.GRID
+    assert build_scenario(exact).models_of(team_exact).filter is FilterKind.EXACT
     # The vectorised loop on both sides: the same variates in the same order.
-    assert_same_block(run_block(fast, team_fast, 0, 150, compiled=False),
-                      run_block(exact, team_exact, 0, 150))
+    assert_same_block(run_block(build_scenario(fast), team_fast, 0, 150, compiled=False),
+                      run_block(build_scenario(exact), team_exact, 0, 150))
 
 
 def test_the_reference_loop_records_are_the_same_on_either_filter():
@@ -105,7 +110,7 @@ def moving_config(**search):
 
 def test_a_moving_target_is_filtered_exactly_and_sampled_from_the_world():
     config = moving_config()
-    models = search_models(config, teams(config)[0])
+    models = build_scenario(config).models_of(teams(config)[0])
     assert models.filter is FilterKind.EXACT and not models.static_world
 
 
@@ -113,7 +118,7 @@ def test_moving_target_engine_agrees_with_the_reference_loop():
     config = moving_config()
     engine = run_experiment(config, progress=False).records[0].arrays
     assert not engine["truncated"].any()
-    world, agent = world_from_config(config), agent_from_config(config, "saccadic")
+    world, agent = World.from_scenario(build_scenario(config)), Agent.from_scenario(build_scenario(config), "saccadic")
     rng = np.random.default_rng(999)
     runs = 400
     ttd, absent, wrong = np.zeros(runs), np.zeros(runs), np.zeros(runs)
@@ -200,7 +205,7 @@ def test_models_that_cannot_be_searched_are_refused(tmp_path):
     ]:
         config = config_from_dict(data, base=tmp_path)
         with pytest.raises(ValueError, match=words):
-            search_models(config, teams(config)[0])
+            build_scenario(config).models_of(teams(config)[0])
 
 
 # ---- the other variants, searched from model files ------------------------------------------------
@@ -220,10 +225,10 @@ def test_variant_engine_agrees_with_the_reference_loop(tmp_path, variant):
     config = config_from_dict({"model": {"file": "variant.json"}, "world": {"file": "variant.json"},
                                "search": {"strategy": "saccadic"},
                                "run": {"runs": 1200, "block_size": 400, "seed": 5}}, base=tmp_path)
-    assert search_models(config, teams(config)[0]).filter is FilterKind.EXACT
+    assert build_scenario(config).models_of(teams(config)[0]).filter is FilterKind.EXACT
     engine = run_experiment(config, progress=False).records[0].arrays
     assert not engine["truncated"].any()
-    agent = agent_from_config(config, "saccadic")
+    agent = Agent.from_scenario(build_scenario(config), "saccadic")
     world = World.from_model(model)
     rng = np.random.default_rng(77)
     runs = 300
@@ -239,10 +244,10 @@ def test_lossy_messages_about_a_moving_target_are_refused_but_not_about_a_static
     lossy = {"model": "inverse_distance", "range": 3.0}
     moving = config_from_dict({**moving_config(agents=2).to_dict(), "comms": lossy})
     with pytest.raises(ValueError, match="perfect"):  # the exact filter's loop refuses
-        run_block(moving, teams(moving)[0], 0, 10, compiled=False)
+        run_block(build_scenario(moving), teams(moving)[0], 0, 10, compiled=False)
     static = config_from_dict({"grid": {"rows": 3, "cols": 3}, "model": {"filter": "exact"},
                                "search": {"strategy": "saccadic", "agents": 2}, "comms": lossy})
-    assert run_block(static, teams(static)[0], 0, 20).ttd.min() >= 1
+    assert run_block(build_scenario(static), teams(static)[0], 0, 20).ttd.min() >= 1
 
 
 def test_the_simulate_command_searches_a_moving_target(tmp_path):
@@ -279,14 +284,14 @@ def test_only_the_plain_world_runs_on_the_compiled_kernels(tmp_path):
                                    "search": {"strategy": "saccadic", "agents": agents},
                                    "grid": {"rows": 3, "cols": 3}}, base=tmp_path)
         team = teams(config)[0]
-        assert search_models(config, team).plain_world is plain
-        assert_same_block(run_block(config, team, 0, 120),
-                          run_block(config, team, 0, 120, compiled=False))
+        assert build_scenario(config).models_of(team).plain_world is plain
+        assert_same_block(run_block(build_scenario(config), team, 0, 120),
+                          run_block(build_scenario(config), team, 0, 120, compiled=False))
 
 
 def test_a_model_file_changed_between_runs_is_read_again(tmp_path):
     """In a notebook a user saves a model, runs, changes the file and runs again: the second run
-    must search with the new file (the models are cached per process, keyed on the files too)."""
+    must search with the new file (the scenario is built anew for each run: nothing is cached)."""
     import os
 
     grid = Grid.lattice(3, 3)
@@ -294,8 +299,8 @@ def test_a_model_file_changed_between_runs_is_read_again(tmp_path):
     grid_search_model(grid, [BinarySensor(0.2, 0.15)], 0.5).save(path)
     config = config_from_dict({"model": {"file": "agent.json"}, "search": {"strategy": "saccadic"},
                                "grid": {"rows": 3, "cols": 3}}, base=tmp_path)
-    first = search_models(config, teams(config)[0])
+    first = build_scenario(config).models_of(teams(config)[0])
     grid_search_model(grid, [BinarySensor(0.05, 0.02)], 0.5).save(path)
     os.utime(path, ns=(1, os.stat(path).st_mtime_ns + 10**9))  # a later time, whatever the clock
-    second = search_models(config, teams(config)[0])
+    second = build_scenario(config).models_of(teams(config)[0])
     assert first.agent_sensors()[0].fpr == 0.2 and second.agent_sensors()[0].fpr == 0.05

@@ -24,8 +24,14 @@ from hypothesis import strategies as st
 
 from rocsafe_dbn.inference import BatchStaticTargetFilter
 from rocsafe_dbn.models import Grid
-from rocsafe_dbn.simulation import config_from_dict, run_block, run_experiment, teams
-from rocsafe_dbn.simulation.agent import World, agent_from_config, search_once
+from rocsafe_dbn.simulation import (
+    build_scenario,
+    config_from_dict,
+    run_block,
+    run_experiment,
+    teams,
+)
+from rocsafe_dbn.simulation.agent import Agent, World, search_once
 from rocsafe_dbn.simulation.engine import StepView
 from rocsafe_dbn.sprt import SPRT, Statistic, exact_operating_characteristic
 
@@ -100,8 +106,8 @@ def test_the_observer_does_not_change_results():
     steps = []
     # The vectorised loop on both sides (an observer always runs there; without one a
     # one-agent team would run on the compiled kernel, compared in its own test file).
-    plain = run_block(config, team, 0, 40, compiled=False)
-    observed = run_block(config, team, 0, 40, observer=lambda view: steps.append(view.step))
+    plain = run_block(build_scenario(config), team, 0, 40, compiled=False)
+    observed = run_block(build_scenario(config), team, 0, 40, observer=lambda view: steps.append(view.step))
     for key, value in plain.arrays().items():
         np.testing.assert_array_equal(value, observed.arrays()[key], err_msg=key)
     assert steps == list(range(1, len(steps) + 1)) and len(steps) == plain.ttd.max()
@@ -115,7 +121,7 @@ def reference_runs(config, strategy: str, runs: int, seed: int) -> tuple[np.ndar
     engine draws them (distinct uniform targets, uniform start), from an independent stream."""
     grid = Grid.lattice(config.grid.rows, config.grid.cols)
     rng = np.random.default_rng(seed)
-    agent = agent_from_config(config, strategy)
+    agent = Agent.from_scenario(build_scenario(config), strategy)
     ttd, absent = np.zeros(runs), np.zeros(runs)
     for i in range(runs):
         targets = rng.permutation(grid.n_cells)[: config.search.targets]
@@ -199,7 +205,7 @@ def test_sequential_agent_loop_never_returns_a_cell_twice():
     grid = Grid.lattice(2, 3)
     rng = np.random.default_rng(8)
     for strategy in ("saccadic", "random", "sweep"):
-        agent = agent_from_config(config, strategy)
+        agent = Agent.from_scenario(build_scenario(config), strategy)
         for _ in range(20):
             world = World(grid, (0, 4), 0.2, 0.15)
             result = search_once(world, agent, int(rng.integers(6)), rng)
@@ -228,7 +234,7 @@ def test_perfect_comms_give_every_active_agent_the_same_belief():
                                        rtol=1e-9, atol=1e-15)
             checked.append(r)
 
-    result = run_block(config, team, 0, 60, observer=observe)
+    result = run_block(build_scenario(config), team, 0, 60, observer=observe)
     assert len(checked) > 100
     assert (result.agent_ttd > 0).all()
 
@@ -314,7 +320,7 @@ def test_lossy_exchange_applies_each_held_reading_exactly_once(shape, agents, co
             np.testing.assert_allclose(fresh.belief()[0], expected, rtol=1e-9, atol=1e-12)
             state["checks"] += 1
 
-    run_block(config, team, 0, 6, observer=observe)
+    run_block(build_scenario(config), team, 0, 6, observer=observe)
     assert state["checks"] > 0
 
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from rocsafe_dbn.simulation import config_from_dict, run_experiment, teams
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_experiment, teams
 from rocsafe_dbn.simulation.engine import run_block
 
 
@@ -17,7 +17,7 @@ def test_team_ttd_and_answer_are_the_last_agent_to_stop():
         "comms": {"model": "inverse_distance", "range": 2.0},
         "run": {"runs": 300, "block_size": 300},
     })
-    result = run_block(config, teams(config)[0], 0, 300)
+    result = run_block(build_scenario(config), teams(config)[0], 0, 300)
     assert (result.ttd == result.agent_ttd.max(axis=1)).all()
     last = result.agent_ttd == result.ttd[:, None]
     for r in range(300):

@@ -17,7 +17,7 @@ from rocsafe_dbn.choices import CommsModel
 from rocsafe_dbn.inference import BatchStaticTargetFilter
 from rocsafe_dbn.models import search_model
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.simulation import config_from_dict, kernels, run_block, teams
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block, teams
 from rocsafe_dbn.sprt import SPRT
 from rocsafe_dbn.strategies.greedy import SaccadicStrategy
 
@@ -92,7 +92,7 @@ def test_a_model_file_with_a_too_short_layout_is_refused_not_run(tmp_path):
         f"c = config_from_dict({{'model': {{'file': {str(path)!r}}}, 'grid': {{'rows': 6, 'cols': 6}},"
         " 'run': {'runs': 4, 'block_size': 4}})\n"
         "try:\n"
-        "    run_block(c, teams(c)[0], 0, 4)\n"
+        "    run_block(build_scenario(c), teams(c)[0], 0, 4)\n"
         "except ValueError as error:\n"
         "    print('refused:', error)\n"
         "    sys.exit(3)\n")
@@ -110,7 +110,7 @@ def test_the_kernel_ran_for_the_guarded_workload():
     original = kernels.run_search
     try:
         kernels.run_search = lambda *a, **k: calls.append(1) or original(*a, **k)
-        run_block(config, teams(config)[0], 0, 8)
+        run_block(build_scenario(config), teams(config)[0], 0, 8)
     finally:
         kernels.run_search = original
     assert calls

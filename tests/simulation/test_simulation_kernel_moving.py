@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rocsafe_dbn.simulation import config_from_dict, kernels, run_block, teams
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block, teams
 
 STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
 RUNS = 500
@@ -47,9 +47,9 @@ def test_the_kernel_on_a_moving_target_agrees_in_distribution(strategy, motion, 
            "run": {"runs": RUNS, "block_size": RUNS, "seed": 11, "max_steps": 400}}
     config = config_from_dict(raw)
     team = teams(config)[0]
-    compiled = run_block(config, team, 2, RUNS)
+    compiled = run_block(build_scenario(config), team, 2, RUNS)
     assert kernel_calls  # the compiled side ran the kernel
-    reference = run_block(config, team, 2, RUNS, compiled=False)
+    reference = run_block(build_scenario(config), team, 2, RUNS, compiled=False)
     assert len(kernel_calls) == 1
     within_3_se(compiled.ttd, reference.ttd, "ttd")
     within_3_se(compiled.correct[:, 0], reference.correct[:, 0], "correct")
@@ -64,9 +64,9 @@ def test_two_agents_on_a_moving_target_with_perfect_comms_agree(kernel_calls):
            "run": {"runs": RUNS, "block_size": RUNS, "seed": 12, "max_steps": 400}}
     config = config_from_dict(raw)
     team = teams(config)[0]
-    compiled = run_block(config, team, 2, RUNS)
+    compiled = run_block(build_scenario(config), team, 2, RUNS)
     assert kernel_calls
-    reference = run_block(config, team, 2, RUNS, compiled=False)
+    reference = run_block(build_scenario(config), team, 2, RUNS, compiled=False)
     within_3_se(compiled.ttd, reference.ttd, "ttd")
     within_3_se(compiled.correct[:, 0], reference.correct[:, 0], "correct")
 
@@ -80,9 +80,9 @@ def test_a_static_world_is_unchanged_by_the_motion_lowering(kernel_calls):
            "run": {"runs": RUNS, "block_size": RUNS, "seed": 13, "max_steps": 400}}
     config = config_from_dict(raw)
     team = teams(config)[0]
-    compiled = run_block(config, team, 2, RUNS)
+    compiled = run_block(build_scenario(config), team, 2, RUNS)
     assert kernel_calls
-    reference = run_block(config, team, 2, RUNS, compiled=False)
+    reference = run_block(build_scenario(config), team, 2, RUNS, compiled=False)
     within_3_se(compiled.ttd, reference.ttd, "ttd")
     within_3_se(compiled.correct[:, 0], reference.correct[:, 0], "correct")
 
@@ -113,7 +113,7 @@ def test_lossy_links_on_a_moving_target_give_each_agent_the_filter_of_what_it_ho
            "sprt": {"alpha": 1e-6, "beta": 1e-6},
            "run": {"runs": 40, "block_size": 40, "seed": 3, "max_steps": 25}}
     config = config_from_dict(raw)
-    run_block(config, teams(config)[0], 0, 40)
+    run_block(build_scenario(config), teams(config)[0], 0, 40)
     out = captured["out"]
     grid = Grid.lattice(3, 4)
     n, A = grid.n_cells, 3

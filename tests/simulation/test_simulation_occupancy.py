@@ -17,7 +17,7 @@ from rocsafe_dbn.simulation.occupancy_engine import (
     strategy_belief,
 )
 from rocsafe_dbn.simulation.results import Records, summarise
-from rocsafe_dbn.simulation.scenario import search_models
+from rocsafe_dbn.simulation.scenario import build_scenario
 
 
 def make_config(**sections):
@@ -42,7 +42,7 @@ def test_decision_matrix_rows_and_consistency(targets, max_targets):
     config = make_config(search=search)
     K = config.search.target_limit
     for team in teams(config):
-        result = run_occupancy_block(config, team, 0, 200)
+        result = run_occupancy_block(build_scenario(config), team, 0, 200)
         assert result.found.shape == (200, K)
         # n_found counts the non-padding entries, all distinct cells.
         assert np.array_equal(result.n_found, (result.found >= 0).sum(axis=1))
@@ -72,8 +72,8 @@ def test_accurate_sensor_finds_the_targets():
         sprt={"alpha": 0.01, "beta": 0.01, "statistic": "likelihood"},
     )
     for team in teams(config):
-        result = run_block(config, team, 0, 200)  # through the engine's dispatch
-        direct = run_occupancy_block(config, team, 0, 200)
+        result = run_block(build_scenario(config), team, 0, 200)  # through the engine's dispatch
+        direct = run_occupancy_block(build_scenario(config), team, 0, 200)
         for name, array in direct.arrays().items():
             np.testing.assert_array_equal(getattr(result, name), array, err_msg=name)
         summary = summarise(Records.from_blocks(team.label, [result]), 2)
@@ -86,21 +86,21 @@ def test_several_agents_perfect_comms_and_lossy_refused():
     config = make_config(search={"method": "occupancy", "targets": 2, "agents": 2,
                                  "strategy": ["epsilon_greedy"]})
     team = teams(config)[0]
-    result = run_occupancy_block(config, team, 0, 50)
+    result = run_occupancy_block(build_scenario(config), team, 0, 50)
     assert result.agent_found.shape == (50, 2, 2)
     assert (result.agent_ttd == result.ttd[:, None]).all()
     assert (result.readings == 2 * result.ttd).all()  # both agents read every step
     lossy = make_config(search={"method": "occupancy", "agents": 2},
                         comms={"model": "inverse_distance", "range": 3.0})
-    with pytest.raises(ValueError, match="perfect"):
-        run_occupancy_block(lossy, teams(lossy)[0], 0, 10)
+    with pytest.raises(ValueError, match="perfect"):  # refused when the scenario is built
+        build_scenario(lossy)
 
 
 def test_posterior_statistic_with_low_prior_clears_before_reading():
     # Uniform prior, p_present = 0.1: posterior log-odds log(1/9) = -2.20 <= log B =
     # log(0.15/0.9) = -1.79, so every cell is cleared at step 0 and the search returns nothing.
     config = make_config(search={"method": "occupancy"}, model={"p_present": 0.1})
-    result = run_occupancy_block(config, teams(config)[0], 0, 20)
+    result = run_occupancy_block(build_scenario(config), teams(config)[0], 0, 20)
     assert (result.ttd == 0).all() and (result.n_found == 0).all()
 
 
@@ -117,11 +117,12 @@ def test_occupancy_priors():
     targets = np.array([[5], [10]])
     uniform = make_config(grid={"rows": 4, "cols": 4}, search={"method": "occupancy"},
                           model={"p_present": 0.3})
-    models = search_models(uniform, teams(uniform)[0])
-    assert np.allclose(occupancy_priors(uniform, models, targets), 0.3)
+    models = build_scenario(uniform).models_of(teams(uniform)[0])
+    assert np.allclose(occupancy_priors(build_scenario(uniform).prior, models, targets), 0.3)
     gaussian = make_config(grid={"rows": 4, "cols": 4}, search={"method": "occupancy"},
                            model={"p_present": 0.3, "prior": "gaussian"})
-    prior = occupancy_priors(gaussian, search_models(gaussian, teams(gaussian)[0]), targets)
+    built = build_scenario(gaussian)
+    prior = occupancy_priors(built.prior, built.models_of(teams(gaussian)[0]), targets)
     # The Gaussian is centred on the true target: that cell gets p_present, the others less.
     assert prior[0, 5] == pytest.approx(0.3) and prior[1, 10] == pytest.approx(0.3)
     assert (prior < 0.3 + 1e-15).all()

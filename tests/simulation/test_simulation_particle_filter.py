@@ -14,8 +14,7 @@ import pytest
 
 from rocsafe_dbn.inference import BatchExactFilter, FilterKind
 from rocsafe_dbn.models import RandomWalk, search_model
-from rocsafe_dbn.simulation import config_from_dict, run_block, teams
-from rocsafe_dbn.simulation.scenario import search_models
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block, teams
 
 
 def test_static_target_particle_records_equal_the_exact_filters():
@@ -24,8 +23,8 @@ def test_static_target_particle_records_equal_the_exact_filters():
     exact = config_from_dict({**base, "model": {"filter": "exact"}})
     particle = config_from_dict({**base, "model": {"filter": "particle", "particles": 50}})
     team_exact, team_particle = teams(exact)[0], teams(particle)[0]
-    assert search_models(particle, team_particle).filter is FilterKind.PARTICLE
-    a, b = run_block(exact, team_exact, 0, 150), run_block(particle, team_particle, 0, 150)
+    assert build_scenario(particle).models_of(team_particle).filter is FilterKind.PARTICLE
+    a, b = run_block(build_scenario(exact), team_exact, 0, 150), run_block(build_scenario(particle), team_particle, 0, 150)
     for key, value in a.arrays().items():
         other = b.arrays()[key]
         if value.dtype.kind == "f":
@@ -45,7 +44,7 @@ def test_moving_target_particle_search_agrees_with_the_exact_filter_in_distribut
     for name, extra in (("exact", {"filter": "exact"}),
                         ("particle", {"filter": "particle", "particles": 2000})):
         config = config_from_dict({**base, "model": {"motion": "random_walk", "stay": 0.8, **extra}})
-        results[name] = run_block(config, teams(config)[0], 0, runs).arrays()
+        results[name] = run_block(build_scenario(config), teams(config)[0], 0, runs).arrays()
     for what in ("ttd", "missed"):
         a, b = ((r["ttd"] if what == "ttd" else (r["n_found"] == 0).astype(float))
                 for r in (results["exact"], results["particle"]))

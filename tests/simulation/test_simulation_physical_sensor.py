@@ -6,8 +6,7 @@ import pytest
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.radiation import RadiationSensor, calibrate
 from rocsafe_dbn.simulation import config_from_dict, run_experiment
-from rocsafe_dbn.simulation.scenario import search_models
-from rocsafe_dbn.simulation.team import modelled_rates, teams
+from rocsafe_dbn.simulation.scenario import build_scenario, modelled_rates, teams
 
 
 def test_calibrated_binary_model_is_the_truth():
@@ -32,7 +31,7 @@ def test_the_world_reads_radiation_through_its_cpd_with_the_poisson_law():
 
     config = config_from_dict({"grid": {"rows": 3, "cols": 3}, "sensor": {"kind": "radiation"}})
     team = teams(config)[0]
-    world = search_models(config, team).world
+    world = build_scenario(config).models_of(team).world
     cpd = world.transition_cpd("SensorReading")
     sensor = RadiationSensor(**config.to_dict()["radiation"])
     cells = np.array([0, 4, 8, 4, 2])
