@@ -124,6 +124,11 @@ def simulate_blocks_on_dask_worker(scenario: Scenario, team: Team,
     return simulate_blocks(scenario, team, blocks, stream)
 
 
+def _the_scenario(scenario: Scenario) -> Scenario:
+    """A scenario as a Dask task's result (what the tasks of its point depend on)."""
+    return scenario
+
+
 def keep_large_arrays_on_the_heap() -> None:
     """Let glibc reuse freed memory for large arrays in this process (Linux only; a no-op
     elsewhere, and idempotent).
@@ -328,9 +333,14 @@ def _run_on_dask(tasks: list[_Task], scenarios: dict[int, Scenario],
         client, owned = Client(scheduler, set_as_default=False), True
     try:
         _check_versions(client)
-        # Each point's scenario crosses to the cluster once; its tasks name it.
-        needed = sorted({t.point for t in tasks})
-        shipped = dict(zip(needed, client.scatter([scenarios[i] for i in needed], hash=False)))
+        # Each point's scenario crosses to the cluster once, as a task of its own that its
+        # blocks' tasks depend on: unlike scattered data, the scheduler can recompute it when
+        # the worker holding it dies.
+        shipped = {
+            i: client.submit(_the_scenario, scenarios[i], pure=True,
+                             key=f"scenario-{tokenize(scenarios[i].fingerprint, i)}")
+            for i in sorted({t.point for t in tasks})
+        }
         futures = {}
         for task in tasks:
             scenario = scenarios[task.point]
