@@ -32,6 +32,10 @@ from rocsafe_dbn.simulation import (
 
 PACKAGE = Path(rocsafe_dbn.__file__).parent
 FORBIDDEN = ("rocsafe_dbn.simulation.config", "rocsafe_dbn.spec")
+# The one known way through, not followed: the survey's route planner takes its drones as the
+# drone file's record (spec.drones), and the sweep strategy's coverage path is the planner's
+# nearest-neighbour path. The experiment configuration is not on that way.
+KNOWN_EXCEPTION = "rocsafe_dbn.spec.drones"
 
 
 def _is_module(name: str) -> bool:
@@ -47,15 +51,16 @@ def _module_file(name: str) -> Path | None:
 
 
 def imported_modules(name: str) -> set[str]:
-    """The rocsafe_dbn modules that module ``name`` imports anywhere in its source (module level,
-    inside functions, under ``if TYPE_CHECKING``): ``import X`` gives X, ``from X import Y``
-    gives X and X.Y when that is a module. Parent packages are not counted (importing
-    ``a.b`` runs ``a/__init__.py``, which is not ``a.b``'s dependency)."""
+    """The rocsafe_dbn modules that module ``name`` imports anywhere in its source (module level
+    or inside functions): ``import X`` gives X, ``from X import Y`` gives X and X.Y when that is
+    a module. Imports under ``if TYPE_CHECKING:`` are for the type checker only and never run,
+    so they are not counted; nor are parent packages (importing ``a.b`` runs
+    ``a/__init__.py``, which is not ``a.b``'s dependency)."""
     path = _module_file(name)
     assert path is not None, name
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in _runtime_nodes(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -70,12 +75,26 @@ def imported_modules(name: str) -> set[str]:
     return {m for m in found if m.split(".")[0] == "rocsafe_dbn" and _is_module(m)}
 
 
+def _runtime_nodes(tree: ast.AST):
+    """Every node of ``tree`` except the bodies of ``if TYPE_CHECKING:`` blocks."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        yield node
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            stack.extend(node.orelse)
+            continue
+        stack.extend(ast.iter_child_nodes(node))
+
+
 def forbidden_path(root: str) -> list[str] | None:
     """The chain of imports from ``root`` to a configuration module, or None (breadth first)."""
     parents: dict[str, str | None] = {root: None}
     queue = [root]
     while queue:
         current = queue.pop(0)
+        if current == KNOWN_EXCEPTION:
+            continue
         if current.startswith(FORBIDDEN):
             chain = [current]
             while parents[chain[-1]] is not None:
@@ -109,6 +128,14 @@ def test_the_walk_covers_the_kernels():
     assert any("compiled" in n or ".kernels" in n for n in names)
 
 
+def test_the_walk_skips_type_checking_blocks_only():
+    tree = ast.parse("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import a\n"
+                     "else:\n    import b\ndef f():\n    import c\n")
+    names = {alias.name for node in _runtime_nodes(tree) if isinstance(node, ast.Import)
+             for alias in node.names}
+    assert names == {"b", "c"}
+
+
 def test_the_walk_finds_the_configuration_where_it_is_imported():
     # A positive control: the builder imports the configuration, and the runner reaches it
     # through the builder, so the walk must report both.
@@ -120,6 +147,20 @@ def test_the_walk_finds_the_configuration_where_it_is_imported():
 @pytest.mark.parametrize("module", below_the_builder())
 def test_nothing_below_the_builder_imports_the_configuration(module):
     assert forbidden_path(module) is None
+
+
+def test_the_known_exception_is_only_the_drone_record():
+    # The walk does not follow it, so follow it here: the drone record reaches neither the
+    # experiment configuration nor the simulation package.
+    reached, queue = {KNOWN_EXCEPTION}, [KNOWN_EXCEPTION]
+    while queue:
+        for module in imported_modules(queue.pop()) - reached:
+            reached.add(module)
+            queue.append(module)
+    assert reached - {KNOWN_EXCEPTION}  # it does import something (the walk really ran)
+    assert not [m for m in reached if m.startswith(("rocsafe_dbn.simulation",
+                                                    "rocsafe_dbn.spec.experiment",
+                                                    "rocsafe_dbn.spec.study"))]
 
 
 def small(**sections):
