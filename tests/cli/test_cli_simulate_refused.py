@@ -37,7 +37,9 @@ def refused(tmp_path, capsys, toml: str) -> str:
 
 def test_moving_target_with_lossy_comms(tmp_path, capsys):
     line = refused(tmp_path, capsys, SMALL + (
-        '[world]\nmotion = "random_walk"\n[model]\nmotion = "random_walk"\n'
+        # The exact filter asked for: the compiled kernel (which runs this with the fast
+        # filter) is not used, and the exact filter's loop cannot apply late readings.
+        '[world]\nmotion = "random_walk"\n[model]\nmotion = "random_walk"\nfilter = "exact"\n'
         '[search]\nagents = 2\nstrategy = "saccadic"\n'
         '[comms]\nmodel = "inverse_distance"\nrange = 3.0\n'))
     assert "perfect" in line

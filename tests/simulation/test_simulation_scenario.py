@@ -52,8 +52,8 @@ def _module_file(name: str) -> Path | None:
 
 def imported_modules(name: str) -> set[str]:
     """The rocsafe_dbn modules that module ``name`` imports anywhere in its source (module level
-    or inside functions): ``import X`` gives X, ``from X import Y`` gives X and X.Y when that is
-    a module. Imports under ``if TYPE_CHECKING:`` are for the type checker only and never run,
+    or inside functions): ``import X`` gives X, ``from X import Y`` gives X.Y when that is a
+    module and X when Y is a name defined in X. Imports under ``if TYPE_CHECKING:`` are for the type checker only and never run,
     so they are not counted; nor are parent packages (importing ``a.b`` runs
     ``a/__init__.py``, which is not ``a.b``'s dependency)."""
     path = _module_file(name)
@@ -69,9 +69,11 @@ def imported_modules(name: str) -> set[str]:
                 source = f"{base}.{node.module}" if node.module else base
             else:
                 source = node.module or ""
-            found.add(source)
-            found.update(f"{source}.{alias.name}" for alias in node.names
-                         if _is_module(f"{source}.{alias.name}"))
+            submodules = {f"{source}.{alias.name}" for alias in node.names
+                          if _is_module(f"{source}.{alias.name}")}
+            found.update(submodules)
+            if len(submodules) < len(node.names):  # a name defined in ``source`` itself
+                found.add(source)
     return {m for m in found if m.split(".")[0] == "rocsafe_dbn" and _is_module(m)}
 
 
@@ -199,7 +201,7 @@ def test_a_team_not_in_the_scenario_is_named():
 
 
 @pytest.mark.parametrize("sections, message", [
-    ({"world": {"motion": "random_walk"}, "model": {"motion": "random_walk"},
+    ({"world": {"motion": "random_walk"}, "model": {"motion": "random_walk", "filter": "exact"},
       "search": {"agents": 2, "strategy": "saccadic"},
       "comms": {"model": "inverse_distance", "range": 3.0}}, "perfect"),
     ({"search": {"method": "occupancy"}, "world": {"motion": "random_walk"}}, "static target"),
