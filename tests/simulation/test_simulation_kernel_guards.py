@@ -88,7 +88,7 @@ def test_a_model_file_with_a_too_short_layout_is_refused_not_run(tmp_path):
     path.write_text(json.dumps(raw))
     script = (
         "import sys\n"
-        "from rocsafe_dbn.simulation import config_from_dict, run_block, teams\n"
+        "from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block, teams\n"
         f"c = config_from_dict({{'model': {{'file': {str(path)!r}}}, 'grid': {{'rows': 6, 'cols': 6}},"
         " 'run': {'runs': 4, 'block_size': 4}})\n"
         "try:\n"
