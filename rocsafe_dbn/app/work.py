@@ -541,6 +541,15 @@ def prepare_search(body: SearchBody, limits: SearchLimits = SEARCH_LIMITS, uploa
         reason = str(error).split("; ")[0]
         raise InputError("config", f"{reason}; this server allows {limits.max_memory_gib:g} GiB "
                          f"and {limits.max_cells} cells") from None
+    # Every check between keys and models (model files against the team, grids that differ,
+    # what the engine cannot run) is the scenario builder's: run it before the job is queued,
+    # so that a contradiction is a 422 now, not a failed job later.
+    from rocsafe_dbn.simulation.scenario import build_scenario
+
+    try:
+        build_scenario(config)
+    except ValueError as error:
+        raise _config_error(error) from None
     return config
 
 
@@ -631,20 +640,22 @@ def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
         ``replays``: per team, run 0's frames (``None`` for the occupancy method, whose
         engine takes no observer).
     """
-    from rocsafe_dbn.simulation import TargetMethod, run_block, run_experiment, teams
+    from rocsafe_dbn.simulation import TargetMethod, run_block, run_experiment
     from rocsafe_dbn.simulation.engine import block_sizes
+    from rocsafe_dbn.simulation.scenario import build_scenario
 
-    result = run_experiment(config, out=store, workers=1, progress=False)
+    scenario = build_scenario(config)  # built once: the experiment and the replays share it
+    result = run_experiment(scenario, out=store, workers=1, progress=False)
     first_runs = block_sizes(config.run.runs, config.run.block_size)[0]
     records = {rec.label: rec for rec in result.records}
     replays: list[dict[str, Any] | None] = []
-    for team in teams(config):
-        if config.search.method is TargetMethod.OCCUPANCY:
+    for team in scenario.teams:
+        if scenario.method is TargetMethod.OCCUPANCY:
             replays.append(None)
             continue
         observer = _FirstRun()
         try:
-            run_block(config, team, 0, first_runs, observer=observer)
+            run_block(scenario, team, 0, first_runs, observer=observer)
         except _RunZeroStopped:
             pass
         steps, frames = observer.result()

@@ -128,6 +128,19 @@ def test_bad_search_requests_are_422_naming_the_field(client, body, field, words
     assert words in error["error"]
 
 
+def test_a_search_the_scenario_refuses_is_422_before_any_job(client):
+    # Valid key by key, but the occupancy method's per-cell map has no motion model: the
+    # scenario builder refuses it, and the server must say so now rather than queue a job
+    # that fails later.
+    before = client.get("/api/jobs").json()
+    body = {"config": {"search": {"method": "occupancy"}, "world": {"motion": "random_walk"}}}
+    response = client.post("/api/search", json=body)
+    assert response.status_code == 422, response.text
+    assert response.json()["field"] == "config"
+    assert "needs a static target" in response.json()["error"]
+    assert client.get("/api/jobs").json() == before
+
+
 def test_points_and_a_grid_of_its_own_conflict(client, coarse_points):
     body = {"config": {"grid": {"rows": 3, "cols": 3}}, "points": coarse_points}
     response = client.post("/api/search", json=body)
