@@ -96,8 +96,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         if args.log_readings is not None:
             write_reading_log(scenario, Path(args.log_readings), args.log_runs)
-        print(strict_json.dumps({"results": [s.to_json() for s in result.summaries]},
-                                indent=2))
+        # Which implementation simulated each strategy (docs/performance.md).
+        print(strict_json.dumps({"results": [s.to_json() for s in result.summaries],
+                                 "loops": result.loop_names()}, indent=2))
         return 0
     if args.log_readings is not None:
         write_reading_log(scenario, Path(args.log_readings), args.log_runs)

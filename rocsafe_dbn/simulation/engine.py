@@ -34,6 +34,7 @@ exactly once, when ``known`` grows past it.
 
 from __future__ import annotations
 
+import enum
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -77,6 +78,17 @@ COMPILED_STRATEGIES = frozenset({StrategyName.RANDOM, StrategyName.SWEEP, Strate
                                  StrategyName.SACCADIC, StrategyName.COST_WEIGHTED})
 TRACE_RUNS = 64  # runs of block 0 whose belief in presence is recorded step by step
 SNAPSHOT_STEPS = (1, 5, 20, 50, 100)
+
+
+class SearchLoop(enum.Enum):
+    """The implementation that simulates a block (docs/performance.md), as :func:`search_loop`
+    chooses it; ``simulate`` names it per team."""
+
+    KERNEL = "compiled kernel"  # simulation/kernels: any team size, static or moving target
+    STATIC_TARGET = "vectorised static-target loop"  # run_block's loop on the grid fast path
+    EXACT = "batched exact filter"  # run_block's loop on the generic exact filter
+    PARTICLE = "particle filter"  # run_block's loop on the particle filter
+    OCCUPANCY = "vectorised occupancy loop"  # simulation/occupancy_engine
 
 
 @dataclass(frozen=True)
@@ -210,20 +222,19 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
 
     beliefs: Beliefs
     extra_evidence: tuple[str, ...] = ()
-    lowered = (_kernel_models(scenario.filter_choice, models, team) if compiled and observer is None
-               else None)
+    loop, lowered = _choose_loop(scenario.filter_choice, models, team, compiled and observer is None)
     if lowered is not None:
         reading_order, model_motion, world_motion = lowered
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors() if model_motion is None
                               else _moving_sensors(models))
         return _kernel_block(scenario, models, groups, memories, sprt, beliefs, block, targets,
                              positions, reading_order, K, rng, model_motion, world_motion)
-    if models.filter is FilterKind.STATIC_TARGET:
+    if loop is SearchLoop.STATIC_TARGET:
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
     else:
         extra_evidence = _check_exact_team(scenario.comms, models)
         gaussian = scenario.prior.shape is PriorShape.GAUSSIAN
-        if models.filter is FilterKind.PARTICLE:
+        if loop is SearchLoop.PARTICLE:
             beliefs = ParticleBeliefs(models.agents, runs, positions,
                                       prior[::A] if gaussian else None, models.particles,
                                       particle_rng(scenario.run.seed, stream, block))
@@ -318,6 +329,28 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
                         np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots)
 
 
+def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> SearchLoop:
+    """The implementation :func:`run_block` simulates ``team``'s blocks with (without an
+    observer; ``compiled=False`` leaves the kernel out, as there)."""
+    if scenario.method is TargetMethod.OCCUPANCY:
+        return SearchLoop.OCCUPANCY
+    return _choose_loop(scenario.filter_choice, scenario.models_of(team), team, compiled)[0]
+
+
+def _choose_loop(choice: FilterChoice, models: SearchModels, team: Team, compiled: bool,
+                 ) -> tuple[SearchLoop, tuple[np.ndarray, Motion | None, Motion | None] | None]:
+    """The loop for a sequential search, and with :attr:`SearchLoop.KERNEL` what the kernel
+    needs (:func:`_kernel_models`): the kernel wherever the search lowers, else the filter's loop."""
+    lowered = _kernel_models(choice, models, team) if compiled else None
+    if lowered is not None:
+        return SearchLoop.KERNEL, lowered
+    if models.filter is FilterKind.STATIC_TARGET:
+        return SearchLoop.STATIC_TARGET, None
+    if models.filter is FilterKind.PARTICLE:
+        return SearchLoop.PARTICLE, None
+    return SearchLoop.EXACT, None
+
+
 def _team_result(block: int, targets: np.ndarray, agent_ttd: np.ndarray,
                  held_at_stop: np.ndarray, agent_found: np.ndarray, agent_correct: np.ndarray,
                  agent_n_found: np.ndarray, distance: np.ndarray, n_read: np.ndarray,
@@ -386,7 +419,8 @@ def _team_kernel_readings(models: SearchModels, team: Team,
     world = models.world
     if world.layout is None or not all(s in COMPILED_STRATEGIES for s in team.strategies):
         return None
-    if not (models.plain_world or (moving_targets and _plain_but_moving(models))):
+    if not (models.plain_world or ((moving_targets or models.static_world)
+            and _plain_but_moving(models))):
         return None
     readings = world.layout.readings
     assert world.hypothesis is not None
@@ -394,8 +428,9 @@ def _team_kernel_readings(models: SearchModels, team: Team,
         if moving_targets and cpd.variable in world.hypothesis.variables:
             continue  # lowered by kernels.target_motion
         if cpd.variable in readings:
-            if not (isinstance(cpd, BinarySensorCPD)
-                    and np.array_equal(cpd.match, np.arange(models.grid.n_cells))):
+            if not ((isinstance(cpd, BinarySensorCPD)
+                    and np.array_equal(cpd.match, np.arange(models.grid.n_cells)))
+                    or _radiation_reading(models, cpd)):
                 return None
         elif not cpd.deterministic:
             return None
@@ -442,8 +477,39 @@ def _kernel_models(choice: FilterChoice, models: SearchModels,
     return reading_order, model_motion, world_motion
 
 
+def _radiation_reading(models: SearchModels, cpd: object) -> bool:
+    """Whether ``cpd`` is a radiation reading of the world's one target on the grid's cells,
+    which the kernel draws from its table ``P(1 | cell, target)`` (:func:`_world_p_one`)."""
+    from rocsafe_dbn.models.radiation import RadiationSensorCPD
+
+    hypothesis = models.world.hypothesis
+    return (isinstance(cpd, RadiationSensorCPD) and hypothesis is not None
+            and len(hypothesis.variables) == 1 and cpd.parents[1:] == hypothesis.variables
+            and np.array_equal(cpd.cells, models.grid.coordinates))
+
+
+def _world_p_one(models: SearchModels) -> np.ndarray | None:
+    """``(A, n, n+1)`` each drone's ``P(reading 1 | its cell, the target's state)`` when a
+    drone reads radiation (else None: the kernel uses the binary rates), from the world's own
+    reading CPDs."""
+    sensors = models.world_sensors()
+    if all(isinstance(s, BinarySensorCPD) for s in sensors):
+        return None
+    n = models.grid.n_cells
+    cell, source = (a.ravel() for a in np.indices((n, n + 1)))
+    tables = []
+    for sensor in sensors:
+        if isinstance(sensor, BinarySensorCPD):  # P(1) as the binary detector draws it
+            on = np.where(cell == source, 1.0 - sensor.fnr, sensor.fpr)
+        else:
+            on = sensor.p_one([cell, source])  # type: ignore[attr-defined]
+        tables.append(np.asarray(on, dtype=float).reshape(n, n + 1))
+    return np.stack(tables)
+
+
 def _plain_but_moving(models: SearchModels) -> bool:
-    """:attr:`SearchModels.plain_world` but for the targets' motion (checked apart)."""
+    """:attr:`SearchModels.plain_world` but for the targets' motion (checked apart) and with
+    radiation readings of one target allowed."""
     world, layout, n = models.world, models.world.layout, models.grid.n_cells
     assert layout is not None and world.hypothesis is not None
     for action, location, reading in zip(layout.actions, layout.locations, layout.readings):
@@ -453,9 +519,12 @@ def _plain_but_moving(models: SearchModels) -> bool:
                 and list(move.constants[:n]) == list(range(n))):
             return False
         sensor = world.transition_cpd(reading)
-        if not (isinstance(sensor, BinarySensorCPD) and sensor.location == location
-                and sensor.targets == world.hypothesis.variables
-                and list(sensor.match) == list(range(n))):
+        if _radiation_reading(models, sensor):
+            if sensor.parents[0] != location:
+                return False
+        elif not (isinstance(sensor, BinarySensorCPD) and sensor.location == location
+                  and sensor.targets == world.hypothesis.variables
+                  and list(sensor.match) == list(range(n))):
             return False
     skip = set(layout.readings) | set(world.hypothesis.variables)
     return all(cpd.deterministic for cpd in world.transition if cpd.variable not in skip)
@@ -475,8 +544,9 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
     # The vectorised test validates the statistic's inputs (a likelihood SPRT needs a finite
     # prior); the kernel does not, so check once here with the same routine.
     sprt.log_statistic(*filt.log_joints(np.arange(len(prior_log_odds))), prior_log_odds)
-    true_rates = np.array([(s.fpr, s.fnr) for s in models.world_sensors()
-                           if isinstance(s, BinarySensorCPD)])  # all are (checked)
+    world_p_one = _world_p_one(models)
+    true_rates = np.array([(s.fpr, s.fnr) if isinstance(s, BinarySensorCPD) else (0.0, 0.0)
+                           for s in models.world_sensors()])  # binary or radiation (checked)
     record = block == 0  # traces and snapshots are kept for block 0 only
     trace_rows = min(TRACE_RUNS, runs)
     plan, state = kernels.lower(
@@ -484,7 +554,7 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
         np.stack([beliefs.fpr, beliefs.fnr], axis=1), true_rates, reading_order, sprt, K,
         scenario.run.max_steps, scenario.comms.model, scenario.comms.range,
         trace_rows if record else 0, SNAPSHOT_STEPS if record else (), model_motion,
-        world_motion)
+        world_motion, world_p_one)
     out = kernels.run_search(plan, state, rng)
     snapshots = (out.snapshots if record
                  else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))

@@ -36,6 +36,9 @@ def text_table(result: ExperimentResult) -> str:
         lines.append(f"{s.strategy:<28}{s.runs:>6}{s.mean_ttd:>10.2f}{s.sd_ttd:>9.2f}"
                      f"{s.false_negative_rate:>9.3f}{s.wrong_location_rate:>10.3f}{s.mean_distance:>10.1f}")
     lines.append(UNITS_NOTE)
+    if result.loops:  # which implementation ran (docs/performance.md)
+        lines.append("loop: " + "; ".join(f"{label}: {name}"
+                                          for label, name in result.loop_names().items()))
     k = result.scenario.target_limit
     if k > 1 or result.scenario.n_agents > 1:
         for s in result.summaries:

@@ -20,8 +20,14 @@ from pathlib import Path
 from tqdm import tqdm
 
 from rocsafe_dbn.simulation.config import ExperimentConfig, config_from_dict
-from rocsafe_dbn.simulation.engine import BlockResult, block_sizes, run_block
-from rocsafe_dbn.simulation.kernel_cache import kernel_cached
+from rocsafe_dbn.simulation.engine import (
+    BlockResult,
+    SearchLoop,
+    block_sizes,
+    run_block,
+    search_loop,
+)
+from rocsafe_dbn.simulation.kernel_cache import compile_in_background, kernel_cached, kernel_ready
 from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
 from rocsafe_dbn.simulation.scenario import build_scenario
@@ -31,13 +37,27 @@ from rocsafe_dbn.simulation.team import Team
 
 @dataclass(frozen=True)
 class ExperimentResult:
-    """An experiment's records and per-team summaries, with the scenario they came from."""
+    """An experiment's records and per-team summaries, with the scenario they came from.
+
+    ``loops`` names, per team, the implementations that simulated its blocks in the order
+    they were used (the team's loop alone when every block was loaded from the store; empty
+    when not known, e.g. a result put together from a study's store).
+    """
 
     scenario: Scenario
     records: tuple[Records, ...]
     summaries: tuple[Summary, ...]
     simulated_blocks: int
     loaded_blocks: int
+    loops: tuple[tuple[SearchLoop, ...], ...] = ()
+
+    def loop_names(self) -> dict[str, str]:
+        """``{team label: loop}`` as ``simulate`` prints them (``"A, then B"`` when the first
+        blocks ran on ``A`` while the kernel compiled)."""
+        if not self.loops:
+            return {}
+        return {s.strategy: ", then ".join(loop.value for loop in loops)
+                for s, loops in zip(self.summaries, self.loops, strict=True)}
 
     @property
     def config(self) -> ExperimentConfig:
@@ -64,8 +84,20 @@ def worker_scenario(index: int) -> Scenario:
     return _WORKER_SCENARIOS[index]
 
 
-def _task(team: Team, block: int, runs: int, stream: tuple[int, ...]) -> tuple[str, BlockResult]:
-    return team.label, run_block(worker_scenario(0), team, block, runs, stream)
+def _task(team: Team, block: int, runs: int, stream: tuple[int, ...],
+          exact_fallback: bool = False, scenario: Scenario | None = None,
+          ) -> tuple[str, BlockResult, SearchLoop]:
+    """One block (of this worker's scenario unless ``scenario`` is given); with
+    ``exact_fallback`` (the team's vectorised loop gives the kernel's records exactly) it runs
+    on that loop while the kernel is not compiled yet, and the kernel is compiled in the
+    background (:mod:`~rocsafe_dbn.simulation.kernel_cache`)."""
+    scenario = worker_scenario(0) if scenario is None else scenario
+    compiled = True
+    if exact_fallback and not kernel_ready():
+        compile_in_background()
+        compiled = False
+    result = run_block(scenario, team, block, runs, stream, compiled=compiled)
+    return team.label, result, search_loop(scenario, team, compiled)
 
 
 def run_experiment(
@@ -75,13 +107,17 @@ def run_experiment(
     progress: bool = True,
     stream: tuple[int, ...] = (),
     limits: Limits = DEFAULT_LIMITS,
+    background_compile: bool = True,
 ) -> ExperimentResult:
     """Simulate ``scenario.run.runs`` searches of every team of ``scenario``.
 
     ``scenario`` is a built :class:`~rocsafe_dbn.simulation.scenario_types.Scenario`, or an
     experiment configuration, which is then checked against ``limits`` and built first.
     Results are identical for a given configuration whatever ``workers`` is: each block has
-    its own random streams (see :mod:`rocsafe_dbn.simulation.engine`). The size of the
+    its own random streams (see :mod:`rocsafe_dbn.simulation.engine`); with
+    ``background_compile``, on the first run after installing, blocks whose vectorised loop
+    gives the compiled kernel's records exactly run on it while the kernel compiles in a
+    background process (the same results, sooner). The size of the
     experiment is checked against ``limits`` before the store is created; on an exception
     (Ctrl-C included) queued blocks are cancelled and every finished block stays stored.
     """
@@ -110,8 +146,14 @@ def run_experiment(
                unit="block", disable=not progress or not pending, file=sys.stderr,
                bar_format="{desc}: {n_fmt}/{total_fmt} [{elapsed}]" if compiling else None)
 
-    def finish(label: str, result: BlockResult) -> None:
+    used: dict[str, list[SearchLoop]] = {t.label: [] for t in all_teams}
+    fallback = {t.label: background_compile and exact_on_the_vectorised_loop(scenario, t)
+                for t in all_teams}
+
+    def finish(label: str, result: BlockResult, loop: SearchLoop) -> None:
         nonlocal compiling
+        if loop not in used[label]:
+            used[label].append(loop)
         if store:
             store.save(label, result)
         done[label][result.block] = result
@@ -124,10 +166,10 @@ def run_experiment(
     try:
         if workers == 1:
             for team, block, runs in pending:
-                finish(team.label, run_block(scenario, team, block, runs, stream))
+                finish(*_task(team, block, runs, stream, fallback[team.label], scenario))
         elif pending:
             with worker_pool(workers, (scenario,)) as pool:
-                futures = [pool.submit(_task, team, block, runs, stream)
+                futures = [pool.submit(_task, team, block, runs, stream, fallback[team.label])
                            for team, block, runs in pending]
                 for future in as_completed(futures):
                     finish(*future.result())
@@ -135,7 +177,17 @@ def run_experiment(
         bar.close()
     records = tuple(Records.from_blocks(t.label, done[t.label].values()) for t in all_teams)
     summaries = tuple(summarise(r, scenario.target_limit) for r in records)
-    return ExperimentResult(scenario, records, summaries, len(pending), loaded)
+    loops = tuple(tuple(used[t.label]) or (search_loop(scenario, t),) for t in all_teams)
+    return ExperimentResult(scenario, records, summaries, len(pending), loaded, loops)
+
+
+def exact_on_the_vectorised_loop(scenario: Scenario, team: Team) -> bool:
+    """Whether ``team``'s searches run on the kernel and its vectorised loop gives the same
+    records (a static target on the grid fast path; a moving target's steps are drawn
+    differently there, so it always waits for the kernel)."""
+    return (search_loop(scenario, team) is SearchLoop.KERNEL
+            and search_loop(scenario, team, compiled=False) is SearchLoop.STATIC_TARGET
+            and scenario.models_of(team).static_world)
 
 
 def _ignore_sigint() -> None:

@@ -133,8 +133,13 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
           true_rates: np.ndarray, reading_order: np.ndarray, sprt: SPRT, max_targets: int,
           max_steps: int, comms: CommsModel, comms_range: float, trace_rows: int,
           snapshot_steps: tuple[int, ...], model_motion: Motion | None = None,
-          world_motion: Motion | None = None) -> tuple[Plan, State]:
-    """A block's :class:`Plan` and initial :class:`State` (see :func:`run_search`)."""
+          world_motion: Motion | None = None,
+          world_p_one: np.ndarray | None = None) -> tuple[Plan, State]:
+    """A block's :class:`Plan` and initial :class:`State` (see :func:`run_search`).
+
+    ``world_p_one`` ``(A, n, n+1)``, if given, is each drone's ``P(reading 1 | its cell, the
+    target's state)`` (one target; ``true_rates`` are then unused): a radiation sensor's world.
+    """
     n = grid.n_cells
     runs, A = positions.shape
     model_rates, true_rates = np.asarray(model_rates, float), np.asarray(true_rates, float)
@@ -185,7 +190,9 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         model_moving=model_motion is not None, model_indptr=model_sparse[0],
         model_indices=model_sparse[1], model_data=model_sparse[2],
         world_moving=world_motion is not None, world_indptr=world_sparse[0],
-        world_indices=world_sparse[1], world_data=world_sparse[2])
+        world_indices=world_sparse[1], world_data=world_sparse[2],
+        world_table=world_p_one is not None,
+        world_p_one=_floats(np.zeros((A, 1, 1)) if world_p_one is None else world_p_one))
     w, offset, total, error = filt.state_arrays()
     K = int(max_targets)
     rows = runs * A
@@ -306,6 +313,11 @@ def check_plan(plan: Plan, state: State) -> None:
         _check_sparse("world's target transition", plan.world_indptr, plan.world_indices, n)
         if (np.diff(plan.world_indptr) < 1).any():
             _fail("world's target transition", "has a state with no next state")
+    if plan.world_table:
+        if plan.world_p_one.shape != (A, n, n + 1):
+            _fail("world's reading table", f"has shape {plan.world_p_one.shape}, not ({A}, {n}, {n + 1})")
+        if state.targets.shape[1] > 1:
+            _fail("world's reading table", f"is for one target, the world has {state.targets.shape[1]}")
     if state.snapshots.shape != (plan.snapshot_steps.shape[0], n + 1):
         _fail("snapshots", f"have shape {state.snapshots.shape}")
     if state.prior_w.shape != state.w.shape or state.found_step.shape != state.agent_found.shape:

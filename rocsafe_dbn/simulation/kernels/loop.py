@@ -13,7 +13,9 @@ from the same :class:`numpy.random.Generator` in the same order as the vectorise
    ``(runs still searching, agents of the group)`` array in row-major order, for stopped
    agents too (their choices are discarded);
 3. the world's readings, reading variable by reading variable in the world model's slice
-   order, one uniform per run still searching (a stopped agent reads where it stays);
+   order, one uniform per run still searching (a stopped agent reads where it stays), compared
+   with the binary detector's rate or, for a sensor whose reading depends on the distance to
+   the one target (the radiation sensor), with its table ``P(1 | cell, target)``;
 4. with several agents, the exchange's ``(runs, A, A)`` uniforms, whatever the
    communication model.
 
@@ -103,6 +105,8 @@ class Plan(NamedTuple):
     world_indptr: np.ndarray  # (n+2,) CSC columns: column j lists the next states from j
     world_indices: np.ndarray
     world_data: np.ndarray  # cumulative probabilities within each column
+    world_table: bool  # the world's readings come from world_p_one (one target), not the rates
+    world_p_one: np.ndarray  # (A, n, n+1) P(reading 1 | drone's cell, target state), or (A, 1, 1)
 
 
 class State(NamedTuple):
@@ -423,12 +427,17 @@ def _readings(P, S, rng, n_active):
     """The world's readings: reading variable by variable, one uniform per run."""
     reading_order, true_fpr, true_fnr = P.reading_order, P.true_fpr, P.true_fnr
     positions, targets, values, active = S.positions, S.targets, S.values, S.active
+    n = P.coordinates.shape[0]
     for m in range(reading_order.shape[0]):
         a = reading_order[m]
         fpr, hit_rate = true_fpr[a], 1.0 - true_fnr[a]
         for i in range(n_active):
             r = active[i]
             cell = positions[r, a]
+            if P.world_table:  # a sensor whose reading depends on the distance (radiation)
+                source = targets[r, 0] if targets.shape[1] > 0 and targets[r, 0] >= 0 else n
+                values[i, a] = rng.random() < P.world_p_one[a, cell, source]
+                continue
             hit = False
             for t in range(targets.shape[1]):
                 if targets[r, t] == cell:
