@@ -83,6 +83,10 @@ __all__ = [
 # Version 2: the random strategy draws uniforms (the compiled kernel replays it).
 # Version 3: each run's truth is forward-sampled from the declared world model.
 RANDOM_STREAMS_VERSION = 3
+# A target moving by the [world] or [model] keys: version 4 since the compiled kernel runs it,
+# drawing the target's steps in its own order (equal in distribution to version 3, not draw
+# for draw). Static searches keep version 3 and their stores.
+MOVING_TARGET_STREAMS_VERSION = 4
 
 # Unknown keys are refused; attribute docstrings become the JSON Schema's descriptions.
 SECTION = ConfigDict(extra="forbid", use_attribute_docstrings=True)
@@ -372,7 +376,8 @@ class ExperimentSpec(BaseModel):
                 data[section]["file"] = hashlib.sha256(content).hexdigest()
         # Bumped whenever the engine draws its random numbers differently, so that a store
         # written by an older version is never mixed with new blocks.
-        data["random_streams"] = RANDOM_STREAMS_VERSION
+        moving = Motion.RANDOM_WALK in (self.world.motion, self.model.motion)
+        data["random_streams"] = MOVING_TARGET_STREAMS_VERSION if moving else RANDOM_STREAMS_VERSION
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 

@@ -232,3 +232,19 @@ def test_to_dict_and_from_dict_round_trip(data):
     assert again == spec and hash(again) == hash(spec)
     assert again.fingerprint() == spec.fingerprint()
     assert json.loads(json.dumps(plain)) == plain  # JSON-ready (inf as Python's json writes it)
+
+
+def test_a_moving_target_gets_the_kernels_stream_version_and_a_new_store_key():
+    # The compiled kernel draws a moving target's steps in its own order, so a store written
+    # by the batched exact path (streams version 3) must not be reused: the key is the written
+    # -out algorithm with version 4 for a target moving by the [world] or [model] keys.
+    for section in ("world", "model"):
+        spec = ExperimentSpec.from_dict({section: {"motion": "random_walk"}})
+        plain = spec.to_dict()
+        assert spec.fingerprint() != fingerprint_of_the_dataclass_configuration(plain)
+        data = copy.deepcopy(plain)
+        del data["run"]["runs"]
+        del data["search"]["strategy"]
+        data["random_streams"] = 4
+        text = json.dumps(data, sort_keys=True, default=str)
+        assert spec.fingerprint() == hashlib.sha256(text.encode()).hexdigest()[:12]
