@@ -681,7 +681,8 @@ def _run_search(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, 
     # The result store doubles as the progress meter: one file per finished block.
     store = directory / "store"
     result, replays = _search(config, store)
-    document = {"results": [s.to_json() for s in result.summaries]}
+    # As ``rocsafe-dbn simulate --json`` prints it: the results and which loop ran each.
+    document = {"results": [s.to_json() for s in result.summaries], "loops": result.loop_names()}
     out = directory / "exports"
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")

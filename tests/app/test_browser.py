@@ -468,7 +468,10 @@ def test_altitude_legend_arrows_and_sortie_breaks(server, browser, tmp_path):
         # A sortie break where each sortie but the last ends (its last waypoint before the depot).
         ends = [(path[-2][1], path[-2][0]) for path in stops[:-1]]
         marks = [(lat, lon) for drone, lat, lon in breaks if drone == d]
-        assert marks == pytest.approx(ends, abs=1e-9)
+        # (pytest.approx takes no nested sequences: compare the flattened coordinates.)
+        assert len(marks) == len(ends)
+        assert [x for mark in marks for x in mark] == pytest.approx(
+            [x for end in ends for x in end], abs=1e-9)
         several += len(stops) > 1
     assert several, "the batteries must force a second sortie for this test to mean anything"
     assert driver.find_element(By.CSS_SELECTOR, "path.transit-0").get_attribute("stroke-dasharray")
