@@ -232,7 +232,7 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     if loop is SearchLoop.STATIC_TARGET:
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
     else:
-        extra_evidence = _check_exact_team(scenario.comms, models)
+        extra_evidence = _check_exact_team(scenario.comms.model, models)
         gaussian = scenario.prior.shape is PriorShape.GAUSSIAN
         if loop is SearchLoop.PARTICLE:
             beliefs = ParticleBeliefs(models.agents, runs, positions,
@@ -379,21 +379,22 @@ def _team_result(block: int, targets: np.ndarray, agent_ttd: np.ndarray,
     )
 
 
-def _check_exact_team(comms: CommsSettings, models: SearchModels) -> tuple[str, ...]:
+def _check_exact_team(comms: CommsModel, models: SearchModels, team: bool = True) -> tuple[str, ...]:
     """What the batched exact filter needs of a team; returns the evidence beyond each
     agent's target reading that the world hands it (a GPS reading, say).
 
     :func:`~rocsafe_dbn.simulation.scenario.build_scenario` makes the same checks for every
     search the compiled kernel cannot run, so a configuration is refused before anything is
-    written; here they guard the loop when it is forced (``compiled=False``, an observer)."""
-    A = len(models.agents)
+    written; here they guard the loop when it is forced (``compiled=False``, an observer).
+    ``team=False`` leaves out the checks of several agents (for a team the kernel runs)."""
+    A = len(models.agents) if team else 1
     agent = models.agents[0]
     assert agent.layout is not None
     extra = tuple(e for e in agent.names(Role.EVIDENCE) if e != agent.layout.readings[0])
     assert agent.hypothesis is not None
     static = isinstance(agent.transition_cpd(agent.hypothesis.variables[0]), StaticCPD)
     if A > 1:
-        if comms.model is not CommsModel.PERFECT and not static:
+        if comms is not CommsModel.PERFECT and not static:
             raise ValueError("several agents searching for a moving target need perfect "
                              "communication ([comms] model = \"perfect\"): a reading that arrives "
                              "late is about an earlier position of the target")

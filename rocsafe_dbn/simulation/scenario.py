@@ -24,12 +24,10 @@ import numpy as np
 from rocsafe_dbn.choices import CommsModel, FilterChoice, Motion, SensorKind, TargetMethod
 from rocsafe_dbn.inference.choice import FilterKind, filter_kind
 from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_model
-from rocsafe_dbn.models.cpds import StaticCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.sensors import BinarySensor, SensorRates
-from rocsafe_dbn.models.variables import Role
 from rocsafe_dbn.simulation.config import ExperimentConfig, ModelConfig, WorldConfig
-from rocsafe_dbn.simulation.engine import _kernel_models
+from rocsafe_dbn.simulation.engine import _check_exact_team, _kernel_models
 from rocsafe_dbn.simulation.scenario_types import (
     CommsSettings,
     PriorSettings,
@@ -273,19 +271,5 @@ def _checked(config: ExperimentConfig, team: Team, models: SearchModels) -> Sear
     # The compiled kernel also runs some searches the exact filter's loop refuses (several
     # agents on a moving target with lossy comms); the loop's checks apply to the others.
     kernel = _kernel_models(config.model.filter, models, team) is not None
-    agent = models.agents[0]
-    assert agent.layout is not None and agent.hypothesis is not None
-    extra = tuple(e for e in agent.names(Role.EVIDENCE) if e != agent.layout.readings[0])
-    static = isinstance(agent.transition_cpd(agent.hypothesis.variables[0]), StaticCPD)
-    if A > 1 and not kernel:
-        if config.comms.model is not CommsModel.PERFECT and not static:
-            raise ValueError("several agents searching for a moving target need perfect "
-                             "communication ([comms] model = \"perfect\"): a reading that arrives "
-                             "late is about an earlier position of the target")
-        if extra or any(s is None for s in models.agent_sensors()):
-            raise ValueError("several agents on the exact filter need binary detectors at known "
-                             "cells (their readings are shared); use one agent for this model")
-    missing = [e for e in extra if e not in models.world.by_name]
-    if missing:
-        raise ValueError(f"the agents' model reads {missing}, which the world model does not produce")
+    extra = _check_exact_team(config.comms.model, models, team=not kernel)
     return dataclasses.replace(models, extra_evidence=extra)
