@@ -45,9 +45,9 @@ import numpy as np
 from rocsafe_dbn.choices import CommsModel, FilterChoice, TargetMethod
 from rocsafe_dbn.inference import FilterKind
 from rocsafe_dbn.models.builders import PriorShape, gaussian_cell_priors
-from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
+from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.grid import Grid
-from rocsafe_dbn.models.variables import Role, previous
+from rocsafe_dbn.models.variables import Role
 from rocsafe_dbn.simulation.beliefs import (
     ExactBeliefs,
     ParticleBeliefs,
@@ -514,10 +514,7 @@ def _plain_but_moving(models: SearchModels) -> bool:
     world, layout, n = models.world, models.world.layout, models.grid.n_cells
     assert layout is not None and world.hypothesis is not None
     for action, location, reading in zip(layout.actions, layout.locations, layout.readings):
-        move = world.transition_cpd(location)
-        if not (isinstance(move, SwitchCPD) and move.parents == (action, previous(location))
-                and all(src == -1 for src in move.sources[:n])
-                and list(move.constants[:n]) == list(range(n))):
+        if not models.drone_goes_where_sent(action, location):
             return False
         sensor = world.transition_cpd(reading)
         if _radiation_reading(models, sensor):

@@ -86,10 +86,7 @@ class SearchModels:
             return False
         n = self.grid.n_cells
         for action, location, reading in zip(layout.actions, layout.locations, layout.readings):
-            move = world.transition_cpd(location)
-            if not (isinstance(move, SwitchCPD) and move.parents == (action, previous(location))
-                    and all(src == -1 for src in move.sources[:n])
-                    and list(move.constants[:n]) == list(range(n))):
+            if not self.drone_goes_where_sent(action, location):
                 return False
             sensor = world.transition_cpd(reading)
             if not (isinstance(sensor, BinarySensorCPD) and sensor.location == location
@@ -99,6 +96,15 @@ class SearchModels:
         readings = set(layout.readings)
         return all(cpd.deterministic for cpd in world.transition
                    if cpd.variable not in readings and cpd.variable not in world.hypothesis.variables)
+
+    def drone_goes_where_sent(self, action: str, location: str) -> bool:
+        """Whether the world's ``location`` CPD puts the drone exactly on the cell its
+        ``action`` names (a switch on the action with each move's cell as a constant)."""
+        n = self.grid.n_cells
+        move = self.world.transition_cpd(location)
+        return (isinstance(move, SwitchCPD) and move.parents == (action, previous(location))
+                and all(src == -1 for src in move.sources[:n])
+                and list(move.constants[:n]) == list(range(n)))
 
     def agent_sensors(self) -> tuple[BinarySensorCPD | None, ...]:
         """Each agent's reading CPD if it is the binary detector of its target, else None."""

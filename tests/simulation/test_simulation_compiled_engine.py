@@ -51,20 +51,6 @@ VARIANTS = {
 }
 
 
-@pytest.fixture
-def kernel_calls(monkeypatch):
-    """Counts calls of the compiled kernel, so a test can tell it actually ran."""
-    calls = []
-    original = kernels.run_search
-
-    def spy(*args, **kwargs):
-        calls.append(1)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(kernels, "run_search", spy)
-    return calls
-
-
 @pytest.mark.parametrize("strategy", STRATEGIES)
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str, kernel_calls):
@@ -126,9 +112,9 @@ def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
             reference.exclude(np.array([row]), np.array([cell]))
             w[row, cell] = -np.inf
             kernels._recompute(w, offset, total, error, row, 7)
-        np.testing.assert_allclose(replay.log_joint_present, reference.log_joint_present,
+        np.testing.assert_allclose(replay.log_joints()[0], reference.log_joints()[0],
                                    rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(replay.log_joint_absent, reference.log_joint_absent,
+        np.testing.assert_allclose(replay.log_joints()[1], reference.log_joints()[1],
                                    rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(replay.belief(), reference.belief(), rtol=1e-9, atol=1e-15)
     assert rebased == rebase

@@ -12,7 +12,7 @@ from __future__ import annotations
 import pytest
 from records import assert_same_block
 
-from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block, teams
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block, teams
 
 GRID = {"rows": 5, "cols": 6}
 RUNS = 150
@@ -58,20 +58,6 @@ VARIANTS = {
         "model": {"fpr": 0.4, "fnr": 0.4},
         "comms": {"model": "inverse_distance", "range": 2.5}},
 }
-
-
-@pytest.fixture
-def kernel_calls(monkeypatch):
-    """Counts calls of the compiled team kernel, so a test can tell it actually ran."""
-    calls = []
-    original = kernels.run_search
-
-    def spy(*args, **kwargs):
-        calls.append(1)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(kernels, "run_search", spy)
-    return calls
 
 
 def make_config(*sections: dict, seed: int = 17):

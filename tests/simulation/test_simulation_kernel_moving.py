@@ -14,19 +14,6 @@ STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
 RUNS = 500
 
 
-@pytest.fixture
-def kernel_calls(monkeypatch):
-    calls = []
-    original = kernels.run_search
-
-    def spy(*args, **kwargs):
-        calls.append(1)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(kernels, "run_search", spy)
-    return calls
-
-
 def within_3_se(a: np.ndarray, b: np.ndarray, name: str) -> None:
     # Two independent samples: the difference of means has SE sqrt(var_a/n_a + var_b/n_b).
     a, b = a.astype(float), b.astype(float)

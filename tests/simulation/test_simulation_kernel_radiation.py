@@ -4,7 +4,7 @@ vectorised loop (its reference): the kernel draws each reading against the world
 
 import pytest
 
-from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block
+from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block
 from rocsafe_dbn.simulation.engine import SearchLoop, search_loop
 from tests.records import assert_same_block
 
@@ -12,19 +12,6 @@ STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
 # A source strong enough to be heard a cell or two away, so neighbours read 1 often.
 RADIATION = {"strength": 2.0, "background": 0.05, "altitude_m": 1.0, "cell_size_m": 1.0,
              "integration_s": 1.0, "counts_per_usv": 2.0, "threshold": 2.5}
-
-
-@pytest.fixture
-def kernel_calls(monkeypatch):
-    calls = []
-    original = kernels.run_search
-
-    def spy(*args, **kwargs):
-        calls.append(1)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(kernels, "run_search", spy)
-    return calls
 
 
 @pytest.mark.parametrize("strategy", STRATEGIES)
