@@ -1,4 +1,5 @@
-"""Shared test set-up: make the helper modules in ``tests/`` (e.g. ``reference``) importable."""
+"""Shared test set-up: the helper modules in ``tests/`` (e.g. ``reference``) made importable, the
+Hypothesis profile, and the fixture that counts calls of the compiled kernel."""
 
 import sys
 from pathlib import Path
@@ -16,3 +17,21 @@ settings.register_profile("explore", derandomize=False)
 import os  # noqa: E402
 
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def kernel_calls(monkeypatch):
+    """Counts calls of the compiled kernel, so a test can tell it actually ran."""
+    from rocsafe_dbn.simulation import kernels
+
+    calls = []
+    original = kernels.run_search
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(kernels, "run_search", spy)
+    return calls
