@@ -82,7 +82,13 @@ and can fly at most ``u0_k + r u_k`` seconds, so within ``T`` it flies at most
    (bisection; ``B_k`` is non-decreasing in ``T``). Without battery limits ``Q* = 1``
    and this is bound 2 for identical drones with ``sigma(1)`` added.
 
-The bound is the largest of the four.
+5. *Ready times* (a re-plan): drone ``k`` is on the ground at its depot only
+   ``z_k = ready_s[k]`` seconds from now, so its route time is ``z_k`` plus what it flies
+   after, and ``T >= max_k z_k``. In bounds 1-4 each drone has ``T - z_k`` seconds: ``A_k``
+   and ``B_k`` are taken at ``T - z_k`` (no air time when negative) and ``t_k(i)``
+   grows by ``z_k``. All ``z_k`` are zero in a plan from the start.
+
+The bound is the largest of these.
 """
 
 from __future__ import annotations
@@ -113,8 +119,8 @@ class Bounds:
 
     Attributes
     ----------
-    farthest_s, spanning_tree_s, spacing_s, sorties_s:
-        Bounds 1, 2, 3 and 4.
+    farthest_s, spanning_tree_s, spacing_s, sorties_s, ready_s:
+        Bounds 1, 2, 3, 4 and 5.
     mst_m:
         ``MST*``: minimum spanning forest of the waypoints with every tree rooted at a
         depot (the Euclidean MST of the depot and waypoints for a shared depot), metres.
@@ -131,11 +137,12 @@ class Bounds:
     min_spacing_m: float
     sorties_s: float = 0.0
     min_sorties: int = 1
+    ready_s: float = 0.0
 
     @property
     def time_s(self) -> float:
-        """The lower bound: the largest of the four."""
-        return max(self.farthest_s, self.spanning_tree_s, self.spacing_s, self.sorties_s)
+        """The lower bound: the largest of the five."""
+        return max(self.farthest_s, self.spanning_tree_s, self.spacing_s, self.sorties_s, self.ready_s)
 
 
 def euclidean_mst_length(points: np.ndarray) -> float:
@@ -211,22 +218,26 @@ def rooted_mst_length(depots: np.ndarray, waypoints: np.ndarray) -> float:
 
 
 def _air_available(problem: SurveyProblem, T: float) -> np.ndarray:
-    """``A_k(T)`` for every drone, ``(K,)``."""
+    """``A_k(T - z_k)`` for every drone, ``(K,)`` (``z_k`` its ready time)."""
     out = np.empty(problem.k)
-    for k, d in enumerate(problem.drones):
+    for k, (d, z) in enumerate(zip(problem.drones, problem.ready_s.tolist())):
+        T_k = T - z if z > 0 else T
+        if T_k <= 0 < z:
+            out[k] = 0.0
+            continue
         if not d.has_battery_limit:
-            out[k] = T
+            out[k] = T_k
             continue
         u0, u = d.usable_s(d.initial_charge, problem.reserve), d.usable_s(1.0, problem.reserve)
         if d.recharge_time_s == 0:
-            out[k] = T if u > 0 else min(T, u0)
+            out[k] = T_k if u > 0 else min(T_k, u0)
             continue
         # min(T - r R, u0 + r u) is maximised where the two lines cross; check the
         # integers on either side (and r = 0).
-        cross = (T - u0) / (d.recharge_time_s + u) if u + d.recharge_time_s > 0 else 0.0
-        best = min(T, u0)
+        cross = (T_k - u0) / (d.recharge_time_s + u) if u + d.recharge_time_s > 0 else 0.0
+        best = min(T_k, u0)
         for r in {0, max(0, math.floor(cross)), max(0, math.ceil(cross))}:
-            best = max(best, min(T - r * d.recharge_time_s, u0 + r * u))
+            best = max(best, min(T_k - r * d.recharge_time_s, u0 + r * u))
         out[k] = max(best, 0.0)
     return out
 
@@ -242,6 +253,8 @@ def _farthest_bound(problem: SurveyProblem) -> float:
     need = c + 2 * problem.home_distance / v + s
     t = np.where(need > u0 + 1e-9, need + R, need)
     t = np.where(need > u + 1e-9, np.inf, t)
+    if problem.starts_late:
+        t = t + problem.ready_s[:, None]
     best = t.min(axis=0)
     if not np.isfinite(best).all():
         i = int(np.flatnonzero(~np.isfinite(best))[0])
@@ -376,12 +389,13 @@ def _sortie_bound(problem: SurveyProblem, mst: float, q_min: int, reach_m: float
         # best[Q]: the most air time the drones fly within T in Q sorties in all.
         best = np.full(n + 1, -math.inf)
         best[0] = 0.0
-        for d in problem.drones:
+        for d, z in zip(problem.drones, problem.ready_s.tolist()):
+            T_k = T - z if z > 0 else T
             R = d.recharge_time_s
-            q_max = n if R <= 0 else min(n, int(T // R) + 1)
+            q_max = 0 if T_k <= 0 < z else n if R <= 0 else min(n, int(T_k // R) + 1)
             # Every sortie takes off and lands: q of them spend q c_k of the budget.
             budgets = np.array(
-                [_sortie_budget(d, problem, T, q) - q * d.takeoff_landing_s for q in range(q_max + 1)]
+                [_sortie_budget(d, problem, T_k, q) - q * d.takeoff_landing_s for q in range(q_max + 1)]
             )
             new = np.full(n + 1, -math.inf)
             for q, b in enumerate(budgets.tolist()):
@@ -396,7 +410,7 @@ def _sortie_bound(problem: SurveyProblem, mst: float, q_min: int, reach_m: float
 
 
 def lower_bound(problem: SurveyProblem) -> Bounds:
-    """The three lower bounds of the module docstring for ``problem``.
+    """The lower bounds of the module docstring for ``problem``.
 
     Raises
     ------
@@ -415,7 +429,7 @@ def lower_bound(problem: SurveyProblem) -> Bounds:
     # grow, which _bisect handles by doubling.
     v_min = min(d.speed_m_s for d in problem.drones)
     s_max = max(d.sample_time_s for d in problem.drones)
-    hi = max(1.0, 2 * (mst / v_min + problem.n * s_max))
+    hi = max(1.0, 2 * (mst / v_min + problem.n * s_max)) + float(problem.ready_s.max())
     tree = _spanning_tree_bound(problem, mst, hi)
     spacing = _spacing_bound(problem, delta, hi)
     q_min, reach = min_sorties(problem, delta)
@@ -428,4 +442,5 @@ def lower_bound(problem: SurveyProblem) -> Bounds:
         min_spacing_m=delta,
         sorties_s=sorties,
         min_sorties=q_min,
+        ready_s=float(problem.ready_s.max()),
     )

@@ -230,7 +230,7 @@ def round_robin_sorties(problem: SurveyProblem, earliest_first: bool = False) ->
     left = [d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones]
     sorties: list[list[list[int]]] = [[[]] for _ in range(K)]
     index = UnvisitedIndex(xy)
-    clock = [0.0] * K
+    clock = problem.ready_s.tolist()  # zeros but in a re-plan
     out_of_range = [False] * K
     turn = 0
     idle = 0  # consecutive drones that could not move
@@ -349,6 +349,7 @@ def tour_split_sorties(problem: SurveyProblem, upper_s: float, lower_s: float = 
     specs = problem.drones
     full = [d.usable_s(1.0, problem.reserve) for d in specs]
     start_left = [d.usable_s(d.initial_charge, problem.reserve) for d in specs]
+    ready = problem.ready_s.tolist()
     if K <= 4:
         orders = list(itertools.permutations(range(K)))
     else:
@@ -358,7 +359,7 @@ def tour_split_sorties(problem: SurveyProblem, upper_s: float, lower_s: float = 
         """Longest stretch ``order[i:j]`` drone ``k`` flies within ``T``: (j, sorties)."""
         spec, home = specs[k], homes[k]
         v, s, R, c = spec.speed_m_s, spec.sample_time_s, spec.recharge_time_s, spec.takeoff_landing_s
-        left, t, prev = start_left[k], 0.0, -1
+        left, t, prev = start_left[k], ready[k], -1
         sorties: list[list[int]] = []
         j = i
         while j < len(order):

@@ -56,6 +56,11 @@ class SurveyProblem:
         as ``None`` (every drone at ``depot``) or a length-``K`` sequence whose entries
         are a point or ``None`` (that drone at ``depot``). Always ``(K, 2)`` after
         construction.
+    ready_s:
+        ``(K,)`` float seconds from now until drone ``k`` is on the ground at its depot,
+        ready to fly: zero (the default, given as ``None``) except in a re-plan, where a
+        drone still in the air first flies home (:mod:`rocsafe_dbn.survey.replan`). Route
+        times count from now, so each includes its drone's ``ready_s``.
     depot_distance:
         ``(n,)`` distance from ``depot`` to every waypoint.
     home_distance:
@@ -68,6 +73,7 @@ class SurveyProblem:
     reserve: float = BATTERY_RESERVE
     # Given as None or a sequence (see above), stored as a (K, 2) array: typed as stored.
     depots: np.ndarray = None  # type: ignore[assignment]
+    ready_s: np.ndarray = None  # type: ignore[assignment]
     depot_distance: np.ndarray = field(init=False, repr=False)
     home_distance: np.ndarray = field(init=False, repr=False)
 
@@ -98,14 +104,24 @@ class SurveyProblem:
                     raise ValueError(f"depot of drone {k} must be two finite coordinates, got {point!r}")
                 rows.append(row)
             depots = np.array(rows, dtype=float)
+        if self.ready_s is None:
+            ready = np.zeros(len(drones))
+        else:
+            ready = np.array(self.ready_s, dtype=float).reshape(-1)
+            if ready.shape != (len(drones),) or not (np.isfinite(ready).all() and (ready >= 0).all()):
+                raise ValueError(
+                    f"ready_s must give one finite, non-negative time per drone ({len(drones)}), "
+                    f"got {self.ready_s!r}"
+                )
         dist = np.linalg.norm(xy - depot, axis=1)
         home = np.linalg.norm(xy[None, :, :] - depots[:, None, :], axis=2)
-        for array in (xy, depot, dist, depots, home):
+        for array in (xy, depot, dist, depots, home, ready):
             array.setflags(write=False)
         object.__setattr__(self, "xy", xy)
         object.__setattr__(self, "depot", depot)
         object.__setattr__(self, "drones", drones)
         object.__setattr__(self, "depots", depots)
+        object.__setattr__(self, "ready_s", ready)
         object.__setattr__(self, "depot_distance", dist)
         object.__setattr__(self, "home_distance", home)
 
@@ -128,8 +144,14 @@ class SurveyProblem:
         """The same waypoints with only the listed drones (and their depots)."""
         ids = list(drones)
         return SurveyProblem(
-            self.xy, self.depot, tuple(self.drones[k] for k in ids), self.reserve, self.depots[ids]
+            self.xy, self.depot, tuple(self.drones[k] for k in ids), self.reserve, self.depots[ids],
+            self.ready_s[ids],
         )
+
+    @property
+    def starts_late(self) -> bool:
+        """Whether some drone is not ready at its depot now (``ready_s > 0``)."""
+        return bool((self.ready_s > 0).any())
 
     @property
     def has_battery_limits(self) -> bool:
@@ -155,7 +177,8 @@ class DroneRoute:
     air_time_s:
         Take-off, flying, sampling and landing time, seconds.
     time_s:
-        ``air_time_s`` plus recharge time.
+        ``air_time_s`` plus recharge time, plus the drone's
+        :attr:`SurveyProblem.ready_s` (zero but in a re-plan).
     min_charge:
         Lowest charge fraction on the route (on landing), 1.0 without a battery limit.
     battery_ok:
@@ -279,7 +302,7 @@ def evaluate_route(problem: SurveyProblem, drone: int, sorties: Sequence[Sequenc
         recharges=recharges,
         length_m=length,
         air_time_s=air,
-        time_s=air + recharges * spec.recharge_time_s,
+        time_s=float(problem.ready_s[drone]) + air + recharges * spec.recharge_time_s,
         min_charge=float(min_charge),
         battery_ok=ok,
         sortie_air_s=tuple(airs),

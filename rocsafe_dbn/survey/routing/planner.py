@@ -85,6 +85,11 @@ def plan_routes(
         raise ValueError(
             "the PyVRP backend does not model battery limits; use Backend.SORTIES (or AUTO)"
         )
+    if backend is Backend.ORTOOLS and problem.starts_late:
+        raise ValueError(
+            "the OR-Tools backend does not model drones that are ready only later (a re-plan "
+            "with drones in the air); use Backend.SORTIES, PYVRP or AUTO"
+        )
     clock = time.perf_counter()
     bound = lower_bound(problem).time_s
     single = problem.subset([0])

@@ -70,11 +70,11 @@ def _build(problem: SurveyProblem):
         if spec not in specs:
             specs.append(spec)
         profile_of.append(specs.index(spec))
-    # One vehicle type per distinct (profile, depot): groups[t] lists its drones.
-    keys: list[tuple[int, int]] = []
+    # One vehicle type per distinct (profile, depot, ready time): groups[t] lists its drones.
+    keys: list[tuple[int, int, float]] = []
     groups: list[list[int]] = []
     for k in range(problem.k):
-        key = (profile_of[k], int(home_of[k]))
+        key = (profile_of[k], int(home_of[k]), float(problem.ready_s[k]))
         if key in keys:
             groups[keys.index(key)].append(k)
         else:
@@ -139,15 +139,20 @@ def cap_search(
     start = time.perf_counter()
     locations, clients, depots, keys, groups, matrices, P = _build(problem)
     drone_type = {k: t for t, ks in enumerate(groups) for k in ks}
+    # A drone ready at its depot only later (a re-plan) has that much less shift; its
+    # vehicle type is its own (_build groups by ready time too).
+    ready_cs = (problem.ready_s * _SCALE).tolist()
+    type_ready = [ready_cs[ks[0]] for ks in groups]
+    last_ready = max(ready_cs)
 
     def route_time(k: int, route: Sequence[int]) -> float:
-        profile, home = keys[drone_type[k]]
+        profile, home = keys[drone_type[k]][:2]
         m = matrices[profile]
         nodes = [home, *[w + P for w in route], home]
         return float(sum(m[a, b] for a, b in itertools.pairwise(nodes))) if route else 0.0
 
     def longest(routes: Sequence[Sequence[int]]) -> float:
-        return max(route_time(k, r) for k, r in enumerate(routes))
+        return max(ready_cs[k] + route_time(k, r) for k, r in enumerate(routes))
 
     limits = [math.inf] * problem.k if air_limit_s is None else [float(a) for a in air_limit_s]
     # Each leg's duration is rounded to the nearest centisecond: at most 0.5 per leg.
@@ -165,7 +170,8 @@ def cap_search(
 
         def see(self, solution) -> None:
             routes = solution.routes()
-            value = max((r.duration() for r in routes), default=0)
+            value = max((type_ready[r.vehicle_type()] + r.duration() for r in routes), default=0)
+            value = max(value, last_ready)
             if (
                 value < self.longest
                 and solution.is_complete()
@@ -200,7 +206,7 @@ def cap_search(
         vehicle_types = [
             pyvrp.VehicleType(
                 num_available=len(groups[t]),
-                shift_duration=int(min(cap, max(0.0, limit_cs[groups[t][0]]))),
+                shift_duration=int(min(cap - type_ready[t], max(0.0, limit_cs[groups[t][0]]))),
                 unit_distance_cost=0,
                 unit_duration_cost=1,
                 profile=keys[t][0],
@@ -326,7 +332,7 @@ def battery_sorties(
     if not result.best.is_feasible():
         return None
     out: list[list[list[int]]] = [[] for _ in range(problem.k)]
-    clock = [0.0] * problem.k
+    clock = problem.ready_s.tolist()  # zeros but in a re-plan
     routes = sorted(result.best.routes(), key=lambda r: -r.duration())
     for route in routes:
         ks = groups[route.vehicle_type()]

@@ -107,14 +107,15 @@ class _Fleet:
         self.R = [d.recharge_time_s for d in problem.drones]
         self.u = [d.usable_s(1.0, problem.reserve) for d in problem.drones]
         self.u0 = [d.usable_s(d.initial_charge, problem.reserve) for d in problem.drones]
+        self.ready = problem.ready_s.tolist()  # zeros but in a re-plan
 
     def d(self, a: int, b: int) -> float:
         return math.hypot(self.x[a] - self.x[b], self.y[a] - self.y[b])
 
     def drone_time(self, k: int, total_air: float, count: int, fitting: int) -> float:
         if count == 0:
-            return 0.0
-        return total_air + self.R[k] * (count - 1 + (fitting == 0))
+            return self.ready[k]
+        return self.ready[k] + total_air + self.R[k] * (count - 1 + (fitting == 0))
 
     def fits(self, k: int, air: float) -> bool:
         return air <= self.u0[k] - _TOL
@@ -150,6 +151,7 @@ def _stretch_times(fleet: _Fleet, k: int, tour: np.ndarray, legs: np.ndarray, i:
     """
     n = len(tour)
     v, s, R, u, u0, c = fleet.v[k], fleet.s[k], fleet.R[k], fleet.u[k], fleet.u0[k], fleet.c[k]
+    T = T - fleet.ready[k]  # the drone's own time: it is ready at its depot that late
     home = np.hypot(np.asarray(fleet.x[: fleet.n])[tour] - fleet.x[fleet.n + k],
                     np.asarray(fleet.y[: fleet.n])[tour] - fleet.y[fleet.n + k])
     cum = np.concatenate([[0.0], np.cumsum(legs)])  # cum[p]: tour length from t_0 to t_p

@@ -1,0 +1,202 @@
+"""``rocsafe-dbn replan``: the waypoints not yet visited, re-planned among the drones left."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from rocsafe_dbn import _json as strict_json
+from rocsafe_dbn.cli._help import HelpFormatter, examples
+from rocsafe_dbn.cli.plan import _NEGATIVE_NUMBERS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "replan",
+        formatter_class=HelpFormatter,
+        epilog=examples(
+            "rocsafe-dbn replan plan.json --points points.geojson --drones 3 --done done.csv --lost 1 -o new.json",
+            "rocsafe-dbn replan plan.json --points points.geojson --drone-config drones.toml --lost 2 "
+            "--at 53.2790,-9.0650 --at depot --charge 0.6,1 --qgc missions/ -o new.json",
+        ),
+        help="re-plan the waypoints not yet visited among the drones not lost",
+        description=(
+            "Read a plan (`rocsafe-dbn plan --json` output, the app's plan.json or an earlier "
+            "re-plan) with the points file, drones and depot it was made with, leave out the done "
+            "waypoints (--done) and the lost drones (--lost), and plan the rest with the same "
+            "solver and bound. Each drone left is over its last done waypoint (on the ground at its "
+            "depot if none is done) with the charge the plan leaves it there, unless --at and "
+            "--charge say otherwise; a drone in the air flies home first, and route times count "
+            "from now. Writes the new plan as JSON (-o, or stdout with --json), in the first "
+            "plan's waypoint and drone numbers, and the same exports as `plan`."
+        ),
+    )
+    parser._negative_number_matcher = _NEGATIVE_NUMBERS
+    parser.add_argument("plan", metavar="PLAN.json", help="the plan being flown")
+    parser.add_argument("--points", required=True, metavar="POINTS.geojson",
+                        help="the waypoints file the plan was made for")
+    parser.add_argument("--drones", type=int, default=None, metavar="K",
+                        help="number of identical default drones (as given to `plan`)")
+    parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (as given to `plan`)")
+    parser.add_argument("--depot", metavar="LAT,LON", help="shared depot, as given to `plan` (default waypoint 0)")
+    parser.add_argument("--altitude", type=float, default=None, metavar="M",
+                        help="every drone's altitude, as given to `plan`")
+    parser.add_argument("--done", metavar="DONE.csv",
+                        help="waypoints already visited: a CSV with a waypoint column (indices), or "
+                        "lat and lon columns (x and y for planar points) matched to the nearest "
+                        "waypoint within half the spacing")
+    parser.add_argument("--lost", default="", metavar="DRONE[,DRONE]",
+                        help="drones lost (numbers, comma separated)")
+    parser.add_argument("--at", action="append", default=None, metavar="LAT,LON",
+                        help="where a drone left is now, in the air (or `depot`: on the ground); "
+                        "once per drone left, in drone order (default: over its last done waypoint)")
+    parser.add_argument("--charge", default=None, metavar="F[,F]",
+                        help="each drone left's charge now, fractions of full, in drone order "
+                        "(default: from the air time its route flew since its last recharge)")
+    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
+                        help="nearest-neighbour round robin, or a solver started from it (default)")
+    parser.add_argument("--backend", choices=["auto", "sorties", "pyvrp"], default="auto",
+                        help="solver backend, as for `plan` (OR-Tools does not model drones still "
+                        "flying home)")
+    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
+    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+    parser.add_argument("-o", "--output", metavar="NEW.json", help="write the new plan as JSON")
+    parser.add_argument("--routes", metavar="ROUTES.geojson", help="write waypoints, depot and new routes as GeoJSON")
+    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
+    parser.add_argument("--wpl", metavar="DIR", help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
+    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
+                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
+    parser.add_argument("--json", action="store_true", help="print the new plan as JSON")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.set_defaults(func=run)
+
+
+def _numbers(text: str, what: str, kind: type) -> list:
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        return [kind(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"{what} must be {'numbers' if kind is float else 'drone numbers'} separated "
+                         f"by commas, got {text!r}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from rocsafe_dbn.cli.plan import _depot, _to_local
+    from rocsafe_dbn.spec import DroneFile, DroneSpec
+    from rocsafe_dbn.survey import route_export
+    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
+    from rocsafe_dbn.survey.points_io import read_points_geojson
+    from rocsafe_dbn.survey.replan import plan_routes_from_document, read_done_csv, replan
+    from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem
+
+    if not 0 < args.time_limit < float("inf"):
+        raise ValueError(f"--time-limit must be a positive, finite number of seconds, got {args.time_limit}")
+    for option, value, kind in (("-o", args.output, "file"), ("--routes", args.routes, "file"),
+                                ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")):
+        if value is None:
+            continue
+        path = Path(value)
+        if kind == "file" and path.is_dir():
+            raise ValueError(f"{option} {value}: is a folder; give a file name")
+        if kind == "folder" and path.exists() and not path.is_dir():
+            raise ValueError(f"{option} {value}: is a file; give a folder")
+        if not path.parent.is_dir():
+            raise ValueError(f"{option} {value}: the folder {str(path.parent)!r} does not exist")
+    own_depots: tuple = ()
+    if args.drone_config:
+        config = DroneFile.load(args.drone_config)
+        drones, own_depots = config.drones, config.depots
+        if args.drones is not None and args.drones != len(drones):
+            raise ValueError(f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones")
+    elif args.drones is not None:
+        if args.drones < 1:
+            raise ValueError(f"--drones must be a positive integer, got {args.drones}")
+        drones = identical_drones(args.drones)
+    else:
+        raise ValueError("give --drones K or --drone-config FILE.toml, as given to `plan`")
+    if args.altitude is not None:
+        if not 0 < args.altitude < float("inf"):
+            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
+        drones = at_altitude(drones, args.altitude)
+    grid = read_points_geojson(args.points)
+    if grid.n_points == 0:
+        raise ValueError(f"{args.points} holds no waypoints")
+    if (args.qgc or args.wpl) and grid.lonlat is None:
+        raise ValueError("--qgc and --wpl need WGS84 (lat/lon) points, got planar ones")
+    depots: list | None = None
+    if any(d is not None for d in own_depots):
+        depots = [None if d is None else _to_local(d[0], d[1], grid, f"{args.drone_config}: drone {k}: depot")
+                  for k, d in enumerate(own_depots)]
+    problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)  # type: ignore[arg-type]
+    try:
+        document = json.loads(Path(args.plan).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{args.plan}: not JSON ({error})") from None
+    routes, done, lost = plan_routes_from_document(document, problem, args.plan)
+    # A re-plan read again: its drones fly on from the charge they landed with.
+    previous = {entry["drone"]: entry for entry in (document.get("replan") or {}).get("drones", [])
+                if isinstance(entry, dict) and isinstance(entry.get("drone"), int)}
+    if previous:
+        specs = list(problem.drones)
+        for k, entry in previous.items():
+            if 0 <= k < len(specs) and isinstance(entry.get("charge_at_depot"), (int, float)):
+                specs[k] = DroneSpec(**{**specs[k].to_dict(), "initial_charge": float(entry["charge_at_depot"])})
+        problem = SurveyProblem(problem.xy, problem.depot, tuple(specs), problem.reserve, problem.depots)
+    if args.done:
+        done |= set(read_done_csv(args.done, grid))
+    lost |= set(_numbers(args.lost, "--lost", int))
+    at: list[tuple[float, float] | None] | None = None
+    if args.at is not None:
+        at = []
+        for text in args.at:
+            if text.strip().lower() == "depot":
+                at.append(None)
+                continue
+            values = _numbers(text, f"--at {text}", float)
+            if len(values) != 2:
+                raise ValueError(f"--at must be LAT,LON (X,Y for planar points) or depot, got {text!r}")
+            a, b = values
+            at.append(_to_local(a, b, grid, f"--at {text}"))
+    charge = None if args.charge is None else _numbers(args.charge, "--charge", float)
+    result = replan(
+        problem, routes, sorted(done), sorted(lost), at, charge, Method(args.method),
+        time_limit_s=args.time_limit, backend=Backend(args.backend),
+        progress=not args.no_progress and not args.json, seed=args.seed,
+    )
+    plan = result.plan
+    document = result.to_dict(grid)
+    written: list[str] = []
+    if args.output:
+        Path(args.output).write_text(strict_json.dumps(document) + "\n", encoding="utf-8")
+        written.append(f"{args.output} (new plan, JSON)")
+    if args.routes:
+        route_export.write_routes_geojson(args.routes, plan, result.problem, grid)
+        written.append(f"{args.routes} (routes, GeoJSON)")
+    if args.qgc:
+        written += [f"{p} (QGroundControl mission)" for p in route_export.write_qgc_plans(
+            args.qgc, plan, result.problem, grid, home_altitude_m=args.home_altitude)]
+    if args.wpl:
+        written += [f"{p} (MAVLink waypoints)" for p in route_export.write_wpl_files(
+            args.wpl, plan, result.problem, grid, home_altitude_m=args.home_altitude)]
+    if args.json:
+        sys.stdout.write(strict_json.dumps(document) + "\n")
+        for line in written:
+            print(f"wrote {line}", file=sys.stderr)
+        return 0
+    todo = sum(len(r.waypoints) for r in plan.routes)
+    print(f"{todo} waypoints left ({len(result.done)} done), {len(result.states)} drone(s) left "
+          f"(lost: {', '.join(map(str, result.lost)) or 'none'}), method {plan.method.value} ({plan.backend})")
+    print(f"{'drone':>5} {'charge':>7} {'from':>5} {'home s':>7} {'waypoints':>9} {'sorties':>7} {'time s':>9}")
+    routes_by_drone = {r.drone: r for r in plan.routes}
+    for state in result.states:
+        r = routes_by_drone[state.drone]
+        print(f"{state.drone:>5} {state.charge:>7.1%} {state.charge_from:>5} {state.home_s:>7.1f} "
+              f"{len(r.waypoints):>9} {len(r.sorties):>7} {r.time_s:>9.1f}")
+    print(f"longest route {plan.longest_time_s:.1f} s from now; lower bound {plan.lower_bound_time_s:.1f} s "
+          f"({plan.ratio_to_bound:.3f}x)")
+    for line in written:
+        print(f"wrote {line}")
+    return 0
