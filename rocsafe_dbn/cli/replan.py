@@ -85,11 +85,11 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from rocsafe_dbn.cli.plan import _depot, _to_local
-    from rocsafe_dbn.spec import DroneFile, DroneSpec
+    from rocsafe_dbn.spec import DroneFile
     from rocsafe_dbn.survey import route_export
     from rocsafe_dbn.survey.drones import at_altitude, identical_drones
     from rocsafe_dbn.survey.points_io import read_points_geojson
-    from rocsafe_dbn.survey.replan import plan_routes_from_document, read_done_csv, replan
+    from rocsafe_dbn.survey.replan import read_done_csv, read_plan_document, replan
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem
 
     if not 0 < args.time_limit < float("inf"):
@@ -135,16 +135,10 @@ def run(args: argparse.Namespace) -> int:
         document = json.loads(Path(args.plan).read_text(encoding="utf-8"))
     except json.JSONDecodeError as error:
         raise ValueError(f"{args.plan}: not JSON ({error})") from None
-    routes, done, lost = plan_routes_from_document(document, problem, args.plan)
+    flown = read_plan_document(document, problem, args.plan)
     # A re-plan read again: its drones fly on from the charge they landed with.
-    previous = {entry["drone"]: entry for entry in (document.get("replan") or {}).get("drones", [])
-                if isinstance(entry, dict) and isinstance(entry.get("drone"), int)}
-    if previous:
-        specs = list(problem.drones)
-        for k, entry in previous.items():
-            if 0 <= k < len(specs) and isinstance(entry.get("charge_at_depot"), (int, float)):
-                specs[k] = DroneSpec(**{**specs[k].to_dict(), "initial_charge": float(entry["charge_at_depot"])})
-        problem = SurveyProblem(problem.xy, problem.depot, tuple(specs), problem.reserve, problem.depots)
+    problem = flown.problem_for(problem)
+    routes, done, lost = flown.routes, flown.done, flown.lost
     if args.done:
         done |= set(read_done_csv(args.done, grid))
     lost |= set(_numbers(args.lost, "--lost", int))

@@ -49,15 +49,33 @@ from rocsafe_dbn.survey.routing.planner import Backend, plan_routes
 
 __all__ = [
     "DroneState",
+    "PlanDocument",
     "Replan",
+    "ReplanError",
+    "ReplanStart",
     "charge_at",
-    "plan_routes_from_document",
+    "prepare_replan",
     "read_done_csv",
+    "read_plan_document",
     "replan",
 ]
 
 # Lengths in a plan document are rounded to the millimetre (RoutePlan.to_dict).
 _PLAN_MATCH_M = 0.01
+
+
+class ReplanError(ValueError):
+    """A re-plan's input refused.
+
+    Attributes
+    ----------
+    key:
+        Which input: ``"plan"``, ``"done"``, ``"lost"``, ``"at"`` or ``"charge"``.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(message)
+        self.key = key
 
 
 @dataclass(frozen=True)
@@ -172,6 +190,118 @@ def charge_at(problem: SurveyProblem, drone: int, sorties: Sequence[Sequence[int
     raise ValueError(f"waypoint {last} is not on drone {drone}'s route")
 
 
+@dataclass(frozen=True, eq=False)
+class ReplanStart:
+    """The re-plan instance, checked and built (:func:`prepare_replan`).
+
+    Attributes
+    ----------
+    problem:
+        The first plan's problem.
+    todo:
+        ``(m,)`` int64 indices (in ``problem``) of the waypoints not done.
+    left:
+        Numbers of the drones not lost.
+    sub:
+        The instance planned: the waypoints ``todo``, the drones ``left`` with the charges
+        they land with as initial charges and their flights home as ``ready_s``.
+    done, lost, states:
+        As :class:`Replan`.
+    """
+
+    problem: SurveyProblem
+    todo: np.ndarray
+    left: tuple[int, ...]
+    sub: SurveyProblem
+    done: tuple[int, ...]
+    lost: tuple[int, ...]
+    states: tuple[DroneState, ...]
+
+
+def prepare_replan(
+    problem: SurveyProblem,
+    routes: Sequence[Sequence[Sequence[int]]],
+    done: Iterable[int] = (),
+    lost: Iterable[int] = (),
+    at: Sequence[tuple[float, float] | None] | None = None,
+    charge: Sequence[float] | None = None,
+) -> ReplanStart:
+    """Check a re-plan's inputs and build its instance (cheap: nothing is planned).
+
+    Parameters are those of :func:`replan`.
+
+    Raises
+    ------
+    ReplanError
+        As :func:`replan`, with the input at fault as its ``key``.
+    """
+    K, n = problem.k, problem.n
+    if len(routes) != K:
+        raise ReplanError("plan", f"routes must give the sorties of every drone ({K}), got {len(routes)}")
+    lost_set = set()
+    for k in lost:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < K:
+            raise ReplanError("lost", f"lost drone {k!r}: no such drone; the plan has drones 0 to {K - 1}")
+        lost_set.add(int(k))
+    left = [k for k in range(K) if k not in lost_set]
+    if not left:
+        raise ReplanError("lost", f"every drone is lost ({', '.join(map(str, sorted(lost_set)))}): none "
+                          "is left to fly the rest")
+    done_set = set()
+    for w in done:
+        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 0 <= w < n:
+            raise ReplanError("done", f"done waypoint {w!r} is not in the plan, whose waypoints are 0 to {n - 1}")
+        done_set.add(int(w))
+    todo = np.array([w for w in range(n) if w not in done_set], dtype=np.int64)
+    if len(todo) == 0:
+        raise ReplanError("done", f"all {n} waypoints are done: nothing is left to re-plan")
+    names = ", ".join(map(str, left))
+    if at is not None and len(at) != len(left):
+        raise ReplanError("at", f"give one position (--at) per drone left ({len(left)}: drones {names}), "
+                          f"got {len(at)}")
+    if charge is not None and len(charge) != len(left):
+        raise ReplanError("charge", f"give one charge per drone left ({len(left)}: drones {names}), "
+                          f"got {len(charge)}")
+
+    states = []
+    for j, k in enumerate(left):
+        spec = problem.drones[k]
+        order = [int(w) for s in routes[k] for w in s]
+        visited = [w for w in order if w in done_set]
+        here: tuple[float, float] | None
+        if at is not None:
+            here = None if at[j] is None else (float(at[j][0]), float(at[j][1]))  # type: ignore[index]
+        else:
+            here = None if not visited else tuple(problem.xy[visited[-1]].tolist())  # type: ignore[assignment]
+        if charge is not None:
+            now, source = float(charge[j]), "given"
+            if not 0 <= now <= 1:
+                raise ReplanError("charge", f"charge of drone {k} must be a fraction in [0, 1], got {charge[j]!r}")
+        else:
+            now = charge_at(problem, k, routes[k], visited[-1]) if visited else spec.initial_charge
+            source = "plan"
+        home_s = 0.0
+        if here is not None:
+            home_m = math.hypot(here[0] - problem.depots[k][0], here[1] - problem.depots[k][1])
+            home_s = home_m / spec.speed_m_s + spec.altitude_m / spec.descent_rate_m_s
+        landed = now - home_s / spec.flight_time_s if spec.has_battery_limit else now
+        if spec.has_battery_limit and landed < problem.reserve - 1e-9:
+            raise ReplanError(
+                "charge" if charge is not None else "at",
+                f"drone {k} has {now:.1%} charge and needs {home_s:.1f} s to fly home and land, "
+                f"which leaves {landed:.1%}, below the {problem.reserve:.0%} reserve: give it a "
+                "larger charge, a position nearer its depot, or count it as lost",
+            )
+        states.append(DroneState(k, here, float(now), source, float(home_s), float(min(1.0, max(0.0, landed)))))
+
+    drones = tuple(DroneSpec(**{**problem.drones[s.drone].to_dict(), "initial_charge": s.charge_at_depot})
+                   for s in states)
+    sub = SurveyProblem(problem.xy[todo], problem.depot, drones, problem.reserve,
+                        problem.depots[left], [s.home_s for s in states])  # type: ignore[arg-type]
+    return ReplanStart(problem, todo, tuple(left), sub, tuple(sorted(done_set)), tuple(sorted(lost_set)),
+                       tuple(states))
+
+
 def replan(
     problem: SurveyProblem,
     routes: Sequence[Sequence[Sequence[int]]],
@@ -213,73 +343,29 @@ def replan(
 
     Raises
     ------
+    ReplanError
+        (a ``ValueError``) On an unknown drone or waypoint, every drone lost, every waypoint
+        done, ``at`` or ``charge`` not one per drone left, a charge outside ``[0, 1]``, or a
+        drone in the air that cannot reach its depot above the battery reserve.
     ValueError
-        On an unknown drone or waypoint, every drone lost, every waypoint done, ``at`` or
-        ``charge`` not one per drone left, a charge outside ``[0, 1]``, or a drone in the
-        air that cannot reach its depot above the battery reserve.
+        From :func:`~rocsafe_dbn.survey.routing.plan_routes` (a waypoint out of every
+        battery's range, the OR-Tools backend with drones in the air).
     """
-    K, n = problem.k, problem.n
-    if len(routes) != K:
-        raise ValueError(f"routes must give the sorties of every drone ({K}), got {len(routes)}")
-    lost_set = set()
-    for k in lost:
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < K:
-            raise ValueError(f"lost drone {k!r}: no such drone; the plan has drones 0 to {K - 1}")
-        lost_set.add(int(k))
-    left = [k for k in range(K) if k not in lost_set]
-    if not left:
-        raise ValueError(f"every drone is lost ({', '.join(map(str, sorted(lost_set)))}): none is left "
-                         "to fly the rest")
-    done_set = set()
-    for w in done:
-        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 0 <= w < n:
-            raise ValueError(f"done waypoint {w!r} is not in the plan, whose waypoints are 0 to {n - 1}")
-        done_set.add(int(w))
-    todo = np.array([w for w in range(n) if w not in done_set], dtype=np.int64)
-    if len(todo) == 0:
-        raise ValueError(f"all {n} waypoints are done: nothing is left to re-plan")
-    names = ", ".join(map(str, left))
-    if at is not None and len(at) != len(left):
-        raise ValueError(f"give one position (--at) per drone left ({len(left)}: drones {names}), "
-                         f"got {len(at)}")
-    if charge is not None and len(charge) != len(left):
-        raise ValueError(f"give one charge per drone left ({len(left)}: drones {names}), got {len(charge)}")
+    start = prepare_replan(problem, routes, done, lost, at, charge)
+    return solve_replan(start, method, time_limit_s, backend, progress, seed)
 
-    states = []
-    for j, k in enumerate(left):
-        spec = problem.drones[k]
-        order = [int(w) for s in routes[k] for w in s]
-        visited = [w for w in order if w in done_set]
-        here: tuple[float, float] | None
-        if at is not None:
-            here = None if at[j] is None else (float(at[j][0]), float(at[j][1]))  # type: ignore[index]
-        else:
-            here = None if not visited else tuple(problem.xy[visited[-1]].tolist())  # type: ignore[assignment]
-        if charge is not None:
-            now, source = float(charge[j]), "given"
-            if not 0 <= now <= 1:
-                raise ValueError(f"charge of drone {k} must be a fraction in [0, 1], got {charge[j]!r}")
-        else:
-            now = charge_at(problem, k, routes[k], visited[-1]) if visited else spec.initial_charge
-            source = "plan"
-        home_s = 0.0
-        if here is not None:
-            home_m = math.hypot(here[0] - problem.depots[k][0], here[1] - problem.depots[k][1])
-            home_s = home_m / spec.speed_m_s + spec.altitude_m / spec.descent_rate_m_s
-        landed = now - home_s / spec.flight_time_s if spec.has_battery_limit else now
-        if spec.has_battery_limit and landed < problem.reserve - 1e-9:
-            raise ValueError(
-                f"drone {k} has {now:.1%} charge and needs {home_s:.1f} s to fly home and land, "
-                f"which leaves {landed:.1%}, below the {problem.reserve:.0%} reserve: give it a "
-                "larger charge, a position nearer its depot, or count it as lost"
-            )
-        states.append(DroneState(k, here, float(now), source, float(home_s), float(min(1.0, max(0.0, landed)))))
 
-    drones = tuple(DroneSpec(**{**problem.drones[s.drone].to_dict(), "initial_charge": s.charge_at_depot})
-                   for s in states)
-    sub = SurveyProblem(problem.xy[todo], problem.depot, drones, problem.reserve,
-                        problem.depots[left], [s.home_s for s in states])  # type: ignore[arg-type]
-    new = plan_routes(sub, method, time_limit_s=time_limit_s, backend=backend, progress=progress, seed=seed)
+def solve_replan(
+    start: ReplanStart,
+    method: Method = Method.SOLVER,
+    time_limit_s: float = 30.0,
+    backend: Backend = Backend.AUTO,
+    progress: bool = False,
+    seed: int = 0,
+) -> Replan:
+    """Plan a :class:`ReplanStart` (what :func:`replan` does after checking its inputs)."""
+    new = plan_routes(start.sub, method, time_limit_s=time_limit_s, backend=backend, progress=progress, seed=seed)
+    left, todo = start.left, start.todo
     mapped = tuple(
         DroneRoute(
             drone=left[r.drone],
@@ -296,25 +382,59 @@ def replan(
     )
     plan = RoutePlan(mapped, new.method, new.backend, new.longest_time_s, new.lower_bound_time_s,
                      new.even_split_time_s)
-    return Replan(plan, problem, tuple(sorted(done_set)), tuple(sorted(lost_set)), tuple(states))
+    return Replan(plan, start.problem, start.done, start.lost, start.states)
 
 
-def plan_routes_from_document(document: Mapping[str, Any], problem: SurveyProblem, source: str = "plan") -> tuple[
-        list[list[list[int]]], set[int], set[int]]:
+@dataclass(frozen=True)
+class PlanDocument:
+    """What a plan document says (:func:`read_plan_document`).
+
+    Attributes
+    ----------
+    routes:
+        Per drone of the fleet, its sorties (empty for a drone without a route).
+    done:
+        Waypoints an earlier re-plan recorded as done (empty for a first plan).
+    lost:
+        Drones an earlier re-plan recorded as lost.
+    landed:
+        Per drone of an earlier re-plan, the charge it landed with (``charge_at_depot``):
+        its charge at the start of its new route.
+    """
+
+    routes: list[list[list[int]]]
+    done: set[int]
+    lost: set[int]
+    landed: dict[int, float]
+
+    def problem_for(self, problem: SurveyProblem) -> SurveyProblem:
+        """``problem`` with the drones of an earlier re-plan starting at the charge they landed
+        with (the default charges of the next re-plan count from it); ``problem`` itself for a
+        first plan."""
+        if not self.landed:
+            return problem
+        specs = list(problem.drones)
+        for k, value in self.landed.items():
+            specs[k] = DroneSpec(**{**specs[k].to_dict(), "initial_charge": value})
+        return SurveyProblem(problem.xy, problem.depot, tuple(specs), problem.reserve, problem.depots)
+
+
+def read_plan_document(document: Mapping[str, Any], problem: SurveyProblem, source: str = "plan") -> PlanDocument:
     """The sorties per drone of a plan document (``rocsafe-dbn plan --json``, the app's
-    ``plan.json``, or a re-plan's), with the waypoints it records as done and the drones
-    as lost (a re-plan's ``replan`` member; empty for a first plan).
+    ``plan.json``, or a re-plan's), with what an earlier re-plan recorded (its ``replan``
+    member: the waypoints done, the drones lost, the charges they landed with).
 
     Every route is checked against ``problem``: its length must be the one the document gives
     (to 1 cm), so a plan read with other points, depots or drones is refused.
 
     Raises
     ------
-    ValueError
-        Naming the member of ``document`` that is malformed or does not match ``problem``.
+    ReplanError
+        (key ``"plan"``) Naming the member of ``document`` that is malformed or does not
+        match ``problem``.
     """
     if not isinstance(document, Mapping) or not isinstance(document.get("routes"), list):
-        raise ValueError(f"{source}: not a plan (a JSON object with a routes list, as "
+        raise ReplanError("plan", f"{source}: not a plan (a JSON object with a routes list, as "
                          "`rocsafe-dbn plan --json` writes)")
     K, n = problem.k, problem.n
     routes: list[list[list[int]]] = [[] for _ in range(K)]
@@ -323,41 +443,59 @@ def plan_routes_from_document(document: Mapping[str, Any], problem: SurveyProble
     for j, route in enumerate(document["routes"]):
         where = f"{source}: routes.{j}"
         if not isinstance(route, Mapping):
-            raise ValueError(f"{where}: must be an object with drone and sorties")
+            raise ReplanError("plan", f"{where}: must be an object with drone and sorties")
         k = route.get("drone")
         if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < K:
-            raise ValueError(f"{where}.drone: {k!r} is not a drone of the fleet given (0 to {K - 1})")
+            raise ReplanError("plan", f"{where}.drone: {k!r} is not a drone of the fleet given (0 to {K - 1})")
         if k in given:
-            raise ValueError(f"{where}.drone: drone {k} has two routes")
+            raise ReplanError("plan", f"{where}.drone: drone {k} has two routes")
         given.add(k)
         sorties = route.get("sorties")
         if not isinstance(sorties, list) or not all(isinstance(s, list) for s in sorties):
-            raise ValueError(f"{where}.sorties: must be a list of lists of waypoint indices")
+            raise ReplanError("plan", f"{where}.sorties: must be a list of lists of waypoint indices")
         for s in sorties:
             for w in s:
                 if isinstance(w, bool) or not isinstance(w, int) or not 0 <= w < n:
-                    raise ValueError(f"{where}.sorties: waypoint {w!r} is not one of the {n} points given")
+                    raise ReplanError("plan", f"{where}.sorties: waypoint {w!r} is not one of the {n} points given")
                 if w in seen:
-                    raise ValueError(f"{where}.sorties: waypoint {w} is also on drone {seen[w]}'s route")
+                    raise ReplanError("plan", f"{where}.sorties: waypoint {w} is also on drone {seen[w]}'s route")
                 seen[w] = k
         routes[k] = [list(s) for s in sorties if s]
         length = route.get("length_m")
         if isinstance(length, (int, float)) and not isinstance(length, bool) and routes[k]:
             flown = evaluate_route(problem, k, routes[k]).length_m
             if abs(flown - length) > _PLAN_MATCH_M:
-                raise ValueError(
+                raise ReplanError(
+                    "plan",
                     f"{where}: drone {k}'s route is {flown:.3f} m long on the points, depots and "
                     f"drones given, but the plan says {length:.3f} m: give the points file, "
                     "drones and depot the plan was made with"
                 )
     previous = document.get("replan") or {}
-    done = {int(w) for w in previous.get("done", [])} if isinstance(previous, Mapping) else set()
-    lost = {int(k) for k in previous.get("lost", [])} if isinstance(previous, Mapping) else set()
+    if not isinstance(previous, Mapping):
+        raise ReplanError("plan", f"{source}: replan must be an object (done, lost, drones)")
+    done: set[int] = set()
+    lost: set[int] = set()
+    landed: dict[int, float] = {}
+    for name, into, limit in (("done", done, n), ("lost", lost, K)):
+        for v in previous.get(name, []):
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < limit:
+                raise ReplanError("plan", f"{source}: replan.{name}: {v!r} is not one of the plan's "
+                                  f"{'waypoints' if name == 'done' else 'drones'} (0 to {limit - 1})")
+            into.add(v)
+    for entry in previous.get("drones", []):
+        k = entry.get("drone") if isinstance(entry, Mapping) else None
+        value = entry.get("charge_at_depot") if isinstance(entry, Mapping) else None
+        if (isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < K
+                or isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1):
+            raise ReplanError("plan", f"{source}: replan.drones: {entry!r} is not a drone number with "
+                              "its charge_at_depot")
+        landed[k] = float(value)
     missing = [w for w in range(n) if w not in seen and w not in done]
     if missing:
-        raise ValueError(f"{source}: waypoint {missing[0]} is on no route and not done: the plan "
+        raise ReplanError("plan", f"{source}: waypoint {missing[0]} is on no route and not done: the plan "
                          f"was made for other points ({len(missing)} such waypoints)")
-    return routes, done, lost
+    return PlanDocument(routes, done, lost, landed)
 
 
 def read_done_csv(path: str | PathLike[str], grid: WaypointGrid) -> list[int]:

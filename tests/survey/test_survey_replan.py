@@ -24,7 +24,13 @@ from pyproj import Geod
 
 from rocsafe_dbn.cli.main import main
 from rocsafe_dbn.survey import DroneSpec, Method, SurveyProblem, plan_routes
-from rocsafe_dbn.survey.replan import charge_at, plan_routes_from_document, read_done_csv, replan
+from rocsafe_dbn.survey.replan import (
+    ReplanError,
+    charge_at,
+    read_done_csv,
+    read_plan_document,
+    replan,
+)
 from rocsafe_dbn.survey.routing import Backend
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -322,8 +328,10 @@ def test_given_positions_and_charges():
     ],
 )
 def test_refusals(kwargs, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ReplanError, match=message) as refused:
         replan(_line(), [[[0, 1]], [[2, 3]]], method=Method.NEAREST, **kwargs)
+    # The input at fault is named: the first keyword given (for the low charge, the charge).
+    assert refused.value.key == ("charge" if "charge" in kwargs else next(iter(kwargs)))
 
 
 def test_a_plan_read_with_other_points_is_refused():
@@ -331,11 +339,11 @@ def test_a_plan_read_with_other_points_is_refused():
     plan = plan_routes(problem, Method.NEAREST).to_dict()
     moved = SurveyProblem(problem.xy * 1.5, problem.depot, problem.drones)
     with pytest.raises(ValueError, match="give the points file, drones and depot the plan was made with"):
-        plan_routes_from_document(plan, moved)
+        read_plan_document(plan, moved)
     with pytest.raises(ValueError, match="routes.0.drone: 5 is not a drone"):
-        plan_routes_from_document({"routes": [{"drone": 5, "sorties": []}]}, problem)
+        read_plan_document({"routes": [{"drone": 5, "sorties": []}]}, problem)
     with pytest.raises(ValueError, match="not a plan"):
-        plan_routes_from_document({"type": "FeatureCollection"}, problem)
+        read_plan_document({"type": "FeatureCollection"}, problem)
 
 
 def test_done_csv_rows_are_matched_or_refused_by_line(flown, tmp_path):
