@@ -26,6 +26,7 @@ __all__ = [
     "GridBody",
     "InputError",
     "PlanBody",
+    "ReplanBody",
     "SceneBody",
     "SearchBody",
 ]
@@ -121,6 +122,36 @@ class PlanBody(_Body):
                 raise InputError(f"drones.{k}.flight_time_s",
                                  f"must be greater than 0 (null for no battery limit), got {value}")
         return data
+
+
+#: Most done waypoints one re-plan request may list (a plan has at most the server's
+#: ``max_points``; this only bounds the list before it is read).
+MAX_DONE = 1_000_000
+Charge = Annotated[float, Field(strict=True, ge=0, le=1, allow_inf_nan=False)]
+
+
+class ReplanBody(PlanBody):
+    """``POST /api/replan``: the waypoints not done, re-planned among the drones not lost.
+
+    The plan's own request (points, drones, depot, altitude) with the plan being flown and
+    what has happened since; drone numbers and waypoint indices are the plan's.
+    """
+
+    plan: dict[str, Any] = Field(description="the plan being flown: a plan or re-plan job's result")
+    done: Annotated[list[Integer], Field(max_length=MAX_DONE)] = Field(
+        default_factory=list, description="indices of the waypoints already visited"
+    )
+    lost: Annotated[list[Integer], Field(max_length=MAX_DRONES)] = Field(
+        default_factory=list, description="numbers of the drones lost"
+    )
+    at: Annotated[list[Pair | None], Field(max_length=MAX_DRONES)] | None = Field(
+        default=None, description="per drone left, in drone order: [lat, lon] in the air, or null on the "
+        "ground at its depot; default: over its last done waypoint"
+    )
+    charge: Annotated[list[Charge], Field(max_length=MAX_DRONES)] | None = Field(
+        default=None, description="per drone left, its charge now (fraction of full); default: from the "
+        "air time its route flew"
+    )
 
 
 class SearchBody(_Body):

@@ -35,6 +35,7 @@ from rocsafe_dbn.app.schemas import (
     DroneFileBody,
     GridBody,
     PlanBody,
+    ReplanBody,
     SceneBody,
     SearchBody,
 )
@@ -402,6 +403,15 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         )
         return {"job": job.id}
 
+    @app.post("/api/replan", status_code=202,
+              summary="Start re-planning the waypoints not done among the drones not lost; returns the job id")
+    def api_replan(body: ReplanBody) -> dict[str, str]:
+        work.prepare_replan_request(body, settings.plan_limits)
+        params = body.model_dump(exclude={"points", "polygon", "plan"})
+        job = jobs().submit("replan", body.model_dump(), params, work.replan_exports(),
+                            _plan_probe(body.time_limit_s, body.method))
+        return {"job": job.id}
+
     @app.post("/api/search", status_code=202, summary="Start a Monte Carlo search experiment; returns the job id")
     def api_search(body: SearchBody) -> dict[str, str]:
         with tempfile.TemporaryDirectory(dir=jobs().root) as uploads:  # declared models, checked
@@ -479,6 +489,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
                             filename=name, content_disposition_type="inline")
 
     _BODIES: dict[str, type[BaseModel]] = {"/api/scene": SceneBody, "/api/grid": GridBody, "/api/plan": PlanBody,
+               "/api/replan": ReplanBody,
                "/api/search": SearchBody, "/api/drones": DroneFileBody}
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)

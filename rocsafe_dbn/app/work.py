@@ -30,6 +30,7 @@ from rocsafe_dbn.app.schemas import (
     GridBody,
     InputError,
     PlanBody,
+    ReplanBody,
     SceneBody,
     SearchBody,
 )
@@ -364,6 +365,67 @@ def _run_plan(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, An
             json.dumps(polygon_to_geojson(inputs.polygon)) + "\n", encoding="utf-8"
         )
     return result, {}
+
+
+def prepare_replan_request(body: ReplanBody, limits: PlanLimits = PLAN_LIMITS):
+    """Check a re-plan request and build its instance (cheap; the planning is :func:`execute`'s).
+
+    Returns
+    -------
+    tuple
+        ``(PlanInputs, ReplanStart)``: the first plan's inputs and the re-plan instance.
+    """
+    from rocsafe_dbn.survey.replan import ReplanError, prepare_replan, read_plan_document
+
+    inputs = prepare_plan(body, limits)
+    grid = inputs.grid
+    try:
+        flown = read_plan_document(body.plan, inputs.problem, "plan")
+        at = None
+        if body.at is not None:
+            at = [None if p is None else _local(p, grid, f"at.{j}") for j, p in enumerate(body.at)]
+        start = prepare_replan(flown.problem_for(inputs.problem), flown.routes, flown.done | set(body.done),
+                               flown.lost | set(body.lost), at, body.charge)
+    except ReplanError as error:
+        raise InputError(error.key, str(error)) from None
+    if body.backend == "ortools" and start.sub.starts_late:
+        raise InputError("backend", "the ortools backend does not model drones still flying home; use auto")
+    if start.sub.has_battery_limits:
+        from rocsafe_dbn.survey.routing import lower_bound
+
+        try:  # a waypoint no drone left can reach and come back from
+            lower_bound(start.sub)
+        except ValueError as error:
+            raise InputError("lost", str(error)) from None
+    return inputs, start
+
+
+def _run_replan(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    from rocsafe_dbn.survey import Backend, Method, route_export
+    from rocsafe_dbn.survey.replan import solve_replan
+
+    body = ReplanBody.model_validate(payload)
+    inputs, start = prepare_replan_request(body, _WORKER_PLAN_LIMITS)
+    result = solve_replan(start, Method(body.method), time_limit_s=body.time_limit_s,
+                          backend=Backend(body.backend), seed=body.seed)
+    document = result.to_dict(inputs.grid)
+    plan, problem, grid = result.plan, result.problem, inputs.grid
+    out = directory / "exports"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "plan.json").write_text(json.dumps(document) + "\n", encoding="utf-8")
+    (out / "points.geojson").write_text(json.dumps(points_to_geojson(grid)) + "\n", encoding="utf-8")
+    route_export.write_routes_geojson(out / "routes.geojson", plan, problem, grid)
+    route_export.write_routes_csv(out / "routes.csv", plan, problem, grid)
+    for name, write in (("qgc", route_export.write_qgc_plans), ("wpl", route_export.write_wpl_files)):
+        with tempfile.TemporaryDirectory(dir=directory) as folder:
+            write(folder, plan, problem, grid, altitude_m=body.altitude_m)
+            _zip_folder(Path(folder), out / f"{name}.zip")
+    return document, {}
+
+
+def replan_exports() -> list[str]:
+    """The export files of a re-plan job."""
+    return ["plan.json", "points.geojson", "routes.geojson", "routes.csv", "qgc.zip", "wpl.zip"]
 
 
 def plan_exports(has_polygon: bool) -> list[str]:
@@ -814,7 +876,7 @@ def execute(kind: str, payload: Mapping[str, Any], directory: str) -> None:
     ``simulate --json`` prints) and ``view.json`` (what the page draws besides: histograms,
     the replayed belief, whose frames are in ``replay-K.npy``).
     """
-    runners = {"plan": _run_plan, "search": _run_search}
+    runners = {"plan": _run_plan, "replan": _run_replan, "search": _run_search}
     folder = Path(directory)
     result, view = runners[kind](payload, folder)
     for name, document in ((VIEW_FILE, view), (RESULT_FILE, result)):  # the result last: done
