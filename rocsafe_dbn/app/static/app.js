@@ -9,6 +9,9 @@ const $ = (id) => document.getElementById(id);
 const state = {
   settings: null, vertices: [], holes: [], markers: [], points: null, depot: null, picking: null,
   plan: null, search: null, replayTimer: null,
+  // Re-planning: the waypoint markers by index, those marked done since the plan shown, those
+  // an earlier re-plan recorded as done, and the drones ticked lost.
+  waypointMarkers: [], done: new Set(), doneBefore: new Set(), lost: new Set(),
   // Bumped by every change of the polygon; a grid, plan or search made of an older scene is stale.
   scene: 0, gridScene: -1,
 };
@@ -32,7 +35,11 @@ const waypointLayer = L.featureGroup().addTo(map);
 const routeLayer = L.featureGroup().addTo(map);
 const depotLayer = L.featureGroup().addTo(map);
 const legend = L.control({position: "topright"});
-legend.onAdd = () => Object.assign(L.DomUtil.create("div", "legend"), {id: "route-legend", hidden: true});
+legend.onAdd = () => {
+  const box = Object.assign(L.DomUtil.create("div", "legend"), {id: "route-legend", hidden: true});
+  L.DomEvent.disableClickPropagation(box);  // its "lost" boxes are not clicks on the scene
+  return box;
+};
 legend.addTo(map);
 
 // --- talking to the server ------------------------------------------------------------------
@@ -218,10 +225,19 @@ function drawPoints(points) {
   state.points = points;
   state.gridScene = state.scene;
   waypointLayer.clearLayers();
+  state.waypointMarkers = [];
   for (const f of points.features) {
     const [lon, lat] = f.geometry.coordinates;
-    L.circleMarker([lat, lon], {radius: 3, weight: 1, color: "#555", fillOpacity: 0.7,
-      className: "waypoint"}).bindTooltip(`waypoint ${f.properties.index}`).addTo(waypointLayer);
+    const index = f.properties.index;
+    const marker = L.circleMarker([lat, lon], {radius: 3, weight: 1, color: "#555", fillOpacity: 0.7,
+      className: "waypoint"}).bindTooltip(`waypoint ${index}`).addTo(waypointLayer);
+    // With a plan shown, a click marks the waypoint done (not a vertex of the scene).
+    marker.on("click", (e) => {
+      if (!state.plan) return;
+      L.DomEvent.stopPropagation(e);
+      toggleDone(index);
+    });
+    state.waypointMarkers[index] = marker;
   }
   const [rows, cols] = points.lattice_shape;
   const n = points.features.length;
@@ -433,7 +449,7 @@ async function runJob(kind, path, body) {
 }
 
 async function show(job) {
-  if (job.kind === "plan") await showPlan(job);
+  if (job.kind === "plan" || job.kind === "replan") await showPlan(job);
   else await showSearch(job);
   remember();
   showExports();
@@ -512,8 +528,13 @@ function dropPlan() {
   state.plan = null;
   routeLayer.clearLayers();
   $("route-legend").hidden = true;
-  for (const id of ["plan-table", "plan-summary", "plan-status", "plan-note"]) $(id).textContent = "";
+  for (const id of ["plan-table", "plan-summary", "plan-status", "plan-note", "replan-status", "replan-info"]) {
+    $(id).textContent = "";
+  }
   $("plan-progress").value = 0;
+  $("replan-progress").value = 0;
+  $("replan").hidden = true;
+  resetReplan(new Set());
 }
 
 // One arrow per leg, at its middle, pointing the way the drone flies it. The angle is taken
@@ -555,7 +576,7 @@ function drawRoutes(routes, result) {
     const sorties = r.sorties.filter((s) => s.length).map((s) => s.map((w) => where.get(w)));
     rows.push(`<div><span class="swatch" style="background: ${colour}"></span>drone ${r.drone}: ` +
       `${sorties.length} sortie${sorties.length === 1 ? "" : "s"}, ${r.recharges} recharge${r.recharges === 1 ? "" : "s"}, ` +
-      `${r.time_s.toFixed(0)} s</div>`);
+      `${r.time_s.toFixed(0)} s<label class="lost"><input type="checkbox" class="lost" data-drone="${r.drone}"> lost</label></div>`);
     if (!sorties.length) continue;
     L.polyline(sorties, {color: colour, weight: 3, className: `route route-${r.drone}`})
       .bindTooltip(`drone ${r.drone}: ${r.length_m.toFixed(0)} m, ${r.time_s.toFixed(0)} s`).addTo(routeLayer);
@@ -573,6 +594,9 @@ function drawRoutes(routes, result) {
           .bindTooltip(`drone ${r.drone}: sortie ${k + 1} ends here; back to the depot to recharge, then sortie ${k + 2}`)
           .addTo(routeLayer);
         Object.assign(mark.getElement().dataset, {drone: r.drone, sortie: k, lat: s.at(-1)[0], lon: s.at(-1)[1]});
+        // The mark covers the sortie's last waypoint: a click on it marks that waypoint.
+        const last = r.sorties.filter((q) => q.length)[k].at(-1);
+        mark.on("click", (e) => { L.DomEvent.stopPropagation(e); toggleDone(last); });
       }
     });
   }
@@ -583,11 +607,21 @@ function drawRoutes(routes, result) {
     '<div class="key"><span class="break-key">&#8617;</span> end of a sortie: back to recharge</div>' +
     '<div class="key"><span class="depot-key"></span> depot</div>';
   box.hidden = false;
+  box.querySelectorAll("input.lost").forEach((input) => {
+    input.onchange = () => {
+      const drone = Number(input.dataset.drone);
+      if (input.checked) state.lost.add(drone); else state.lost.delete(drone);
+      replanInfo();
+    };
+  });
+  waypointLayer.bringToFront();  // above the routes, so that a click on a waypoint reaches it
 }
 
 async function showPlan(job) {
   state.plan = job;
   drawRoutes(await api("GET", `/api/jobs/${job.id}/export/routes.geojson`), job.result);
+  resetReplan(new Set(job.result.replan ? job.result.replan.done : []));
+  $("replan").hidden = false;
   const r = job.result;
   fillTable($("plan-table"), ["drone", "waypoints", "sorties", "recharges", "length m", "time s"],
     r.routes.map((d) => [d.drone, d.waypoints.length, d.sorties.length, d.recharges,
@@ -596,7 +630,56 @@ async function showPlan(job) {
   $("plan-summary").textContent = `longest route ${r.longest_time_s.toFixed(1)} s; lower bound ` +
     `${r.lower_bound_time_s.toFixed(1)} s (${ratio}x); even split of one drone's route ` +
     `${r.even_split_time_s.toFixed(1)} s; ${r.method} (${r.backend})`;
+  if (r.replan) {
+    $("plan-summary").textContent += `; a re-plan (times from then, flights home included): ` +
+      `${r.replan.done.length} waypoints done before, lost: ${r.replan.lost.join(", ") || "none"}`;
+  }
 }
+
+// --- re-planning in flight: waypoints marked done, drones ticked lost -----------------------
+function markDone(index, done) {
+  const marker = state.waypointMarkers[index];
+  if (!marker) return;
+  marker.setStyle(done ? {color: "#2ca02c", fillColor: "#2ca02c"} : {color: "#555", fillColor: "#555"});
+  const element = marker.getElement();
+  if (element) element.classList.toggle("done", done);
+}
+
+function resetReplan(before) {
+  for (const i of [...state.done, ...state.doneBefore]) markDone(i, false);
+  state.done = new Set();
+  state.lost = new Set();
+  state.doneBefore = before;
+  for (const i of before) markDone(i, true);
+  replanInfo();
+}
+
+function toggleDone(index) {
+  if (state.doneBefore.has(index)) return;  // done before the plan shown: not undone here
+  if (state.done.has(index)) state.done.delete(index); else state.done.add(index);
+  markDone(index, state.done.has(index));
+  replanInfo();
+}
+
+function replanInfo() {
+  const lost = [...state.lost].sort((a, b) => a - b);
+  $("replan-info").textContent = `${state.done.size} waypoint${state.done.size === 1 ? "" : "s"} marked done; ` +
+    `lost: ${lost.length ? lost.join(", ") : "none"}`;
+}
+
+$("btn-replan").onclick = () => {
+  clearAllErrors();
+  const job = state.plan;
+  if (!job) return;
+  // The plan's own request (its points, fleet, depot and altitude), with what has happened since.
+  const p = job.params;
+  const body = {points: state.points, drones: p.drones, method: $("method").value,
+                time_limit_s: number("time-limit"), altitude_m: p.altitude_m, backend: p.backend, seed: p.seed,
+                plan: job.result, done: [...state.done].sort((a, b) => a - b),
+                lost: [...state.lost].sort((a, b) => a - b)};
+  if (p.depot) body.depot = p.depot;
+  return runJob("replan", "/api/replan", body);
+};
 
 // --- 5. search --------------------------------------------------------------------------------
 function searchConfig() {
@@ -877,7 +960,7 @@ function drawBelief(view, replay, frame, belief, top) {
 // --- start: settings, then any jobs named in the address ---------------------------------------
 async function restore(id) {
   const job = await api("GET", `/api/jobs/${id}`);
-  if (job.kind === "plan") {
+  if (job.kind === "plan" || job.kind === "replan") {
     const points = await api("GET", `/api/jobs/${id}/export/points.geojson`);
     if (job.exports.includes("polygon.geojson")) {
       setPolygon(await api("GET", `/api/jobs/${id}/export/polygon.geojson`));
