@@ -504,7 +504,8 @@ def read_done_csv(path: str | PathLike[str], grid: WaypointGrid) -> list[int]:
     The first line names the columns: ``waypoint`` (the index in the points file), or
     ``lat`` and ``lon`` (``x`` and ``y`` metres for planar points), matched to the nearest
     waypoint, which must be within half the smaller grid spacing. Other columns (a time, a
-    drone) are ignored; a row may leave ``waypoint`` empty and give the coordinates.
+    drone) are ignored; a row may leave ``waypoint`` empty and give the coordinates. Blank
+    lines and lines starting with ``#`` are skipped.
 
     Raises
     ------
@@ -514,43 +515,45 @@ def read_done_csv(path: str | PathLike[str], grid: WaypointGrid) -> list[int]:
     from scipy.spatial import cKDTree
 
     with open(path, newline="", encoding="utf-8") as handle:
-        reader = csv.DictReader(handle)
-        fields = [f.strip().lower() for f in reader.fieldnames or []]
-        reader.fieldnames = fields
-        a, b = ("lat", "lon") if grid.projection is not None else ("x", "y")
-        if "waypoint" not in fields and not {a, b} <= set(fields):
-            raise ValueError(f"{path}: the first line must name a waypoint column, or {a} and {b} "
-                             f"columns; got {', '.join(fields) or 'nothing'}")
-        tree = cKDTree(grid.xy)
-        tolerance = 0.5 * min(grid.spacing)
-        out = []
-        for row in reader:
-            line = reader.line_num
-            index = (row.get("waypoint") or "").strip()
-            if index:
-                try:
-                    w = int(index)
-                except ValueError:
-                    raise ValueError(f"{path}: line {line}: waypoint {index!r} is not an index") from None
-                if not 0 <= w < grid.n_points:
-                    raise ValueError(f"{path}: line {line}: waypoint {w} is not in the plan, whose "
-                                     f"waypoints are 0 to {grid.n_points - 1}")
-                out.append(w)
-                continue
+        # Comment and blank lines are skipped; the rest keep their line numbers for messages.
+        lines = [(number, text) for number, text in enumerate(handle.read().splitlines(), start=1)
+                 if text.strip() and not text.lstrip().startswith("#")]
+    rows = list(csv.reader(text for _, text in lines))
+    fields = [f.strip().lower() for f in rows[0]] if rows else []
+    a, b = ("lat", "lon") if grid.projection is not None else ("x", "y")
+    if "waypoint" not in fields and not {a, b} <= set(fields):
+        raise ValueError(f"{path}: the first line must name a waypoint column, or {a} and {b} "
+                         f"columns; got {', '.join(fields) or 'nothing'}")
+    tree = cKDTree(grid.xy)
+    tolerance = 0.5 * min(grid.spacing)
+    out = []
+    for (line, _), values in zip(lines[1:], rows[1:]):
+        row = dict(zip(fields, (v.strip() for v in values)))
+        index = row.get("waypoint") or ""
+        if index:
             try:
-                p, q = float(row.get(a) or "nan"), float(row.get(b) or "nan")
+                w = int(index)
             except ValueError:
-                raise ValueError(f"{path}: line {line}: {a}, {b} must be numbers, got "
-                                 f"{row.get(a)!r}, {row.get(b)!r}") from None
-            if not (math.isfinite(p) and math.isfinite(q)):
-                raise ValueError(f"{path}: line {line}: give a waypoint index or {a} and {b}")
-            x, y = (grid.projection.to_local(q, p) if grid.projection is not None else (p, q))
-            distance, w = tree.query([float(x), float(y)])
-            if distance > tolerance:
-                raise ValueError(
-                    f"{path}: line {line}: {a} {p}, {b} {q} is {distance:.1f} m from the nearest "
-                    f"waypoint ({int(w)}), more than half the spacing ({tolerance:.1f} m): not a "
-                    "waypoint of the plan"
-                )
-            out.append(int(w))
+                raise ValueError(f"{path}: line {line}: waypoint {index!r} is not an index") from None
+            if not 0 <= w < grid.n_points:
+                raise ValueError(f"{path}: line {line}: waypoint {w} is not in the plan, whose "
+                                 f"waypoints are 0 to {grid.n_points - 1}")
+            out.append(w)
+            continue
+        try:
+            p, q = float(row.get(a) or "nan"), float(row.get(b) or "nan")
+        except ValueError:
+            raise ValueError(f"{path}: line {line}: {a}, {b} must be numbers, got "
+                             f"{row.get(a)!r}, {row.get(b)!r}") from None
+        if not (math.isfinite(p) and math.isfinite(q)):
+            raise ValueError(f"{path}: line {line}: give a waypoint index or {a} and {b}")
+        x, y = (grid.projection.to_local(q, p) if grid.projection is not None else (p, q))
+        distance, nearest = tree.query([float(x), float(y)])
+        if distance > tolerance:
+            raise ValueError(
+                f"{path}: line {line}: {a} {p}, {b} {q} is {distance:.1f} m from the nearest "
+                f"waypoint ({int(nearest)}), more than half the spacing ({tolerance:.1f} m): not a "
+                "waypoint of the plan"
+            )
+        out.append(int(nearest))
     return out

@@ -358,8 +358,8 @@ def test_done_csv_rows_are_matched_or_refused_by_line(flown, tmp_path):
     path.write_text(f"lat,lon\n{lonlat[5][1]},{lonlat[5][0]}\n{lonlat[5][1] - 0.001},{lonlat[5][0]}\n")
     with pytest.raises(ValueError, match=r"line 3: .* m from the nearest waypoint"):
         read_done_csv(path, grid)
-    path.write_text("waypoint\n3\n9999\n")
-    with pytest.raises(ValueError, match=re.escape("line 3: waypoint 9999 is not in the plan")):
+    path.write_text("# flown so far\nwaypoint\n\n3\n9999\n")
+    with pytest.raises(ValueError, match=re.escape("line 5: waypoint 9999 is not in the plan")):
         read_done_csv(path, grid)
     path.write_text("drone,time\n1,2\n")
     with pytest.raises(ValueError, match="must name a waypoint column, or lat and lon"):
