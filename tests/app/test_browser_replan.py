@@ -82,6 +82,10 @@ def test_mark_done_and_lost_then_replan(server, browser, tmp_path):  # noqa: F81
     assert {name for name, _ in drawn} == {"route route-0", "route route-2"}
     assert set(visits) == set(points) - set(done)
     assert set(visits.values()) == {1}
+    # Every drone left was over its last done waypoint: a dotted flight home from there.
+    for state in replanned["result"]["replan"]["drones"]:
+        assert count(driver, f"path.home-{state['drone']}") == (1 if state["at"] else 0)
+    assert "flight home" in by_id(driver, "route-legend").text
     # The waypoints done stay marked on the re-plan.
     assert count(driver, "path.waypoint.done") == len(done)
     assert "a re-plan" in by_id(driver, "plan-summary").text

@@ -600,8 +600,15 @@ function drawRoutes(routes, result) {
       }
     });
   }
+  // A re-plan: each drone in the air flies home first, from where it was (dotted).
+  const home = result.replan ? result.replan.drones.filter((d) => d.at) : [];
+  for (const d of home) {
+    L.polyline([d.at, depotOf.get(d.drone)], {color: COLOURS[d.drone % COLOURS.length], weight: 2,
+      dashArray: "2 4", interactive: false, className: `home home-${d.drone}`}).addTo(routeLayer);
+  }
   const box = $("route-legend");
   box.innerHTML = rows.join("") +
+    (home.length ? '<div class="key"><span class="home-key"></span> flight home before the re-plan</div>' : "") +
     '<div class="key"><span class="arrow-key">&#9654;</span> direction of flight</div>' +
     '<div class="key"><span class="dash-key"></span> to and from the depot</div>' +
     '<div class="key"><span class="break-key">&#8617;</span> end of a sortie: back to recharge</div>' +
