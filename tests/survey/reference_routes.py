@@ -102,10 +102,14 @@ def _least_longest(tables: list[np.ndarray], n: int) -> float:
     return float(longest.min())
 
 
-def optimum(xy, depots, drones, reserve=0.05) -> float:
+def optimum(xy, depots, drones, reserve=0.05, ready=None) -> float:
     """Exact least longest route time; ``drones`` are ``(speed, sample, flight, charge0,
-    recharge[, lift])`` tuples, ``depots`` one point per drone."""
+    recharge[, lift])`` tuples, ``depots`` one point per drone. ``ready`` (one time per
+    drone, a re-plan's): drone ``k`` is at its depot only ``ready[k]`` seconds from now, so
+    every one of its times, its empty route's included, is that much longer."""
     table = [drone_times(xy, np.asarray(o, float), *spec, reserve=reserve) for o, spec in zip(depots, drones)]
+    if ready is not None:
+        table = [t + z for t, z in zip(table, ready)]
     return _least_longest(table, len(xy))
 
 

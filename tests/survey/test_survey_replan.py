@@ -284,6 +284,26 @@ def test_ready_times_enter_route_times_and_the_bound():
         SurveyProblem([[30.0, 40.0]], (0.0, 0.0), drones, ready_s=[10.0])
 
 
+@pytest.mark.parametrize("seed", range(6))  # the first 6 recharge instances of the generator
+def test_ready_times_against_the_brute_force_optimum(seed):
+    """With random ready times (drones flying home first) the bound stays below the exact
+    optimum (brute force, ``reference_routes.optimum`` with the times added to every drone's
+    table) and the plan above it, within 2 %."""
+    from reference_routes import drone_tuples, optimum, recharge_instance
+
+    xy, depot, specs = recharge_instance(seed)
+    ready = np.random.default_rng(100 + seed).uniform(0, 150, size=len(specs))
+    problem = SurveyProblem(xy, depot, specs, ready_s=ready)
+    best = optimum(xy, [depot] * len(specs), drone_tuples(specs), ready=ready.tolist())
+    plan = plan_routes(problem, Method.SOLVER, time_limit_s=4.0, seed=0)
+    assert sorted(np.concatenate([r.waypoints for r in plan.routes]).tolist()) == list(range(problem.n))
+    assert all(r.battery_ok for r in plan.routes)
+    assert plan.lower_bound_time_s <= best + 1e-6
+    assert best <= plan.longest_time_s + 1e-6  # equal to rounding when the plan is optimal
+    assert plan.lower_bound_time_s >= ready.max() - 1e-9
+    assert plan.longest_time_s <= 1.02 * best
+
+
 def test_replan_in_the_library_by_hand():
     problem = _line()
     routes = [[[0, 1]], [[2, 3]]]
