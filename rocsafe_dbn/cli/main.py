@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES = [
     "rocsafe_dbn.cli.grid",
     "rocsafe_dbn.cli.plan",
     "rocsafe_dbn.cli.replan",
+    "rocsafe_dbn.cli.live",
     "rocsafe_dbn.cli.serve",
     "rocsafe_dbn.cli.fit",
     "rocsafe_dbn.cli.schema",

@@ -5,6 +5,7 @@ presence, the most probable cell, the SPRT's decision and every drone's next cel
 the simulation's own filter, strategies and test; it saves to and resumes from a JSON file.
 """
 
+from rocsafe_dbn.live.places import CellPlaces, MissionFormat
 from rocsafe_dbn.live.session import (
     CHECKPOINT_EVERY,
     LiveReading,
@@ -13,4 +14,4 @@ from rocsafe_dbn.live.session import (
     LiveUpdate,
 )
 
-__all__ = ["CHECKPOINT_EVERY", "LiveReading", "LiveSearch", "LiveState", "LiveUpdate"]
+__all__ = ["CHECKPOINT_EVERY", "CellPlaces", "LiveReading", "LiveSearch", "LiveState", "LiveUpdate", "MissionFormat"]

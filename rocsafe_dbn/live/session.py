@@ -53,6 +53,7 @@ from rocsafe_dbn.inference import (
     filter_kind,
 )
 from rocsafe_dbn.inference.protocol import Filter
+from rocsafe_dbn.live.places import CellPlaces, MissionFormat
 from rocsafe_dbn.models import TwoTBN, grid_search_model
 from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.models.grid import Grid
@@ -504,6 +505,14 @@ class LiveSearch:
         if not 0 <= drone < self.n_drones:
             raise ValueError(f"drone must be a drone index 0..{self.n_drones - 1}, got {drone!r}")
         return self._run.drones[drone].proposal
+
+    def next_mission(self, drone: int, path: str | Path, places: CellPlaces,
+                     format: MissionFormat | str = MissionFormat.WPL, **options: Any) -> Path:
+        """Write drone ``drone``'s next cell as a one-item mission file (``format`` ``"wpl"``
+        or ``"qgc"``) at ``path``; ``places`` are the surveyed waypoints of the cells, and
+        ``options`` those of :meth:`~rocsafe_dbn.live.places.CellPlaces.write_mission`
+        (``home``, ``altitude_m``, ``speed_m_s``, ``hold_s``, ``home_altitude_m``)."""
+        return places.write_mission(self.next_cell(drone), path, format, **options)
 
     # ---- saving -------------------------------------------------------------------------
 

@@ -214,22 +214,27 @@ def write_routes_csv(
 
 
 def _mission_items(
-    lonlat: np.ndarray, home_lonlat: tuple[float, float], altitude_m: float, speed_m_s: float, hold_s: float
+    lonlat: np.ndarray, home_lonlat: tuple[float, float], altitude_m: float, speed_m_s: float, hold_s: float,
+    waypoints_only: bool = False,
 ) -> list[tuple[int, int, list[float]]]:
     """``(command, frame, params)`` of one sortie's mission items (home excluded); params
-    are the 7 MAVLink parameters, ``lat, lon, alt`` in 5-7."""
+    are the 7 MAVLink parameters, ``lat, lon, alt`` in 5-7. ``waypoints_only``: the
+    waypoint items alone (for a drone already in the air: no take-off, speed or return)."""
     if not altitude_m > 0:
         raise ValueError(f"altitude must be positive (metres above home), got {altitude_m!r}")
     if not speed_m_s > 0:
         raise ValueError(f"speed must be positive (metres per second), got {speed_m_s!r}")
     lon0, lat0 = home_lonlat
+    waypoints = [(MAV_CMD_NAV_WAYPOINT, _MAV_FRAME_GLOBAL_RELATIVE_ALT, [hold_s, 0.0, 0.0, 0.0, lat, lon, altitude_m])
+                 for lon, lat in np.asarray(lonlat, dtype=float).reshape(-1, 2).tolist()]
+    if waypoints_only:
+        return waypoints
     items = [
         (MAV_CMD_NAV_TAKEOFF, _MAV_FRAME_GLOBAL_RELATIVE_ALT, [0.0, 0.0, 0.0, 0.0, lat0, lon0, altitude_m]),
         (MAV_CMD_DO_CHANGE_SPEED, _MAV_FRAME_MISSION,
          [_SPEED_TYPE_GROUND, speed_m_s, _NO_CHANGE, 0.0, 0.0, 0.0, 0.0]),
     ]
-    for lon, lat in np.asarray(lonlat, dtype=float).reshape(-1, 2).tolist():
-        items.append((MAV_CMD_NAV_WAYPOINT, _MAV_FRAME_GLOBAL_RELATIVE_ALT, [hold_s, 0.0, 0.0, 0.0, lat, lon, altitude_m]))
+    items += waypoints
     items.append((MAV_CMD_NAV_RETURN_TO_LAUNCH, _MAV_FRAME_MISSION, [0.0] * 7))
     return items
 
@@ -241,6 +246,7 @@ def qgc_mission(
     cruise_speed_m_s: float,
     hold_s: float,
     home_altitude_m: float = 0.0,
+    waypoints_only: bool = False,
 ) -> dict[str, Any]:
     """A QGroundControl plan document for one sortie.
 
@@ -259,10 +265,14 @@ def qgc_mission(
         Hold time at every waypoint (the sample time).
     home_altitude_m:
         Altitude of the home position above mean sea level, metres.
+    waypoints_only:
+        The waypoint items alone, without take-off, speed change and return (the next
+        waypoint of a drone in the air, :meth:`rocsafe_dbn.live.LiveSearch.next_mission`).
     """
     lon0, lat0 = home_lonlat
     items: list[dict[str, Any]] = []
-    for command, frame, params in _mission_items(lonlat, home_lonlat, altitude_m, cruise_speed_m_s, hold_s):
+    for command, frame, params in _mission_items(lonlat, home_lonlat, altitude_m, cruise_speed_m_s, hold_s,
+                                                 waypoints_only):
         item: dict[str, Any] = {
             "autoContinue": True,
             "command": command,
@@ -306,6 +316,7 @@ def wpl_mission(
     speed_m_s: float,
     hold_s: float,
     home_altitude_m: float = 0.0,
+    waypoints_only: bool = False,
 ) -> str:
     """The ``QGC WPL 110`` text of one sortie (see the module docstring).
 
@@ -315,7 +326,7 @@ def wpl_mission(
     lines = ["QGC WPL 110"]
     home = [0.0, 0.0, 0.0, 0.0, lat0, lon0, float(home_altitude_m)]
     rows = [(MAV_CMD_NAV_WAYPOINT, _MAV_FRAME_GLOBAL, home)]
-    rows += _mission_items(lonlat, home_lonlat, altitude_m, speed_m_s, hold_s)
+    rows += _mission_items(lonlat, home_lonlat, altitude_m, speed_m_s, hold_s, waypoints_only)
     for seq, (command, frame, params) in enumerate(rows):
         fields = [seq, 1 if seq == 0 else 0, frame, command]
         lines.append("\t".join([*map(str, fields), *map(_number, params), "1"]))
