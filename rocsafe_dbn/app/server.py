@@ -28,7 +28,8 @@ from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rocsafe_dbn.app import work
-from rocsafe_dbn.app.jobs import JobManager, ProgressProbe, QueueFull
+from rocsafe_dbn.app.jobs import JobManager, ProgressProbe, QueueFull, default_data_dir
+from rocsafe_dbn.app.live import LiveBody, LiveSessions, ReadingBody, add_live_routes
 from rocsafe_dbn.app.schemas import (
     MAX_DRONES,
     DroneBody,
@@ -266,6 +267,8 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI):
         manager_box["jobs"] = JobManager(max_running=settings.max_running, max_queued=settings.max_queued,
                                          data_dir=settings.data_dir)
+        # Live sessions belong to the data folder, not to this server: a restart keeps them.
+        manager_box["live"] = LiveSessions((settings.data_dir or default_data_dir()) / "live")
         try:
             yield
         finally:
@@ -319,6 +322,8 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
 
     def _allowed(request: Request, error: dict[str, Any]) -> str:
         model: type[BaseModel] | None = _BODIES.get(request.url.path)
+        if model is None and request.url.path.startswith("/api/live/"):
+            model = ReadingBody
         loc = [p for p in error.get("loc", ()) if p != "body"][:-1]
         if model is None:
             return "see /docs"
@@ -488,9 +493,11 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         return FileResponse(path, media_type=_MEDIA.get(path.suffix, "application/octet-stream"),
                             filename=name, content_disposition_type="inline")
 
+    add_live_routes(app, lambda: manager_box["live"], settings.search_limits, STATIC)
+
     _BODIES: dict[str, type[BaseModel]] = {"/api/scene": SceneBody, "/api/grid": GridBody, "/api/plan": PlanBody,
                "/api/replan": ReplanBody,
-               "/api/search": SearchBody, "/api/drones": DroneFileBody}
+               "/api/search": SearchBody, "/api/drones": DroneFileBody, "/api/live": LiveBody}
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     # Added last, so it runs first: nothing is read from a client that may not ask.
