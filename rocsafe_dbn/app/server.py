@@ -262,13 +262,14 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
     """The application (its job manager starts and stops with the server's lifespan)."""
     settings = settings or AppSettings()
     manager_box: dict[str, JobManager] = {}
+    live_box: dict[str, LiveSessions] = {}
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         manager_box["jobs"] = JobManager(max_running=settings.max_running, max_queued=settings.max_queued,
                                          data_dir=settings.data_dir)
         # Live sessions belong to the data folder, not to this server: a restart keeps them.
-        manager_box["live"] = LiveSessions((settings.data_dir or default_data_dir()) / "live")
+        live_box["live"] = LiveSessions((settings.data_dir or default_data_dir()) / "live")
         try:
             yield
         finally:
@@ -493,7 +494,7 @@ def create_app(settings: AppSettings | None = None) -> FastAPI:
         return FileResponse(path, media_type=_MEDIA.get(path.suffix, "application/octet-stream"),
                             filename=name, content_disposition_type="inline")
 
-    add_live_routes(app, lambda: manager_box["live"], settings.search_limits, STATIC)
+    add_live_routes(app, lambda: live_box["live"], settings.search_limits, STATIC)
 
     _BODIES: dict[str, type[BaseModel]] = {"/api/scene": SceneBody, "/api/grid": GridBody, "/api/plan": PlanBody,
                "/api/replan": ReplanBody,
