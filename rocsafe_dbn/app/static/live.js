@@ -185,4 +185,7 @@ $("btn-live-start").addEventListener("click", start);
 $("btn-live-open").addEventListener("click", () => open($("live-open-id").value.trim()));
 $("reading-form").addEventListener("submit", formReading);
 document.addEventListener("keydown", onKey);
-if (location.hash.length > 1) open(location.hash.slice(1));
+// Ready once a session named in the address is shown (the browser tests wait for it).
+(location.hash.length > 1 ? open(location.hash.slice(1)) : Promise.resolve()).finally(() => {
+  document.body.dataset.ready = "true";
+});
