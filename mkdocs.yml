@@ -75,6 +75,7 @@ nav:
       - Declare and search a variant: models.md
       - Run a study on a Dask cluster: howto/dask-study.md
       - Plan and export a survey: howto/plan-a-survey.md
+      - Run the agent beside a real flight: howto/live-search.md
       - The mission designer app: app.md
       - Troubleshooting: troubleshooting.md
   - Reference:
