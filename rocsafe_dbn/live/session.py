@@ -118,9 +118,11 @@ class LiveState:
     readings:
         Readings in the log.
     p_present:
-        ``P(target present | readings)``.
+        ``P(target present | readings)`` as the SPRT tested it after the last reading: before
+        a cell it accepted is excluded (as the simulation's traces record it), so the line
+        that records a cell shows the belief that crossed the threshold.
     most_probable_cell:
-        The most probable cell (what H1 would return).
+        The most probable cell as tested (what H1 returns).
     decision:
         ``CONTINUE`` while the search goes on, ``ABSENT`` once H0 is accepted, ``PRESENT``
         once ``target_limit`` cells are recorded.
@@ -133,7 +135,8 @@ class LiveState:
     next_cells:
         Each drone's next cell.
     belief:
-        ``(n + 1,)`` filtered belief over the target, ``absent`` last.
+        ``(n + 1,)`` filtered belief over the target, ``absent`` last, after any exclusion
+        (what the next cells are chosen from).
     """
 
     readings: int
@@ -209,6 +212,7 @@ class _Run:
     decision: Decision
     decided_at: int | None
     applied: int = 0  # readings of the log applied
+    tested: tuple[float, int] | None = None  # (p_present, most probable cell) as last tested
 
 
 class LiveSearch:
@@ -450,6 +454,7 @@ class LiveSearch:
         drone.position = entry.cell
         drone.reads += 1
         run.filt.update(entry.cell, entry.reading, agent=self._agent(entry.drone))
+        run.tested = (float(run.filt.p_present), int(run.filt.most_probable_cell))
         if run.decision is not Decision.CONTINUE:
             return  # the decision is final; the belief still follows the readings
         decision = Decision(int(self.sprt.decide_filter(run.filt)))  # one filter: a scalar
@@ -483,10 +488,11 @@ class LiveSearch:
     def state(self) -> LiveState:
         """The session after every logged reading."""
         run = self._run
+        p_present, best = run.tested or (float(run.filt.p_present), int(run.filt.most_probable_cell))
         return LiveState(
             readings=len(self._log),
-            p_present=float(run.filt.p_present),
-            most_probable_cell=int(run.filt.most_probable_cell),
+            p_present=p_present,
+            most_probable_cell=best,
             decision=run.decision,
             found=tuple(run.found),
             decided_at=run.decided_at,

@@ -161,14 +161,17 @@ def test_several_targets_with_the_sequential_method():
     for r in readings:
         state = live.observe(*r).state
         reference.update(r[1], r[2])
-        if decision == "continue" and reference.p_present / (1 - reference.p_present) >= upper:
+        tested = reference.p_present  # what the test saw, reported before any exclusion
+        if decision == "continue" and tested / (1 - tested) >= upper:
             found.append(int(np.argmax(reference.belief[:-1])))
             if len(found) == 2:
                 decision = "present"
             else:
                 reference.exclude(found[-1])
         assert state.found == tuple(found) and state.decision.name.lower() == decision
-        assert state.p_present == pytest.approx(reference.p_present, abs=1e-12)
+        assert state.p_present == pytest.approx(tested, abs=1e-12)
+        # The belief the next cells come from: after the exclusion.
+        np.testing.assert_allclose(state.belief, reference.belief, rtol=0, atol=1e-12)
     assert found == [14, 20]
 
 
@@ -228,3 +231,25 @@ def test_bad_readings_are_refused_naming_the_value_and_change_nothing(call, word
 def test_configurations_without_a_live_session_are_refused(extra, words):
     with pytest.raises(ValueError, match=words):
         session(1, **extra)
+
+
+@pytest.mark.parametrize("targets", [1, 2])
+def test_a_sweep_session_follows_the_simulations_reference_loop(targets):
+    # The simulation's one-run loop (search_once) reads where its strategy sends it; fed the
+    # same readings, the session proposes each of those cells in turn, stops at the same
+    # reading and returns the same cells (sweep draws nothing, so no tie-break is involved).
+    from rocsafe_dbn.simulation.agent import Agent, World, search_once
+
+    scenario = build_scenario(ExperimentSpec.from_dict(config(1, "sweep", search={"targets": targets})))
+    world = World(scenario.grid, targets=(20, 9)[:targets], fpr=FPR, fnr=FNR)
+    agent = Agent.from_scenario(scenario, "sweep")
+    result = search_once(world, agent, start=0, rng=np.random.default_rng(5))
+    assert result.decision is not Decision.CONTINUE
+    live = LiveSearch.from_scenario(scenario, starts=[0])
+    for step, (cell, value) in enumerate(zip(result.cells.tolist(), result.readings.tolist())):
+        assert live.next_cell(0) == cell
+        state = live.observe(0, cell, value, float(step)).state
+        assert state.p_present == pytest.approx(result.p_present[step], abs=1e-12)
+        assert (state.decision is Decision.CONTINUE) == (step < result.ttd - 1)
+    assert state.found == result.found and state.decision is result.decision
+    assert state.decided_at == result.ttd
