@@ -39,7 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the surveyed waypoints (rocsafe-dbn grid -o): search their cells, "
                              "read lat/lon, write missions")
     parser.add_argument("--session", metavar="FILE.json",
-                        help="save the session after every reading; resume from it if it exists")
+                        help="save the session after every reading; resume from it if it exists "
+                             "(the file holds the model, strategies and log: CONFIG is then not read)")
     parser.add_argument("--strategy", metavar="NAME", help="the team to follow (default: the first)")
     parser.add_argument("--start", metavar="CELL[,CELL...]",
                         help="each drone's start cell (default: [[agent]] start, else cell 0)")
