@@ -58,6 +58,9 @@ class ReadingBody(_Body):
     latlon: Pair | None = Field(default=None, description="[lat, lon] degrees, instead of cell (needs points)")
     reading: Literal[0, 1]
     time_s: Number | None = Field(default=None, description="when it was read, seconds (default: now, last)")
+    evidence: dict[str, Integer] | None = Field(
+        default=None, description="the model's other evidence of the reading ({variable: state index}, "
+        "a GPS reading say), when it declares any")
 
 
 class LiveSessions:
@@ -150,10 +153,11 @@ class LiveSessions:
             else:
                 cell = body.cell
             try:
-                update = live.observe(body.drone, cell, body.reading, body.time_s)
+                update = live.observe(body.drone, cell, body.reading, body.time_s, body.evidence)
             except ValueError as error:
                 text = str(error)
-                field = "drone" if text.startswith("drone") else "cell" if "cell" in text else "reading"
+                field = next((f for f in ("drone", "evidence") if text.startswith(f)),
+                             "cell" if "cell" in text else "reading")
                 raise InputError(field, text) from None
             if not update.duplicate:
                 live.save(self._folder(session) / "session.json")

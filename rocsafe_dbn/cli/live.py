@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Build the search CONFIG describes (its first team, or --strategy) and read one reading "
             "per line on standard input: 'DRONE CELL READING [TIME_S]' (whitespace-separated), or a "
             'JSON object {"drone": 0, "cell": 12, "reading": 1, "time_s": 30.5} ("lat" and "lon" '
-            "instead of \"cell\" with --points). After each, print one JSON line: p_present, "
+            "instead of \"cell\" with --points; \"evidence\": {variable: state} for a model's other "
+            "evidence, a GPS reading say). After each, print one JSON line: p_present, "
             "most_probable_cell, decision (continue, present, absent), next (drone -> its next "
             "cell, for the drone that read and every drone whose next cell changed), and more. A "
             "bad line gets one error line on standard error and the session goes on."
@@ -80,8 +81,8 @@ def run(args: argparse.Namespace) -> int:
         if not text or text.startswith("#"):
             continue
         try:
-            drone, cell, reading, time_s = parse_line(text, places)
-            update = live.observe(drone, cell, reading, time_s)
+            drone, cell, reading, time_s, evidence = parse_line(text, places)
+            update = live.observe(drone, cell, reading, time_s, evidence)
         except ValueError as error:
             print(f"rocsafe-dbn live: line {number}: {error}", file=sys.stderr, flush=True)
             continue
@@ -151,8 +152,9 @@ def _places_of(points: Any, live: LiveSearch) -> CellPlaces:
     return CellPlaces(points, live.grid)
 
 
-def parse_line(text: str, places: CellPlaces | None) -> tuple[int, int, int, float | None]:
-    """``(drone, cell, reading, time_s)`` of one input line (see ``rocsafe-dbn live --help``)."""
+def parse_line(text: str, places: CellPlaces | None) -> tuple[Any, Any, Any, Any, Any]:
+    """``(drone, cell, reading, time_s, evidence)`` of one input line (see ``rocsafe-dbn live
+    --help``); the session checks the values."""
     if text.startswith("{"):
         try:
             item = json.loads(text)
@@ -160,10 +162,12 @@ def parse_line(text: str, places: CellPlaces | None) -> tuple[int, int, int, flo
             raise ValueError(f"not a JSON object ({error})") from None
         if not isinstance(item, dict):
             raise ValueError("not a JSON object")
-        unknown = sorted(set(item) - {"drone", "cell", "lat", "lon", "reading", "time_s"})
+        unknown = sorted(set(item) - {"drone", "cell", "lat", "lon", "reading", "time_s", "evidence"})
         if unknown:
             raise ValueError(f"unknown key {unknown[0]!r}; allowed: drone, cell (or lat and lon), "
-                             "reading, time_s")
+                             "reading, time_s, evidence")
+        if not isinstance(item.get("evidence", {}), dict):
+            raise ValueError("evidence must be an object {variable: state}")
         for key in ("drone", "reading"):
             if key not in item:
                 raise ValueError(f"{key} is missing")
@@ -179,7 +183,7 @@ def parse_line(text: str, places: CellPlaces | None) -> tuple[int, int, int, flo
             cell = places.cell(item["lat"], item["lon"])
         else:
             raise ValueError("cell is missing (or lat and lon)")
-        return item["drone"], cell, item["reading"], item.get("time_s")
+        return item["drone"], cell, item["reading"], item.get("time_s"), item.get("evidence")
     fields = text.split()
     if len(fields) not in (3, 4):
         raise ValueError(f"expected 'DRONE CELL READING [TIME_S]' or a JSON object, got {text!r}")
@@ -191,4 +195,4 @@ def parse_line(text: str, places: CellPlaces | None) -> tuple[int, int, int, flo
         time_s = float(fields[3]) if len(fields) == 4 else None
     except ValueError:
         raise ValueError(f"TIME_S must be a number of seconds, got {fields[3]!r}") from None
-    return drone, cell, reading, time_s
+    return drone, cell, reading, time_s, None

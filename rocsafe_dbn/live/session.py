@@ -90,6 +90,9 @@ class LiveReading:
         Order of arrival (0, 1, ...): breaks ties of time.
     timed:
         Whether the time was given (only a timed reading can be a duplicate).
+    evidence:
+        The model's other evidence of that slice, ``(name, state index)`` pairs (a GPS
+        reading of a drone whose own position is uncertain); empty for most models.
     """
 
     drone: int
@@ -98,6 +101,7 @@ class LiveReading:
     time_s: float
     arrival: int
     timed: bool = True
+    evidence: tuple[tuple[str, int], ...] = ()
 
     @property
     def key(self) -> tuple[float, int]:
@@ -105,8 +109,11 @@ class LiveReading:
         return (self.time_s, self.arrival)
 
     def to_json(self) -> dict[str, Any]:
-        return {"drone": self.drone, "cell": self.cell, "reading": self.reading,
-                "time_s": self.time_s, "arrival": self.arrival, "timed": self.timed}
+        out: dict[str, Any] = {"drone": self.drone, "cell": self.cell, "reading": self.reading,
+                               "time_s": self.time_s, "arrival": self.arrival, "timed": self.timed}
+        if self.evidence:
+            out["evidence"] = dict(self.evidence)
+        return out
 
 
 @dataclass(frozen=True)
@@ -267,10 +274,11 @@ class LiveSearch:
         if len(layout.actions) not in (1, n_drones):
             raise ValueError(f"model {model.name!r} declares {len(layout.actions)} agents for "
                              f"{n_drones} drones: give a model of one agent or of one per drone")
-        extra = [e for e in model.names(Role.EVIDENCE) if e not in layout.readings]
-        if extra:
-            raise ValueError(f"model {model.name!r} reads {extra} besides the target readings; "
-                             "a live session takes binary readings at known cells only")
+        self.extra_evidence = tuple(e for e in model.names(Role.EVIDENCE) if e not in layout.readings)
+        if self.extra_evidence and (n_drones > 1 or len(layout.actions) > 1):
+            raise ValueError(f"model {model.name!r} reads {list(self.extra_evidence)} besides the "
+                             "target readings: several drones share binary readings at known cells "
+                             "only; follow one drone with this model")
         if isinstance(strategies, Sequence):
             self.strategies = tuple(strategies)
         else:
@@ -295,7 +303,7 @@ class LiveSearch:
         self.particles = int(particles)
         self.seed = seed
         self._log: list[LiveReading] = []
-        self._seen: set[tuple[int, int, int, float]] = set()
+        self._seen: set[tuple[Any, ...]] = set()
         self._run = self._fresh()
         self._checkpoints: list[_Run] = [self._copy(self._run)]
 
@@ -316,8 +324,8 @@ class LiveSearch:
         ------
         ValueError
             For the occupancy method (no single belief to follow), a Gaussian prior (the
-            simulation centres it on the simulated target), or a model with evidence besides
-            the target readings.
+            simulation centres it on the simulated target), or several drones on a model with
+            evidence besides the target readings.
         """
         if scenario.method is TargetMethod.OCCUPANCY:
             raise ValueError('search.method = "occupancy" has no live session (it keeps no belief '
@@ -389,9 +397,13 @@ class LiveSearch:
     # ---- readings -----------------------------------------------------------------------
 
     def observe(self, drone: int, cell: int | tuple[int, int], reading: int,
-                time_s: float | None = None) -> LiveUpdate:
+                time_s: float | None = None, evidence: Mapping[str, int | str] | None = None) -> LiveUpdate:
         """Log drone ``drone``'s reading ``reading`` at ``cell`` taken at ``time_s`` and
         answer the state after it (see the module docstring for late and duplicate readings).
+
+        ``evidence`` gives the model's other evidence variables of the slice, by name (state
+        index or name), when it declares any (:attr:`extra_evidence`: a GPS reading, say);
+        ``cell`` is then the cell the drone was sent to.
 
         Raises
         ------
@@ -411,22 +423,43 @@ class LiveSearch:
                 raise ValueError(f"time_s must be a finite number of seconds, got {time_s!r}")
             time_s = float(time_s)
         drone, reading = int(drone), int(reading)
+        extra = self._evidence(evidence)
         before = self._run.drones
         previous = [d.proposal for d in before]
-        if time_s is not None and (drone, index, reading, time_s) in self._seen:
+        if time_s is not None and (drone, index, reading, time_s, extra) in self._seen:
             return LiveUpdate(self.state(), {}, duplicate=True)
         latest = self._log[-1].time_s if self._log else 0.0
         entry = LiveReading(drone, index, reading, latest if time_s is None else time_s,
-                            len(self._log), timed=time_s is not None)
+                            len(self._log), timed=time_s is not None, evidence=extra)
         late = bool(self._log) and entry.key < self._log[-1].key
         self._insert(entry)
         now = [d.proposal for d in self._run.drones]
         changed = {d: c for d, c in enumerate(now) if c != previous[d] or d == drone}
         return LiveUpdate(self.state(), changed, late=late)
 
+    def _evidence(self, given: Mapping[str, int | str] | None) -> tuple[tuple[str, int], ...]:
+        """``given`` as ``(name, state index)`` pairs in the model's order, checked."""
+        given = dict(given or {})
+        if set(given) != set(self.extra_evidence):
+            wanted = ", ".join(self.extra_evidence) or "none"
+            raise ValueError(f"evidence must give the model's other evidence variables ({wanted}), "
+                             f"got {sorted(given) or 'none'}")
+        out = []
+        for name in self.extra_evidence:
+            states = self.model.by_name[name].states
+            value = given[name]
+            if isinstance(value, str) and value in states:
+                out.append((name, states.index(value)))
+            elif isinstance(value, int | np.integer) and not isinstance(value, bool) and 0 <= value < len(states):
+                out.append((name, int(value)))
+            else:
+                raise ValueError(f"evidence {name} must be a state index 0..{len(states) - 1} or a "
+                                 f"state name, got {value!r}")
+        return tuple(out)
+
     def _insert(self, entry: LiveReading) -> None:
         if entry.timed:
-            self._seen.add((entry.drone, entry.cell, entry.reading, entry.time_s))
+            self._seen.add((entry.drone, entry.cell, entry.reading, entry.time_s, entry.evidence))
         position = len(self._log)
         while position > 0 and self._log[position - 1].key > entry.key:
             position -= 1
@@ -453,7 +486,13 @@ class LiveSearch:
         _, drone.memory = self._choose(run, entry.drone)
         drone.position = entry.cell
         drone.reads += 1
-        run.filt.update(entry.cell, entry.reading, agent=self._agent(entry.drone))
+        if entry.evidence:  # one drone: its action, its reading and the model's other evidence
+            layout = self.model.layout
+            assert layout is not None
+            run.filt.step({layout.actions[0]: entry.cell},
+                          {layout.readings[0]: entry.reading, **dict(entry.evidence)})
+        else:
+            run.filt.update(entry.cell, entry.reading, agent=self._agent(entry.drone))
         run.tested = (float(run.filt.p_present), int(run.filt.most_probable_cell))
         if run.decision is not Decision.CONTINUE:
             return  # the decision is final; the belief still follows the readings
@@ -563,7 +602,8 @@ class LiveSearch:
             live = cls(model, strategies, sprt, data["starts"], target_limit=data["target_limit"],
                        filter=FilterKind(data["filter"]), particles=data["particles"], seed=data["seed"])
             log = [LiveReading(int(r["drone"]), int(r["cell"]), int(r["reading"]), float(r["time_s"]),
-                               int(r["arrival"]), timed=bool(r["timed"])) for r in data["log"]]
+                               int(r["arrival"]), timed=bool(r["timed"]),
+                               evidence=live._evidence(r.get("evidence"))) for r in data["log"]]
         except (KeyError, TypeError, AssertionError) as error:
             raise ValueError(f"a saved live session is missing or mistypes {error}") from None
         live._replay(log)
@@ -576,7 +616,7 @@ class LiveSearch:
                 raise ValueError(f"a saved live session logs a reading out of range: {entry}")
             self._log.append(entry)
             if entry.timed:
-                self._seen.add((entry.drone, entry.cell, entry.reading, entry.time_s))
+                self._seen.add((entry.drone, entry.cell, entry.reading, entry.time_s, entry.evidence))
         self._log.sort(key=lambda r: r.key)
         self._catch_up()
 

@@ -253,3 +253,27 @@ def test_a_sweep_session_follows_the_simulations_reference_loop(targets):
         assert (state.decision is Decision.CONTINUE) == (step < result.ttd - 1)
     assert state.found == result.found and state.decision is result.decision
     assert state.decided_at == result.ttd
+
+
+def test_a_drone_whose_own_position_is_uncertain_reads_gps_evidence_too(tmp_path):
+    # The noisy-position variant: the drone arrives at the cell it was sent to or next door, and
+    # a GPS reading of its cell is evidence; the session steps the model as the exact filter does.
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    scenario = build_scenario(ExperimentSpec.load(root / "experiments" / "variants" / "noisy_position_known.toml"))
+    live = LiveSearch.from_scenario(scenario, starts=[0])
+    assert live.extra_evidence == ("GPSReading",) and live.filter_kind is FilterKind.EXACT
+    layout = live.model.layout
+    reference = ExactFilter(live.model, initial={layout.locations[0]: 0})
+    for t, (cell, value, gps) in enumerate([(1, 0, 1), (2, 1, 2), (12, 1, 13), (12, 0, 12)]):
+        state = live.observe(0, cell, value, float(t), evidence={"GPSReading": gps}).state
+        reference.step({layout.actions[0]: cell}, {layout.readings[0]: value, "GPSReading": gps})
+        assert state.p_present == pytest.approx(reference.p_present, abs=1e-12)
+    with pytest.raises(ValueError, match=r"evidence must give the model's other evidence variables \(GPSReading\)"):
+        live.observe(0, 3, 1, 9.0)
+    path = tmp_path / "noisy.json"
+    live.save(path)
+    assert LiveSearch.load(path).state().to_json() == live.state().to_json()
+    with pytest.raises(ValueError, match="follow one drone with this model"):
+        LiveSearch(live.model, live.strategies[0], live.sprt, [0, 1])
