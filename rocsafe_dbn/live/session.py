@@ -465,10 +465,21 @@ class LiveSearch:
             position -= 1
         self._log.insert(position, entry)
         if position < self._run.applied:  # late: filter again from the checkpoint before it
-            k = position // CHECKPOINT_EVERY
-            del self._checkpoints[k + 1:]
-            self._run = self._copy(self._checkpoints[k])
-        self._catch_up()
+            self._restore(position)
+        try:
+            self._catch_up()
+        except ValueError as error:  # the model gives the reading no probability: refuse it whole
+            self._seen.discard((entry.drone, entry.cell, entry.reading, entry.time_s, entry.evidence))
+            del self._log[position]
+            self._restore(position)
+            self._catch_up()
+            raise ValueError(f"reading refused: {error}") from None
+
+    def _restore(self, position: int) -> None:
+        """Go back to the last checkpoint before log position ``position``."""
+        k = position // CHECKPOINT_EVERY
+        del self._checkpoints[k + 1:]
+        self._run = self._copy(self._checkpoints[k])
 
     def _catch_up(self) -> None:
         run = self._run

@@ -277,3 +277,22 @@ def test_a_drone_whose_own_position_is_uncertain_reads_gps_evidence_too(tmp_path
     assert LiveSearch.load(path).state().to_json() == live.state().to_json()
     with pytest.raises(ValueError, match="follow one drone with this model"):
         LiveSearch(live.model, live.strategies[0], live.sprt, [0, 1])
+
+
+@pytest.mark.filterwarnings("ignore:divide by zero:RuntimeWarning")  # P(absent) = 0: the SPRT's log
+def test_a_reading_the_model_rules_out_is_refused_and_changes_nothing():
+    # A perfect detector (fpr = 0): a 1 at cell 3 then a 1 at cell 4 has zero probability.
+    from rocsafe_dbn.models import search_model
+    from rocsafe_dbn.strategies import make_strategy
+
+    model = search_model(2, 3, fpr=0.0, fnr=0.1)
+    live = LiveSearch(model, make_strategy("saccadic", model.layout.grid), SPRT(0.05, 0.05), [0],
+                      filter=FilterKind.EXACT)
+    live.observe(0, 3, 1, 1.0)
+    before = live.state().to_json()
+    with pytest.raises(ValueError, match="reading refused"):
+        live.observe(0, 4, 1, 2.0)
+    assert live.state().to_json() == before and len(live.log) == 1
+    with pytest.raises(ValueError, match="reading refused"):
+        live.observe(0, 4, 1, 0.5)  # late as well: the log before and after it is kept
+    assert live.state().to_json() == before and len(live.log) == 1
