@@ -33,6 +33,7 @@ Rules (docs/how-to/live-search.md):
 from __future__ import annotations
 
 import copy
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -605,10 +606,14 @@ class LiveSearch:
             model = TwoTBN.from_dict(data["model"])
             assert model.layout is not None
             strategies = []
+            built: dict[str, Strategy] = {}  # drones of one strategy share it (they join it together)
             for entry in data["strategies"]:
-                params = {k: (np.asarray(v, dtype=np.int64) if k == "path" and v is not None else v)
-                          for k, v in entry.items() if k != "name"}
-                strategies.append(make_strategy(StrategyName(entry["name"]), model.layout.grid, **params))
+                key = json.dumps(entry, sort_keys=True)
+                if key not in built:
+                    params = {k: (np.asarray(v, dtype=np.int64) if k == "path" and v is not None else v)
+                              for k, v in entry.items() if k != "name"}
+                    built[key] = make_strategy(StrategyName(entry["name"]), model.layout.grid, **params)
+                strategies.append(built[key])
             sprt = SPRT(data["sprt"]["alpha"], data["sprt"]["beta"], Statistic(data["sprt"]["statistic"]))
             live = cls(model, strategies, sprt, data["starts"], target_limit=data["target_limit"],
                        filter=FilterKind(data["filter"]), particles=data["particles"], seed=data["seed"])
@@ -638,8 +643,6 @@ class LiveSearch:
     @classmethod
     def load(cls, path: str | Path) -> LiveSearch:
         """The session saved at ``path``, its log replayed."""
-        import json
-
         text = Path(path).read_text(encoding="utf-8")
         try:
             data = json.loads(text)

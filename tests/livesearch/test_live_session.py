@@ -94,6 +94,9 @@ def test_sweep_next_cells_walk_the_boustrophedon_path_and_two_sweepers_space_out
     assert two.state().next_cells == (0, path[35])
     two.observe(1, path[35], 0, 1.0)
     assert two.next_cell(1) == path[34] and two.next_cell(0) == 0
+    # A saved session keeps the spacing (both drones join the one sweep together again).
+    assert two.replayed().state().to_json() == two.state().to_json()
+    assert LiveSearch.from_json(two.to_json()).next_cell(1) == path[34]
 
 
 def test_late_readings_refilter_from_a_checkpoint_and_give_the_sorted_log_state():
