@@ -29,6 +29,7 @@ from rocsafe_dbn.spec.experiment import (
     SearchConfig,
     SensorConfig,
     SPRTConfig,
+    SurveyConfig,
     WorldConfig,
 )
 from rocsafe_dbn.spec.schema import KINDS, json_schema
@@ -54,6 +55,7 @@ __all__ = [
     "SensorConfig",
     "Study",
     "StudyPoint",
+    "SurveyConfig",
     "WorldConfig",
     "json_schema",
     "load_toml",

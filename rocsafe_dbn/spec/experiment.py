@@ -76,6 +76,7 @@ __all__ = [
     "SPRTConfig",
     "SearchConfig",
     "SensorConfig",
+    "SurveyConfig",
     "WorldConfig",
     "error_message",
 ]
@@ -267,10 +268,23 @@ class RunConfig:
     """Readings after which a run is cut short (truncated)."""
 
 
+@dataclass(frozen=True, config=SECTION)
+class SurveyConfig:
+    """The survey's readings as the search's prior: flown in each run before the search
+    (``first``), or read from a real flight's CSV file (``readings``); one of the two."""
+
+    first: Flag = False
+    """True: each run first reads every cell once on the survey route; the search starts
+    from the posterior of those readings."""
+    readings: Text | None = None
+    """A CSV file of a survey's readings (cell,reading or lat,lon,reading rows), relative to
+    this file: their posterior is every run's prior."""
+
+
 SECTIONS: dict[str, type] = {
     "grid": GridConfig, "world": WorldConfig, "sensor": SensorConfig, "radiation": RadiationConfig,
     "model": ModelConfig, "sprt": SPRTConfig,
-    "search": SearchConfig, "comms": CommsConfig, "run": RunConfig,
+    "search": SearchConfig, "comms": CommsConfig, "run": RunConfig, "survey": SurveyConfig,
 }
 
 # Keys that build a model; a section with ``file`` takes none of them.
@@ -310,6 +324,7 @@ class ExperimentSpec(BaseModel):
     agent: tuple[AgentConfig, ...] = ()
     comms: CommsConfig = field(default_factory=CommsConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    survey: SurveyConfig = field(default_factory=SurveyConfig)
 
     KIND: ClassVar[str] = "configuration"
 
@@ -354,6 +369,8 @@ class ExperimentSpec(BaseModel):
             if data[section].get("file") is not None:
                 for key in keys:
                     data[section].pop(key, None)
+        if not data["survey"]["first"] and "readings" not in data["survey"]:
+            del data["survey"]  # no survey: the plain form (and the store key) of before [survey]
         return data
 
     # -- derived values -------------------------------------------------------------------
@@ -374,6 +391,9 @@ class ExperimentSpec(BaseModel):
             if data[section].get("file"):
                 content = Path(data[section]["file"]).read_bytes()
                 data[section]["file"] = hashlib.sha256(content).hexdigest()
+        if data.get("survey", {}).get("readings"):  # a survey file counts by its content
+            survey = data["survey"]
+            survey["readings"] = hashlib.sha256(Path(survey["readings"]).read_bytes()).hexdigest()
         # Bumped whenever the engine draws its random numbers differently, so that a store
         # written by an older version is never mixed with new blocks.
         moving = Motion.RANDOM_WALK in (self.world.motion, self.model.motion)
@@ -403,7 +423,8 @@ class ExperimentSpec(BaseModel):
     @classmethod
     def _model_files(cls, data: Any, info: ValidationInfo) -> Any:
         """A ``[world]``/``[model]`` ``file`` is resolved against the configuration's folder
-        (``base`` in the context) and must exist; it replaces the section's builder keys."""
+        (``base`` in the context) and must exist; it replaces the section's builder keys. So
+        is ``[survey] readings``."""
         if not isinstance(data, Mapping):
             return data
         base = (info.context or {}).get("base")
@@ -424,6 +445,12 @@ class ExperimentSpec(BaseModel):
             if not path.is_file():
                 raise contradiction(f"{name}.file: no model file {str(path)!r}")
             data[name] = {**section, "file": str(path.resolve())}
+        survey = data.get("survey")
+        if isinstance(survey, Mapping) and isinstance(survey.get("readings"), str):
+            path = Path(base or ".") / survey["readings"]
+            if not path.is_file():
+                raise contradiction(f"survey.readings: no file {str(path)!r}")
+            data["survey"] = {**survey, "readings": str(path.resolve())}
         return data
 
     @model_validator(mode="after")
@@ -448,6 +475,10 @@ class ExperimentSpec(BaseModel):
         if self.agent and search.agents not in (1, len(self.agent)):
             raise contradiction(f"search.agents = {search.agents} but {len(self.agent)} "
                                 f"[[agent]] tables")
+        if self.survey.first and self.survey.readings is not None:
+            raise contradiction(f"survey.first = true flies the survey in every run and "
+                                f"survey.readings = {self.survey.readings!r} gives its readings "
+                                f"from a file; give one of the two")
         cells = set(grid.cells) if grid.cells is not None else None
         for i, agent in enumerate(self.agent):
             if agent.start is None:
