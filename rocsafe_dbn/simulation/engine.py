@@ -103,6 +103,9 @@ class BlockResult:
     agent 0's belief in presence as its SPRT tested it (after its own reading, before any
     exclusion or exchange; block 0 only, NaN once it has stopped); ``snapshots``
     (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped).
+    With a survey (``[survey]``), ``survey_readings`` (R,) the readings the team took (or was
+    given) before the search; ``readings`` and ``ttd`` count the search's readings only (a run
+    the survey decided has 0).
     """
 
     block: int
@@ -119,6 +122,7 @@ class BlockResult:
     readings: np.ndarray
     trace: np.ndarray
     snapshots: np.ndarray
+    survey_readings: np.ndarray | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
@@ -227,8 +231,10 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
         reading_order, model_motion, world_motion = lowered
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors() if model_motion is None
                               else _moving_sensors(models))
+        start = (_survey_first(scenario, models, beliefs, world, block, stream, K)
+                 if scenario.survey is not None else None)
         return _kernel_block(scenario, models, groups, memories, sprt, beliefs, block, targets,
-                             positions, reading_order, K, rng, model_motion, world_motion)
+                             positions, reading_order, K, rng, model_motion, world_motion, start)
     if loop is SearchLoop.STATIC_TARGET:
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
     else:
@@ -259,6 +265,17 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     snapshots = np.full((len(SNAPSHOT_STEPS), n + 1), np.nan)
     agents_index = np.arange(A)
     needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
+    survey_readings = None
+    if scenario.survey is not None:
+        # The survey first: the search starts from its posterior, tested once (step 0).
+        start = _survey_first(scenario, models, beliefs, world, block, stream, K)
+        agent_active, agent_ttd, agent_found, agent_correct, agent_n_found = (
+            start.agent_active, start.agent_ttd, start.agent_found, start.agent_correct,
+            start.agent_n_found)
+        survey_readings = start.readings
+        if observer is not None:
+            observer(StepView(0, agent_active, known, n_read, history_cell, history_value,
+                              agent_found, agent_n_found, beliefs, positions))
 
     step = 0
     while agent_active.any() and step < scenario.run.max_steps:
@@ -326,7 +343,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     held_at_stop[agent_active] = known.sum(axis=2)[agent_active]
     return _team_result(block, targets, agent_ttd, held_at_stop, agent_found, agent_correct,
                         agent_n_found, distance, n_read, truncated,
-                        np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots)
+                        np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots,
+                        survey_readings)
 
 
 def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> SearchLoop:
@@ -354,7 +372,8 @@ def _choose_loop(choice: FilterChoice, models: SearchModels, team: Team, compile
 def _team_result(block: int, targets: np.ndarray, agent_ttd: np.ndarray,
                  held_at_stop: np.ndarray, agent_found: np.ndarray, agent_correct: np.ndarray,
                  agent_n_found: np.ndarray, distance: np.ndarray, n_read: np.ndarray,
-                 truncated: np.ndarray, trace: np.ndarray, snapshots: np.ndarray) -> BlockResult:
+                 truncated: np.ndarray, trace: np.ndarray, snapshots: np.ndarray,
+                 survey_readings: np.ndarray | None = None) -> BlockResult:
     """A block's records from its per-agent ones (``(R, A)``, ``(R, A, K)``)."""
     # The team's answer: the last agent to stop (ties: the one that held most readings then;
     # a stopped agent still relays logs, but what it received later did not inform it).
@@ -376,6 +395,7 @@ def _team_result(block: int, targets: np.ndarray, agent_ttd: np.ndarray,
         readings=n_read.sum(axis=1),
         trace=trace,
         snapshots=snapshots,
+        survey_readings=survey_readings,
     )
 
 
@@ -533,8 +553,10 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
                   sprt: SPRT, beliefs: StaticTargetBeliefs, block: int, targets: np.ndarray,
                   positions: np.ndarray, reading_order: np.ndarray, K: int,
                   rng: np.random.Generator, model_motion: Motion | None = None,
-                  world_motion: Motion | None = None) -> BlockResult:
-    """run_block's loop for a team of any size, on the compiled kernel."""
+                  world_motion: Motion | None = None,
+                  start: SurveyStart | None = None) -> BlockResult:
+    """run_block's loop for a team of any size, on the compiled kernel (from the survey's
+    posterior and decisions when ``start`` is given)."""
     from rocsafe_dbn.simulation import kernels  # numba: import when used
 
     runs = len(targets)
@@ -553,13 +575,66 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
         scenario.run.max_steps, scenario.comms.model, scenario.comms.range,
         trace_rows if record else 0, SNAPSHOT_STEPS if record else (), model_motion,
         world_motion, world_p_one)
+    if start is not None:
+        # The kernel's own records, from where the survey left them; the runs the survey
+        # decided leave its list of searching runs (kept in run order, as the kernel does).
+        for name in ("agent_active", "agent_ttd", "agent_found", "agent_correct", "agent_n_found"):
+            getattr(state, name)[...] = getattr(start, name)
+        searching = np.flatnonzero(start.agent_active.any(axis=1))
+        state.active[: len(searching)] = searching
+        state.clock[1] = len(searching)
     out = kernels.run_search(plan, state, rng)
     snapshots = (out.snapshots if record
                  else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))
     return _team_result(block, targets, out.agent_ttd, out.held_at_stop, out.agent_found,
                         out.agent_correct, out.agent_n_found, out.distance, out.n_read,
                         kernels.truncated(out),
-                        out.trace if record else np.zeros((0, trace_rows)), snapshots)
+                        out.trace if record else np.zeros((0, trace_rows)), snapshots,
+                        None if start is None else start.readings)
+
+
+@dataclass(frozen=True, eq=False)
+class SurveyStart:
+    """Where the survey leaves a block's search: the agents' records after the SPRT was tested
+    on the survey's posterior (``(R, A)``, ``(R, A, K)``; a decided agent has ``ttd`` 0), and
+    ``readings`` (R,) the survey's readings of each run."""
+
+    agent_active: np.ndarray
+    agent_ttd: np.ndarray
+    agent_found: np.ndarray
+    agent_correct: np.ndarray
+    agent_n_found: np.ndarray
+    readings: np.ndarray
+
+
+def _survey_first(scenario: Scenario, models: SearchModels, beliefs: Beliefs, world: WorldRuns,
+                  block: int, stream: tuple[int, ...], K: int) -> SurveyStart:
+    """Condition every agent on the scenario's survey (drawn from the world for each run when
+    it is flown first, else the file's readings) and test the SPRT once on that posterior
+    (:mod:`~rocsafe_dbn.simulation.survey_prior`)."""
+    from rocsafe_dbn.simulation import survey_prior
+
+    plan = scenario.survey
+    assert plan is not None
+    targets = world.targets()
+    runs, A = len(targets), len(models.agents)
+    if plan.flown:
+        values = survey_prior.draw_survey_readings(
+            plan, models.world_sensors(), targets,
+            survey_prior.survey_rng(scenario.run.seed, stream, block))
+    else:
+        assert plan.values is not None
+        values = plan.values
+    survey_prior.apply_survey(beliefs, plan, values, A)
+    start = SurveyStart(np.ones((runs, A), dtype=bool), np.zeros((runs, A), dtype=np.int64),
+                        np.full((runs, A, K), -1, dtype=np.int64), np.zeros((runs, A, K), dtype=bool),
+                        np.zeros((runs, A), dtype=np.int64),
+                        np.full(runs, plan.n_readings, dtype=np.int64))
+    rows = np.arange(runs * A)
+    _test(scenario.sprt, beliefs, world, beliefs.prior_log_odds, rows, rows // A, rows % A, K, 0,
+          start.agent_active, start.agent_ttd, start.agent_found, start.agent_correct,
+          start.agent_n_found)
+    return start
 
 
 def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.ndarray,

@@ -34,6 +34,8 @@ class Records:
     def from_blocks(cls, label: str, blocks: Iterable[BlockResult]) -> Records:
         blocks = sorted(blocks, key=lambda b: b.block)
         arrays = {f: np.concatenate([getattr(b, f) for b in blocks]) for f in PER_RUN_FIELDS}
+        if all(b.survey_readings is not None for b in blocks):  # a search after a survey
+            arrays["survey_readings"] = np.concatenate([b.survey_readings for b in blocks])
         first = blocks[0]
         return cls(label, arrays, first.trace, first.snapshots)
 
@@ -52,6 +54,8 @@ class Summary:
     false-alarm rate). ``decision_matrix[i, j]``: proportion of runs that returned
     ``i`` cells of which ``j`` hold a target (rows 0..K, columns 0..K; it sums to 1).
     ``disagreement_rate``: runs whose agents did not all return the same cells.
+    ``survey_readings``: with a survey before the search (``[survey]``), its mean readings per
+    run (not counted in ``mean_ttd``); else None.
     """
 
     strategy: str
@@ -64,14 +68,16 @@ class Summary:
     undecided_rate: float
     disagreement_rate: float
     decision_matrix: np.ndarray
+    survey_readings: float | None = None
 
     def to_json(self) -> dict[str, Any]:
+        survey = {} if self.survey_readings is None else {"survey_readings": self.survey_readings}
         return {
             "strategy": self.strategy, "runs": self.runs, "mean_ttd": self.mean_ttd,
             "sd_ttd": self.sd_ttd, "false_negative_rate": self.false_negative_rate,
             "wrong_location_rate": self.wrong_location_rate, "mean_distance": self.mean_distance,
             "undecided_rate": self.undecided_rate, "disagreement_rate": self.disagreement_rate,
-            "decision_matrix": self.decision_matrix.tolist(),
+            "decision_matrix": self.decision_matrix.tolist(), **survey,
         }
 
 
@@ -100,6 +106,7 @@ def summarise(records: Records, max_targets: int) -> Summary:
         undecided_rate=float(a["truncated"].mean()),
         disagreement_rate=float(disagree.mean()),
         decision_matrix=matrix / runs,
+        survey_readings=(float(a["survey_readings"].mean()) if "survey_readings" in a else None),
     )
 
 

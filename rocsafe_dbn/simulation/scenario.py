@@ -27,7 +27,8 @@ from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_mode
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.sensors import BinarySensor, SensorRates
 from rocsafe_dbn.simulation.config import ExperimentConfig, ModelConfig, WorldConfig
-from rocsafe_dbn.simulation.engine import _check_exact_team, _kernel_models
+from rocsafe_dbn.models.cpds import StaticCPD
+from rocsafe_dbn.simulation.engine import _check_exact_team, _kernel_models, _plain_but_moving
 from rocsafe_dbn.simulation.scenario_types import (
     CommsSettings,
     PriorSettings,
@@ -35,6 +36,7 @@ from rocsafe_dbn.simulation.scenario_types import (
     Scenario,
     SearchModels,
 )
+from rocsafe_dbn.simulation.survey_prior import SurveyPlan, read_survey_readings, survey_route
 from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, strategy_parameters
@@ -103,6 +105,7 @@ def build_scenario(config: ExperimentConfig) -> Scenario:
         run=RunSettings(config.run.runs, config.run.seed, config.run.block_size, config.run.max_steps),
         fingerprint=config.fingerprint(),
         settings=config.to_dict(),
+        survey=_survey(config, grid, tuple(models)),
     )
 
 
@@ -226,6 +229,39 @@ def _build(config: ExperimentConfig, team: Team) -> SearchModels:
     chosen = {FilterChoice.EXACT: FilterKind.EXACT, FilterChoice.PARTICLE: FilterKind.PARTICLE}
     kind = chosen.get(config.model.filter) or kinds.pop()
     return SearchModels(grid, world, agents, kind, config.model.particles)
+
+
+def _survey(config: ExperimentConfig, grid: Grid,
+            models: tuple[SearchModels, ...]) -> SurveyPlan | None:
+    """The survey the search starts from (``[survey]``), after the checks it needs: a static
+    target in the agents' models, binary detectors (their update), the sequential method; for
+    the survey flown first also a static world read by binary or radiation detectors at the
+    drones' cells (what :func:`~rocsafe_dbn.simulation.survey_prior.draw_survey_readings` draws)."""
+    section = config.survey
+    if not section.first and section.readings is None:
+        return None
+    key = "[survey] first = true" if section.first else f"[survey] readings = {section.readings!r}"
+    if config.search.method is TargetMethod.OCCUPANCY:
+        raise ValueError(f'{key} starts the sequential search from the survey\'s posterior; '
+                         f'[search] method = "occupancy" is not supported with it')
+    for built in models:
+        for agent in built.agents:
+            assert agent.hypothesis is not None
+            if not isinstance(agent.transition_cpd(agent.hypothesis.variables[0]), StaticCPD):
+                raise ValueError(f"{key} needs a static target in the agents' model ([model] "
+                                 f'motion = "static"): a moving target\'s survey posterior is '
+                                 f"not supported")
+        if any(s is None for s in built.agent_sensors()):
+            raise ValueError(f"{key} needs binary detectors in the agents' models (the survey's "
+                             f"readings are 0/1 readings of a cell)")
+        if section.first and not (built.static_world and _plain_but_moving(built)):
+            raise ValueError(f"{key} draws the survey's readings from the world's detectors: it "
+                             f'needs a static target ([world] motion = "static") read by a binary '
+                             f"or radiation detector at each drone's cell (a [world] file "
+                             f"declaring another world is not supported)")
+    if section.first:
+        return survey_route(grid, len(models[0].agents))
+    return read_survey_readings(section.readings, grid)  # type: ignore[arg-type]
 
 
 def _load_search_model(section: str, path: str, agents: int) -> TwoTBN:

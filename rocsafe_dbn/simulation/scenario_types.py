@@ -23,6 +23,7 @@ from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import previous
+from rocsafe_dbn.simulation.survey_prior import SurveyPlan
 from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, strategy_parameters
@@ -195,6 +196,9 @@ class Scenario:
         The configuration's fingerprint (the result store's key).
     settings:
         The configuration as plain values (the store's ``config.json``).
+    survey:
+        The survey the search starts from (``[survey]``), or None: the search starts from
+        the prior.
 
     It is picklable: blocks run in worker processes and on Dask workers.
     """
@@ -215,6 +219,7 @@ class Scenario:
     run: RunSettings
     fingerprint: str
     settings: dict[str, Any] = field(repr=False)
+    survey: SurveyPlan | None = None
 
     @property
     def n_agents(self) -> int:
