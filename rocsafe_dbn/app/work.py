@@ -511,6 +511,11 @@ def _refuse_files(data: Mapping[str, Any]) -> None:
                 f"request's {section!r} (the JSON object `TwoTBN.save` writes) and leave out "
                 f"[{section}] file",
             )
+    survey = data.get("survey")
+    if isinstance(survey, dict) and "readings" in survey:
+        raise InputError("config.survey.readings", "the server opens no file a request names; "
+                         "[survey] readings is for a configuration file on this machine "
+                         "(rocsafe-dbn simulate)")
 
 
 def check_request(data: Mapping[str, Any], limits: SearchLimits = SEARCH_LIMITS) -> None:

@@ -24,10 +24,10 @@ import numpy as np
 from rocsafe_dbn.choices import CommsModel, FilterChoice, Motion, SensorKind, TargetMethod
 from rocsafe_dbn.inference.choice import FilterKind, filter_kind
 from rocsafe_dbn.models import RandomWalk, TwoTBN, grid_search_model, world_model
+from rocsafe_dbn.models.cpds import StaticCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.sensors import BinarySensor, SensorRates
 from rocsafe_dbn.simulation.config import ExperimentConfig, ModelConfig, WorldConfig
-from rocsafe_dbn.models.cpds import StaticCPD
 from rocsafe_dbn.simulation.engine import _check_exact_team, _kernel_models, _plain_but_moving
 from rocsafe_dbn.simulation.scenario_types import (
     CommsSettings,

@@ -273,3 +273,12 @@ def test_several_targets_after_the_survey_are_searched_sequentially():
     kernel = run_block(scenario, team, 0, 200)
     assert_same_block(kernel, loop)
     assert (loop.n_found <= 2).all() and loop.correct.any()
+
+
+@pytest.mark.parametrize("path", ["/etc/hostname", "../../no/such.csv"])
+def test_the_app_opens_no_survey_file_a_request_names(path):
+    from rocsafe_dbn.app.work import InputError, check_request
+
+    with pytest.raises(InputError, match="opens no file") as error:
+        check_request({"config": {"survey": {"readings": path}}})
+    assert error.value.field == "config.survey.readings"
