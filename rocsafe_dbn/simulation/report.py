@@ -39,6 +39,12 @@ def text_table(result: ExperimentResult) -> str:
     if result.loops:  # which implementation ran (docs/performance.md)
         lines.append("loop: " + "; ".join(f"{label}: {name}"
                                           for label, name in result.loop_names().items()))
+    survey = result.scenario.survey
+    if survey is not None:  # the survey's readings are reported apart from the search's
+        where = "flown first in every run" if survey.flown else f"read from {survey.source}"
+        lines.append(f"survey: {survey.n_readings} readings before the search ({where}), not "
+                     f"counted in TTD; decided by the survey alone: " + "; ".join(
+                         f"{s.strategy}: {s.survey_decided_rate:.3f}" for s in result.summaries))
     k = result.scenario.target_limit
     if k > 1 or result.scenario.n_agents > 1:
         for s in result.summaries:

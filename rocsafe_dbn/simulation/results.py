@@ -55,7 +55,8 @@ class Summary:
     ``i`` cells of which ``j`` hold a target (rows 0..K, columns 0..K; it sums to 1).
     ``disagreement_rate``: runs whose agents did not all return the same cells.
     ``survey_readings``: with a survey before the search (``[survey]``), its mean readings per
-    run (not counted in ``mean_ttd``); else None.
+    run (not counted in ``mean_ttd``), and ``survey_decided_rate`` the runs the survey alone
+    decided (no search reading); else None.
     """
 
     strategy: str
@@ -69,9 +70,12 @@ class Summary:
     disagreement_rate: float
     decision_matrix: np.ndarray
     survey_readings: float | None = None
+    survey_decided_rate: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        survey = {} if self.survey_readings is None else {"survey_readings": self.survey_readings}
+        survey = ({} if self.survey_readings is None else
+                  {"survey_readings": self.survey_readings,
+                   "survey_decided_rate": self.survey_decided_rate})
         return {
             "strategy": self.strategy, "runs": self.runs, "mean_ttd": self.mean_ttd,
             "sd_ttd": self.sd_ttd, "false_negative_rate": self.false_negative_rate,
@@ -107,6 +111,8 @@ def summarise(records: Records, max_targets: int) -> Summary:
         disagreement_rate=float(disagree.mean()),
         decision_matrix=matrix / runs,
         survey_readings=(float(a["survey_readings"].mean()) if "survey_readings" in a else None),
+        survey_decided_rate=(float(((a["ttd"] == 0) & ~a["truncated"]).mean())
+                             if "survey_readings" in a else None),
     )
 
 

@@ -282,3 +282,23 @@ def test_the_app_opens_no_survey_file_a_request_names(path):
     with pytest.raises(InputError, match="opens no file") as error:
         check_request({"config": {"survey": {"readings": path}}})
     assert error.value.field == "config.survey.readings"
+
+
+def test_simulate_reports_the_survey_apart(tmp_path, capsys):
+    import json
+
+    from rocsafe_dbn.cli.main import main
+
+    path = tmp_path / "survey.toml"
+    path.write_text('[grid]\nrows = 3\ncols = 3\n[sensor]\nfpr = 0.05\nfnr = 0.1\n'
+                    '[model]\nfpr = 0.05\nfnr = 0.1\np_present = 0.75\n[survey]\nfirst = true\n'
+                    '[run]\nruns = 100\nseed = 11\n')
+    assert main(["simulate", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "survey: 9 readings before the search (flown first in every run), not counted in TTD" in text
+    assert main(["simulate", str(path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)["results"][0]
+    assert summary["survey_readings"] == 9
+    # The runs decided by the survey alone are those with no search reading.
+    result = run_experiment(ExperimentSpec.load(path), progress=False)
+    assert summary["survey_decided_rate"] == (result.records[0].arrays["ttd"] == 0).mean() > 0
