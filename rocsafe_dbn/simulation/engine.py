@@ -219,6 +219,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     world_rng, rng = block_rngs(scenario.run.seed, stream, block, team.label)
     positions = draw_starts(team, runs, n, world_rng)
     world = WorldRuns(models.world, positions, world_rng, sampler=models.world_sampler)
+    if scenario.survey is not None and not scenario.survey.flown:
+        _condition_world(scenario, models, world, block, stream)
     targets = world.targets()
     prior = agent_priors(scenario.prior, models, targets)
     groups = [(scenario.strategies[s], agents) for s, agents in team.groups()]
@@ -605,6 +607,20 @@ class SurveyStart:
     agent_correct: np.ndarray
     agent_n_found: np.ndarray
     readings: np.ndarray
+
+
+def _condition_world(scenario: Scenario, models: SearchModels, world: WorldRuns, block: int,
+                     stream: tuple[int, ...]) -> None:
+    """A file's survey readings describe one scene: each run's true target is redrawn from the
+    world's posterior given them (read by drone 0's true sensor), from the survey's stream."""
+    from rocsafe_dbn.simulation import survey_prior
+
+    plan = scenario.survey
+    assert plan is not None and models.world.hypothesis is not None
+    runs = len(world.targets())
+    world.state[models.world.hypothesis.variables[0]][:] = survey_prior.draw_world_targets(
+        plan, models.world, models.world_sensors()[0], runs,
+        survey_prior.survey_rng(scenario.run.seed, stream, block))
 
 
 def _survey_first(scenario: Scenario, models: SearchModels, beliefs: Beliefs, world: WorldRuns,

@@ -41,7 +41,7 @@ def text_table(result: ExperimentResult) -> str:
                                           for label, name in result.loop_names().items()))
     survey = result.scenario.survey
     if survey is not None:  # the survey's readings are reported apart from the search's
-        where = "flown first in every run" if survey.flown else f"read from {survey.source}"
+        where = "flown first in every run" if survey.flown else f"read from {Path(survey.source).name}"
         lines.append(f"survey: {survey.n_readings} readings before the search ({where}), not "
                      f"counted in TTD; decided by the survey alone: " + "; ".join(
                          f"{s.strategy}: {s.survey_decided_rate:.3f}" for s in result.summaries))

@@ -36,7 +36,12 @@ from rocsafe_dbn.simulation.scenario_types import (
     Scenario,
     SearchModels,
 )
-from rocsafe_dbn.simulation.survey_prior import SurveyPlan, read_survey_readings, survey_route
+from rocsafe_dbn.simulation.survey_prior import (
+    SurveyPlan,
+    read_survey_readings,
+    survey_route,
+    world_target_prior,
+)
 from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, strategy_parameters
@@ -259,6 +264,12 @@ def _survey(config: ExperimentConfig, grid: Grid,
                              f'needs a static target ([world] motion = "static") read by a binary '
                              f"or radiation detector at each drone's cell (a [world] file "
                              f"declaring another world is not supported)")
+        if not section.first and (world_target_prior(built.world) is None
+                                  or not _plain_but_moving(built)):
+            raise ValueError(f"{key}: the simulated runs draw their target from the world's "
+                             f"posterior given the file's readings, which needs the built-in "
+                             f"world with at most one target ([search] targets <= 1, no [world] "
+                             f"file) read by a binary or radiation detector")
     if section.first:
         return survey_route(grid, len(models[0].agents))
     return read_survey_readings(section.readings, grid)  # type: ignore[arg-type]

@@ -7,7 +7,10 @@ starts from the posterior of those readings. Two sources of readings:
   flown first, each cell read by the drone whose part of the route visits it, the readings
   drawn from the true world's sensor for that run's target (:func:`draw_survey_readings`);
 - **a real flight** (``[survey] readings = "file.csv"``): the readings of a CSV file
-  (:func:`read_survey_readings`), the same for every run.
+  (:func:`read_survey_readings`), the same for every run. The file describes one scene, so a
+  simulated run's true target is drawn from the world's own posterior given those readings
+  (its prior and its true sensor, :func:`world_posterior`): the runs are scenes the file could
+  have come from, and the error rates mean what they mean without a survey.
 
 Either way each agent conditions its belief on every survey reading with the filter's own
 update (:meth:`~rocsafe_dbn.inference.protocol.BatchFilter.update`, the reader's modelled
@@ -26,14 +29,25 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rocsafe_dbn.models.cpds import BinarySensorCPD
+from rocsafe_dbn.models.cpds import BinarySensorCPD, DistinctCellCPD
 from rocsafe_dbn.models.grid import Grid
+from rocsafe_dbn.models.network import TwoTBN
 
 if TYPE_CHECKING:
     from rocsafe_dbn.survey.grid import WaypointGrid
 
-__all__ = ["SurveyPlan", "apply_survey", "draw_survey_readings", "read_survey_readings",
-           "survey_posterior", "survey_rng", "survey_route"]
+__all__ = [
+    "SurveyPlan",
+    "apply_survey",
+    "draw_survey_readings",
+    "draw_world_targets",
+    "read_survey_readings",
+    "survey_posterior",
+    "survey_rng",
+    "survey_route",
+    "world_posterior",
+    "world_target_prior",
+]
 
 # Columns a readings file may have: a cell index, or a position on a surveyed points file.
 CELL_COLUMNS = ("cell", "reading")
@@ -225,6 +239,56 @@ def survey_rng(seed: int, stream: tuple[int, ...], block: int) -> np.random.Gene
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*stream, block, 3)))
 
 
+def _p_one(sensor: Any, cells: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """``P(reading 1)`` of a world's reading CPD at ``cells`` with the one target in ``states``
+    (arrays of one shape; ``states`` may be ``absent``, the last state): a binary detector
+    (``1 - fnr`` where the target is, ``fpr`` elsewhere) or a radiation reading."""
+    if isinstance(sensor, BinarySensorCPD):
+        return np.where(cells == states, 1.0 - sensor.fnr, sensor.fpr)
+    shape = np.broadcast_shapes(cells.shape, states.shape)
+    location, state = (np.broadcast_to(a, shape).ravel() for a in (cells, states))
+    return np.asarray(sensor.p_one([location, state]), dtype=float).reshape(shape)
+
+
+def world_target_prior(world: TwoTBN) -> np.ndarray | None:
+    """``(n+1,)`` the prior of a world's one target if the world draws it as the built-in
+    world does (a uniformly random cell with probability ``p_present``, else ``absent``), else
+    None (several targets, or a world declared otherwise)."""
+    if world.hypothesis is None or len(world.hypothesis.variables) != 1:
+        return None
+    cpd = world.initial_cpd(world.hypothesis.variables[0])
+    if not isinstance(cpd, DistinctCellCPD) or cpd.parents:
+        return None
+    return np.append(np.full(cpd.n_cells, cpd.p_present / cpd.n_cells), 1.0 - cpd.p_present)
+
+
+def draw_world_targets(plan: SurveyPlan, world: TwoTBN, sensor: Any, runs: int,
+                       rng: np.random.Generator) -> np.ndarray:
+    """``(R,)`` each run's true target state drawn from :func:`world_posterior` (one uniform a
+    run, by the inverse of the cumulative distribution)."""
+    prior = world_target_prior(world)
+    assert prior is not None  # build_scenario checked
+    cumulative = np.cumsum(world_posterior(plan, prior, sensor))
+    states = np.searchsorted(cumulative, rng.random(runs) * cumulative[-1], side="right")
+    return np.minimum(states, len(prior) - 1).astype(np.int64)
+
+
+def world_posterior(plan: SurveyPlan, prior: np.ndarray, sensor: Any) -> np.ndarray:
+    """``(n+1,)`` the world's one target given a file's survey readings: its ``prior``
+    ``(n+1,)`` times the likelihood of every reading under the world's reading CPD ``sensor``
+    (:func:`_p_one`), normalised; what a simulated run's target is drawn from."""
+    assert plan.values is not None
+    states = np.arange(len(prior))
+    p = _p_one(sensor, plan.cells[:, None], states[None, :])  # (S, n+1)
+    with np.errstate(divide="ignore"):
+        log = np.log(prior) + np.where(plan.values[:, None], np.log(p), np.log1p(-p)).sum(axis=0)
+    if not np.isfinite(log.max()):
+        raise ValueError(f"{plan.source}: the world's sensor cannot give these readings with any "
+                         f"target (each has probability 0)")
+    weights = np.exp(log - log.max())
+    return weights / weights.sum()
+
+
 def draw_survey_readings(plan: SurveyPlan, world_sensors: tuple[Any, ...], targets: np.ndarray,
                          rng: np.random.Generator) -> np.ndarray:
     """``(R, S)`` each run's survey readings, drawn from the true world's sensors.
@@ -249,14 +313,12 @@ def draw_survey_readings(plan: SurveyPlan, world_sensors: tuple[Any, ...], targe
         mine = np.flatnonzero(readers == a)
         if not mine.size:
             continue
-        if isinstance(sensor, BinarySensorCPD):
+        if isinstance(sensor, BinarySensorCPD):  # any number of targets
             p_one[:, mine] = np.where(held[:, mine], 1.0 - sensor.fnr, sensor.fpr)
         else:  # a radiation reading of the one target (build_scenario checked)
             n = sensor.cells.shape[0]
             source = np.where(targets[:, 0] >= 0, targets[:, 0], n)
-            location, state = np.broadcast_arrays(cells[mine][None, :], source[:, None])
-            p_one[:, mine] = np.asarray(sensor.p_one([location.ravel(), state.ravel()]),
-                                        dtype=float).reshape(runs, len(mine))
+            p_one[:, mine] = _p_one(sensor, cells[mine][None, :], source[:, None])
     return rng.random((runs, S)) < p_one
 
 

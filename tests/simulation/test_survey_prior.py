@@ -172,10 +172,35 @@ def test_a_csv_of_the_survey_readings_gives_the_prior_the_survey_flown_first_giv
     np.testing.assert_allclose(survey_posterior(np.append(np.full(9, P_PRESENT / 9), 1 - P_PRESENT),
                                                 given.survey, given.survey.values, FPR, FNR),
                                expected, rtol=0, atol=1e-12)
-    # The same world, the same search stream and the same prior: the same run.
-    a, b = run_block(flown, team, 0, 1), run_block(given, given.teams[0], 0, 1)
-    for name in ("ttd", "found", "correct", "distance", "readings"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_the_runs_of_a_readings_file_draw_their_target_from_the_worlds_posterior(tmp_path):
+    # Readings on the 3 x 3 grid: cells 4 and 7 read 1, the others 0 (cell 8 read twice).
+    readings = {0: 0, 1: 0, 2: 0, 3: 0, 4: 1, 5: 0, 6: 0, 7: 1, 8: 0}
+    lines = ["cell,reading"] + [f"{c},{v}" for c, v in readings.items()] + ["8,0"]
+    (tmp_path / "flight.csv").write_text("\n".join(lines) + "\n")
+    runs = 3000
+    config = ExperimentSpec.from_dict(small(survey={"readings": "flight.csv"},
+                                            search={"strategy": "saccadic"}, run={"runs": runs}),
+                                      base=tmp_path)
+    scenario = build_scenario(config)
+    targets = run_block(scenario, scenario.teams[0], 0, runs).targets[:, 0]
+    # The world holds one target, uniformly in a cell (present for sure); its sensor is the
+    # true one (fpr 0.05, fnr 0.1). P(target at c | readings) is proportional to the product
+    # over the readings of P(reading | target at c), and the readings of the other cells are
+    # the same whichever c it is, so relative to a cell read 0 once: a cell read 1 weighs
+    # (1 - fnr)/fpr * (1 - fpr)/fnr ... written out per cell:
+    hit = {1: 1 - FNR, 0: FNR}
+    miss = {1: FPR, 0: 1 - FPR}
+    values = [(c, v) for c, v in readings.items()] + [(8, 0)]
+    weights = np.array([np.prod([hit[v] if c == cell else miss[v] for c, v in values])
+                        for cell in range(9)])
+    expected = weights / weights.sum()
+    for cell in range(9):
+        drawn = (targets == cell).astype(float)
+        se = math.sqrt(expected[cell] * (1 - expected[cell]) / runs)
+        assert abs(drawn.mean() - expected[cell]) <= 3 * se + 0.015, (cell, drawn.mean(), expected[cell])
+    assert expected[4] > 0.4 and expected[7] > 0.4  # the test says something
 
 
 def test_the_survey_route_reads_every_cell_once_split_among_the_agents():
@@ -253,6 +278,7 @@ def test_lat_lon_readings_go_to_the_cell_whose_footprint_holds_them(tmp_path):
     (small(survey={"first": True}, search={"method": "occupancy"}), ["[survey] first", "occupancy"]),
     (small(survey={"furst": True}), ["unknown key 'furst' in [survey]", "first, readings"]),
     (small(survey={"readings": "missing.csv"}), ["survey.readings: no file"]),
+    (small(survey={"readings": "x.csv"}, search={"targets": 2}), ["[survey] readings", "at most one target"]),
 ])
 def test_refusals_name_the_keys(tmp_path, data, words):
     (tmp_path / "x.csv").write_text("cell,reading\n0,1\n")
