@@ -42,7 +42,8 @@ def text_table(result: ExperimentResult) -> str:
     survey = result.scenario.survey
     if survey is not None:  # the survey's readings are reported apart from the search's
         where = "flown first in every run" if survey.flown else f"read from {Path(survey.source).name}"
-        lines.append(f"survey: {survey.n_readings} readings before the search ({where}), not "
+        took = "" if survey.time_s is None else f", {survey.time_s:.0f} s"
+        lines.append(f"survey: {survey.n_readings} readings{took} before the search ({where}), not "
                      f"counted in TTD; decided by the survey alone: " + "; ".join(
                          f"{s.strategy}: {s.survey_decided_rate:.3f}" for s in result.summaries))
     k = result.scenario.target_limit

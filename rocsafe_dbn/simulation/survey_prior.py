@@ -34,13 +34,18 @@ from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.network import TwoTBN
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rocsafe_dbn.spec.drones import DroneSpec
     from rocsafe_dbn.survey.grid import WaypointGrid
+    from rocsafe_dbn.survey.routing import RoutePlan
 
 __all__ = [
     "SurveyPlan",
     "apply_survey",
     "draw_survey_readings",
     "draw_world_targets",
+    "planned_survey",
     "read_survey_readings",
     "survey_posterior",
     "survey_rng",
@@ -116,6 +121,43 @@ def survey_route(grid: Grid, agents: int) -> SurveyPlan:
     readers = np.concatenate([np.full(len(part), a, dtype=np.int64)
                               for a, part in enumerate(np.array_split(path, agents))])
     return SurveyPlan(path, readers, None, "survey first")
+
+
+def planned_survey(grid: Grid, spacing_m: tuple[float, float], drones: Sequence[DroneSpec],
+                   depots: Sequence[int]) -> tuple[SurveyPlan, RoutePlan]:
+    """The survey a fleet flies over the search grid: the survey planner's routes (the
+    nearest-neighbour round robin with recharges, deterministic), every cell read once by the
+    drone whose route visits it, in route order; ``time_s`` the plan's longest route time
+    (drones fly at once, recharges included: the survey ends when the last one lands).
+
+    Parameters
+    ----------
+    grid:
+        The search cells (cell ``i`` is waypoint ``i``).
+    spacing_m:
+        ``(north_south, east_west)`` metres between neighbouring cell centres.
+    drones:
+        One :class:`~rocsafe_dbn.spec.drones.DroneSpec` per agent.
+    depots:
+        Each drone's depot cell (its take-off, recharge and landing point).
+
+    Returns
+    -------
+    tuple
+        The :class:`SurveyPlan` and the survey planner's
+        :class:`~rocsafe_dbn.survey.routing.RoutePlan` it came from.
+    """
+    from rocsafe_dbn.survey.routing import Method, SurveyProblem, plan_routes
+
+    dy, dx = spacing_m
+    xy = grid.coordinates[:, ::-1] * np.array([dx, dy])  # (col, row) cells to (x, y) metres
+    depot_xy = xy[np.asarray(depots, dtype=np.int64)]
+    routes = plan_routes(SurveyProblem(xy, depot_xy[0], tuple(drones), depots=depot_xy),
+                         Method.NEAREST)
+    cells = np.concatenate([r.waypoints for r in routes.routes]).astype(np.int64)
+    readers = np.concatenate([np.full(len(r.waypoints), k, dtype=np.int64)
+                              for k, r in enumerate(routes.routes)])
+    return SurveyPlan(cells, readers, None, "survey plan", float(routes.longest_time_s)), routes
 
 
 def read_survey_readings(path: str | Path, grid: Grid,

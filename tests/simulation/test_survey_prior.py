@@ -328,3 +328,20 @@ def test_simulate_reports_the_survey_apart(tmp_path, capsys):
     # The runs decided by the survey alone are those with no search reading.
     result = run_experiment(ExperimentSpec.load(path), progress=False)
     assert summary["survey_decided_rate"] == (result.records[0].arrays["ttd"] == 0).mean() > 0
+
+
+def test_a_fleets_survey_plan_reads_every_cell_once_by_the_drone_whose_route_visits_it():
+    from rocsafe_dbn.models.grid import Grid
+    from rocsafe_dbn.simulation.survey_prior import planned_survey
+    from rocsafe_dbn.spec.drones import DroneSpec
+
+    grid = Grid.lattice(4, 5)
+    drones = (DroneSpec(speed_m_s=5.0, sample_time_s=2.0), DroneSpec(speed_m_s=2.5, sample_time_s=2.0))
+    plan, routes = planned_survey(grid, (20.0, 20.0), drones, depots=[0, 19])
+    assert sorted(plan.cells.tolist()) == list(range(20))  # every cell once
+    for k, route in enumerate(routes.routes):
+        assert set(plan.cells[plan.readers == k].tolist()) == set(route.waypoints.tolist())
+    assert plan.time_s == routes.longest_time_s == max(r.time_s for r in routes.routes)
+    # At least the slower drone's hover on its cells plus a 20 m hop between each two of them.
+    slow = int(np.sum(plan.readers == 1))
+    assert plan.time_s >= slow * 2.0 + (slow - 1) * 20.0 / 2.5
