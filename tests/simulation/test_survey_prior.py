@@ -119,13 +119,17 @@ def test_the_kernel_starts_from_the_survey_as_the_vectorised_loop_does():
     # Record for record (the vectorised loop is the kernel's reference), with two agents too.
     for data in (small(survey={"first": True}, search={"strategy": ["random", "saccadic", "sweep"]}),
                  small(survey={"first": True}, search={"strategy": ["saccadic", "sweep"], "agents": 2},
-                       grid={"rows": 4, "cols": 5})):
+                       grid={"rows": 4, "cols": 5}),
+                 # The radiation source's world: the survey's readings drawn from its counts.
+                 {"grid": {"rows": 3, "cols": 3}, "sensor": {"kind": "radiation"},
+                  "model": {"calibrated": True}, "survey": {"first": True},
+                  "search": {"strategy": ["saccadic", "random"]}}):
         scenario = build_scenario(ExperimentSpec.from_dict(data))
         for team in scenario.teams:
             loop = run_block(scenario, team, 0, 300, compiled=False)
             kernel = run_block(scenario, team, 0, 300)
             assert_same_block(kernel, loop)
-            assert (loop.survey_readings == (ROWS * COLS if team.size == 1 else 20)).all()
+            assert (loop.survey_readings == scenario.grid.n_cells).all()
 
 
 def _step0_belief(scenario, team) -> np.ndarray:
