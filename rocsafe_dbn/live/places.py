@@ -36,15 +36,15 @@ class MissionFormat(enum.Enum):
 class CellPlaces:
     """The surveyed waypoints of a session's cells (cell ``i`` is waypoint ``i``).
 
+    A latitude and longitude is the cell of the nearest waypoint, within one lattice diagonal
+    (farther is outside the surveyed area, and refused).
+
     Parameters
     ----------
     points:
         The waypoint grid the session searches (``rocsafe-dbn grid -o points.geojson``).
     grid:
         The session's grid, whose ``(row, col)`` cells must be the waypoints' own.
-
-    A latitude and longitude is the cell of the nearest waypoint, within one lattice diagonal
-    (farther is outside the surveyed area, and refused).
     """
 
     def __init__(self, points: WaypointGrid, grid: Grid | None = None) -> None:
