@@ -9,9 +9,9 @@
 Structured CPDs keep their structure and learn their parameters.
 """
 
-from rocsafe_dbn.learning.data import Trajectory, read_search_log, write_search_log
+from rocsafe_dbn.learning.data import Trajectory, TrajectoryTable, read_search_log, write_search_log
 from rocsafe_dbn.learning.em import EMResult, expected_counts, fit_em
 from rocsafe_dbn.learning.estimate import complete_counts, estimate, fit_complete
 
-__all__ = ["EMResult", "Trajectory", "complete_counts", "estimate", "expected_counts", "fit_complete",
-           "fit_em", "read_search_log", "write_search_log"]
+__all__ = ["EMResult", "Trajectory", "TrajectoryTable", "complete_counts", "estimate",
+           "expected_counts", "fit_complete", "fit_em", "read_search_log", "write_search_log"]

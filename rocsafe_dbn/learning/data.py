@@ -2,7 +2,8 @@
 
 A :class:`Trajectory` holds, per variable, one state per slice ``0..T``; ``-1`` marks a value
 that was not observed (controls and evidence have none in slice 0). A variable missing from
-the mapping is unobserved throughout (the hidden target of a logged search).
+the mapping is unobserved throughout (the hidden target of a logged search). Many of them are
+held as a :class:`TrajectoryTable` (narrow columns, a few bytes a slice).
 
 A logged search is a CSV file with the header ``run,step,cell,reading`` and optionally
 ``agent`` and further observed variables by name (``GPSReading``, ...). Row ``(r, t, c, v)``
@@ -12,12 +13,13 @@ state ``c``) and its detector read ``v``. Steps of a run are ``1..T`` with none 
 
 from __future__ import annotations
 
+import array as pyarray
 import csv
 import sys
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, overload
 
 import numpy as np
 from tqdm import tqdm
@@ -234,52 +236,251 @@ def _fast_columns(records: list[list[str]], columns: list[int], n_agents: int,
 _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 
 
+class TrajectoryTable(Sequence[Trajectory]):
+    """Many trajectories held compactly: a sequence of :class:`Trajectory` whose values live
+    in one narrow integer column per variable (concatenated over the sequences), not in one
+    array per sequence.
+
+    A variable of ``c`` states takes one byte a slice up to 127 states, two up to 32,767;
+    item ``i`` is a :class:`Trajectory` (int64 values) built when it is asked for, so a log of
+    any length costs a few bytes per reading held and one trajectory at a time in use.
+
+    Parameters
+    ----------
+    columns:
+        ``{name: (sum of T_i + 1,)}`` state indices, ``-1`` where not observed.
+    offsets:
+        ``(n + 1,)`` where each sequence starts in the columns (``offsets[-1]`` their length).
+    present:
+        ``{name: (n,) bool}``, whether sequence ``i`` names the variable at all (a variable
+        missing from a trajectory is unobserved throughout); a name not here is in every one.
+    """
+
+    def __init__(self, columns: Mapping[str, np.ndarray], offsets: np.ndarray,
+                 present: Mapping[str, np.ndarray] | None = None) -> None:
+        self._offsets = np.asarray(offsets, dtype=np.int64)
+        self._columns = dict(columns)
+        self._present = dict(present or {})
+        for array in (self._offsets, *self._columns.values(), *self._present.values()):
+            array.setflags(write=False)
+
+    @classmethod
+    def from_trajectories(cls, trajectories: Iterable[Trajectory],
+                          cardinalities: Mapping[str, int]) -> TrajectoryTable:
+        """The table of ``trajectories`` (each variable narrowed to fit ``cardinalities``)."""
+        builder = _TableBuilder(cardinalities)
+        for trajectory in trajectories:
+            builder.add(trajectory)
+        return builder.finish()
+
+    def __len__(self) -> int:
+        return len(self._offsets) - 1
+
+    @overload
+    def __getitem__(self, index: int) -> Trajectory: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[Trajectory]: ...
+
+    def __getitem__(self, index: int | slice) -> Trajectory | list[Trajectory]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        n = len(self)
+        if not -n <= index < n:
+            raise IndexError(f"sequence {index} of {n}")
+        index %= n
+        a, b = self._offsets[index], self._offsets[index + 1]
+        return Trajectory({name: column[a:b] for name, column in self._columns.items()
+                           if name not in self._present or self._present[name][index]})
+
+    @property
+    def steps(self) -> np.ndarray:
+        """``(n,)`` the number of slices after slice 0 of each sequence."""
+        return np.diff(self._offsets) - 1
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the table's arrays."""
+        return sum(a.nbytes for a in (self._offsets, *self._columns.values(),
+                                      *self._present.values()))
+
+
+def _narrow_dtype(cardinality: int) -> type[np.signedinteger]:
+    """The narrowest signed integer holding ``-1 .. cardinality - 1``."""
+    for dtype in (np.int8, np.int16, np.int32):
+        if cardinality - 1 <= np.iinfo(dtype).max:
+            return dtype
+    return np.int64
+
+
+class _TableBuilder:
+    """Collects trajectories into a :class:`TrajectoryTable`, merging the per-sequence pieces
+    into blocks as it goes (so the pieces' own overhead stays bounded)."""
+
+    BLOCK_SLICES = 1 << 20
+
+    def __init__(self, cardinalities: Mapping[str, int]) -> None:
+        self._cards = cardinalities
+        self._parts: dict[str, list[np.ndarray]] = {}
+        self._blocks: dict[str, list[np.ndarray]] = {}
+        # Per sequence, as machine integers (a Python list costs ~36 bytes an entry).
+        self._present: dict[str, pyarray.array] = {}
+        self._lengths = pyarray.array("q")
+        self._in_parts = 0
+
+    def add(self, trajectory: Trajectory) -> None:
+        length = trajectory.steps + 1
+        for name in [*trajectory.values, *(n for n in self._parts if n not in trajectory.values)]:
+            if name not in self._parts:  # first seen now: absent from every earlier sequence
+                dtype = _narrow_dtype(self._cards[name])
+                done = sum(self._lengths)
+                self._parts[name] = [np.full(done, -1, dtype=dtype)] if done else []
+                self._blocks[name] = []
+                self._present[name] = pyarray.array("b", bytes(len(self._lengths)))
+            column = trajectory.values.get(name)
+            dtype = _narrow_dtype(self._cards[name])
+            self._parts[name].append(np.full(length, -1, dtype=dtype) if column is None
+                                     else column.astype(dtype))
+            self._present[name].append(column is not None)
+        self._lengths.append(length)
+        self._in_parts += length
+        if self._in_parts >= self.BLOCK_SLICES:
+            self._merge()
+
+    def _merge(self) -> None:
+        for name, parts in self._parts.items():
+            if parts:
+                self._blocks[name].append(np.concatenate(parts))
+                parts.clear()
+        self._in_parts = 0
+
+    def finish(self) -> TrajectoryTable:
+        self._merge()
+        columns = {}
+        for name in list(self._blocks):
+            blocks = self._blocks.pop(name)
+            columns[name] = np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.int8)
+        offsets = np.zeros(len(self._lengths) + 1, dtype=np.int64)
+        np.cumsum(np.frombuffer(self._lengths, dtype=np.int64), out=offsets[1:])
+        present = {name: np.frombuffer(flags, dtype=np.int8).astype(bool)
+                   for name, flags in self._present.items() if not all(flags)}
+        return TrajectoryTable(columns, offsets, present)
+
+
 def read_search_log(path: str | Path, model: TwoTBN, *, progress: bool = False,
-                    chunk_rows: int = CHUNK_ROWS) -> list[Trajectory]:
+                    chunk_rows: int = CHUNK_ROWS) -> TrajectoryTable:
     """The logged searches of ``path`` as trajectories of ``model`` (a search model), by run.
 
     Every agent in ``model.layout`` other than the one of a row stays where it is (its action
     repeats its last cell, from its start for the first step).
 
-    The file is read in chunks of ``chunk_rows`` rows (:func:`read_log_chunks`), each kept as
-    NumPy columns, so memory grows by about 50 bytes per reading whatever the text's width;
-    ``progress`` shows a bar of the bytes read on stderr.
+    The file is read in chunks of ``chunk_rows`` rows (:func:`read_log_chunks`) and the runs
+    are kept in a :class:`TrajectoryTable` (a few bytes per reading). A file whose ``run``
+    column never decreases (as ``simulate --log-readings`` writes it; steps may come in any
+    order within a run) is turned into trajectories run by run as it is read, holding only the
+    run being read besides the table; any other file is read again holding its rows (about 25
+    bytes each) to sort them by run. ``progress`` shows a bar of the bytes read on stderr.
     """
     path = Path(path)
-    # Per chunk, narrow copies of the columns (25 bytes a row), so the parsed chunk is freed.
-    kept: dict[str, list[np.ndarray]] = {}
-    narrow = {"run": np.int64, "step": np.int64, "agent": np.int32, "cell": np.int32,
-              "reading": np.int8}
     with tqdm(total=path.stat().st_size, unit="B", unit_scale=True, file=sys.stderr,
               desc=f"reading {path.name}", disable=not progress, leave=False) as bar:
-        for chunk in read_log_chunks(path, model, chunk_rows):
-            for key, dtype in narrow.items():
-                kept.setdefault(key, []).append(getattr(chunk, key).astype(dtype))
-            for name, states in chunk.others.items():
-                kept.setdefault(f"others.{name}", []).append(states.copy())
-            bar.update(chunk.bytes_read - bar.n)
+        table = _read_in_run_order(path, model, chunk_rows, bar)
+        if table is None:
+            bar.reset()
+            table = _read_and_sort(path, model, chunk_rows, bar)
+    return table
+
+
+#: The row fields kept while reading, narrowed (an agent or a cell index is checked in range).
+_NARROW = {"run": np.int64, "step": np.int64, "agent": np.int32, "cell": np.int32,
+           "reading": np.int8}
+
+
+def _starts(model: TwoTBN) -> list[int]:
+    """Each agent's start cell (-1: unknown), the same for every run."""
+    assert model.layout is not None
+    starts = [getattr(model.initial_cpd(location), "point_mass", None)
+              for location in model.layout.locations]
+    return [-1 if s is None else int(s) for s in starts]
+
+
+def _add_runs(builder: _TableBuilder, model: TwoTBN, starts: Sequence[int],
+              columns: Mapping[str, np.ndarray], path: Path) -> None:
+    """Add the runs of ``columns`` (rows grouped by run, runs in increasing order; each run's
+    rows sorted by step here, stably) to ``builder``."""
+    run = columns["run"]
+    first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
+    last = np.r_[first[1:], len(run)]
+    others = [key for key in columns if key.startswith("others.")]
+    for a, b in zip(first.tolist(), last.tolist()):
+        step = columns["step"][a:b]
+        order = np.argsort(step, kind="stable")
+        builder.add(_trajectory(
+            model, starts, step[order], columns["agent"][a:b][order],
+            columns["cell"][a:b][order], columns["reading"][a:b][order],
+            {key[len("others."):]: columns[key][a:b][order] for key in others},
+            f"{path}, run {int(run[a])}"))
+
+
+def _chunk_columns(chunk: LogChunk) -> dict[str, np.ndarray]:
+    columns = {key: getattr(chunk, key).astype(dtype) for key, dtype in _NARROW.items()}
+    columns.update({f"others.{name}": states.copy() for name, states in chunk.others.items()})
+    return columns
+
+
+def _read_in_run_order(path: Path, model: TwoTBN, chunk_rows: int, bar: tqdm
+                       ) -> TrajectoryTable | None:
+    """One pass that turns each run into a trajectory once the next run begins; None if the
+    ``run`` column decreases somewhere (the caller then sorts). A run refused on the way is
+    only refused once the whole file is known to be in run order (elsewhere in an unsorted
+    file its rows may still come)."""
+    builder, starts = _TableBuilder(model.cardinalities), _starts(model)
+    pending: dict[str, np.ndarray] | None = None  # the rows of the run being read
+    refused: ValueError | None = None
+    for chunk in read_log_chunks(path, model, chunk_rows):
+        columns = _chunk_columns(chunk)
+        if pending is not None:
+            columns = {key: np.concatenate([pending[key], columns[key]]) for key in columns}
+        run = columns["run"]
+        if (run[1:] < run[:-1]).any():
+            return None
+        # Rows before the last run's first row are whole runs: the run column never falls.
+        cut = int(np.searchsorted(run, run[-1], side="left"))
+        if cut and refused is None:
+            try:
+                _add_runs(builder, model, starts, {k: v[:cut] for k, v in columns.items()}, path)
+            except ValueError as error:
+                refused = error
+        pending = {key: value[cut:].copy() for key, value in columns.items()}
+        bar.update(chunk.bytes_read - bar.n)
+    if refused is not None:
+        raise refused
+    if pending is None:
+        raise ValueError(f"{path}: no logged readings")
+    _add_runs(builder, model, starts, pending, path)
+    return builder.finish()
+
+
+def _read_and_sort(path: Path, model: TwoTBN, chunk_rows: int, bar: tqdm) -> TrajectoryTable:
+    """The rows held (narrowed, per chunk, so the parsed chunk is freed), sorted by run and
+    step (stable: as they came in the file), then turned into trajectories."""
+    kept: dict[str, list[np.ndarray]] = {}
+    for chunk in read_log_chunks(path, model, chunk_rows):
+        for key, column in _chunk_columns(chunk).items():
+            kept.setdefault(key, []).append(column)
+        bar.update(chunk.bytes_read - bar.n)
     if not kept:
         raise ValueError(f"{path}: no logged readings")
     columns = {}
     for key in list(kept):
         columns[key] = np.concatenate(kept.pop(key))
-    # Runs in increasing order, each run's rows by step (stable: as they came in the file).
     order = np.lexsort((columns["step"], columns["run"]))
     for key in columns:
         columns[key] = columns[key][order]
     del order
-    run, step, agent, cell, reading = (columns[key] for key in narrow)
-    others = {key[len("others."):]: v for key, v in columns.items() if key.startswith("others.")}
-    first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
-    last = np.r_[first[1:], len(run)]
-    assert model.layout is not None
-    # Each agent's start cell (-1: unknown), the same for every run.
-    starts = [getattr(model.initial_cpd(location), "point_mass", None)
-              for location in model.layout.locations]
-    return [_trajectory(model, [-1 if s is None else int(s) for s in starts], step[a:b],
-                        agent[a:b], cell[a:b], reading[a:b],
-                        {n: v[a:b] for n, v in others.items()}, f"{path}, run {int(run[a])}")
-            for a, b in zip(first.tolist(), last.tolist())]
+    builder = _TableBuilder(model.cardinalities)
+    _add_runs(builder, model, _starts(model), columns, path)
+    return builder.finish()
 
 
 def _trajectory(model: TwoTBN, starts: Sequence[int], steps: np.ndarray, agents: np.ndarray,

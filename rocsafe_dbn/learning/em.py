@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocsafe_dbn.inference.lowering import LoweredModel, TransitionOperator, apply_along_axis
-from rocsafe_dbn.learning.data import Trajectory
+from rocsafe_dbn.learning.data import Trajectory, TrajectoryTable
 from rocsafe_dbn.learning.estimate import estimate, family_cards, family_shape, learnable_cpds
 from rocsafe_dbn.models.cpds import CPD
 from rocsafe_dbn.models.network import TwoTBN
@@ -71,9 +71,13 @@ def expected_counts(model: TwoTBN, cpds: Sequence[CPD],
     """
     counts = [np.zeros(family_shape(model, cpd)) for cpd in cpds]
     total = 0.0
-    by_length: dict[int, list[Trajectory]] = {}
-    for trajectory in trajectories:
-        by_length.setdefault(trajectory.steps, []).append(trajectory)
+    # Grouped by index, each batch's trajectories taken only when it is smoothed (a
+    # TrajectoryTable builds them on demand, so the log is never held as objects).
+    lengths = trajectories.steps if isinstance(trajectories, TrajectoryTable) else \
+        [t.steps for t in trajectories]
+    by_length: dict[int, list[int]] = {}
+    for i, steps in enumerate(np.asarray(lengths, dtype=np.int64).tolist()):
+        by_length.setdefault(steps, []).append(i)
     compiled = LoweredModel(model)
     tracked = compiled.tracked
     size = int(np.prod(compiled.shape, dtype=np.int64))
@@ -82,7 +86,8 @@ def expected_counts(model: TwoTBN, cpds: Sequence[CPD],
         # smooth_batch holds ~3 arrays of (R, T + 1, *shape): a batch is bounded, not the file.
         per_batch = max(1, E_STEP_BATCH_ENTRIES // ((steps + 1) * size))
         batches += [same[i:i + per_batch] for i in range(0, len(same), per_batch)]
-    for group in batches:
+    for indices in batches:
+        group = [trajectories[i] for i in indices]
         smoothed, known, log_evidence = smooth_batch(compiled, group)
         total += float(log_evidence.sum())
         for cpd, count in zip(cpds, counts, strict=True):

@@ -180,8 +180,14 @@ def fit_complete(model: TwoTBN, trajectories: Sequence[Trajectory], learn: Seque
     """
     for trajectory in trajectories:
         trajectory.check(model)
-    trajectories = [with_known(model, t) for t in trajectories]
-    for cpd in learnable_cpds(model, learn):
-        counts = complete_counts(model, cpd, trajectories)
-        model = model.with_cpd(estimate(cpd, counts, pseudo_count, family_cards(model, cpd)))
+    cpds = learnable_cpds(model, learn)
+    counts = [np.zeros(family_shape(model, cpd)) for cpd in cpds]
+    # One sequence at a time (the counts are integers, so their sum is exact in any order):
+    # a TrajectoryTable is never held as trajectory objects.
+    for trajectory in trajectories:
+        trajectory = with_known(model, trajectory)
+        for cpd, count in zip(cpds, counts, strict=True):
+            count += complete_counts(model, cpd, [trajectory])
+    for cpd, count in zip(cpds, counts, strict=True):
+        model = model.with_cpd(estimate(cpd, count, pseudo_count, family_cards(model, cpd)))
     return model
