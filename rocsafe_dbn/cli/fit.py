@@ -18,6 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "python -c \"from rocsafe_dbn.models import search_model; "
             "search_model(10, 10, fpr=0.3, fnr=0.3).save('model.json')\"   # a model to fit",
             "rocsafe-dbn fit model.json logs.csv --learn SensorReading -o fitted.json",
+            "rocsafe-dbn fit battery.json flights.csv --learn Charge -o fitted.json   # a drain",
         ),
         help="learn CPDs (e.g. a sensor's fpr/fnr) of a declared model from logged searches",
         description="Read a declared search model (JSON, as written by TwoTBN.save) and a CSV of "
@@ -25,10 +26,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "variables]); estimate the CPDs named by --learn and write the fitted model. "
                     "When the log gives every variable those CPDs read (the target's cell too) the "
                     "estimate is the closed-form one of complete data; otherwise EM, with the "
-                    "target hidden.",
+                    "target hidden. For a battery charge variable (--learn Charge of a model "
+                    "from battery_charge_model) LOGS.csv is a flight log instead (sortie, leg, "
+                    "flight_s, hover_s, charge_s) and the drain's rate and noise are fitted in "
+                    "closed form.",
     )
     parser.add_argument("model", metavar="MODEL.json", help="declared model (TwoTBN.save)")
-    parser.add_argument("logs", metavar="LOGS.csv", help="logged searches")
+    parser.add_argument("logs", metavar="LOGS.csv",
+                        help="logged searches (or a flight log, for a battery charge)")
     parser.add_argument("--learn", action="append", required=True, metavar="VARIABLE",
                         help="variable whose CPD to learn (repeatable)")
     parser.add_argument("-o", "--output", required=True, metavar="FITTED.json",
@@ -58,9 +63,11 @@ def run(args: argparse.Namespace) -> int:
     if not args.pseudo_count >= 0:
         raise ValueError(f"--pseudo-count must be >= 0, got {args.pseudo_count}")
     model = TwoTBN.load(args.model)
-    logs = read_search_log(args.logs, model, progress=not args.json)
     for name in args.learn:
         model.variable(name)
+    if any(model.transition_cpd(n).kind == "battery_charge" for n in args.learn):
+        return _fit_drain(args, model)
+    logs = read_search_log(args.logs, model, progress=not args.json)
     families = {split_reference(p)[0] for n in args.learn
                 for p in (n, *model.transition_cpd(n).parents)}
     known = set(LoweredModel(model).known)  # filled in from the actions
@@ -94,5 +101,31 @@ def run(args: argparse.Namespace) -> int:
         shown = ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
                           for k, v in values.items())
         print(f"  {name}: {shown}")
+    print(f"fitted model written to {args.output}")
+    return 0
+
+
+def _fit_drain(args: argparse.Namespace, model) -> int:
+    """``--learn Charge`` (a battery charge CPD): the drain's closed form from a flight log."""
+    from rocsafe_dbn.learning.drain import fit_drain_model, read_flight_log
+
+    kinds = {n: model.transition_cpd(n).kind for n in args.learn}
+    if set(kinds.values()) != {"battery_charge"}:
+        raise ValueError(f"--learn {' '.join(args.learn)}: a flight log fits battery charges only; "
+                         f"learn the others from a logged search apart (kinds: {kinds})")
+    fitted, fit = fit_drain_model(model, read_flight_log(args.logs), args.learn)
+    report = {"sorties": fit.sorties, "legs": fit.legs, "air_time_s": fit.air_s,
+              "method": "closed form (drain)",
+              "learned": {n: {"rate": fit.drain.rate, "rate_se": fit.rate_se,
+                              "noise": fit.drain.noise} for n in args.learn}}
+    fitted.save(args.output)
+    if args.json:
+        print(strict_json.dumps(report))
+        return 0
+    print(f"{fit.sorties} logged sorties, {fit.legs} legs, {fit.air_s:.6g} s of air time; "
+          "the drain's closed form")
+    for name in args.learn:
+        print(f"  {name}: rate = {fit.drain.rate:.6g} +/- {fit.rate_se:.2g} s of charge per s of "
+              f"air time, noise = {fit.drain.noise:.6g} s per sqrt(s)")
     print(f"fitted model written to {args.output}")
     return 0

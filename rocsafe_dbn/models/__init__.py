@@ -22,6 +22,14 @@ searched end to end.
 [0.2, 0.8]
 """
 
+from rocsafe_dbn.models.battery import (
+    ChargeCPD,
+    Drain,
+    battery_charge_model,
+    charge_after,
+    fits_with_return,
+    flight_seconds,
+)
 from rocsafe_dbn.models.builders import (
     ABSENT,
     PriorShape,
@@ -58,8 +66,10 @@ __all__ = [
     "CPD",
     "BinarySensor",
     "BinarySensorCPD",
+    "ChargeCPD",
     "DeterministicCPD",
     "DistinctCellCPD",
+    "Drain",
     "Grid",
     "Hypothesis",
     "OccupancySensorCPD",
@@ -74,9 +84,13 @@ __all__ = [
     "TransitionCPD",
     "TwoTBN",
     "Variable",
+    "battery_charge_model",
     "battery_search_model",
     "cell_prior",
+    "charge_after",
     "cpd_from_dict",
+    "fits_with_return",
+    "flight_seconds",
     "grid_search_model",
     "joint_targets_model",
     "noisy_position_model",

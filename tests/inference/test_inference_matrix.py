@@ -34,6 +34,8 @@ from rocsafe_dbn.models import (
     Grid,
     RandomWalk,
     Role,
+    Drain,
+    battery_charge_model,
     battery_search_model,
     joint_targets_model,
     noisy_position_model,
@@ -66,6 +68,14 @@ def variants():
         "battery": (battery_search_model(Grid.lattice(1, 2), [BinarySensor(0.25, 0.6), sensor],
                                          drain=0.3, p_present=0.25), runs),
         "two targets": (joint_targets_model(Grid.lattice(1, 2), 2, sensor, p_present=0.25), runs),
+        # Flights of 2 s, 1 s hovers, 6 s of charge in 4 levels: a return from cell 1 to the
+        # depot at the second step needs a recharge from the lower charge levels. The third
+        # entry is the battery gauge's level.
+        "battery charge": (battery_charge_model(Grid.lattice(1, 2), sensor, flight_time_s=6.0,
+                                                levels=4, spacing_m=2.0, speed_m_s=1.0,
+                                                sample_time_s=1.0, drain=Drain(1.0, 0.5),
+                                                gauge_sd_s=1.0, p_present=0.25),
+                           [[(1, 1, 2), (1, 1, 1)], [(0, 0, 3), (1, 0, 2)], [(1, 1, 2), (0, 0, 1)]]),
     }
 
 
@@ -74,8 +84,10 @@ VARIANTS = variants()
 
 def inputs(model, moves):
     layout = model.layout
+    # The third entry of a move is the variant's other evidence (a GPS cell, a gauge level).
+    other = [e for e in model.names(Role.EVIDENCE) if e not in layout.readings]
     controls = [{layout.actions[0]: m[0]} for m in moves]
-    evidence = [{layout.readings[0]: m[1], **({"GPSReading": m[2]} if len(m) > 2 else {})}
+    evidence = [{layout.readings[0]: m[1], **({other[0]: m[2]} if len(m) > 2 else {})}
                 for m in moves]
     return controls, evidence
 
@@ -117,8 +129,9 @@ BATCH = {
 # What each filter refuses (with a ValueError): the fast path takes a static single target with
 # known positions only; the batched exact filter one target variable.
 REFUSED = {
-    "grid fast path": {"moving", "noisy position", "battery", "two targets"},
-    "batched grid fast path": {"moving", "noisy position", "battery", "two targets"},
+    "grid fast path": {"moving", "noisy position", "battery", "two targets", "battery charge"},
+    "batched grid fast path": {"moving", "noisy position", "battery", "two targets",
+                               "battery charge"},
     "batched exact": {"two targets"},
 }
 
