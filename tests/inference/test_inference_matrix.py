@@ -31,10 +31,10 @@ from rocsafe_dbn.inference import (
 )
 from rocsafe_dbn.models import (
     BinarySensor,
+    Drain,
     Grid,
     RandomWalk,
     Role,
-    Drain,
     battery_charge_model,
     battery_search_model,
     joint_targets_model,
