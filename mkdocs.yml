@@ -76,6 +76,7 @@ nav:
       - Run a study on a Dask cluster: howto/dask-study.md
       - Plan and export a survey: howto/plan-a-survey.md
       - Run the agent beside a real flight: howto/live-search.md
+      - Fit a model to logs: howto/fit-a-model.md
       - The mission designer app: app.md
       - Troubleshooting: troubleshooting.md
   - Reference:
