@@ -379,7 +379,8 @@ def read_search_log(path: str | Path, model: TwoTBN, *, progress: bool = False,
     column never decreases (as ``simulate --log-readings`` writes it; steps may come in any
     order within a run) is turned into trajectories run by run as it is read, holding only the
     run being read besides the table; any other file is read again holding its rows (about 25
-    bytes each) to sort them by run. ``progress`` shows a bar of the bytes read on stderr.
+    bytes each with the sort's index) to sort them by run. ``progress`` shows a bar of the
+    bytes read on stderr.
     """
     path = Path(path)
     with tqdm(total=path.stat().st_size, unit="B", unit_scale=True, file=sys.stderr,
@@ -391,9 +392,7 @@ def read_search_log(path: str | Path, model: TwoTBN, *, progress: bool = False,
     return table
 
 
-#: The row fields kept while reading, narrowed (an agent or a cell index is checked in range).
-_NARROW = {"run": np.int64, "step": np.int64, "agent": np.int32, "cell": np.int32,
-           "reading": np.int8}
+_INT32 = np.iinfo(np.int32)
 
 
 def _starts(model: TwoTBN) -> list[int]:
@@ -422,10 +421,22 @@ def _add_runs(builder: _TableBuilder, model: TwoTBN, starts: Sequence[int],
             f"{path}, run {int(run[a])}"))
 
 
-def _chunk_columns(chunk: LogChunk) -> dict[str, np.ndarray]:
-    columns = {key: getattr(chunk, key).astype(dtype) for key, dtype in _NARROW.items()}
+def _chunk_columns(chunk: LogChunk, n_agents: int, n_cells: int) -> dict[str, np.ndarray]:
+    """A chunk's fields, each in the narrowest integer that holds it (a step out of the int32
+    range, which no run of a readable size has, stays int64 to be refused by its run)."""
+    step = chunk.step
+    wide = len(step) and (step.min() < _INT32.min or step.max() > _INT32.max)
+    columns = {"run": chunk.run.copy(), "step": step.astype(np.int64 if wide else np.int32),
+               "agent": chunk.agent.astype(_narrow_dtype(n_agents)),
+               "cell": chunk.cell.astype(_narrow_dtype(n_cells)),
+               "reading": chunk.reading.astype(np.int8)}
     columns.update({f"others.{name}": states.copy() for name, states in chunk.others.items()})
     return columns
+
+
+def _sizes(model: TwoTBN) -> tuple[int, int]:
+    assert model.layout is not None
+    return len(model.layout.actions), model.layout.grid.n_cells
 
 
 def _read_in_run_order(path: Path, model: TwoTBN, chunk_rows: int, bar: tqdm
@@ -438,7 +449,7 @@ def _read_in_run_order(path: Path, model: TwoTBN, chunk_rows: int, bar: tqdm
     pending: dict[str, np.ndarray] | None = None  # the rows of the run being read
     refused: ValueError | None = None
     for chunk in read_log_chunks(path, model, chunk_rows):
-        columns = _chunk_columns(chunk)
+        columns = _chunk_columns(chunk, *_sizes(model))
         if pending is not None:
             columns = {key: np.concatenate([pending[key], columns[key]]) for key in columns}
         run = columns["run"]
@@ -462,11 +473,12 @@ def _read_in_run_order(path: Path, model: TwoTBN, chunk_rows: int, bar: tqdm
 
 
 def _read_and_sort(path: Path, model: TwoTBN, chunk_rows: int, bar: tqdm) -> TrajectoryTable:
-    """The rows held (narrowed, per chunk, so the parsed chunk is freed), sorted by run and
-    step (stable: as they came in the file), then turned into trajectories."""
+    """The rows held (narrowed, per chunk, so the parsed chunk is freed), sorted by run
+    (stable: as they came in the file; each run is sorted by step as it is added), then turned
+    into trajectories."""
     kept: dict[str, list[np.ndarray]] = {}
     for chunk in read_log_chunks(path, model, chunk_rows):
-        for key, column in _chunk_columns(chunk).items():
+        for key, column in _chunk_columns(chunk, *_sizes(model)).items():
             kept.setdefault(key, []).append(column)
         bar.update(chunk.bytes_read - bar.n)
     if not kept:
@@ -474,7 +486,7 @@ def _read_and_sort(path: Path, model: TwoTBN, chunk_rows: int, bar: tqdm) -> Tra
     columns = {}
     for key in list(kept):
         columns[key] = np.concatenate(kept.pop(key))
-    order = np.lexsort((columns["step"], columns["run"]))
+    order = np.argsort(columns["run"], kind="stable")
     for key in columns:
         columns[key] = columns[key][order]
     del order
