@@ -378,7 +378,7 @@ def read_search_log(path: str | Path, model: TwoTBN, *, progress: bool = False,
     are kept in a :class:`TrajectoryTable` (a few bytes per reading). A file whose ``run``
     column never decreases (as ``simulate --log-readings`` writes it; steps may come in any
     order within a run) is turned into trajectories run by run as it is read, holding only the
-    run being read besides the table; any other file is read again holding its rows (about 25
+    run being read besides the table; any other file is read again holding its rows (about 30
     bytes each with the sort's index) to sort them by run. ``progress`` shows a bar of the
     bytes read on stderr.
     """

@@ -29,6 +29,7 @@ from rocsafe_dbn.models.battery import (
     charge_after,
     fits_with_return,
     flight_seconds,
+    next_leg,
 )
 from rocsafe_dbn.models.builders import (
     ABSENT,
@@ -93,6 +94,7 @@ __all__ = [
     "flight_seconds",
     "grid_search_model",
     "joint_targets_model",
+    "next_leg",
     "noisy_position_model",
     "occupancy_model",
     "previous",

@@ -6,8 +6,8 @@ second of charge. A :class:`Drain` says how much a second of air time really use
 ``rate`` seconds, with Brownian noise (the charge used over ``a`` seconds of air time is normal
 with mean ``rate * a`` and standard deviation ``noise * sqrt(a)``, so independent legs add).
 
-:func:`charge_after` and :func:`fits_with_return` are the rule in plain numbers (for an engine
-that keeps the charge as a float); :class:`ChargeCPD` is the same rule as a CPD over discretised
+:func:`charge_after`, :func:`fits_with_return` and :func:`next_leg` are the rule in plain numbers
+(for an engine that keeps the charge as a float); :class:`ChargeCPD` is the same rule as a CPD over discretised
 charge levels, and :func:`battery_charge_model` declares the search model with it.
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from scipy.special import ndtr
@@ -84,6 +84,40 @@ def fits_with_return(charge_s: float, flight_s: float, hover_s: float, return_s:
     """Whether the leg (flight there, hover) and the flight back to the depot (``return_s``
     seconds) fit in ``charge_s`` at the mean drain: the check before every leg."""
     return charge_after(charge_s, flight_s + return_s, hover_s, drain) >= -_SLACK_S
+
+
+class Leg(NamedTuple):
+    """What one reading costs (:func:`next_leg`)."""
+
+    charge_s: float  #: the mean charge left after the hover
+    seconds: float  #: clock time from leaving the current position to the end of the hover
+    air_s: float  #: air time (flight + hover), the recharge's flights home and out included
+    recharged: bool  #: whether the drone went home to recharge first
+
+
+def next_leg(charge_s: float, there_s: float, hover_s: float, back_s: float, *,
+             home_s: float, out_s: float, flight_time_s: float, recharge_time_s: float,
+             drain: Drain | float = 1.0) -> Leg:
+    """The rule of :class:`ChargeCPD` for one reading, in plain numbers.
+
+    From ``charge_s``: the flight to the cell (``there_s``), the hover and the flight from it
+    back to the depot (``back_s``) fit (:func:`fits_with_return`): fly and hover. Else fly home
+    (``home_s``), recharge to ``flight_time_s`` for ``recharge_time_s``, fly out from the depot
+    to the cell (``out_s``) and hover.
+
+    >>> next_leg(100.0, 30.0, 2.0, 40.0, home_s=10.0, out_s=40.0, flight_time_s=600.0,
+    ...          recharge_time_s=300.0)
+    Leg(charge_s=68.0, seconds=32.0, air_s=32.0, recharged=False)
+    >>> next_leg(60.0, 30.0, 2.0, 40.0, home_s=10.0, out_s=40.0, flight_time_s=600.0,
+    ...          recharge_time_s=300.0)
+    Leg(charge_s=558.0, seconds=352.0, air_s=52.0, recharged=True)
+    """
+    if fits_with_return(charge_s, there_s, hover_s, back_s, drain):
+        air = float(there_s) + float(hover_s)
+        return Leg(charge_after(charge_s, there_s, hover_s, drain), air, air, False)
+    air = float(out_s) + float(hover_s)
+    return Leg(charge_after(flight_time_s, out_s, hover_s, drain),
+               float(home_s) + float(recharge_time_s) + air, float(home_s) + air, True)
 
 
 def flight_seconds(grid: Grid, spacing_m: float | tuple[float, float], speed_m_s: float

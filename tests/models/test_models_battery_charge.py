@@ -202,3 +202,26 @@ def test_a_search_with_the_charge_agrees_with_the_reference_loop(tmp_path):
                        ("false negatives", engine["n_found"] == 0, absent)):
         se = math.hypot(np.std(a, ddof=1) / math.sqrt(len(a)), np.std(b, ddof=1) / math.sqrt(len(b)))
         assert abs(np.mean(a) - np.mean(b)) < 4 * se + 1e-12, what
+
+
+def test_the_cpd_follows_the_plain_rule_of_one_leg():
+    """``ChargeCPD.leg`` (the mean charge before spreading) against ``next_leg`` at every level
+    and pair of cells, the plain-number rule an engine calls, and its air time against the sd."""
+    from rocsafe_dbn.models import next_leg
+
+    drain = Drain(1.4, 0.3)
+    model = line_model(drain=drain)
+    cpd = model.transition_cpd("Charge")
+    mean, sd = cpd.leg()
+    flights = cpd.flight_s
+    for level, charge in enumerate([0.0, 3.0, 6.0, 9.0, 12.0]):
+        for a in range(3):
+            for b in range(3):
+                leg = next_leg(charge, flights[a, b], 1.0, flights[b, 0], home_s=flights[a, 0],
+                               out_s=flights[0, b], flight_time_s=12.0, recharge_time_s=60.0,
+                               drain=drain)
+                assert mean[level, a, b] == pytest.approx(leg.charge_s, abs=1e-12)
+                # The noise is that of the leg flown on the charge the CPD keeps: from the
+                # depot after a recharge (the flight home is before the recharge).
+                air = leg.air_s - (flights[a, 0] if leg.recharged else 0.0)
+                assert sd[level, a, b] == pytest.approx(0.3 * math.sqrt(air), abs=1e-12)
