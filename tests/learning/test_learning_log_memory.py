@@ -65,6 +65,9 @@ def test_the_table_holds_the_trajectories_of_the_rows(tmp_path, order, chunk_row
         for name in want.values:
             np.testing.assert_array_equal(got.values[name], want.values[name])
     assert table[-1].steps == expected[-1].steps and len(table[2:5]) == 3
+    again = TrajectoryTable.from_trajectories(expected, MODEL.cardinalities)
+    assert again.nbytes == table.nbytes and again.steps.tolist() == table.steps.tolist()
+    np.testing.assert_array_equal(again[5].values["Action"], expected[5].values["Action"])
     with pytest.raises(IndexError):
         table[12]
 
