@@ -125,3 +125,14 @@ def test_a_flight_log_fits_only_a_battery_charge(tmp_path):
         fit_drain_model(search_model(2, 2, 0.2, 0.15),
                         _legs([(0, 0, 0.0, 0.0, 9.0), (0, 1, 1.0, 1.0, 7.0), (0, 2, 1.0, 1.0, 5.0)]),
                         ["SensorReading"])
+
+
+def test_fit_refuses_a_flight_log_for_a_sensor_and_a_charge_at_once(tmp_path, capsys):
+    model = battery_charge_model(Grid.lattice(2, 2), BinarySensor(0.2, 0.15), flight_time_s=60.0)
+    model.save(tmp_path / "battery.json")
+    write_flight_log(tmp_path / "flights.csv", simulate_flights(TRUTH, 2, 3, np.random.default_rng(0)))
+    assert main(["fit", str(tmp_path / "battery.json"), str(tmp_path / "flights.csv"),
+                 "--learn", "Charge", "--learn", "SensorReading",
+                 "-o", str(tmp_path / "out.json")]) == 2
+    assert "battery charges only" in capsys.readouterr().err
+    assert not (tmp_path / "out.json").exists()
