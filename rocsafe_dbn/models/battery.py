@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
-from scipy.special import ndtr
 
 from rocsafe_dbn._text import shown
 from rocsafe_dbn.models.builders import RandomWalk, _check_probability, grid_search_model
@@ -150,6 +149,8 @@ def level_weights(mean: np.ndarray, sd: np.ndarray, levels: int, flight_time_s: 
     for a normal is ``(m - a) Phi(z) + s phi(z)``, ``z = (m - a) / s`` (``max(m - a, 0)`` when
     ``s = 0``). The weights of a column sum to 1 (the differences telescope).
     """
+    from scipy.special import ndtr  # here: the models package does not load SciPy on import
+
     step = float(flight_time_s) / (levels - 1)
     mean = np.asarray(mean, dtype=float)
     sd = np.broadcast_to(np.asarray(sd, dtype=float), mean.shape)
