@@ -77,6 +77,7 @@ nav:
       - Plan and export a survey: howto/plan-a-survey.md
       - Run the agent beside a real flight: howto/live-search.md
       - Start the search from the survey: howto/survey-prior.md
+      - Fit a model to logs: howto/fit-a-model.md
       - The mission designer app: app.md
       - Troubleshooting: troubleshooting.md
   - Reference:
