@@ -35,6 +35,48 @@ def ttd_histograms(records: Sequence, bins: int = 40) -> Figure:
     return fig
 
 
+def time_histograms(records: Sequence, bins: int = 40) -> Figure:
+    """One histogram of the time to decision in seconds per team of a search in seconds
+    (``records``: :class:`Records` with ``time_s``)."""
+    fig, axes = plt.subplots(len(records), 1, figsize=(7, 2.2 * len(records)), squeeze=False,
+                             sharex=True)
+    top = max(float(np.percentile(r.arrays["time_s"], 99)) for r in records)
+    edges = np.linspace(0, max(top, 1.0), bins + 1)
+    for ax, rec in zip(axes[:, 0], records):
+        seconds = rec.arrays["time_s"]
+        ax.hist(seconds, bins=edges, color="tab:orange", alpha=0.8)
+        ax.axvline(seconds.mean(), color="k", linestyle="--", linewidth=1,
+                   label=f"mean {seconds.mean():.0f} s")
+        ax.set_ylabel("runs")
+        ax.set_title(rec.label, fontsize=10, loc="left")
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("time to decision (s, from take-off); 99th percentile shown")
+    fig.tight_layout()
+    return fig
+
+
+def seconds_vs_readings(summaries: Sequence, title: str = "") -> Figure:
+    """Each strategy's mean time to decision in readings against seconds, with 95 % intervals
+    of the means (``summaries``: :class:`Summary` of a search in seconds). A strategy low on one
+    axis and high on the other is the ranking that readings alone hide."""
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for s in summaries:
+        half_r = 1.96 * s.sd_ttd / np.sqrt(s.runs)
+        half_t = 1.96 * s.sd_time_s / np.sqrt(s.runs)
+        ax.errorbar(s.mean_ttd, s.mean_time_s, xerr=half_r, yerr=half_t, fmt="o", capsize=3)
+        ax.annotate(s.strategy, (s.mean_ttd, s.mean_time_s), textcoords="offset points",
+                    xytext=(6, 4), fontsize=9)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("mean time to decision (readings)")
+    ax.set_ylabel("mean time to decision (s, from take-off)")
+    if title:
+        ax.set_title(title, fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
 def belief_traces(record, sprt: SPRT, prior_log_odds: float, max_traces: int = 6) -> Figure:
     """Belief in presence over time for a few runs of block 0, with both SPRT thresholds.
 

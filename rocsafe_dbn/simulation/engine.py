@@ -89,6 +89,7 @@ class SearchLoop(enum.Enum):
     EXACT = "batched exact filter"  # run_block's loop on the generic exact filter
     PARTICLE = "particle filter"  # run_block's loop on the particle filter
     OCCUPANCY = "vectorised occupancy loop"  # simulation/occupancy_engine
+    TIMED = "timed event loop"  # simulation/timed: a scene's drones in seconds, with batteries
 
 
 @dataclass(frozen=True)
@@ -103,6 +104,12 @@ class BlockResult:
     agent 0's belief in presence as its SPRT tested it (after its own reading, before any
     exclusion or exchange; block 0 only, NaN once it has stopped); ``snapshots``
     (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped).
+
+    A search in seconds (:mod:`~rocsafe_dbn.simulation.timed`) also records, per run (else
+    None): ``time_s`` the team's clock at the end of the reading whose update stopped the SPRT
+    (from take-off); ``air_time_s`` every drone's air time (flight and hover) until then;
+    ``recharges`` the team's recharges; ``max_sortie_air_s`` the longest air time between two
+    recharges of any drone. Its ``ttd`` and ``agent_ttd`` count the team's readings.
     """
 
     block: int
@@ -119,6 +126,10 @@ class BlockResult:
     readings: np.ndarray
     trace: np.ndarray
     snapshots: np.ndarray
+    time_s: np.ndarray | None = None
+    air_time_s: np.ndarray | None = None
+    recharges: np.ndarray | None = None
+    max_sortie_air_s: np.ndarray | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
@@ -202,6 +213,13 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     results as the vectorised loop below, which is the reference (a moving target: the same
     distribution).
     """
+    if scenario.scene is not None:
+        from rocsafe_dbn.simulation.timed import run_timed_block  # imports this module
+
+        if observer is not None:
+            raise ValueError("a search in seconds reports its events to "
+                             "simulation.timed.run_timed_block's observer, not run_block's")
+        return run_timed_block(scenario, team, block, runs, stream)
     if scenario.method is TargetMethod.OCCUPANCY:
         from rocsafe_dbn.simulation.occupancy_engine import (
             run_occupancy_block,  # imports this module
@@ -332,6 +350,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
 def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> SearchLoop:
     """The implementation :func:`run_block` simulates ``team``'s blocks with (without an
     observer; ``compiled=False`` leaves the kernel out, as there)."""
+    if scenario.scene is not None:
+        return SearchLoop.TIMED
     if scenario.method is TargetMethod.OCCUPANCY:
         return SearchLoop.OCCUPANCY
     return _choose_loop(scenario.filter_choice, scenario.models_of(team), team, compiled)[0]

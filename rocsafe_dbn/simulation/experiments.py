@@ -11,6 +11,7 @@ from rocsafe_dbn._atomic import atomic_path, atomic_write_text
 from rocsafe_dbn.simulation.config import ExperimentConfig, config_from_dict, load_config
 from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.report import COLUMNS, markdown_table, rows, write_csv, write_figures
+from rocsafe_dbn.simulation.results import TIMED_SUMMARY
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
 from rocsafe_dbn.simulation.scenario import build_scenario
 
@@ -79,7 +80,10 @@ def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: in
         markdown_table(run.result, title=run.name) + "\n" for run in done)
     atomic_write_text(out / "summary.md", summary)
     with atomic_path(out / "summary.csv") as temporary, open(temporary, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=["experiment", *COLUMNS])
+        timed = any(s.timed for run in done for s in run.result.summaries)
+        writer = csv.DictWriter(handle, fieldnames=["experiment", *COLUMNS,
+                                                    *(TIMED_SUMMARY if timed else ())],
+                                restval="")
         writer.writeheader()
         for run in done:
             for row in rows(run.result):

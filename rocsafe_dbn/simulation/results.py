@@ -18,6 +18,11 @@ from rocsafe_dbn.simulation.engine import BlockResult
 
 PER_RUN_FIELDS = ("ttd", "found", "n_found", "correct", "targets", "distance", "agent_ttd", "agent_found",
                   "agent_n_found", "truncated", "readings")
+# A search in seconds (simulation/timed) records these too.
+TIMED_FIELDS = ("time_s", "air_time_s", "recharges", "max_sortie_air_s")
+# The summary's keys of a search in seconds, in the order the table and JSON show them.
+TIMED_SUMMARY = ("mean_time_s", "sd_time_s", "mean_air_time_s", "mean_recharges",
+                 "max_sortie_air_time_s")
 
 
 @dataclass(frozen=True)
@@ -33,13 +38,19 @@ class Records:
     @classmethod
     def from_blocks(cls, label: str, blocks: Iterable[BlockResult]) -> Records:
         blocks = sorted(blocks, key=lambda b: b.block)
-        arrays = {f: np.concatenate([getattr(b, f) for b in blocks]) for f in PER_RUN_FIELDS}
         first = blocks[0]
+        fields = PER_RUN_FIELDS + tuple(f for f in TIMED_FIELDS if getattr(first, f) is not None)
+        arrays = {f: np.concatenate([getattr(b, f) for b in blocks]) for f in fields}
         return cls(label, arrays, first.trace, first.snapshots)
 
     @property
     def runs(self) -> int:
         return len(self.arrays["ttd"])
+
+    @property
+    def timed(self) -> bool:
+        """Whether the runs were searches in seconds (they record ``time_s``, ...)."""
+        return "time_s" in self.arrays
 
 
 @dataclass(frozen=True)
@@ -52,6 +63,12 @@ class Summary:
     false-alarm rate). ``decision_matrix[i, j]``: proportion of runs that returned
     ``i`` cells of which ``j`` hold a target (rows 0..K, columns 0..K; it sums to 1).
     ``disagreement_rate``: runs whose agents did not all return the same cells.
+
+    A search in seconds (``[grid] spacing_m`` and ``[[drone]]``) also reports (else None):
+    ``mean_time_s`` and ``sd_time_s``, seconds from take-off to the reading whose update stopped
+    the SPRT; ``mean_air_time_s``, the team's air time (flight and hover of every drone) until
+    then; ``mean_recharges``, the team's recharges a run; ``max_sortie_air_time_s``, the longest
+    air time between two recharges over all runs. Its TTD counts the team's readings.
     """
 
     strategy: str
@@ -64,8 +81,22 @@ class Summary:
     undecided_rate: float
     disagreement_rate: float
     decision_matrix: np.ndarray
+    mean_time_s: float | None = None
+    sd_time_s: float | None = None
+    mean_air_time_s: float | None = None
+    mean_recharges: float | None = None
+    max_sortie_air_time_s: float | None = None
+
+    @property
+    def timed(self) -> bool:
+        """Whether this is a search in seconds."""
+        return self.mean_time_s is not None
 
     def to_json(self) -> dict[str, Any]:
+        timed = {key: getattr(self, key) for key in TIMED_SUMMARY if self.timed}
+        return {**self._json(), **timed}
+
+    def _json(self) -> dict[str, Any]:
         return {
             "strategy": self.strategy, "runs": self.runs, "mean_ttd": self.mean_ttd,
             "sd_ttd": self.sd_ttd, "false_negative_rate": self.false_negative_rate,
@@ -88,6 +119,14 @@ def summarise(records: Records, max_targets: int) -> Summary:
     disagree = (agent_sets != agent_sets[:, :1]).any(axis=(1, 2))
     runs = records.runs
     present = (a["targets"] >= 0).any(axis=1)  # runs with a target
+    timed: dict[str, float] = {}
+    if records.timed:
+        time_s = a["time_s"]
+        timed = {"mean_time_s": float(time_s.mean()),
+                 "sd_time_s": float(time_s.std(ddof=1)) if runs > 1 else float("nan"),
+                 "mean_air_time_s": float(a["air_time_s"].mean()),
+                 "mean_recharges": float(a["recharges"].mean()),
+                 "max_sortie_air_time_s": float(a["max_sortie_air_s"].max())}
     return Summary(
         strategy=records.label,
         runs=runs,
@@ -100,6 +139,7 @@ def summarise(records: Records, max_targets: int) -> Summary:
         undecided_rate=float(a["truncated"].mean()),
         disagreement_rate=float(disagree.mean()),
         decision_matrix=matrix / runs,
+        **timed,
     )
 
 

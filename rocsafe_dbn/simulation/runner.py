@@ -141,7 +141,8 @@ def run_experiment(
                 pending.append((team, block, runs))
     loaded = sum(len(v) for v in done.values())
     # While numba compiles the kernel (first run after installing), an ETA would be wrong.
-    compiling = bool(progress and pending) and not kernel_cached()
+    compiling = (bool(progress and pending) and not kernel_cached()
+                 and any(search_loop(scenario, t) is SearchLoop.KERNEL for t in all_teams))
     bar = tqdm(total=len(pending) * 1, desc="compiling (first run only)" if compiling else "blocks",
                unit="block", disable=not progress or not pending, file=sys.stderr,
                bar_format="{desc}: {n_fmt}/{total_fmt} [{elapsed}]" if compiling else None)

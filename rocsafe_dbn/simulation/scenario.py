@@ -33,13 +33,15 @@ from rocsafe_dbn.simulation.scenario_types import (
     PriorSettings,
     RunSettings,
     Scenario,
+    Scene,
     SearchModels,
 )
 from rocsafe_dbn.simulation.team import Team
+from rocsafe_dbn.spec.drones import BATTERY_RESERVE
 from rocsafe_dbn.sprt import SPRT
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, strategy_parameters
 
-__all__ = ["Scenario", "SearchModels", "build_scenario", "build_strategy", "config_grid",
+__all__ = ["Scenario", "SearchModels", "build_scenario", "build_scene", "build_strategy", "config_grid",
            "modelled_rates", "target_motion", "teams"]
 
 
@@ -83,6 +85,10 @@ def build_scenario(config: ExperimentConfig) -> Scenario:
             built[key] = _checked(config, team, _build(config, team))
         models.append(built[key])
     grid = models[0].grid
+    scene = build_scene(config, grid)
+    if scene is not None:
+        for team, built_models in zip(all_teams, models):
+            _check_timed(config, team, built_models, scene)
     shared = {"epsilon": config.search.epsilon, "radius": config.search.radius,
               "look_cost": config.search.look_cost, "travel_cost": config.search.travel_cost}
     names = sorted({s for t in all_teams for s in t.strategies}, key=list(StrategyName).index)
@@ -90,7 +96,7 @@ def build_scenario(config: ExperimentConfig) -> Scenario:
         grid=grid,
         teams=all_teams,
         models=tuple(models),
-        strategies={name: build_strategy(name, grid, config) for name in names},
+        strategies={name: build_strategy(name, grid, config, scene) for name in names},
         strategy_parameters=shared,
         prior=PriorSettings(config.model.prior, config.model.p_present, config.model.prior_variance),
         target_motion=target_motion(config.model),
@@ -103,7 +109,61 @@ def build_scenario(config: ExperimentConfig) -> Scenario:
         run=RunSettings(config.run.runs, config.run.seed, config.run.block_size, config.run.max_steps),
         fingerprint=config.fingerprint(),
         settings=config.to_dict(),
+        scene=scene,
     )
+
+
+def build_scene(config: ExperimentConfig, grid: Grid) -> Scene | None:
+    """The scene ``[grid] spacing_m`` and the ``[[drone]]`` tables declare (None without them):
+    the cells in metres (rows north-south) and each drone's flight parameters and depot."""
+    spacing = config.grid.spacing
+    if spacing is None or not config.drone:
+        return None
+    drones = [d.flight() for d in config.drone]
+    return Scene(
+        xy_m=grid.coordinates * np.asarray(spacing, dtype=float),
+        depots=np.array([d.depot for d in config.drone], dtype=np.int64),
+        speed_m_s=np.array([d.speed_m_s for d in drones]),
+        sample_time_s=np.array([d.sample_time_s for d in drones]),
+        flight_time_s=np.array([d.flight_time_s for d in drones]),
+        initial_charge=np.array([d.initial_charge for d in drones]),
+        recharge_time_s=np.array([d.recharge_time_s for d in drones]),
+        climb_s=np.array([d.altitude_m / d.climb_rate_m_s for d in drones]),
+        descent_s=np.array([d.altitude_m / d.descent_rate_m_s for d in drones]),
+        reserve=BATTERY_RESERVE,
+    )
+
+
+def _check_timed(config: ExperimentConfig, team: Team, models: SearchModels, scene: Scene) -> None:
+    """What the timed engine needs: a static target on the grid fast path, the sequential
+    method, perfect comms, and every cell within every drone's reach on a full battery."""
+    keys = "[grid] spacing_m and [[drone]]"
+    if config.search.method is not TargetMethod.SEQUENTIAL:
+        raise ValueError(f"the search in seconds ({keys}) runs the sequential method; got "
+                         f"[search] method = {config.search.method.value!r}")
+    if config.comms.model is not CommsModel.PERFECT:
+        raise ValueError(f"the search in seconds ({keys}) shares every reading when it is taken "
+                         f"(perfect comms); [comms] model = {config.comms.model.value!r} is not "
+                         f"supported there yet")
+    if not models.static_world or models.filter is not FilterKind.STATIC_TARGET:
+        raise ValueError(f"the search in seconds ({keys}) needs a static target on the grid "
+                         f"fast path (static [world] and [model], binary detectors, [model] "
+                         f"filter = \"auto\"); got the {models.filter.value} filter"
+                         + ("" if models.static_world else " and a moving target"))
+    if not np.allclose(models.target_priors, models.target_priors[0]):
+        raise ValueError(f"the search in seconds ({keys}) keeps one shared belief: the agents' "
+                         f"priors must agree")
+    need, full = scene.round_trip_s(), scene.full_s
+    out = need > full[:, None] + 1e-9
+    if out.any():
+        a, cell = (int(v[0]) for v in np.nonzero(out))
+        raise ValueError(
+            f"drone {a + 1} cannot reach cell {cell} {models.grid.cell_label(cell)} from its "
+            f"depot (cell {int(scene.depots[a])}) and return on a full battery: the sortie needs "
+            f"{need[a, cell]:.1f} s of air time (take-off, flight, one reading, return, landing) "
+            f"but drone {a + 1}.flight_time_s = {scene.flight_time_s[a]:g} leaves "
+            f"{full[a]:.1f} s above the {BATTERY_RESERVE:.0%} reserve; raise flight_time_s, "
+            f"lower altitude_m or move the depot")
 
 
 def search_models(config: ExperimentConfig, team: Team) -> SearchModels:
@@ -164,8 +224,8 @@ def teams(config: ExperimentConfig) -> list[Team]:
             sensors=tuple(BinarySensor(model_fpr if a.fpr is None else a.fpr,
                                        model_fnr if a.fnr is None else a.fnr) for a in config.agent),
             true_sensors=tuple(true_sensor(a.true_fpr, a.true_fnr) for a in config.agent),
-            starts=np.array([-1 if a.start is None else grid.index(a.start) for a in config.agent],
-                            dtype=np.int64),
+            starts=_depots(config, np.array([-1 if a.start is None else grid.index(a.start)
+                                             for a in config.agent], dtype=np.int64)),
         )]
     k = config.search.agents
     return [Team(
@@ -173,14 +233,28 @@ def teams(config: ExperimentConfig) -> list[Team]:
         strategies=(s,) * k,
         sensors=(BinarySensor(model_fpr, model_fnr),) * k,
         true_sensors=(true_sensor(None, None),) * k,
-        starts=np.full(k, -1, dtype=np.int64),
+        starts=_depots(config, np.full(k, -1, dtype=np.int64)),
     ) for s in config.search.strategy]
 
 
-def build_strategy(name: StrategyName, grid: Grid, config: ExperimentConfig) -> Strategy:
-    """The strategy ``name`` with its parameters taken from the ``[search]`` section."""
-    shared = {"epsilon": config.search.epsilon, "radius": config.search.radius,
-              "look_cost": config.search.look_cost, "travel_cost": config.search.travel_cost}
+def _depots(config: ExperimentConfig, starts: np.ndarray) -> np.ndarray:
+    """The drones start at their depots (with ``[[drone]]`` tables)."""
+    if not config.drone:
+        return starts
+    return np.array([d.depot for d in config.drone], dtype=np.int64)
+
+
+def build_strategy(name: StrategyName, grid: Grid, config: ExperimentConfig,
+                   scene: Scene | None = None) -> Strategy:
+    """The strategy ``name`` with its parameters taken from the ``[search]`` section; with a
+    scene, ``sweep`` walks the survey's route over the cells in metres."""
+    shared: dict[str, Any] = {"epsilon": config.search.epsilon, "radius": config.search.radius,
+                              "look_cost": config.search.look_cost,
+                              "travel_cost": config.search.travel_cost}
+    if scene is not None:
+        from rocsafe_dbn.survey.coverage import coverage_path
+
+        shared["path"] = coverage_path(scene.xy_m)
     params = {k: v for k, v in shared.items() if k in strategy_parameters(name)}
     return make_strategy(name, grid, **params)
 

@@ -23,11 +23,12 @@ from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import previous
+from rocsafe_dbn.simulation.scene import Scene
 from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, strategy_parameters
 
-__all__ = ["CommsSettings", "PriorSettings", "RunSettings", "Scenario", "SearchModels"]
+__all__ = ["CommsSettings", "PriorSettings", "RunSettings", "Scenario", "Scene", "SearchModels"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,6 +196,9 @@ class Scenario:
         The configuration's fingerprint (the result store's key).
     settings:
         The configuration as plain values (the store's ``config.json``).
+    scene:
+        The cells in metres and the drones (``[grid] spacing_m`` and ``[[drone]]``): the search
+        then runs in seconds on :mod:`~rocsafe_dbn.simulation.timed`; None: in readings.
 
     It is picklable: blocks run in worker processes and on Dask workers.
     """
@@ -215,6 +219,7 @@ class Scenario:
     run: RunSettings
     fingerprint: str
     settings: dict[str, Any] = field(repr=False)
+    scene: Scene | None = None
 
     @property
     def n_agents(self) -> int:

@@ -34,6 +34,7 @@ from pydantic_core import ErrorDetails
 
 from rocsafe_dbn.choices import CommsModel, FilterChoice, Motion, SensorKind, TargetMethod
 from rocsafe_dbn.models.builders import PriorShape
+from rocsafe_dbn.spec.drones import DroneSpec
 from rocsafe_dbn.spec.errors import (
     TABLE,
     UNKNOWN,
@@ -56,6 +57,7 @@ from rocsafe_dbn.spec.types import (
     PositiveFinite,
     Probability,
     Seed,
+    Spacing,
     Strategies,
     Text,
 )
@@ -75,6 +77,7 @@ __all__ = [
     "RunConfig",
     "SPRTConfig",
     "SearchConfig",
+    "SearchDrone",
     "SensorConfig",
     "WorldConfig",
     "error_message",
@@ -103,6 +106,18 @@ class GridConfig:
     """Columns of the lattice."""
     cells: Cells | None = None
     """The search cells as [row, col] pairs (replace the lattice)."""
+    spacing_m: Spacing | None = None
+    """Metres between neighbouring cell centres: one number, or [north_south, east_west] (rows
+    run north-south); with [[drone]] tables the search runs in seconds."""
+
+    @property
+    def spacing(self) -> tuple[float, float] | None:
+        """``spacing_m`` as ``(north_south, east_west)`` metres (None: no scene)."""
+        if self.spacing_m is None:
+            return None
+        if isinstance(self.spacing_m, tuple):
+            return self.spacing_m
+        return (self.spacing_m, self.spacing_m)
 
 
 @dataclass(frozen=True, config=SECTION)
@@ -253,6 +268,19 @@ class CommsConfig:
     """Distance beyond which no message arrives, cells."""
 
 
+class SearchDrone(DroneSpec):
+    """A ``[[drone]]`` table of a search: the survey's drone keys (:class:`DroneSpec`) and the
+    cell the drone takes off from, recharges and lands at."""
+
+    depot: NonNegativeInt = 0
+    """The drone's depot: a cell index (row-major on a lattice, the order of [grid] cells
+    otherwise); it starts there on the ground."""
+
+    def flight(self) -> DroneSpec:
+        """The drone's flight parameters (without the depot)."""
+        return DroneSpec(**self.model_dump(exclude={"depot"}))
+
+
 @dataclass(frozen=True, config=SECTION)
 class RunConfig:
     """The Monte Carlo runs."""
@@ -308,6 +336,7 @@ class ExperimentSpec(BaseModel):
     sprt: SPRTConfig = field(default_factory=SPRTConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
     agent: tuple[AgentConfig, ...] = ()
+    drone: tuple[SearchDrone, ...] = ()
     comms: CommsConfig = field(default_factory=CommsConfig)
     run: RunConfig = field(default_factory=RunConfig)
 
@@ -350,6 +379,8 @@ class ExperimentSpec(BaseModel):
         """Plain TOML/JSON-ready values (enums as their strings); a section whose model comes
         from a ``file`` lists no builder keys, so the dictionary reads back as it is."""
         data = _plain({name: _asdict(getattr(self, name)) for name in type(self).model_fields})
+        if not data["drone"]:  # no scene: the dictionary (and the store key) of before
+            del data["drone"]
         for section, keys in MODEL_BUILDER_KEYS.items():
             if data[section].get("file") is not None:
                 for key in keys:
@@ -361,6 +392,11 @@ class ExperimentSpec(BaseModel):
     @property
     def n_agents(self) -> int:
         return len(self.agent) if self.agent else self.search.agents
+
+    @property
+    def has_scene(self) -> bool:
+        """Whether the search runs in seconds (``[grid] spacing_m`` and ``[[drone]]`` tables)."""
+        return bool(self.drone)
 
     def fingerprint(self) -> str:
         """A short hash of everything that determines one block's results (the result store's
@@ -426,6 +462,24 @@ class ExperimentSpec(BaseModel):
             data[name] = {**section, "file": str(path.resolve())}
         return data
 
+    @model_validator(mode="before")
+    @classmethod
+    def _agents_are_drones(cls, data: Any) -> Any:
+        """``[search] agents`` is the number of ``[[drone]]`` tables: taken from them when not
+        given, a contradiction naming both when it differs."""
+        if not isinstance(data, Mapping):
+            return data
+        drones, search = data.get("drone"), data.get("search", {})
+        if not isinstance(drones, (list, tuple)) or not drones or not isinstance(search, Mapping):
+            return data
+        if "agents" in search:
+            if search["agents"] != len(drones):
+                raise contradiction(f"search.agents = {search['agents']!r} but {len(drones)} "
+                                    f"[[drone]] tables (one agent per drone; remove "
+                                    f"search.agents or make them agree)")
+            return data
+        return {**data, "search": {**search, "agents": len(drones)}}
+
     @model_validator(mode="after")
     def _agree(self) -> Self:
         """The contradictions between keys (each key was checked on its own already)."""
@@ -457,12 +511,39 @@ class ExperimentSpec(BaseModel):
                       else 0 <= row < grid.rows and 0 <= col < grid.cols)
             if not inside:
                 raise contradiction(f"agent {i + 1}.start {list(agent.start)} is outside the grid")
+        self._scene_agrees(n)
         return self
+
+    def _scene_agrees(self, n: int) -> None:
+        """The scene's keys: ``[grid] spacing_m`` and ``[[drone]]`` come together, each depot is
+        a cell, the drones are the agents and start at their depots."""
+        spacing, drones = self.grid.spacing_m, self.drone
+        if spacing is not None and not drones:
+            raise contradiction("grid.spacing_m is set but there are no [[drone]] tables (the "
+                                "search in seconds needs both; add the drones or remove "
+                                "spacing_m)")
+        if drones and spacing is None:
+            raise contradiction(f"{len(drones)} [[drone]] tables but no grid.spacing_m (the "
+                                f"search in seconds needs the metres between cells)")
+        for i, drone in enumerate(drones):
+            if drone.depot >= n:
+                raise contradiction(f"drone {i + 1}.depot = {drone.depot} is outside the grid's "
+                                    f"{n} cells (0..{n - 1})")
+        if drones and self.agent:
+            if len(self.agent) != len(drones):
+                raise contradiction(f"{len(self.agent)} [[agent]] tables but {len(drones)} "
+                                    f"[[drone]] tables (one agent per drone)")
+            for i, agent in enumerate(self.agent):
+                if agent.start is not None:
+                    raise contradiction(f"agent {i + 1}.start is set, but each drone starts at "
+                                        f"its depot (drone {i + 1}.depot); remove the start")
 
 
 def _asdict(value: Any) -> Any:
     if isinstance(value, tuple):
         return [_asdict(v) for v in value]
+    if isinstance(value, BaseModel):
+        return value.model_dump()
     return dataclasses.asdict(value)
 
 
@@ -485,14 +566,16 @@ def where(loc: tuple[int | str, ...]) -> str:
     parts: list[str] = []
     for i, part in enumerate(loc):
         if isinstance(part, int):
-            if i == 1 and loc[0] == "agent":
-                parts[-1] = f"agent {part + 1}"
+            if i == 1 and loc[0] in ("agent", "drone"):
+                parts[-1] = f"{loc[0]} {part + 1}"
             continue
         parts.append(str(part))
     return ".".join(parts)
 
 
 def _section_keys(loc: tuple[int | str, ...]) -> str:
+    if loc[0] == "drone":
+        return ", ".join(SearchDrone.model_fields)
     cls = AgentConfig if loc[0] == "agent" else SECTIONS[str(loc[0])]
     return ", ".join(f.name for f in dataclasses.fields(cls))
 
@@ -502,22 +585,25 @@ def describe(error: ErrorDetails, prefix: tuple[int | str, ...] = ()) -> str:
     of the validated value inside the experiment, e.g. ``("run",)``)."""
     loc = (*prefix, *error["loc"])
     name = where(loc)
+    if error["type"] == "drone_range":  # a drone's value out of range, as DroneSpec names it
+        context = error.get("ctx") or {}
+        return f"{name}.{context.get('key')} {context.get('allowed')}"
     message = type_message(error, name)
     if message is not None:
         return message
     kind = error["type"]
     if kind in UNKNOWN:
         if len(loc) == 1:
-            allowed = ", ".join(sorted([*SECTIONS, "agent"]))
+            allowed = ", ".join(sorted([*SECTIONS, "agent", "drone"]))
             return f"unknown section [{loc[0]}]; allowed sections: {allowed}"
         return (f"unknown key {loc[-1]!r} in [{where(loc[:-1])}]; allowed keys: "
                 f"{_section_keys(loc)}")
     if kind in TABLE:
-        if loc == ("agent",):
-            return "agents are given as [[agent]] tables"
-        if len(loc) == 2 and loc[0] == "agent":
-            return (f"[{name}] must be a table (agents are given as [[agent]] tables), got "
-                    f"{error['input']!r}")
+        if loc in (("agent",), ("drone",)):
+            return f"{loc[0]}s are given as [[{loc[0]}]] tables"
+        if len(loc) == 2 and loc[0] in ("agent", "drone"):
+            return (f"[{name}] must be a table ({loc[0]}s are given as [[{loc[0]}]] tables), "
+                    f"got {error['input']!r}")
         if len(loc) == 1:
             return f"[{name}] must be a table, got {error['input']!r}"
     return f"{name}: {error['msg']}" if name else error["msg"]

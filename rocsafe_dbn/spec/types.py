@@ -46,6 +46,7 @@ __all__ = [
     "PositiveFinite",
     "Probability",
     "Seed",
+    "Spacing",
     "Strategies",
     "Text",
     "bound",
@@ -189,6 +190,10 @@ Cell = Annotated[tuple[Integer, Integer],
 Cells = Annotated[tuple[tuple[Integer, Integer], ...], Field(min_length=1),
                   WrapValidator(_in_words("must be a non-empty list of [row, col] integer pairs")),
                   AfterValidator(_cells_apart)]
+# Metres between cell centres: one number, or [north_south, east_west].
+Spacing = Annotated[PositiveFinite | tuple[PositiveFinite, PositiveFinite],
+                    WrapValidator(_in_words("must be a positive number of metres or a pair "
+                                            "[north_south, east_west] of them, got {value}"))]
 # A strategy, or a non-empty list of different ones.
 Strategies = Annotated[tuple[Annotated[StrategyName, Choice()], ...],
                        _OneOrMany("must be a strategy name or a non-empty list of names"),

@@ -92,6 +92,24 @@ class Strategy(Protocol):
         """
         ...
 
+    @property
+    def weighs_time(self) -> bool:
+        """Whether :meth:`select_timed` reads the seconds (else the engine need not compute them)."""
+        ...
+
+    def select_timed(
+        self,
+        belief: np.ndarray,
+        positions: np.ndarray,
+        memory: np.ndarray,
+        rng: np.random.Generator,
+        seconds: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`select` in a scene: ``seconds`` ``(R, A, n)`` is how long each agent's drone
+        would take until a reading at each cell ends (flight, hover, and a return to the depot
+        with its recharge when the battery calls for one). Draws what :meth:`select` draws."""
+        ...
+
 
 def check_batch(grid: Grid, belief: np.ndarray, positions: np.ndarray, memory: np.ndarray) -> None:
     """Raise ``ValueError`` if the batch arrays do not have the shapes of the protocol."""
@@ -150,6 +168,7 @@ class BatchStrategy(abc.ABC):
 
     grid: Grid
     name: ClassVar[StrategyName]
+    weighs_time: ClassVar[bool] = False  # type: ignore[misc]  # the protocol's read-only property
 
     def initial_memory(self, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return empty_memory(positions)
@@ -163,6 +182,17 @@ class BatchStrategy(abc.ABC):
     ) -> tuple[np.ndarray, np.ndarray]:
         check_batch(self.grid, belief, positions, memory)
         return self.choose(belief[..., : self.grid.n_cells], positions, memory, rng)
+
+    def select_timed(
+        self,
+        belief: np.ndarray,
+        positions: np.ndarray,
+        memory: np.ndarray,
+        rng: np.random.Generator,
+        seconds: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`select` (a strategy that does not weigh time ignores ``seconds``)."""
+        return self.select(belief, positions, memory, rng)
 
     @abc.abstractmethod
     def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
