@@ -157,8 +157,9 @@ def _check_timed(config: ExperimentConfig, team: Team, models: SearchModels, sce
     out = need > full[:, None] + 1e-9
     if out.any():
         a, cell = (int(v[0]) for v in np.nonzero(out))
+        row, col = (int(v) for v in models.grid.coordinates[cell])
         raise ValueError(
-            f"drone {a + 1} cannot reach cell {cell} {models.grid.cell_label(cell)} from its "
+            f"drone {a + 1} cannot reach cell {cell} (row {row}, col {col}) from its "
             f"depot (cell {int(scene.depots[a])}) and return on a full battery: the sortie needs "
             f"{need[a, cell]:.1f} s of air time (take-off, flight, one reading, return, landing) "
             f"but drone {a + 1}.flight_time_s = {scene.flight_time_s[a]:g} leaves "
