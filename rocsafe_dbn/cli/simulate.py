@@ -11,7 +11,9 @@ from rocsafe_dbn.cli._help import HelpFormatter, examples
 from rocsafe_dbn.cli._limits import add_limit_options, limits_from_args
 from rocsafe_dbn.strategies import StrategyName
 
-DEFAULT_STRATEGIES = [s.value for s in StrategyName]
+# The default experiment compares the source's strategies and cost_weighted (as before
+# information_rate was added; name it with --strategy).
+DEFAULT_STRATEGIES = [s.value for s in StrategyName if s is not StrategyName.INFORMATION_RATE]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--runs", type=int, help="runs per strategy (overrides [run] runs)")
     parser.add_argument("--seed", type=int, help="random seed (overrides [run] seed)")
     parser.add_argument("--strategy", action="append", metavar="NAME",
-                        help=f"strategy to run (repeatable): {', '.join(DEFAULT_STRATEGIES)}")
+                        help=f"strategy to run (repeatable): {', '.join(s.value for s in StrategyName)}")
     parser.add_argument("--json", action="store_true", help="print one JSON document")
     parser.add_argument("--out", metavar="DIR", default="results",
                         help="result store and figures (default: ./results; rerunning resumes)")

@@ -89,8 +89,10 @@ def build_scenario(config: ExperimentConfig) -> Scenario:
     if scene is not None:
         for team, built_models in zip(all_teams, models):
             _check_timed(config, team, built_models, scene)
+    fpr, fnr = modelled_rates(config)
     shared = {"epsilon": config.search.epsilon, "radius": config.search.radius,
-              "look_cost": config.search.look_cost, "travel_cost": config.search.travel_cost}
+              "look_cost": config.search.look_cost, "travel_cost": config.search.travel_cost,
+              "fpr": fpr, "fnr": fnr}
     names = sorted({s for t in all_teams for s in t.strategies}, key=list(StrategyName).index)
     return Scenario(
         grid=grid,
@@ -249,9 +251,10 @@ def build_strategy(name: StrategyName, grid: Grid, config: ExperimentConfig,
                    scene: Scene | None = None) -> Strategy:
     """The strategy ``name`` with its parameters taken from the ``[search]`` section; with a
     scene, ``sweep`` walks the survey's route over the cells in metres."""
+    fpr, fnr = modelled_rates(config)
     shared: dict[str, Any] = {"epsilon": config.search.epsilon, "radius": config.search.radius,
                               "look_cost": config.search.look_cost,
-                              "travel_cost": config.search.travel_cost}
+                              "travel_cost": config.search.travel_cost, "fpr": fpr, "fnr": fnr}
     if scene is not None:
         from rocsafe_dbn.survey.coverage import coverage_path
 

@@ -172,7 +172,7 @@ class Scenario:
         Every strategy the teams use, built once (strategies hold no per-run state).
     strategy_parameters:
         The shared strategy parameters (``epsilon``, ``radius``, ``look_cost``,
-        ``travel_cost``), for :meth:`strategy` of another strategy.
+        ``travel_cost``, and the modelled ``fpr``, ``fnr``), for :meth:`strategy` of another strategy.
     prior:
         The agents' prior shape and presence.
     target_motion:

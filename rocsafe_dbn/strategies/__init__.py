@@ -7,7 +7,10 @@ see :mod:`rocsafe_dbn.strategies.base` for the axis conventions. Strategies:
 - ``sweep``           a coverage path walked back and forth (:class:`SweepStrategy`)
 - ``epsilon_greedy``  the most probable neighbour, or a random one (:class:`EpsilonGreedyStrategy`)
 - ``saccadic``        the most probable cell of the grid (:class:`SaccadicStrategy`)
-- ``cost_weighted``   the highest belief per unit look-plus-travel cost (:class:`CostWeightedStrategy`)
+- ``cost_weighted``   the highest belief per unit look-plus-travel cost, or per second in a scene
+                      (:class:`CostWeightedStrategy`)
+- ``information_rate`` the most expected information about the target per unit cost, or per
+                      second in a scene (:class:`InformationRateStrategy`)
 
 Ties in "most probable" are broken by :meth:`CandidateTable.choose`: nearest, then uniformly at random.
 """
@@ -29,6 +32,7 @@ if TYPE_CHECKING:
         strategy_parameters,
     )
     from rocsafe_dbn.strategies.greedy import EpsilonGreedyStrategy, SaccadicStrategy
+    from rocsafe_dbn.strategies.information import InformationRateStrategy
     from rocsafe_dbn.strategies.sweep import SweepStrategy
     from rocsafe_dbn.strategies.ties import CandidateTable, pick_uniform
     from rocsafe_dbn.strategies.uniform import RandomStrategy
@@ -44,6 +48,7 @@ _HOMES = {
     "strategy_parameters": "factory",
     "EpsilonGreedyStrategy": "greedy",
     "SaccadicStrategy": "greedy",
+    "InformationRateStrategy": "information",
     "SweepStrategy": "sweep",
     "CandidateTable": "ties",
     "pick_uniform": "ties",
@@ -67,6 +72,7 @@ __all__ = [
     "CandidateTable",
     "CostWeightedStrategy",
     "EpsilonGreedyStrategy",
+    "InformationRateStrategy",
     "RandomStrategy",
     "SaccadicStrategy",
     "Strategy",

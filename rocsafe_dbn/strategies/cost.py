@@ -7,11 +7,15 @@ from typing import ClassVar
 
 import numpy as np
 
-from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName, check_real
+from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName, check_batch, check_real
 from rocsafe_dbn.strategies.greedy import pairwise_distances
 from rocsafe_dbn.strategies.ties import CandidateTable
 
-__all__ = ["CostWeightedStrategy"]
+__all__ = ["MIN_SECONDS", "CostWeightedStrategy"]
+
+#: The least cost in seconds a reading is given (a drone with no hover time re-reading its own
+#: cell would otherwise cost nothing).
+MIN_SECONDS = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +53,12 @@ class CostWeightedStrategy(BatchStrategy):
     when the two rows are equal, hence non-decreasing in ``b_i`` whenever ``1 - fnr > fpr``: its
     argmax is the most probable cell.
 
+    In a scene (a search in seconds, :meth:`select_timed`) the cost is the drone's own: the
+    seconds until a reading at ``i`` would end (the flight at its speed and the hover, and
+    when the battery is too low for that and the way home, the return, the recharge and the
+    flight out again), so ``score_i = b_i / seconds_i`` and ``look_cost``/``travel_cost`` are
+    not used (a cost of zero seconds counts as :data:`MIN_SECONDS`).
+
     Parameters
     ----------
     grid:
@@ -62,6 +72,7 @@ class CostWeightedStrategy(BatchStrategy):
     look_cost: float = 1.0
     travel_cost: float = 0.1
     name: ClassVar[StrategyName] = StrategyName.COST_WEIGHTED
+    weighs_time: ClassVar[bool] = True  # type: ignore[misc]
     candidates: CandidateTable = field(init=False, repr=False)
     _inverse_costs: np.ndarray = field(init=False, repr=False)
 
@@ -82,4 +93,10 @@ class CostWeightedStrategy(BatchStrategy):
     def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         scores = cells_belief * self._inverse_costs[positions]  # (R, A, n)
+        return self.candidates.choose(scores, positions, rng), memory
+
+    def select_timed(self, belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
+                     rng: np.random.Generator, seconds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        check_batch(self.grid, belief, positions, memory)
+        scores = belief[..., : self.grid.n_cells] / np.maximum(seconds, MIN_SECONDS)
         return self.candidates.choose(scores, positions, rng), memory

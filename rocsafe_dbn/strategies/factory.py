@@ -11,6 +11,7 @@ from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.strategies.base import Strategy, StrategyName
 from rocsafe_dbn.strategies.cost import CostWeightedStrategy
 from rocsafe_dbn.strategies.greedy import EpsilonGreedyStrategy, SaccadicStrategy
+from rocsafe_dbn.strategies.information import InformationRateStrategy
 from rocsafe_dbn.strategies.sweep import SweepStrategy
 from rocsafe_dbn.strategies.uniform import RandomStrategy
 
@@ -22,6 +23,7 @@ _CLASSES: dict[StrategyName, type] = {
     StrategyName.EPSILON_GREEDY: EpsilonGreedyStrategy,
     StrategyName.SACCADIC: SaccadicStrategy,
     StrategyName.COST_WEIGHTED: CostWeightedStrategy,
+    StrategyName.INFORMATION_RATE: InformationRateStrategy,
 }
 
 
@@ -61,6 +63,7 @@ def make_strategy(name: str | StrategyName, grid: Grid, **params: Any) -> Strate
     **params:
         The strategy's parameters (see :func:`strategy_parameters`): ``sweep``: ``path``;
         ``epsilon_greedy``: ``epsilon``, ``radius``; ``cost_weighted``: ``look_cost``,
+        ``travel_cost``; ``information_rate``: ``fpr``, ``fnr``, ``look_cost``,
         ``travel_cost``; ``random`` and ``saccadic`` take none.
 
     Raises

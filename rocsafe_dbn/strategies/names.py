@@ -16,3 +16,4 @@ class StrategyName(enum.StrEnum):
     EPSILON_GREEDY = "epsilon_greedy"
     SACCADIC = "saccadic"
     COST_WEIGHTED = "cost_weighted"
+    INFORMATION_RATE = "information_rate"

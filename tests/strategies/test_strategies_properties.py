@@ -17,6 +17,7 @@ PARAMS = {
     StrategyName.EPSILON_GREEDY: {"epsilon": 0.3, "radius": 1.5},
     StrategyName.SACCADIC: {},
     StrategyName.COST_WEIGHTED: {"travel_cost": 0.2},
+    StrategyName.INFORMATION_RATE: {"travel_cost": 0.2},
 }
 # Strategies whose choices depend on nothing random when the beliefs have no ties.
 DETERMINISTIC = {
@@ -24,6 +25,7 @@ DETERMINISTIC = {
     StrategyName.EPSILON_GREEDY: {"epsilon": 0.0, "radius": 1.5},
     StrategyName.SACCADIC: {},
     StrategyName.COST_WEIGHTED: {"travel_cost": 0.2},
+    StrategyName.INFORMATION_RATE: {"travel_cost": 0.2},
 }
 
 
