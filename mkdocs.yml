@@ -76,6 +76,7 @@ nav:
       - Run a study on a Dask cluster: howto/dask-study.md
       - Plan and export a survey: howto/plan-a-survey.md
       - Run the agent beside a real flight: howto/live-search.md
+      - How long will the search take with this fleet: howto/search-time.md
       - The mission designer app: app.md
       - Troubleshooting: troubleshooting.md
   - Reference:

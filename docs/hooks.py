@@ -78,6 +78,12 @@ def _config_keys() -> str:
         for field in dataclasses.fields(cls):
             kind = str(field.type).replace("|", "or")
             rows.append(f"| `[{section}]` | `{field.name}` | {kind} | {_default(field)} |")
+    from rocsafe_dbn.spec.experiment import SearchDrone
+
+    for name, info in SearchDrone.model_fields.items():  # a pydantic model, not a dataclass
+        kind = getattr(info.annotation, "__name__", str(info.annotation))
+        value = "(unset)" if info.default is None else f"`{info.default}`"
+        rows.append(f"| `[[drone]]` (each) | `{name}` | {kind} | {value} |")
     return "\n".join(rows)
 
 

@@ -59,13 +59,15 @@ def seconds_vs_readings(summaries: Sequence, title: str = "") -> Figure:
     """Each strategy's mean time to decision in readings against seconds, with 95 % intervals
     of the means (``summaries``: :class:`Summary` of a search in seconds). A strategy low on one
     axis and high on the other is the ranking that readings alone hide."""
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for s in summaries:
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    markers = "osD^vP*Xh<>"
+    for i, s in enumerate(summaries):
         half_r = 1.96 * s.sd_ttd / np.sqrt(s.runs)
         half_t = 1.96 * s.sd_time_s / np.sqrt(s.runs)
-        ax.errorbar(s.mean_ttd, s.mean_time_s, xerr=half_r, yerr=half_t, fmt="o", capsize=3)
-        ax.annotate(s.strategy, (s.mean_ttd, s.mean_time_s), textcoords="offset points",
-                    xytext=(6, 4), fontsize=9)
+        ax.errorbar(s.mean_ttd, s.mean_time_s, xerr=half_r, yerr=half_t, capsize=3,
+                    fmt=markers[i % len(markers)],
+                    label=f"{s.strategy}: {s.mean_ttd:.0f} readings, {s.mean_time_s:.0f} s")
+    ax.legend(fontsize=8, loc="upper left")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("mean time to decision (readings)")
