@@ -320,3 +320,55 @@ def test_what_the_timed_loop_does_not_run_is_refused(change, message):
         config[key] = {**config.get(key, {}), **value}
     with pytest.raises(ValueError, match=message):
         build_scenario(config_from_dict(config))
+
+
+# -- records, store, report ------------------------------------------------------------------
+
+
+def test_the_store_workers_and_report_keep_the_times(tmp_path):
+    from rocsafe_dbn.simulation.report import markdown_table, text_table, write_csv, write_figures
+
+    config = config_from_dict(scene_config([{}, {"speed_m_s": 3.0}], ["saccadic", "sweep"], 60,
+                                           run={"block_size": 30}))
+    first = run_experiment(config, out=tmp_path, progress=False)
+    again = run_experiment(config, out=tmp_path, progress=False)  # every block from the store
+    spread = run_experiment(config, workers=2, progress=False)  # blocks in worker processes
+    assert again.loaded_blocks == 4 and again.simulated_blocks == 0
+    for other in (again, spread):
+        for a, b in zip(first.records, other.records, strict=True):
+            assert set(a.arrays) == set(b.arrays) and "time_s" in a.arrays
+            for key in a.arrays:
+                np.testing.assert_array_equal(a.arrays[key], b.arrays[key])
+    table = text_table(first)
+    assert "mean time" in table and "(s)" in table and "timed event loop" in table
+    assert "mean time (s)" in markdown_table(first)
+    write_csv(first, tmp_path / "table.csv")
+    header = (tmp_path / "table.csv").read_text().splitlines()[0].split(",")
+    assert header[-5:] == ["mean_time_s", "sd_time_s", "mean_air_time_s", "mean_recharges",
+                           "max_sortie_air_time_s"]
+    names = {p.name for p in write_figures(first, tmp_path / "figures")}
+    assert {"time_histograms.png", "seconds_vs_readings.png", "ttd_histograms.png"} <= names
+    summary = first.summaries[0].to_json()
+    assert summary["mean_time_s"] == pytest.approx(first.records[0].arrays["time_s"].mean())
+    # A search in readings reports none of them.
+    plain = run_experiment(config_from_dict({"run": {"runs": 20}}), progress=False)
+    assert "mean_time_s" not in plain.summaries[0].to_json()
+    assert "mean time" not in text_table(plain)
+
+
+def test_simulate_json_shows_the_times(tmp_path, capsys):
+    import json
+
+    from rocsafe_dbn.cli.main import main
+
+    path = tmp_path / "scene.toml"
+    path.write_text('[grid]\nrows = 4\ncols = 4\nspacing_m = [10, 20]\n'
+                    '[[drone]]\nspeed_m_s = 4.0\n[[drone]]\ndepot = 15\n'
+                    '[search]\nstrategy = ["saccadic", "information_rate"]\n', encoding="utf-8")
+    assert main(["simulate", str(path), "--runs", "20", "--json", "--no-store"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["loops"] == {"saccadic": "timed event loop",
+                                 "information_rate": "timed event loop"}
+    for row in document["results"]:
+        assert row["mean_time_s"] > 0 and row["mean_air_time_s"] >= row["mean_time_s"]
+        assert row["mean_recharges"] == 0
