@@ -221,11 +221,11 @@ class SearchConfig:
     radius: Positive = 4.0
     """epsilon_greedy: neighbourhood radius, cells."""
     look_cost: PositiveFinite = 1.0
-    """cost_weighted: cost of a reading."""
+    """cost_weighted, information_rate: cost of a reading (a scene counts seconds instead)."""
     travel_cost: NonNegativeFinite = 0.1
-    """cost_weighted: cost per cell travelled."""
+    """cost_weighted, information_rate: cost per cell travelled (a scene counts seconds instead)."""
     agents: Count = 1
-    """Agents in the team."""
+    """Agents in the team (with [[drone]] tables: their number)."""
     targets: NonNegativeInt = 1
     """Targets present in each run."""
     max_targets: Count | None = None
