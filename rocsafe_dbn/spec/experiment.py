@@ -225,7 +225,7 @@ class SearchConfig:
     travel_cost: NonNegativeFinite = 0.1
     """cost_weighted, information_rate: cost per cell travelled (a scene counts seconds instead)."""
     agents: Count = 1
-    """Agents in the team (with [[drone]] tables: their number)."""
+    """Agents in the team."""
     targets: NonNegativeInt = 1
     """Targets present in each run."""
     max_targets: Count | None = None

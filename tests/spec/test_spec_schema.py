@@ -19,8 +19,9 @@ TOML_FILES = sorted(EXPERIMENTS.rglob("*.toml"))
 
 
 def kind_of(data: dict) -> str:
-    """A drone file holds [[drone]] tables, a study a [sweep]; the rest are configurations."""
-    if "drone" in data:
+    """A drone file holds [[drone]] tables only (a search configuration may hold them beside
+    its sections), a study a [sweep]; the rest are configurations."""
+    if set(data) == {"drone"}:
         return "drones"
     return "study" if "sweep" in data else "simulate"
 
