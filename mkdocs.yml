@@ -78,6 +78,7 @@ nav:
       - Run the agent beside a real flight: howto/live-search.md
       - Start the search from the survey: howto/survey-prior.md
       - Fit a model to logs: howto/fit-a-model.md
+      - How long will the search take with this fleet: howto/search-time.md
       - The mission designer app: app.md
       - Troubleshooting: troubleshooting.md
   - Reference:

@@ -23,12 +23,13 @@ from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, SwitchCPD
 from rocsafe_dbn.models.grid import Grid
 from rocsafe_dbn.models.variables import previous
+from rocsafe_dbn.simulation.scene import Scene
 from rocsafe_dbn.simulation.survey_prior import SurveyPlan
 from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.sprt import SPRT
 from rocsafe_dbn.strategies import Strategy, StrategyName, make_strategy, strategy_parameters
 
-__all__ = ["CommsSettings", "PriorSettings", "RunSettings", "Scenario", "SearchModels"]
+__all__ = ["CommsSettings", "PriorSettings", "RunSettings", "Scenario", "Scene", "SearchModels"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,7 +173,7 @@ class Scenario:
         Every strategy the teams use, built once (strategies hold no per-run state).
     strategy_parameters:
         The shared strategy parameters (``epsilon``, ``radius``, ``look_cost``,
-        ``travel_cost``), for :meth:`strategy` of another strategy.
+        ``travel_cost``, and the modelled ``fpr``, ``fnr``), for :meth:`strategy` of another strategy.
     prior:
         The agents' prior shape and presence.
     target_motion:
@@ -199,6 +200,9 @@ class Scenario:
     survey:
         The survey the search starts from (``[survey]``), or None: the search starts from
         the prior.
+    scene:
+        The cells in metres and the drones (``[grid] spacing_m`` and ``[[drone]]``): the search
+        then runs in seconds on :mod:`~rocsafe_dbn.simulation.timed`; None: in readings.
 
     It is picklable: blocks run in worker processes and on Dask workers.
     """
@@ -220,6 +224,7 @@ class Scenario:
     fingerprint: str
     settings: dict[str, Any] = field(repr=False)
     survey: SurveyPlan | None = None
+    scene: Scene | None = None
 
     @property
     def n_agents(self) -> int:
