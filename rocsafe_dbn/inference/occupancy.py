@@ -19,6 +19,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 
+def reading_log_odds(readings: np.ndarray, fpr: np.ndarray, fnr: np.ndarray) -> np.ndarray:
+    """The log-odds increment of each reading (module docstring): ``log((1 - fnr) / fpr)``
+    for a 1, ``log(fnr / (1 - fpr))`` for a 0 (one expression, shared with the compiled
+    occupancy search so that both add the same numbers)."""
+    return np.where(readings, np.log1p(-fnr) - np.log(fpr), np.log(fnr) - np.log1p(-fpr))
+
+
 class BatchOccupancyFilter:
     """Per-cell occupancy log-odds of ``R`` independent runs.
 
@@ -83,7 +90,7 @@ class BatchOccupancyFilter:
         readings = np.asarray(readings).astype(bool)
         fpr = np.broadcast_to(np.asarray(fpr, dtype=float), rows.shape)
         fnr = np.broadcast_to(np.asarray(fnr, dtype=float), rows.shape)
-        step = np.where(readings, np.log1p(-fnr) - np.log(fpr), np.log(fnr) - np.log1p(-fpr))
+        step = reading_log_odds(readings, fpr, fnr)
         if len(np.unique(rows * self.shape[1] + cells)) == len(rows):
             increment = self._log_predictive(rows, cells, readings, fpr, fnr)
             np.add.at(self.logodds, (rows, cells), step)

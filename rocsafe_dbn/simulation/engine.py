@@ -89,6 +89,7 @@ class SearchLoop(enum.Enum):
     EXACT = "batched exact filter"  # run_block's loop on the generic exact filter
     PARTICLE = "particle filter"  # run_block's loop on the particle filter
     OCCUPANCY = "vectorised occupancy loop"  # simulation/occupancy_engine
+    OCCUPANCY_KERNEL = "compiled occupancy kernel"  # simulation/kernels/occupancy
 
 
 @dataclass(frozen=True)
@@ -206,7 +207,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
         from rocsafe_dbn.simulation.occupancy_engine import (
             run_occupancy_block,  # imports this module
         )
-        return run_occupancy_block(scenario, team, block, runs, stream)
+        return run_occupancy_block(scenario, team, block, runs, stream,
+                                   compiled=compiled)
     models = scenario.models_of(team)
     grid = models.grid
     n, A = grid.n_cells, team.size
@@ -333,6 +335,10 @@ def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> Search
     """The implementation :func:`run_block` simulates ``team``'s blocks with (without an
     observer; ``compiled=False`` leaves the kernel out, as there)."""
     if scenario.method is TargetMethod.OCCUPANCY:
+        from rocsafe_dbn.simulation.occupancy_engine import occupancy_kernel_inputs
+
+        if compiled and occupancy_kernel_inputs(scenario.models_of(team), team) is not None:
+            return SearchLoop.OCCUPANCY_KERNEL
         return SearchLoop.OCCUPANCY
     return _choose_loop(scenario.filter_choice, scenario.models_of(team), team, compiled)[0]
 

@@ -45,8 +45,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from rocsafe_dbn.choices import CommsModel
 from rocsafe_dbn.inference import BatchOccupancyFilter
 from rocsafe_dbn.models.builders import PriorShape
+from rocsafe_dbn.models.cpds import BinarySensorCPD
 from rocsafe_dbn.simulation.engine import (
     BELIEF_FREE,
     SNAPSHOT_STEPS,
@@ -60,6 +62,7 @@ from rocsafe_dbn.simulation.scenario_types import PriorSettings, Scenario, Searc
 from rocsafe_dbn.simulation.team import Team
 from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Statistic
+from rocsafe_dbn.strategies import Strategy
 
 UNDECIDED, OCCUPIED, CLEARED = 0, 1, 2
 
@@ -84,9 +87,15 @@ def strategy_belief(p_occupied: np.ndarray, decided: np.ndarray) -> np.ndarray:
 
 
 def run_occupancy_block(scenario: Scenario, team: Team, block: int, runs: int,
-                        stream: tuple[int, ...] = ()) -> BlockResult:
+                        stream: tuple[int, ...] = (), compiled: bool = True) -> BlockResult:
     """Simulate ``runs`` occupancy-map searches of ``team`` (block ``block`` of ``scenario``);
-    see the module."""
+    see the module.
+
+    Where :func:`occupancy_kernel_inputs` lowers the search (and ``compiled``), the block runs
+    on the compiled kernel (:mod:`~rocsafe_dbn.simulation.kernels.occupancy`), which gives
+    the records of the vectorised loop below, its reference (integers exactly, floats to
+    rounding).
+    """
     A = team.size
     models = scenario.models_of(team)
     grid = models.grid
@@ -118,6 +127,10 @@ def run_occupancy_block(scenario: Scenario, team: Team, block: int, runs: int,
 
     step = 0
     _decide(sprt, filt, np.arange(runs), decided, found, n_found, active, ttd, step, K)
+    lowered = occupancy_kernel_inputs(models, team) if compiled else None
+    if lowered is not None:
+        return _kernel_occupancy_block(scenario, models, groups, memories, filt, block, targets,
+                                       positions, decided, found, n_found, active, rng, *lowered)
     while active.any() and step < scenario.run.max_steps:
         step += 1
         act = np.flatnonzero(active)
@@ -194,3 +207,93 @@ def _decide(sprt: SPRT, filt: BatchOccupancyFilter, rows: np.ndarray, decided: n
     done = (n_found[rows] >= K) | (decided[rows] != UNDECIDED).all(axis=1)
     active[rows[done]] = False
     ttd[rows[done]] = step
+
+
+def occupancy_kernel_inputs(models: SearchModels,
+                            team: Team) -> tuple[np.ndarray, np.ndarray | None] | None:
+    """What the compiled occupancy search needs, if it can run ``team``'s searches: the world's
+    reading order and, for a radiation sensor, its table ``P(1 | cell, target)``; else None.
+
+    The world must be the sequential kernel's (the built-in static world, or radiation
+    readings of one target; the strategies compiled), and the agents' detectors' rates
+    strictly inside (0, 1) (the kernel adds their log-odds terms).
+    """
+    from rocsafe_dbn.simulation.engine import _team_kernel_readings, _world_p_one
+
+    reading_order = _team_kernel_readings(models, team)
+    if reading_order is None:
+        return None
+    rates = [(s.fpr, s.fnr) for s in models.agent_sensors() if s is not None]
+    if len(rates) != team.size or not all(0 < r < 1 for pair in rates for r in pair):
+        return None
+    world_p_one = _world_p_one(models)
+    assert models.world.hypothesis is not None
+    if world_p_one is not None and len(models.world.hypothesis.variables) > 1:
+        return None
+    return reading_order, world_p_one
+
+
+def _kernel_occupancy_block(scenario: Scenario, models: SearchModels,
+                            groups: list[tuple[Strategy, np.ndarray]], memories: list[np.ndarray],
+                            filt: BatchOccupancyFilter, block: int, targets: np.ndarray,
+                            positions: np.ndarray, decided: np.ndarray, found: np.ndarray,
+                            n_found: np.ndarray, active: np.ndarray, rng: np.random.Generator,
+                            reading_order: np.ndarray,
+                            world_p_one: np.ndarray | None) -> BlockResult:
+    """run_occupancy_block's loop on the compiled kernel, from the state after step 0."""
+    from rocsafe_dbn.inference import BatchStaticTargetFilter
+    from rocsafe_dbn.inference.occupancy import reading_log_odds
+    from rocsafe_dbn.simulation import kernels  # numba: import when used
+    from rocsafe_dbn.simulation.kernels import occupancy as compiled
+
+    runs, A = positions.shape
+    n, K = models.grid.n_cells, scenario.target_limit
+    sensors = [s for s in models.agent_sensors() if s is not None]
+    rates = np.array([(s.fpr, s.fnr) for s in sensors])
+    true_rates = np.array([(s.fpr, s.fnr) if isinstance(s, BinarySensorCPD) else (0.0, 0.0)
+                           for s in models.world_sensors()])  # binary or radiation (checked)
+    record = block == 0
+    trace_rows = min(TRACE_RUNS, runs)
+    # The sequential kernel's lowering gives the strategies' tables, the rates and the
+    # reading order; its filter arrays hold the strategies' scores here (State.w).
+    scores = BatchStaticTargetFilter(np.full((runs * A, n + 1), 1.0 / (n + 1)))
+    plan, state = kernels.lower(
+        scores, np.zeros(runs * A), targets, positions, groups, memories, models.grid, rates,
+        true_rates, reading_order, scenario.sprt, K, scenario.run.max_steps, CommsModel.PERFECT,
+        0.0, trace_rows if record else 0, SNAPSHOT_STEPS if record else (), None, None,
+        world_p_one)
+    state.agent_found[:] = found[:, None, :]
+    state.agent_n_found[:] = n_found[:, None]
+    state.agent_active[:] = active[:, None]
+    still = np.flatnonzero(active)
+    state.active[: len(still)] = still
+    state.clock[1] = len(still)
+    scored = any(s.name not in BELIEF_FREE for s, _ in groups)
+    if scored:
+        compiled.initial_scores(state.w, filt.logodds, decided)
+    terms = reading_log_odds(np.tile([False, True], A), np.repeat(rates[:, 0], 2),
+                             np.repeat(rates[:, 1], 2)).reshape(A, 2)
+    occ = compiled.Occupancy(
+        logodds=np.ascontiguousarray(filt.logodds), cell_prior=np.ascontiguousarray(
+            np.broadcast_to(filt.cell_prior_log_odds, (runs, n))),
+        decided=decided, undecided=(decided == UNDECIDED).sum(axis=1).astype(np.int64),
+        terms=np.ascontiguousarray(terms), scored=scored,
+        crossing=np.zeros(A, dtype=np.int64))
+    out = compiled.run_occupancy_search(plan, state, occ, rng)
+    found, n_found, ttd = out.agent_found[:, 0], out.agent_n_found[:, 0], out.agent_ttd[:, 0]
+    return BlockResult(
+        block=block,
+        ttd=ttd,
+        found=found,
+        n_found=n_found,
+        correct=(found[:, :, None] == targets[:, None, :]).any(axis=2) & (found >= 0),
+        targets=targets,
+        distance=out.distance.sum(axis=1),
+        agent_ttd=out.agent_ttd,
+        agent_found=out.agent_found,
+        agent_n_found=out.agent_n_found,
+        truncated=kernels.truncated(out),
+        readings=out.n_read.sum(axis=1),
+        trace=out.trace if record else np.zeros((0, trace_rows)),
+        snapshots=out.snapshots if record else np.full((len(SNAPSHOT_STEPS), n + 1), np.nan),
+    )
