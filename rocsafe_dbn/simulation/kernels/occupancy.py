@@ -116,11 +116,11 @@ def _log1p_exp(x):
 
 
 @njit(cache=True, error_model="numpy")
-def _update_and_test(P, S, O, n_active, step):
+def _update_and_test(P, S, M, n_active, step):
     """Every run still searching: its agents' readings added to the map in agent order, the
     per-cell SPRT on the cells read, the scores renewed, the trace and snapshots."""
-    logodds, cell_prior, decided, undecided = O.logodds, O.cell_prior, O.decided, O.undecided
-    terms, crossing = O.terms, O.crossing
+    logodds, cell_prior, decided, undecided = M.logodds, M.cell_prior, M.decided, M.undecided
+    terms, crossing = M.terms, M.crossing
     positions, values, active, n_read = S.positions, S.values, S.active, S.n_read
     agent_active, agent_ttd = S.agent_active, S.agent_ttd
     agent_found, agent_n_found = S.agent_found, S.agent_n_found
@@ -177,7 +177,7 @@ def _update_and_test(P, S, O, n_active, step):
             if done:
                 agent_active[r, a] = False
                 agent_ttd[r, a] = step
-        if O.scored and not done:
+        if M.scored and not done:
             for a in range(A):
                 cell = positions[r, a]
                 new = -np.inf if decided[r, cell] != UNDECIDED else _log_p(logodds[r, cell])
@@ -206,7 +206,7 @@ def _update_and_test(P, S, O, n_active, step):
 
 
 @njit(cache=True, error_model="numpy")
-def advance_occupancy(P, S, O, rng, until):
+def advance_occupancy(P, S, M, rng, until):
     """Run the block's occupancy searches on until step ``until`` (or ``P.max_steps``) or
     until every run has stopped; returns the step reached (as loop.advance)."""
     step = S.clock[0]
@@ -217,7 +217,7 @@ def advance_occupancy(P, S, O, rng, until):
         _strategy_uniforms(P, S, rng, n_active)
         _moves(P, S, n_active)
         _readings(P, S, rng, n_active)
-        _update_and_test(P, S, O, n_active, step)
+        _update_and_test(P, S, M, n_active, step)
         n_active = _compact(S, n_active)
     S.clock[0] = step
     S.clock[1] = n_active
