@@ -20,7 +20,7 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -47,6 +47,9 @@ from rocsafe_dbn.survey import (
 )
 from rocsafe_dbn.survey.points_io import points_from_geojson
 
+if TYPE_CHECKING:  # the simulation package is imported when a search runs
+    from rocsafe_dbn.simulation.run_trace import RunTrace
+
 __all__ = [
     "PLAN_LIMITS",
     "SEARCH_LIMITS",
@@ -72,7 +75,8 @@ __all__ = [
 # and longitude swapped), as ``rocsafe-dbn plan`` does.
 DEPOT_MAX_M = 50_000.0
 
-# Steps of the replayed run kept for the page's belief map (longer runs are thinned).
+# Steps of the replayed run kept for the page's belief map (longer runs are thinned): the
+# experiment's trace of its run 0 keeps as many (simulation.run_trace.TRACE_FRAMES).
 REPLAY_FRAMES = 300
 
 # Numbers of belief in one page of a replay (a page is whole frames; at least one).
@@ -635,105 +639,103 @@ class _RunZeroStopped(Exception):
 
 
 class _FirstRun:
-    """Observer of block 0: agent 0's belief in run 0 at every step until it stopped, thinned
-    as it goes to at most :data:`REPLAY_FRAMES` frames (every ``stride``-th step, and the
-    last), so that a long run never holds more than that in memory, with every agent's cell
-    at those steps and the largest cell belief of every step. At run 0's last step it raises
-    :class:`_RunZeroStopped`: the rest of the block is not needed."""
+    """Observer of block 0 recording run 0 as the engine's
+    :class:`~rocsafe_dbn.simulation.run_trace.RunTraceRecorder` does (agent 0's belief thinned
+    to at most :data:`REPLAY_FRAMES` frames, every agent's cell, the largest cell belief; an
+    observer sees no readings). At run 0's last step it raises :class:`_RunZeroStopped`: the
+    rest of the block is not needed. Used only where the experiment has no trace of its run 0
+    (its block 0 was loaded from a store)."""
 
     def __init__(self) -> None:
-        self.frames: list[np.ndarray] = []
-        self.steps: list[int] = []
-        self.positions: list[list[int]] = []
-        self.stride = 1
-        self.last: tuple[int, np.ndarray, list[int]] | None = None
-        self.belief_max = 0.0
-        self.stopped = False
+        from rocsafe_dbn.simulation.run_trace import RunTraceRecorder
+
+        self.recorder = RunTraceRecorder(REPLAY_FRAMES)
 
     def __call__(self, view) -> None:
-        if self.stopped:
+        if self.recorder.stopped:
             return
-        step = int(view.step)
-        belief = np.array(view.beliefs.belief(np.array([0]))[0], dtype=float)
-        cells = [int(c) for c in view.positions[0]]
-        self.last = (step, belief, cells)
-        self.belief_max = max(self.belief_max, float(belief[:-1].max()))  # kept frame or not
-        if (step - 1) % self.stride == 0:
-            self.steps.append(step)
-            self.frames.append(belief)
-            self.positions.append(cells)
-            if len(self.frames) >= REPLAY_FRAMES:
-                self.steps, self.frames = self.steps[::2], self.frames[::2]
-                self.positions = self.positions[::2]
-                self.stride *= 2
-        if not view.active[0, 0]:
-            self.stopped = True
+        self.recorder.record(int(view.step), view.beliefs.belief(np.array([0]))[0],
+                             view.positions[0], None, bool(view.active[0, 0]))
+        if self.recorder.stopped:
             raise _RunZeroStopped
 
-    def _with_last(self) -> tuple[list[int], list[np.ndarray], list[list[int]]]:
-        steps, frames, positions = list(self.steps), list(self.frames), list(self.positions)
-        if self.last is not None and (not steps or steps[-1] != self.last[0]):
-            steps.append(self.last[0])
-            frames.append(self.last[1])
-            positions.append(self.last[2])
-        return steps, frames, positions
+    @property
+    def belief_max(self) -> float:
+        return self.recorder.belief_max
+
+    def trace(self) -> RunTrace:
+        return self.recorder.result()
 
     def result(self) -> tuple[list[int], np.ndarray]:
         """The kept steps and agent 0's belief at each."""
-        steps, frames, _ = self._with_last()
-        return steps, np.array(frames)
+        trace = self.recorder.result()
+        return trace.steps.tolist(), trace.beliefs
 
     def cells(self) -> list[list[int]]:
         """Every agent's cell at each kept step."""
-        return self._with_last()[2]
+        return self.recorder.result().kept_cells().tolist()
+
+
+def _rerun_first_run(scenario, team, runs: int) -> RunTrace:
+    """Run 0 of block 0 simulated again (on the vectorised loop, which gives the compiled
+    kernel's runs for a static target), cut short at run 0's last step."""
+    from rocsafe_dbn.simulation import run_block
+
+    observer = _FirstRun()
+    try:
+        run_block(scenario, team, 0, runs, observer=observer)
+    except _RunZeroStopped:
+        pass
+    return observer.trace()
+
+
+def _replay(label: str, trace: RunTrace, arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """The page's replay of run 0 from its trace; its outcome (time to decision, targets,
+    cells found) from the experiment's records."""
+    return {
+        "strategy": label,
+        "steps": trace.steps.tolist(),
+        "frames": trace.beliefs,
+        # Every agent's cell at each kept step (agent 0's belief is the one drawn).
+        "positions": trace.kept_cells().tolist(),
+        # The largest cell belief of the whole run: the map's fixed colour scale.
+        "belief_max": float(f"{trace.belief_max:.4g}"),
+        "targets": arrays["targets"][0].tolist(),
+        "found": [int(c) for c in arrays["agent_found"][0, 0] if c >= 0],
+        "ttd": int(arrays["agent_ttd"][0, 0]),  # agent 0's own time to decision
+    }
 
 
 def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
     """Run the experiment, and the page's replay of its run 0.
 
-    The experiment runs as ``rocsafe-dbn simulate`` runs it. The replay is run 0 of its block
-    0: that block is simulated again on the vectorised loop (which gives the same runs as the
-    compiled kernels) with an observer, and cut short at run 0's last step; its outcome (time
-    to decision, targets, cells found) is taken from the experiment's records.
+    The experiment runs as ``rocsafe-dbn simulate`` runs it, and records its run 0 of block 0
+    step by step as it goes (``first_run_trace``, on whichever loop ran the block): the
+    replay is that trace, so nothing is simulated twice. Only a block 0 loaded from a store
+    (no trace) is simulated again, cut short at run 0's last step.
 
     Returns
     -------
     (ExperimentResult, replays)
-        ``replays``: per team, run 0's frames (``None`` for the occupancy method, whose
-        engine takes no observer).
+        ``replays``: per team, run 0's frames (``None`` for the occupancy method, which
+        records no trace).
     """
-    from rocsafe_dbn.simulation import TargetMethod, run_block, run_experiment
+    from rocsafe_dbn.simulation import TargetMethod, run_experiment
     from rocsafe_dbn.simulation.engine import block_sizes
     from rocsafe_dbn.simulation.scenario import build_scenario
 
-    scenario = build_scenario(config)  # built once: the experiment and the replays share it
-    result = run_experiment(scenario, out=store, workers=1, progress=False)
+    scenario = build_scenario(config)  # built once: the experiment and any replay share it
+    result = run_experiment(scenario, out=store, workers=1, progress=False, first_run_trace=True)
     first_runs = block_sizes(config.run.runs, config.run.block_size)[0]
     records = {rec.label: rec for rec in result.records}
     replays: list[dict[str, Any] | None] = []
-    for team in scenario.teams:
+    for team, trace in zip(scenario.teams, result.first_runs, strict=True):
         if scenario.method is TargetMethod.OCCUPANCY:
             replays.append(None)
             continue
-        observer = _FirstRun()
-        try:
-            run_block(scenario, team, 0, first_runs, observer=observer)
-        except _RunZeroStopped:
-            pass
-        steps, frames = observer.result()
-        arrays = records[team.label].arrays
-        replays.append({
-            "strategy": team.label,
-            "steps": steps,
-            "frames": frames,
-            # Every agent's cell at each kept step (agent 0's belief is the one drawn).
-            "positions": observer.cells(),
-            # The largest cell belief of the whole run: the map's fixed colour scale.
-            "belief_max": float(f"{observer.belief_max:.4g}"),
-            "targets": arrays["targets"][0].tolist(),
-            "found": [int(c) for c in arrays["agent_found"][0, 0] if c >= 0],
-            "ttd": int(arrays["agent_ttd"][0, 0]),  # agent 0's own time to decision
-        })
+        if trace is None:
+            trace = _rerun_first_run(scenario, team, first_runs)
+        replays.append(_replay(team.label, trace, records[team.label].arrays))
     return result, replays
 
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 import enum
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -61,6 +61,7 @@ from rocsafe_dbn.simulation.scenario_types import (
     SearchModels,
 )
 from rocsafe_dbn.simulation.team import Team
+from rocsafe_dbn.simulation.run_trace import RunTrace, RunTraceRecorder
 from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName
@@ -103,7 +104,9 @@ class BlockResult:
     ``truncated`` (R,) runs stopped by ``max_steps`` undecided; ``trace`` (steps, TRACE_RUNS)
     agent 0's belief in presence as its SPRT tested it (after its own reading, before any
     exclusion or exchange; block 0 only, NaN once it has stopped); ``snapshots``
-    (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped).
+    (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped);
+    ``first_run`` run 0's :class:`~rocsafe_dbn.simulation.run_trace.RunTrace` when it was asked
+    for (``run_block(..., first_run_trace=True)``, block 0), else None (not stored).
     """
 
     block: int
@@ -120,6 +123,7 @@ class BlockResult:
     readings: np.ndarray
     trace: np.ndarray
     snapshots: np.ndarray
+    first_run: RunTrace | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
@@ -193,7 +197,7 @@ def agent_priors(prior: PriorSettings, models: SearchModels, targets: np.ndarray
 def run_block(scenario: Scenario, team: Team, block: int, runs: int,
               stream: tuple[int, ...] = (),
               observer: Callable[[StepView], None] | None = None,
-              compiled: bool = True) -> BlockResult:
+              compiled: bool = True, first_run_trace: bool = False) -> BlockResult:
     """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment).
 
     ``observer``, if given, is called with a :class:`StepView` after every step (it draws no
@@ -201,7 +205,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     can lower (:func:`_kernel_models`) and no observer runs on
     :mod:`~rocsafe_dbn.simulation.kernels` unless ``compiled`` is false; it gives the same
     results as the vectorised loop below, which is the reference (a moving target: the same
-    distribution).
+    distribution). With ``first_run_trace``, block 0 also records its run 0 step by step
+    (:attr:`BlockResult.first_run`; not for the occupancy method), on either loop.
     """
     if scenario.method is TargetMethod.OCCUPANCY:
         from rocsafe_dbn.simulation.occupancy_engine import (
@@ -230,7 +235,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors() if model_motion is None
                               else _moving_sensors(models))
         return _kernel_block(scenario, models, groups, memories, sprt, beliefs, block, targets,
-                             positions, reading_order, K, rng, model_motion, world_motion)
+                             positions, reading_order, K, rng, model_motion, world_motion,
+                             first_run_trace and block == 0)
     if loop is SearchLoop.STATIC_TARGET:
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
     else:
@@ -260,6 +266,7 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     trace: list[np.ndarray] = []
     snapshots = np.full((len(SNAPSHOT_STEPS), n + 1), np.nan)
     agents_index = np.arange(A)
+    recorder = RunTraceRecorder() if first_run_trace and block == 0 else None
     needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
 
     step = 0
@@ -319,6 +326,9 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
         if A > 1:
             _exchange(scenario.comms, grid, beliefs, act, positions, agent_active, known,
                       history_cell, history_value, rng)
+        if recorder is not None and not recorder.stopped:  # run 0 is act[0] while it searches
+            recorder.record(step, beliefs.belief(np.array([0]))[0], positions[0],
+                            np.where(moving[0], values[0], -1), bool(agent_active[0, 0]))
         if observer is not None:
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
                               agent_found, agent_n_found, beliefs, positions))
@@ -326,9 +336,10 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     truncated = np.asarray(agent_active.any(axis=1))
     agent_ttd[agent_active] = step
     held_at_stop[agent_active] = known.sum(axis=2)[agent_active]
-    return _team_result(block, targets, agent_ttd, held_at_stop, agent_found, agent_correct,
-                        agent_n_found, distance, n_read, truncated,
-                        np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots)
+    result = _team_result(block, targets, agent_ttd, held_at_stop, agent_found, agent_correct,
+                          agent_n_found, distance, n_read, truncated,
+                          np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots)
+    return result if recorder is None else replace(result, first_run=recorder.result())
 
 
 def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> SearchLoop:
@@ -539,9 +550,10 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
                   sprt: SPRT, beliefs: StaticTargetBeliefs, block: int, targets: np.ndarray,
                   positions: np.ndarray, reading_order: np.ndarray, K: int,
                   rng: np.random.Generator, model_motion: Motion | None = None,
-                  world_motion: Motion | None = None) -> BlockResult:
+                  world_motion: Motion | None = None, first_run_trace: bool = False) -> BlockResult:
     """run_block's loop for a team of any size, on the compiled kernel."""
     from rocsafe_dbn.simulation import kernels  # numba: import when used
+    from rocsafe_dbn.simulation.kernels.trace import run_zero_trace, with_run_zero_trace
 
     runs = len(targets)
     filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
@@ -559,13 +571,16 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
         scenario.run.max_steps, scenario.comms.model, scenario.comms.range,
         trace_rows if record else 0, SNAPSHOT_STEPS if record else (), model_motion,
         world_motion, world_p_one)
+    if first_run_trace:
+        state = with_run_zero_trace(state)
     out = kernels.run_search(plan, state, rng)
     snapshots = (out.snapshots if record
                  else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))
-    return _team_result(block, targets, out.agent_ttd, out.held_at_stop, out.agent_found,
-                        out.agent_correct, out.agent_n_found, out.distance, out.n_read,
-                        kernels.truncated(out),
-                        out.trace if record else np.zeros((0, trace_rows)), snapshots)
+    result = _team_result(block, targets, out.agent_ttd, out.held_at_stop, out.agent_found,
+                          out.agent_correct, out.agent_n_found, out.distance, out.n_read,
+                          kernels.truncated(out),
+                          out.trace if record else np.zeros((0, trace_rows)), snapshots)
+    return replace(result, first_run=run_zero_trace(out)) if first_run_trace else result
 
 
 def _test(sprt: SPRT, beliefs: Beliefs, world: WorldRuns, prior_log_odds: np.ndarray,

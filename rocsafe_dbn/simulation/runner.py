@@ -30,6 +30,7 @@ from rocsafe_dbn.simulation.engine import (
 from rocsafe_dbn.simulation.kernel_cache import compile_in_background, kernel_cached, kernel_ready
 from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
 from rocsafe_dbn.simulation.results import Records, ResultStore, Summary, summarise
+from rocsafe_dbn.simulation.run_trace import RunTrace
 from rocsafe_dbn.simulation.scenario import build_scenario
 from rocsafe_dbn.simulation.scenario_types import Scenario
 from rocsafe_dbn.simulation.team import Team
@@ -41,7 +42,10 @@ class ExperimentResult:
 
     ``loops`` names, per team, the implementations that simulated its blocks in the order
     they were used (the team's loop alone when every block was loaded from the store; empty
-    when not known, e.g. a result put together from a study's store).
+    when not known, e.g. a result put together from a study's store). ``first_runs`` holds,
+    per team, run 0's :class:`~rocsafe_dbn.simulation.run_trace.RunTrace` when
+    ``run_experiment(..., first_run_trace=True)`` simulated block 0 (None where it was loaded
+    from the store, or for the occupancy method); empty when not asked for.
     """
 
     scenario: Scenario
@@ -50,6 +54,7 @@ class ExperimentResult:
     simulated_blocks: int
     loaded_blocks: int
     loops: tuple[tuple[SearchLoop, ...], ...] = ()
+    first_runs: tuple[RunTrace | None, ...] = ()
 
     def loop_names(self) -> dict[str, str]:
         """``{team label: loop}`` as ``simulate`` prints them (``"A, then B"`` when the first
@@ -86,7 +91,7 @@ def worker_scenario(index: int) -> Scenario:
 
 def _task(team: Team, block: int, runs: int, stream: tuple[int, ...],
           exact_fallback: bool = False, scenario: Scenario | None = None,
-          ) -> tuple[str, BlockResult, SearchLoop]:
+          first_run_trace: bool = False) -> tuple[str, BlockResult, SearchLoop]:
     """One block (of this worker's scenario unless ``scenario`` is given); with
     ``exact_fallback`` (the team's vectorised loop gives the kernel's records exactly) it runs
     on that loop while the kernel is not compiled yet, and the kernel is compiled in the
@@ -96,7 +101,8 @@ def _task(team: Team, block: int, runs: int, stream: tuple[int, ...],
     if exact_fallback and not kernel_ready():
         compile_in_background()
         compiled = False
-    result = run_block(scenario, team, block, runs, stream, compiled=compiled)
+    result = run_block(scenario, team, block, runs, stream, compiled=compiled,
+                       first_run_trace=first_run_trace)
     return team.label, result, search_loop(scenario, team, compiled)
 
 
@@ -108,6 +114,7 @@ def run_experiment(
     stream: tuple[int, ...] = (),
     limits: Limits = DEFAULT_LIMITS,
     background_compile: bool = True,
+    first_run_trace: bool = False,
 ) -> ExperimentResult:
     """Simulate ``scenario.run.runs`` searches of every team of ``scenario``.
 
@@ -120,6 +127,8 @@ def run_experiment(
     background process (the same results, sooner). The size of the
     experiment is checked against ``limits`` before the store is created; on an exception
     (Ctrl-C included) queued blocks are cancelled and every finished block stays stored.
+    With ``first_run_trace``, block 0 records run 0 step by step
+    (:attr:`ExperimentResult.first_runs`, what the app's replay draws; not stored).
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
@@ -166,10 +175,12 @@ def run_experiment(
     try:
         if workers == 1:
             for team, block, runs in pending:
-                finish(*_task(team, block, runs, stream, fallback[team.label], scenario))
+                finish(*_task(team, block, runs, stream, fallback[team.label], scenario,
+                              first_run_trace))
         elif pending:
             with worker_pool(workers, (scenario,)) as pool:
-                futures = [pool.submit(_task, team, block, runs, stream, fallback[team.label])
+                futures = [pool.submit(_task, team, block, runs, stream, fallback[team.label],
+                                       None, first_run_trace)
                            for team, block, runs in pending]
                 for future in as_completed(futures):
                     finish(*future.result())
@@ -178,7 +189,9 @@ def run_experiment(
     records = tuple(Records.from_blocks(t.label, done[t.label].values()) for t in all_teams)
     summaries = tuple(summarise(r, scenario.target_limit) for r in records)
     loops = tuple(tuple(used[t.label]) or (search_loop(scenario, t),) for t in all_teams)
-    return ExperimentResult(scenario, records, summaries, len(pending), loaded, loops)
+    first_runs = (tuple(getattr(done[t.label].get(0), "first_run", None) for t in all_teams)
+                  if first_run_trace else ())
+    return ExperimentResult(scenario, records, summaries, len(pending), loaded, loops, first_runs)
 
 
 def exact_on_the_vectorised_loop(scenario: Scenario, team: Team) -> bool:

@@ -1,5 +1,6 @@
 """The page's belief replay: run 0 of the experiment itself (equal to the experiment's trace of
-run 0), simulated no further than run 0's last step, and read from disk a page at a time."""
+run 0), recorded by the experiment as it ran (nothing simulated again), and read from disk a
+page at a time."""
 
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ def test_the_replay_is_run_0_of_the_experiment(tmp_path, monkeypatch):
     import rocsafe_dbn.simulation as simulation
     import rocsafe_dbn.simulation.runner as runner
 
-    # Every block goes through run_block: the experiment's (through the runner) and the
+    # Every block goes through run_block: the experiment's (through the runner) and any
     # replay's (run 0 of block 0 again, cut short at its last step); count them apart.
     experiment: list[tuple[str, int]] = []
     replayed: list[tuple[str, int, int]] = []
@@ -74,8 +75,9 @@ def test_the_replay_is_run_0_of_the_experiment(tmp_path, monkeypatch):
         # Every step of the run while it is short enough (the replay thins longer runs).
         if replay["ttd"] <= work.REPLAY_FRAMES:
             assert replay["steps"] == list(range(1, replay["ttd"] + 1))
-    # The replay simulated block 0 once per strategy, only up to run 0's last step.
-    assert replayed == [(r["strategy"], 0, r["ttd"]) for r in view["replays"]]
+    # The replay is the experiment's own trace of run 0: no block was simulated again
+    # (it used to simulate block 0 once more per strategy, up to run 0's last step).
+    assert replayed == []
 
 
 def test_a_long_run_is_thinned_evenly_and_keeps_its_last_step():

@@ -324,6 +324,12 @@ def check_plan(plan: Plan, state: State) -> None:
         _fail("re-filter state", "does not match the beliefs")
     if plan.trace_rows > runs or state.trace.shape[1] != plan.trace_rows:
         _fail("trace", f"records {plan.trace_rows} rows of {runs} runs")
+    if state.run0_frames.shape[0] and (
+            state.run0_frames.shape[1] != n + 1 or state.run0_last.shape != (n + 1,)
+            or state.run0_frame_steps.shape != state.run0_frames.shape[:1]
+            or state.run0_cells.shape[1] != A or state.run0_readings.shape[1] != A
+            or state.run0_status.shape != (4,) or state.run0_max.shape != (1,)):
+        _fail("run 0's trace", "does not match the block")
 
 
 def _grown(a: np.ndarray, axis: int, size: int, fill: object) -> np.ndarray:
@@ -374,6 +380,9 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
             chunk = int(max(8, min(4096, CHUNK_WORK // max(1, int(state.clock[1]) * per_step))))
             until = min(step + chunk, plan.max_steps)
             state = state._replace(trace=_grown(state.trace, 0, until, np.nan))
+            if state.run0_frames.shape[0]:  # run 0's trace (kernels/trace.py)
+                state = state._replace(run0_cells=_grown(state.run0_cells, 0, until, -1),
+                                       run0_readings=_grown(state.run0_readings, 0, until, -1))
             if A > 1:
                 state = state._replace(history_cell=_grown(state.history_cell, 2, until, 0),
                                        history_value=_grown(state.history_value, 2, until, False))

@@ -52,6 +52,7 @@ import numpy as np
 from numba import njit
 
 from rocsafe_dbn.inference.static_target import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE, TINY_TOTAL
+from rocsafe_dbn.simulation.kernels.trace import record_run_zero
 from rocsafe_dbn.strategies.ties import TIE_RTOL
 
 # Strategy codes (numba cannot dispatch on enums; module-level ints are compile-time constants).
@@ -151,6 +152,15 @@ class State(NamedTuple):
     found_step: np.ndarray  # (R, A, K) the step at which each returned cell was recorded
     prior_w: np.ndarray  # (R*A, n+1) the filter's weights before any reading (a re-filter's start)
     prior_offset: np.ndarray  # (R*A,)
+    # Run 0's trace (kernels/trace.py), empty unless recorded: every step's cells and
+    # readings (grown chunk by chunk), agent 0's thinned beliefs, [kept, stride, last, stopped].
+    run0_cells: np.ndarray = np.zeros((0, 0), dtype=np.int64)  # (capacity >= steps, A)
+    run0_readings: np.ndarray = np.zeros((0, 0), dtype=np.int8)  # (capacity >= steps, A)
+    run0_frames: np.ndarray = np.zeros((0, 0))  # (F, n+1)
+    run0_frame_steps: np.ndarray = np.zeros(0, dtype=np.int64)  # (F,)
+    run0_last: np.ndarray = np.zeros(0)  # (n+1,)
+    run0_status: np.ndarray = np.array([0, 1, 0, 1], dtype=np.int64)  # (4,)
+    run0_max: np.ndarray = np.zeros(1)  # (1,)
 
 
 @njit(cache=True, error_model="numpy")
@@ -707,6 +717,8 @@ def advance(P, S, rng, until):
         _tests(P, S, n_active, step)
         if A > 1:
             _exchange(P, S, rng, n_active, step)
+        if S.run0_frames.shape[0] > 0:
+            record_run_zero(S, step)
         n_active = _compact(S, n_active)
     S.clock[0] = step
     S.clock[1] = n_active
