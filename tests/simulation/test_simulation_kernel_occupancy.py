@@ -9,6 +9,12 @@ compares log-weights where the loop compares normalised beliefs and sums in anot
 
 from __future__ import annotations
 
+import json
+import signal
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 from records import assert_same_block
@@ -147,3 +153,63 @@ def test_occupancy_inputs_out_of_bounds_are_refused(monkeypatch):
     bad = occ._replace(logodds=np.zeros((3, 4)))  # 3 runs of 4 cells for 150 runs of 30
     with pytest.raises(compiled_occupancy.KernelInputError, match="logodds"):
         original(plan, state, bad, np.random.default_rng(0))
+
+
+def test_simulate_names_the_occupancy_kernel(tmp_path, capsys):
+    from rocsafe_dbn.cli.main import main
+
+    path = tmp_path / "occupancy.toml"
+    path.write_text('[grid]\nrows = 3\ncols = 3\n[run]\nruns = 10\nblock_size = 10\n'
+                    '[search]\nmethod = "occupancy"\nstrategy = ["random", "saccadic"]\n')
+    assert main(["simulate", str(path), "--no-store", "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["loops"] == {"random": "compiled occupancy kernel",
+                                 "saccadic": "compiled occupancy kernel"}
+    assert main(["simulate", str(path), "--no-store", "--no-plots"]) == 0
+    assert "loop: random: compiled occupancy kernel; saccadic: compiled occupancy kernel" in (
+        capsys.readouterr().out.splitlines())
+
+
+# One occupancy block long enough to be inside the kernel when the signal arrives.
+LONG = """
+[grid]
+rows = 30
+cols = 30
+[search]
+method = "occupancy"
+strategy = "random"
+[sprt]
+alpha = 0.001
+beta = 0.001
+[run]
+runs = 1000
+block_size = 1000
+seed = 3
+"""
+
+
+def test_ctrl_c_during_a_compiled_occupancy_simulate_prints_one_line_and_exits_130(tmp_path):
+    (tmp_path / "long.toml").write_text(LONG)
+    # Compile (or load) the kernel first, so that the signal lands in the kernel, not in numba.
+    warm = subprocess.run([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate",
+                           "long.toml", "--runs", "2", "--no-plots", "--json"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)
+    assert warm.returncode == 0, warm.stderr[-2000:]
+    assert json.loads(warm.stdout)["loops"] == {"random": "compiled occupancy kernel"}
+    process = subprocess.Popen([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate",
+                                "long.toml", "--out", "store", "--no-plots", "--json"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    time.sleep(6)  # imports, the models, then the one block in the kernel
+    assert process.poll() is None, process.communicate()
+    process.send_signal(signal.SIGINT)
+    try:
+        _, err = process.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        raise
+    assert process.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and "SystemError" not in err
+    lines = [line for line in err.replace("\r", "\n").splitlines()
+             if line.strip() and "blocks" not in line and "compiling" not in line]
+    assert len(lines) == 1 and "interrupted" in lines[0], lines

@@ -14,6 +14,7 @@ from rocsafe_dbn.simulation import (
     occupancy_engine,
 )
 from rocsafe_dbn.simulation.engine import SearchLoop, run_block, search_loop
+from rocsafe_dbn.simulation.kernels import occupancy as occupancy_kernel
 
 SMALL = {"grid": {"rows": 3, "cols": 3}, "run": {"runs": 20, "block_size": 20, "seed": 3}}
 MOVING = {"world": {"motion": "random_walk", "stay": 0.9},
@@ -30,7 +31,10 @@ CASES = {
     "particle filter asked for": (
         {**MOVING, "model": {**MOVING["model"], "filter": "particle", "particles": 30}}, True,
         SearchLoop.PARTICLE),
-    "occupancy method": ({"search": {"method": "occupancy"}}, True, SearchLoop.OCCUPANCY),
+    # The occupancy method is lowered to its kernel since it has one (it was OCCUPANCY).
+    "occupancy method": ({"search": {"method": "occupancy"}}, True, SearchLoop.OCCUPANCY_KERNEL),
+    "occupancy method, kernel turned off": ({"search": {"method": "occupancy"}}, False,
+                                            SearchLoop.OCCUPANCY),
 }
 
 
@@ -51,6 +55,7 @@ def ran(monkeypatch):
 
     spy("kernel", kernels, "run_search")
     spy("occupancy", occupancy_engine, "run_occupancy_block")
+    spy("occupancy kernel", occupancy_kernel, "run_occupancy_search")
     spy("static", engine, "StaticTargetBeliefs")
     spy("exact", engine, "ExactBeliefs")
     spy("particle", engine, "ParticleBeliefs")
@@ -60,7 +65,8 @@ def ran(monkeypatch):
 # What each loop leaves in ``ran``: the kernel's beliefs are the grid filter's, lowered.
 TRACES = {SearchLoop.KERNEL: ["static", "kernel"], SearchLoop.STATIC_TARGET: ["static"],
           SearchLoop.EXACT: ["exact"], SearchLoop.PARTICLE: ["particle"],
-          SearchLoop.OCCUPANCY: ["occupancy"]}
+          SearchLoop.OCCUPANCY: ["occupancy"],
+          SearchLoop.OCCUPANCY_KERNEL: ["occupancy", "occupancy kernel"]}
 
 
 @pytest.mark.parametrize("case", list(CASES))
