@@ -54,6 +54,7 @@ from rocsafe_dbn.simulation.beliefs import (
     StaticTargetBeliefs,
     particle_rng,
 )
+from rocsafe_dbn.simulation.run_trace import RunTrace, RunTraceRecorder
 from rocsafe_dbn.simulation.scenario_types import (
     CommsSettings,
     PriorSettings,
@@ -61,7 +62,6 @@ from rocsafe_dbn.simulation.scenario_types import (
     SearchModels,
 )
 from rocsafe_dbn.simulation.team import Team
-from rocsafe_dbn.simulation.run_trace import RunTrace, RunTraceRecorder
 from rocsafe_dbn.simulation.world import WorldRuns
 from rocsafe_dbn.sprt import SPRT, Decision
 from rocsafe_dbn.strategies import Strategy, StrategyName

@@ -1,7 +1,9 @@
 """The independent-cell occupancy map as a search method (docs/concepts/several.md).
 
 Same worlds, streams and :class:`~rocsafe_dbn.simulation.engine.BlockResult` as the sequential
-engine; only the belief and the stopping rule differ.
+engine; only the belief and the stopping rule differ. The loop below is the reference; where the
+search lowers (:func:`occupancy_kernel_inputs`) it runs compiled, with the same records
+(:mod:`~rocsafe_dbn.simulation.kernels.occupancy`).
 
 Belief. Each run keeps one :class:`~rocsafe_dbn.inference.BatchOccupancyFilter` row: the
 log-odds that each cell is occupied. The prior of cell ``i`` is ``p_present * s_i / max_j s_j``
