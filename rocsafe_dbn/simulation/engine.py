@@ -37,7 +37,7 @@ from __future__ import annotations
 import enum
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -54,6 +54,7 @@ from rocsafe_dbn.simulation.beliefs import (
     StaticTargetBeliefs,
     particle_rng,
 )
+from rocsafe_dbn.simulation.run_trace import RunTrace, RunTraceRecorder
 from rocsafe_dbn.simulation.scenario_types import (
     CommsSettings,
     PriorSettings,
@@ -90,6 +91,7 @@ class SearchLoop(enum.Enum):
     PARTICLE = "particle filter"  # run_block's loop on the particle filter
     OCCUPANCY = "vectorised occupancy loop"  # simulation/occupancy_engine
     TIMED = "timed event loop"  # simulation/timed: a scene's drones in seconds, with batteries
+    OCCUPANCY_KERNEL = "compiled occupancy kernel"  # simulation/kernels/occupancy
 
 
 @dataclass(frozen=True)
@@ -103,7 +105,9 @@ class BlockResult:
     ``truncated`` (R,) runs stopped by ``max_steps`` undecided; ``trace`` (steps, TRACE_RUNS)
     agent 0's belief in presence as its SPRT tested it (after its own reading, before any
     exclusion or exchange; block 0 only, NaN once it has stopped); ``snapshots``
-    (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped).
+    (len(SNAPSHOT_STEPS), n+1) belief of run 0, agent 0 (block 0 only, NaN if it had stopped);
+    ``first_run`` run 0's :class:`~rocsafe_dbn.simulation.run_trace.RunTrace` when it was asked
+    for (``run_block(..., first_run_trace=True)``, block 0), else None (not stored).
     With a survey (``[survey]``), ``survey_readings`` (R,) the readings the team took (or was
     given) before the search; ``readings`` and ``ttd`` count the search's readings only (a run
     the survey decided has 0).
@@ -134,6 +138,7 @@ class BlockResult:
     air_time_s: np.ndarray | None = None
     recharges: np.ndarray | None = None
     max_sortie_air_s: np.ndarray | None = None
+    first_run: RunTrace | None = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
@@ -207,7 +212,7 @@ def agent_priors(prior: PriorSettings, models: SearchModels, targets: np.ndarray
 def run_block(scenario: Scenario, team: Team, block: int, runs: int,
               stream: tuple[int, ...] = (),
               observer: Callable[[StepView], None] | None = None,
-              compiled: bool = True) -> BlockResult:
+              compiled: bool = True, first_run_trace: bool = False) -> BlockResult:
     """Simulate ``runs`` independent searches of ``team`` (block ``block`` of the experiment).
 
     ``observer``, if given, is called with a :class:`StepView` after every step (it draws no
@@ -215,7 +220,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     can lower (:func:`_kernel_models`) and no observer runs on
     :mod:`~rocsafe_dbn.simulation.kernels` unless ``compiled`` is false; it gives the same
     results as the vectorised loop below, which is the reference (a moving target: the same
-    distribution).
+    distribution). With ``first_run_trace``, block 0 also records its run 0 step by step
+    (:attr:`BlockResult.first_run`; not for the occupancy method), on either loop.
     """
     if scenario.scene is not None:
         from rocsafe_dbn.simulation.timed import run_timed_block  # imports this module
@@ -228,7 +234,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
         from rocsafe_dbn.simulation.occupancy_engine import (
             run_occupancy_block,  # imports this module
         )
-        return run_occupancy_block(scenario, team, block, runs, stream)
+        return run_occupancy_block(scenario, team, block, runs, stream,
+                                   compiled=compiled)
     models = scenario.models_of(team)
     grid = models.grid
     n, A = grid.n_cells, team.size
@@ -254,7 +261,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
         start = (_survey_first(scenario, models, beliefs, world, block, stream, K)
                  if scenario.survey is not None else None)
         return _kernel_block(scenario, models, groups, memories, sprt, beliefs, block, targets,
-                             positions, reading_order, K, rng, model_motion, world_motion, start)
+                             positions, reading_order, K, rng, model_motion, world_motion, start,
+                             first_run_trace and block == 0)
     if loop is SearchLoop.STATIC_TARGET:
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors())
     else:
@@ -284,6 +292,7 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     trace: list[np.ndarray] = []
     snapshots = np.full((len(SNAPSHOT_STEPS), n + 1), np.nan)
     agents_index = np.arange(A)
+    recorder = RunTraceRecorder() if first_run_trace and block == 0 else None
     needs_belief = any(s not in BELIEF_FREE for s in team.strategies)
     survey_readings = None
     if scenario.survey is not None:
@@ -354,6 +363,9 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
         if A > 1:
             _exchange(scenario.comms, grid, beliefs, act, positions, agent_active, known,
                       history_cell, history_value, rng)
+        if recorder is not None and not recorder.stopped:  # run 0 is act[0] while it searches
+            recorder.record(step, beliefs.belief(np.array([0]))[0], positions[0],
+                            np.where(moving[0], values[0], -1), bool(agent_active[0, 0]))
         if observer is not None:
             observer(StepView(step, agent_active, known, n_read, history_cell, history_value,
                               agent_found, agent_n_found, beliefs, positions))
@@ -361,10 +373,11 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
     truncated = np.asarray(agent_active.any(axis=1))
     agent_ttd[agent_active] = step
     held_at_stop[agent_active] = known.sum(axis=2)[agent_active]
-    return _team_result(block, targets, agent_ttd, held_at_stop, agent_found, agent_correct,
-                        agent_n_found, distance, n_read, truncated,
-                        np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots,
-                        survey_readings)
+    result = _team_result(block, targets, agent_ttd, held_at_stop, agent_found, agent_correct,
+                          agent_n_found, distance, n_read, truncated,
+                          np.array(trace) if trace else np.zeros((0, trace_rows)), snapshots,
+                          survey_readings)
+    return result if recorder is None else replace(result, first_run=recorder.result())
 
 
 def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> SearchLoop:
@@ -373,6 +386,10 @@ def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> Search
     if scenario.scene is not None:
         return SearchLoop.TIMED
     if scenario.method is TargetMethod.OCCUPANCY:
+        from rocsafe_dbn.simulation.occupancy_engine import occupancy_kernel_inputs
+
+        if compiled and occupancy_kernel_inputs(scenario.models_of(team), team) is not None:
+            return SearchLoop.OCCUPANCY_KERNEL
         return SearchLoop.OCCUPANCY
     return _choose_loop(scenario.filter_choice, scenario.models_of(team), team, compiled)[0]
 
@@ -576,10 +593,11 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
                   positions: np.ndarray, reading_order: np.ndarray, K: int,
                   rng: np.random.Generator, model_motion: Motion | None = None,
                   world_motion: Motion | None = None,
-                  start: SurveyStart | None = None) -> BlockResult:
+                  start: SurveyStart | None = None, first_run_trace: bool = False) -> BlockResult:
     """run_block's loop for a team of any size, on the compiled kernel (from the survey's
     posterior and decisions when ``start`` is given)."""
     from rocsafe_dbn.simulation import kernels  # numba: import when used
+    from rocsafe_dbn.simulation.kernels.trace import run_zero_trace, with_run_zero_trace
 
     runs = len(targets)
     filt, prior_log_odds = beliefs.filt, beliefs.prior_log_odds
@@ -605,14 +623,17 @@ def _kernel_block(scenario: Scenario, models: SearchModels,
         searching = np.flatnonzero(start.agent_active.any(axis=1))
         state.active[: len(searching)] = searching
         state.clock[1] = len(searching)
+    if first_run_trace:
+        state = with_run_zero_trace(state)
     out = kernels.run_search(plan, state, rng)
     snapshots = (out.snapshots if record
                  else np.full((len(SNAPSHOT_STEPS), models.grid.n_cells + 1), np.nan))
-    return _team_result(block, targets, out.agent_ttd, out.held_at_stop, out.agent_found,
-                        out.agent_correct, out.agent_n_found, out.distance, out.n_read,
-                        kernels.truncated(out),
-                        out.trace if record else np.zeros((0, trace_rows)), snapshots,
-                        None if start is None else start.readings)
+    result = _team_result(block, targets, out.agent_ttd, out.held_at_stop, out.agent_found,
+                          out.agent_correct, out.agent_n_found, out.distance, out.n_read,
+                          kernels.truncated(out),
+                          out.trace if record else np.zeros((0, trace_rows)), snapshots,
+                          None if start is None else start.readings)
+    return replace(result, first_run=run_zero_trace(out)) if first_run_trace else result
 
 
 @dataclass(frozen=True, eq=False)
