@@ -20,6 +20,7 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
 from pydantic import Field
@@ -170,7 +171,7 @@ class LiveSessions:
             return {"session": session, "drones": live.n_drones,
                     "cells": live.grid.coordinates.astype(int).tolist(),
                     "state": live.state().to_json(), "log": [r.to_json() for r in live.log],
-                    "points": places is not None, **_places_json(live, places)}
+                    "points": places is not None, "map": _cell_map(places), **_places_json(live, places)}
 
     def delete(self, session: str) -> None:
         with self._lock:
@@ -184,6 +185,24 @@ def _places_json(live: Any, places: Any) -> dict[str, Any]:
     if places is None or places.points.lonlat is None:
         return {"next_latlon": None}
     return {"next_latlon": [list(places.lonlat(c))[::-1] for c in live.state().next_cells]}
+
+
+def _cell_map(places: Any) -> dict[str, Any] | None:
+    """Where the cells are on the tile map: each cell's waypoint ``[lat, lon]`` and its
+    footprint ``[[south, west], [north, east]]`` (the waypoint plus and minus half the grid's
+    spacing); None without points or on a planar (x, y metres) points file."""
+    if places is None or places.points.projection is None:
+        return None
+    points = places.points
+    assert points.lonlat is not None  # WGS84 points have both
+    dy, dx = points.spacing
+    x, y = points.xy[:, 0], points.xy[:, 1]
+    west, south = points.projection.to_lonlat(x - dx / 2, y - dy / 2)
+    east, north = points.projection.to_lonlat(x + dx / 2, y + dy / 2)
+    lon, lat = points.lonlat[:, 0], points.lonlat[:, 1]
+    return {"latlon": np.column_stack([lat, lon]).tolist(),
+            "bounds": np.stack([np.column_stack([south, west]), np.column_stack([north, east])], axis=1).tolist(),
+            "spacing_m": [float(dy), float(dx)]}
 
 
 def add_live_routes(app: FastAPI, sessions: Any, limits: work.SearchLimits, static: Path) -> None:

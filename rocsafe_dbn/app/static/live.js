@@ -2,8 +2,59 @@
 // belief, the drones, their next cells and the decision after each one.
 "use strict";
 
-const live = { id: null, doc: null };
+const live = { id: null, doc: null, settings: null, leaflet: null, fitted: null };
 const SVG = "http://www.w3.org/2000/svg";
+const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+                 "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+
+// The belief's colours: the main page's stops (white to dark red) on a log scale fixed for the
+// session, from the decade at or below a tenth of the uniform share (0.1 / cells) up to 1, so
+// that a cell keeps its colour while its belief does, reading after reading.
+const BELIEF_STOPS = [[255, 255, 255], [252, 187, 161], [251, 106, 74], [203, 24, 29], [103, 0, 13]];
+
+function scaleBottom(cells) {
+  return Math.floor(Math.log10(0.1 / cells));  // a power of ten, as its exponent
+}
+
+function beliefColour(value, bottom) {
+  const t = value > 0 ? Math.min(1, Math.max(0, 1 - Math.log10(value) / bottom)) * (BELIEF_STOPS.length - 1) : 0;
+  const i = Math.min(BELIEF_STOPS.length - 2, Math.floor(t));
+  const [a, b] = [BELIEF_STOPS[i], BELIEF_STOPS[i + 1]];
+  const mix = a.map((v, k) => Math.round(v + (b[k] - v) * (t - i)));
+  return `rgb(${mix.join(", ")})`;
+}
+
+function svgElement(name, attributes, text) {
+  const element = document.createElementNS(SVG, name);
+  for (const [key, value] of Object.entries(attributes)) element.setAttribute(key, value);
+  if (text !== undefined) element.textContent = text;
+  return element;
+}
+
+// The colourbar: the gradient with a tick at every decade of the scale.
+function drawColourbar(bottom) {
+  const svg = $("live-colourbar");
+  const [width, height, left, right] = [260, 34, 8, 44];
+  svg.setAttribute("width", width);
+  svg.setAttribute("height", height);
+  svg.innerHTML = "";
+  const gradient = svgElement("linearGradient", { id: "live-gradient" });
+  BELIEF_STOPS.forEach((c, i) => gradient.append(svgElement("stop",
+    { offset: `${(100 * i / (BELIEF_STOPS.length - 1)).toFixed(1)}%`, "stop-color": `rgb(${c.join(", ")})` })));
+  const defs = svgElement("defs", {});
+  defs.append(gradient);
+  svg.append(defs);
+  const span = width - left - right;
+  svg.append(svgElement("rect", { x: left, y: 2, width: span, height: 12, fill: "url(#live-gradient)",
+    stroke: "#999", "stroke-width": 0.5 }));
+  for (let e = bottom; e <= 0; e += 1) {
+    const x = left + span * (1 - e / bottom);
+    svg.append(svgElement("line", { x1: x, y1: 14, x2: x, y2: 18, stroke: "#666" }));
+    svg.append(svgElement("text", { class: "colourbar-tick", x, y: 28, "text-anchor": "middle",
+      "data-value": 10 ** e }, e === 0 ? "1" : `1e${e}`));
+  }
+  svg.append(svgElement("text", { x: width - right + 6, y: 12 }, "belief"));
+}
 
 function $(id) { return document.getElementById(id); }
 
@@ -133,10 +184,83 @@ function render() {
     const row = log.insertRow();
     for (const text of [entry.time_s, entry.drone, entry.cell, entry.reading]) row.insertCell().textContent = `${text}`;
   }
-  drawMap(doc);
+  const bottom = scaleBottom(doc.cells.length);
+  drawColourbar(bottom);
+  if (doc.map) drawTiles(doc, bottom); else drawMap(doc, bottom);
 }
 
-function drawMap(doc) {
+// --- the tile map (sessions on surveyed lat/lon points) --------------------------------------
+function tileMap() {
+  if (live.leaflet) return live.leaflet;
+  const map = L.map("live-tiles", { maxZoom: 23 });
+  L.control.scale({ imperial: false }).addTo(map);
+  if (live.settings && live.settings.tiles) {
+    L.tileLayer(live.settings.tiles, { maxZoom: 23, maxNativeZoom: 19 }).addTo(map);
+  }
+  const decision = L.control({ position: "topright" });
+  decision.onAdd = () => Object.assign(L.DomUtil.create("div", "legend"), { id: "map-decision" });
+  decision.addTo(map);
+  const scale = L.control({ position: "bottomright" });
+  scale.onAdd = () => $("live-scale");
+  scale.addTo(map);
+  live.leaflet = { map, cells: L.featureGroup().addTo(map), drones: L.featureGroup().addTo(map) };
+  return live.leaflet;
+}
+
+function showTiles(on) {
+  $("live-tiles").hidden = !on;
+  $("live-map").style.display = on ? "none" : "";
+  if (!on && $("live-scale").parentElement !== $("live-map-pane")) $("live-map-pane").append($("live-scale"));
+}
+
+// One rectangle per cell (its footprint), coloured on the fixed scale; each drone a dot at
+// its cell, its next waypoint a cross, a dashed line between; the decision in a box.
+function drawTiles(doc, bottom) {
+  showTiles(true);
+  const { map, cells, drones } = tileMap();
+  if (!$("live-tiles").contains($("live-scale"))) map.getContainer().querySelector(".leaflet-bottom.leaflet-right").append($("live-scale"));
+  const state = doc.state;
+  const belief = state.belief.slice(0, doc.cells.length);
+  cells.clearLayers();
+  drones.clearLayers();
+  doc.map.bounds.forEach((box, i) => {
+    const best = i === state.most_probable_cell;
+    const rect = L.rectangle(box, { weight: best ? 3 : 0.5, color: best ? "#b00020" : "#999",
+      fillColor: beliefColour(belief[i], bottom), fillOpacity: 0.75,
+      className: best ? "belief-cell best" : "belief-cell" })
+      .bindTooltip(`cell ${i}: ${belief[i].toPrecision(4)}`).addTo(cells);
+    Object.assign(rect.getElement().dataset, { cell: `${i}`, belief: `${belief[i]}` });
+  });
+  const at = doc.map.latlon;
+  state.positions.forEach((cell, d) => {
+    const colour = COLOURS[d % COLOURS.length];
+    const next = state.next_cells[d];
+    const line = L.polyline([at[cell], at[next]], { color: colour, weight: 2, dashArray: "5 4",
+      className: "to-next", interactive: false }).addTo(drones);
+    line.getElement().dataset.drone = `${d}`;
+    const dot = L.circleMarker(at[cell], { radius: 7, color: "#000", weight: 2, fillColor: colour,
+      fillOpacity: 1, className: "drone" }).bindTooltip(`drone ${d} at cell ${cell}`).addTo(drones);
+    Object.assign(dot.getElement().dataset, { drone: `${d}`, cell: `${cell}` });
+    const cross = L.marker(at[next], { keyboard: false, icon: L.divIcon({ className: "next-waypoint",
+      iconSize: [18, 18], html: `<div style="color: ${colour}">✕</div>` }) })
+      .bindTooltip(`drone ${d}'s next waypoint: cell ${next}`).addTo(drones);
+    Object.assign(cross.getElement().dataset, { drone: `${d}`, cell: `${next}` });
+  });
+  const box = $("map-decision");
+  box.innerHTML = "";
+  const word = Object.assign(document.createElement("strong"), { className: state.decision,
+    textContent: state.decision });
+  box.append("decision: ", word, ` · P(present) ${state.p_present.toFixed(4)}`);
+  if (live.fitted !== live.id) {
+    map.invalidateSize();
+    map.fitBounds(cells.getBounds(), { padding: [30, 30] });
+    live.fitted = live.id;
+  }
+}
+
+// --- the lattice (sessions without points) ---------------------------------------------------
+function drawMap(doc, bottom) {
+  showTiles(false);
   const svg = $("live-map");
   const state = doc.state;
   const rows = Math.max(...doc.cells.map((c) => c[0])) + 1;
@@ -144,15 +268,13 @@ function drawMap(doc) {
   svg.setAttribute("viewBox", `0 0 ${cols} ${rows}`);
   svg.innerHTML = "";
   const belief = state.belief.slice(0, doc.cells.length);
-  const top = Math.max(...belief) || 1;
   const place = (i) => [doc.cells[i][1], rows - 1 - doc.cells[i][0]];  // row 0 at the bottom (south)
   doc.cells.forEach((_, i) => {
     const [x, y] = place(i);
     const rect = document.createElementNS(SVG, "rect");
-    const shade = Math.round(255 * (1 - belief[i] / top));
     rect.setAttribute("x", x); rect.setAttribute("y", y);
     rect.setAttribute("width", 1); rect.setAttribute("height", 1);
-    rect.setAttribute("fill", `rgb(${shade},${shade},255)`);
+    rect.setAttribute("fill", beliefColour(belief[i], bottom));
     rect.setAttribute("class", i === state.most_probable_cell ? "cell best" : "cell");
     rect.dataset.cell = `${i}`;
     rect.dataset.belief = `${belief[i]}`;
@@ -186,6 +308,7 @@ $("btn-live-open").addEventListener("click", () => open($("live-open-id").value.
 $("reading-form").addEventListener("submit", formReading);
 document.addEventListener("keydown", onKey);
 // Ready once a session named in the address is shown (the browser tests wait for it).
-(location.hash.length > 1 ? open(location.hash.slice(1)) : Promise.resolve()).finally(() => {
+call("/api/settings").then((settings) => { live.settings = settings; }).catch(() => {})
+  .then(() => (location.hash.length > 1 ? open(location.hash.slice(1)) : null)).finally(() => {
   document.body.dataset.ready = "true";
 });
