@@ -221,6 +221,11 @@ function drawTiles(doc, bottom) {
   if (!$("live-tiles").contains($("live-scale"))) map.getContainer().querySelector(".leaflet-bottom.leaflet-right").append($("live-scale"));
   const state = doc.state;
   const belief = state.belief.slice(0, doc.cells.length);
+  if (live.fitted !== live.id) {  // a view first: Leaflet draws no layer before it has one
+    map.invalidateSize();
+    map.fitBounds(L.latLngBounds(doc.map.bounds.flat()), { padding: [30, 30] });
+    live.fitted = live.id;
+  }
   cells.clearLayers();
   drones.clearLayers();
   doc.map.bounds.forEach((box, i) => {
@@ -251,11 +256,6 @@ function drawTiles(doc, bottom) {
   const word = Object.assign(document.createElement("strong"), { className: state.decision,
     textContent: state.decision });
   box.append("decision: ", word, ` · P(present) ${state.p_present.toFixed(4)}`);
-  if (live.fitted !== live.id) {
-    map.invalidateSize();
-    map.fitBounds(cells.getBounds(), { padding: [30, 30] });
-    live.fitted = live.id;
-  }
 }
 
 // --- the lattice (sessions without points) ---------------------------------------------------
