@@ -103,6 +103,28 @@ def test_lat_lon_readings_on_surveyed_points(http):
     assert "outside the surveyed area" in far.json()["error"]
 
 
+
+def test_the_cells_places_on_the_map(http):
+    """``map``: each cell's waypoint and a footprint of the grid's spacing around it (measured
+    on the WGS84 ellipsoid with pyproj's geodesic, not the page's projection); none without points."""
+    from pyproj import Geod
+
+    points = strict(http.post("/api/grid", json={"polygon": polygon_geometry(), "spacing_m": [46, 50]}))
+    made = strict(http.post("/api/live", json={"config": {"search": {"strategy": ["saccadic"]}},
+                                               "points": points}))
+    shown = strict(http.get(f"/api/live/{made['session']}"))["map"]
+    waypoints = [f["geometry"]["coordinates"][::-1] for f in points["features"]]
+    assert shown["latlon"] == [[pytest.approx(v, abs=1e-9) for v in w] for w in waypoints]
+    assert shown["spacing_m"] == [46, 50]
+    geod = Geod(ellps="WGS84")
+    for (lat, lon), ((south, west), (north, east)) in zip(waypoints, shown["bounds"]):
+        assert south < lat < north and west < lon < east
+        assert geod.inv(west, lat, east, lat)[2] == pytest.approx(50, abs=0.05)  # east-west
+        assert geod.inv(lon, south, lon, north)[2] == pytest.approx(46, abs=0.05)  # north-south
+    lattice = strict(http.post("/api/live", json={"config": config(1)}))
+    assert strict(http.get(f"/api/live/{lattice['session']}"))["map"] is None
+
+
 @pytest.mark.parametrize(("body", "field", "words"), [
     ({"drone": 5, "cell": 0, "reading": 1}, "drone", "drone must be a drone index 0..1, got 5"),
     ({"drone": 0, "cell": 36, "reading": 1}, "cell", "cell index 36 is outside 0..35"),
