@@ -194,6 +194,8 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         world_table=world_p_one is not None,
         world_p_one=_floats(np.zeros((A, 1, 1)) if world_p_one is None else world_p_one))
     w, offset, total, error = filt.state_arrays()
+    if model_motion is not None:
+        _to_linear(w, offset, total, error)
     K = int(max_targets)
     rows = runs * A
     state = State(
@@ -222,6 +224,25 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         found_step=np.zeros((runs, A, K), dtype=np.int64), prior_w=w.copy(),
         prior_offset=offset.copy())
     return plan, state
+
+
+def _to_linear(w: np.ndarray, offset: np.ndarray, total: np.ndarray, error: np.ndarray) -> None:
+    """A moving target's rows in the kernel's linear form, in place: ``w_i`` the belief's
+    weights over the best cell's (``b_i = w_i exp(offset)``), ``total`` their sum over the
+    cells (the kernel's prediction is then a sparse product, no exponential or logarithm)."""
+    top = w[:, :-1].max(axis=1)
+    top = np.where(np.isfinite(top), top, 0.0)
+    w -= top[:, None]
+    np.exp(w, out=w)
+    offset += top
+    total[:] = w[:, :-1].sum(axis=1)
+    error[:] = 0.0
+
+
+def _to_log(w: np.ndarray) -> None:
+    """The inverse of :func:`_to_linear` on the weights (the offset is shared), in place."""
+    with np.errstate(divide="ignore"):
+        np.log(w, out=w)
 
 
 def _fail(name: str, what: str) -> None:
@@ -388,6 +409,8 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
     state.agent_ttd[left] = np.where(searching, state.clock[0], state.agent_ttd[left])
     state.held_at_stop[left] = np.where(searching, state.known[left].sum(axis=2),
                                         state.held_at_stop[left])
+    if plan.model_moving:  # the filter's arrays back in log space
+        _to_log(state.w)
     return state._replace(trace=state.trace[: state.clock[0]])
 
 

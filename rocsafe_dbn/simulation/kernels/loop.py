@@ -58,6 +58,9 @@ from rocsafe_dbn.strategies.ties import TIE_RTOL
 RANDOM, SWEEP, EPSILON_GREEDY, SACCADIC, COST_WEIGHTED = range(5)
 PERFECT, INVERSE_DISTANCE = range(2)  # communication codes
 LOG_TIE = math.log1p(-TIE_RTOL)
+# A moving target's beliefs are kept linear (see _predict): weights above this, or a total
+# below TINY_TOTAL, are rebased (the log rows' REBASE_GAP, as a factor).
+BIG_WEIGHT = math.exp(REBASE_GAP)
 
 
 class Plan(NamedTuple):
@@ -216,12 +219,55 @@ def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
 
 
 @njit(cache=True, error_model="numpy")
-def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u):
+def _recompute_linear(w, offset, total, error, r, n):
+    """:func:`_recompute` for a linear row (``b_i = w_i exp(offset)``): divide by the best
+    cell, re-sum exactly."""
+    top = _top(w[r], n)
+    if not (top > 0.0 and np.isfinite(top)):
+        top = 1.0
+    for i in range(n + 1):
+        w[r, i] /= top
+    offset[r] += math.log(top)
+    s = 0.0
+    for i in range(n):
+        s += w[r, i]
+    total[r] = s
+    error[r] = 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _apply_linear(w, offset, total, error, r, cell, lm, factor, n):
+    """:func:`_apply` on a linear row: the sampled cell times ``ratio``, ``log_miss`` into
+    the offset (no exponential); ``True`` if the row was rebased."""
+    old = w[r, cell]
+    new = old * factor
+    offset[r] += lm
+    w[r, cell] = new
+    before = total[r]
+    t = before - old + new
+    bad = not (t > 0.0) or not np.isfinite(t)
+    safe = 1.0 if bad else t
+    error[r] += EPS * (before + old + new)
+    total[r] = safe
+    if bad or safe < TINY_TOTAL or error[r] > RECOMPUTE_TOLERANCE * safe or new > BIG_WEIGHT:
+        _recompute_linear(w, offset, total, error, r, n)
+        return True
+    return False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _tie_threshold(top, linear):
+    """The ties rule ``b_i >= b_top (1 - TIE_RTOL)`` on log or linear weights."""
+    return top * (1.0 - TIE_RTOL) if linear else top + LOG_TIE
+
+
+@njit(cache=True, error_model="numpy")
+def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, threshold, u):
     """CandidateTable.choose for one agent: the best-scoring candidate, nearest, then at random.
 
-    ``scores`` are log-space; ``top`` the best score over the candidates.
+    ``threshold`` is the ties rule's bound (:func:`_tie_threshold` of the best score over the
+    candidates).
     """
-    threshold = top + LOG_TIE
     first = -1
     for j in range(cand_count[origin]):  # candidates are listed nearest first
         if scores[cand_cells[origin, j]] >= threshold:
@@ -253,12 +299,16 @@ def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, top, u
 # slower (the arrays' pointers and strides no longer fit in registers).
 @njit(cache=True, error_model="numpy", inline="always")
 def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, row, cell, lm,
-          step, factor, n):
+          step, factor, n, linear):
     """:func:`_apply` on one row, keeping the exact maximum of its cells and how many cells
     equal it (so saccadic needs no O(n) scan while the maximum stays put: cells never read keep
     bit-identical weights, so equality is the common case)."""
     old = w[row, cell]
-    if _apply(w, offset, total, error, row, cell, lm, step, factor, n):
+    if linear:
+        rebased = _apply_linear(w, offset, total, error, row, cell, lm, factor, n)
+    else:
+        rebased = _apply(w, offset, total, error, row, cell, lm, step, factor, n)
+    if rebased:
         bounds_stale[row] = True
         top_valid[row] = False
     elif top_valid[row]:
@@ -276,26 +326,34 @@ def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, ro
 
 
 @njit(cache=True, error_model="numpy")
-def _predict(w, offset, total, error, indptr, indices, data, p, q, row, n):
-    """The target's motion on one belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the sparse
-    rows of the agents' transition (O(n * neighbours)), then the row rebased."""
-    top = -np.inf
-    for c in range(n + 1):
-        top = max(top, w[row, c])
-    if not np.isfinite(top):
-        top = 0.0
-    for c in range(n + 1):
-        p[c] = math.exp(w[row, c] - top)
+def _predict(w, offset, total, error, indptr, indices, data, q, row, n):
+    """The target's motion on one linear belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the
+    sparse rows of the agents' transition (O(n * neighbours), no exponential: a moving
+    target's rows are kept linear, ``b_i = w_i exp(offset)``). The new total is summed from
+    the predicted cells; the row is rebased only when its weights drift out of range. Returns
+    the best cell's weight and how many cells equal it."""
     for i in range(n + 1):
         acc = 0.0
         for k in range(indptr[i], indptr[i + 1]):
-            acc += data[k] * p[indices[k]]
+            acc += data[k] * w[row, indices[k]]
         q[i] = acc
-    for c in range(n + 1):
-        w[row, c] = math.log(q[c]) if q[c] > 0.0 else -np.inf
-    offset[row] += top
-    _recompute(w, offset, total, error, row, n)
-
+    s = 0.0
+    top = 0.0
+    for i in range(n):
+        v = q[i]
+        w[row, i] = v
+        s += v
+        top = max(top, v)
+    w[row, n] = q[n]
+    total[row] = s
+    error[row] = 0.0
+    if not (s >= TINY_TOTAL) or top > BIG_WEIGHT:
+        _recompute_linear(w, offset, total, error, row, n)
+        top = _top(w[row], n)
+    count = 0
+    for i in range(n):
+        count += w[row, i] == top
+    return top, count
 
 
 @njit(cache=True, error_model="numpy")
@@ -321,8 +379,8 @@ def _predict_all(P, S, n_active):
     """Every searching agent's belief predicted one step of the target's motion."""
     w, offset, total, error = S.w, S.offset, S.total, S.error
     agent_active, active = S.agent_active, S.active
-    bounds_stale, top_valid = S.bounds_stale, S.top_valid
-    indptr, indices, data = P.model_indptr, P.model_indices, P.model_data
+    bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
+    indptr, indices, data, q = P.model_indptr, P.model_indices, P.model_data, S.spare
     n = w.shape[1] - 1
     A = agent_active.shape[1]
     for i in range(n_active):
@@ -330,10 +388,14 @@ def _predict_all(P, S, n_active):
         for a in range(A):
             if agent_active[r, a]:
                 row = r * A + a
-                _predict(w, offset, total, error, indptr, indices, data, S.scores, S.spare,
-                         row, n)
-                bounds_stale[row] = True
-                top_valid[row] = False
+                absent = w[row, n]
+                top, count = _predict(w, offset, total, error, indptr, indices, data, q, row, n)
+                # The SPRT's bounds follow w_absent, which an absorbing 'absent' keeps.
+                if w[row, n] != absent:
+                    bounds_stale[row] = True
+                top_w[row] = top
+                top_count[row] = count
+                top_valid[row] = True
 
 
 @njit(cache=True, error_model="numpy")
@@ -369,6 +431,7 @@ def _moves(P, S, n_active):
     distance, active, scores = S.distance, S.active, S.scores
     u_explore, u_uniform, u_choice = S.u_explore, S.u_uniform, S.u_choice
     top_valid, top_w, top_count = S.top_valid, S.top_w, S.top_count
+    linear = P.model_moving
     n = w.shape[1] - 1
     A = positions.shape[1]
     for i in range(n_active):
@@ -399,7 +462,7 @@ def _moves(P, S, n_active):
                     for j in range(count):
                         top = max(top, w[row, near_cells[origin, j]])
                     cell = _choose(w[row], origin, near_cells, near_count, near_shell_end,
-                                   near_max_shell, top, u_choice[i, a])
+                                   near_max_shell, _tie_threshold(top, linear), u_choice[i, a])
             elif code == SACCADIC:
                 if not top_valid[row]:
                     top = _top(w[row], n)
@@ -410,12 +473,16 @@ def _moves(P, S, n_active):
                     top_count[row] = count
                     top_valid[row] = True
                 cell = _choose(w[row], origin, all_cells, all_count, all_shell_end,
-                               all_max_shell, top_w[row], u_choice[i, a])
+                               all_max_shell, _tie_threshold(top_w[row], linear),
+                               u_choice[i, a])
             else:  # COST_WEIGHTED: belief per unit cost, in log space
                 for c in range(n):
-                    scores[c] = w[row, c] + log_inverse_costs[origin, c]
+                    weight = w[row, c]
+                    if linear:
+                        weight = math.log(weight) if weight > 0.0 else -np.inf
+                    scores[c] = weight + log_inverse_costs[origin, c]
                 cell = _choose(scores, origin, all_cells, all_count, all_shell_end,
-                               all_max_shell, _top(scores, n), u_choice[i, a])
+                               all_max_shell, _top(scores, n) + LOG_TIE, u_choice[i, a])
             dy = coordinates[origin, 0] - coordinates[cell, 0]
             dx = coordinates[origin, 1] - coordinates[cell, 1]
             distance[r, a] += math.sqrt(dy * dy + dx * dx)
@@ -455,6 +522,7 @@ def _own_readings(P, S, n_active, step):
     n_read, known, history_cell, history_value = S.n_read, S.known, S.history_cell, S.history_value
     bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
     trace, snapshots = S.trace, S.snapshots
+    linear = P.model_moving
     n = w.shape[1] - 1
     A = positions.shape[1]
     for i in range(n_active):
@@ -473,20 +541,28 @@ def _own_readings(P, S, n_active, step):
             row = r * A + a
             # _read, written out (see _moves): the filter's O(1) update, then the maximum.
             old = w[row, cell]
-            new = old + delta[a, v]
             offset[row] += log_miss[a, v]
+            if linear:  # a moving target's linear row (see _predict)
+                new = old * ratio[a, v]
+                removed, added = old, new
+                big = new > BIG_WEIGHT
+            else:
+                new = old + delta[a, v]
+                removed = math.exp(old)
+                added = removed * ratio[a, v]
+                big = new > REBASE_GAP
             w[row, cell] = new
-            removed = math.exp(old)
-            added = removed * ratio[a, v]
             previous = total[row]
             t = previous - removed + added
             bad = not (t > 0.0) or not np.isfinite(t)
             safe = 1.0 if bad else t
             error[row] += EPS * (previous + removed + added)
             total[row] = safe
-            if (bad or safe < TINY_TOTAL or error[row] > RECOMPUTE_TOLERANCE * safe
-                    or new > REBASE_GAP):
-                _recompute(w, offset, total, error, row, n)
+            if bad or safe < TINY_TOTAL or error[row] > RECOMPUTE_TOLERANCE * safe or big:
+                if linear:
+                    _recompute_linear(w, offset, total, error, row, n)
+                else:
+                    _recompute(w, offset, total, error, row, n)
                 bounds_stale[row] = True
                 top_valid[row] = False
             elif top_valid[row]:
@@ -502,12 +578,20 @@ def _own_readings(P, S, n_active, step):
                         top_valid[row] = False
         if r < trace_rows and agent_active[r, 0]:
             row = r * A
-            present = offset[row] + math.log(total[row])
-            absent = offset[row] + w[row, n]
-            trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
+            if linear:
+                trace[step - 1, r] = total[row] / (total[row] + w[row, n])
+            else:
+                present = offset[row] + math.log(total[row])
+                absent = offset[row] + w[row, n]
+                trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
         if r == 0 and agent_active[0, 0]:
             for s in range(snapshot_steps.shape[0]):
                 if snapshot_steps[s] == step:
+                    if linear:
+                        norm = total[0] + w[0, n]
+                        for c in range(n + 1):
+                            snapshots[s, c] = w[0, c] / norm
+                        continue
                     scale = max(w[0, n], 0.0)  # as BatchStaticTargetFilter.belief
                     norm = total[0] * math.exp(-scale) + math.exp(w[0, n] - scale)
                     for c in range(n + 1):
@@ -524,6 +608,7 @@ def _tests(P, S, n_active, step):
     agent_ttd, agent_found, agent_correct = S.agent_ttd, S.agent_found, S.agent_correct
     agent_n_found, held_at_stop, found_step = S.agent_n_found, S.held_at_stop, S.found_step
     bounds_stale, upper, lower, top_valid = S.bounds_stale, S.upper, S.lower, S.top_valid
+    linear = P.model_moving
     n = w.shape[1] - 1
     A = agent_active.shape[1]
     K = agent_found.shape[2]
@@ -538,9 +623,14 @@ def _tests(P, S, n_active, step):
             # renewed only when w_absent moves (rebasing, exclusion, prediction): no log per
             # reading. The thresholds include SPRT.decide's tolerance.
             if bounds_stale[row]:
-                base = w[row, n] + (prior_log_odds[row] if likelihood else 0.0)
-                upper[row] = math.exp(log_upper + base)
-                lower[row] = math.exp(log_lower + base)
+                prior = prior_log_odds[row] if likelihood else 0.0
+                if linear:  # the total against w_absent exp(threshold (+ prior log-odds))
+                    upper[row] = w[row, n] * math.exp(log_upper + prior)
+                    lower[row] = w[row, n] * math.exp(log_lower + prior)
+                else:
+                    base = w[row, n] + prior
+                    upper[row] = math.exp(log_upper + base)
+                    lower[row] = math.exp(log_lower + base)
                 bounds_stale[row] = False
             searching = True
             if total[row] >= upper[row]:
@@ -558,7 +648,12 @@ def _tests(P, S, n_active, step):
                 agent_n_found[r, a] = count + 1
                 if count + 1 >= K:
                     searching = False
-                else:  # condition on "no target at the recorded cell" and search on
+                elif linear:  # condition on "no target at the recorded cell" and search on
+                    w[row, best] = 0.0
+                    _recompute_linear(w, offset, total, error, row, n)
+                    bounds_stale[row] = True
+                    top_valid[row] = False
+                else:
                     w[row, best] = -np.inf
                     _recompute(w, offset, total, error, row, n)
                     bounds_stale[row] = True
@@ -579,7 +674,8 @@ def _refilter(P, S, r, j, step):
     """Agent ``j`` of run ``r``'s belief filtered again from its prior over steps 1..``step``:
     at each step the target's motion, then every reading of that step the agent holds, then
     the cells it recorded at that step set to zero (products and zeroing commute within a
-    step, so this is the belief it would have had with every reading on time)."""
+    step, so this is the belief it would have had with every reading on time). The row is
+    linear (a moving target's, see :func:`_predict`)."""
     w, offset, total, error = S.w, S.offset, S.total, S.error
     known, history_cell, history_value = S.known, S.history_cell, S.history_value
     agent_found, found_step, agent_n_found = S.agent_found, S.found_step, S.agent_n_found
@@ -590,19 +686,19 @@ def _refilter(P, S, r, j, step):
     for c in range(n + 1):
         w[row, c] = S.prior_w[row, c]
     offset[row] = S.prior_offset[row]
-    _recompute(w, offset, total, error, row, n)
+    _recompute_linear(w, offset, total, error, row, n)
     for s in range(1, step + 1):
         _predict(w, offset, total, error, P.model_indptr, P.model_indices, P.model_data,
-                 S.scores, S.spare, row, n)
+                 S.spare, row, n)
         for k in range(A):
             if known[r, j, k] > s - 1:
                 v = 1 if history_value[r, k, s - 1] else 0
-                _apply(w, offset, total, error, row, history_cell[r, k, s - 1], log_miss[k, v],
-                       delta[k, v], ratio[k, v], n)
+                _apply_linear(w, offset, total, error, row, history_cell[r, k, s - 1],
+                              log_miss[k, v], ratio[k, v], n)
         for f in range(agent_n_found[r, j]):
             if found_step[r, j, f] == s:
-                w[row, agent_found[r, j, f]] = -np.inf
-                _recompute(w, offset, total, error, row, n)
+                w[row, agent_found[r, j, f]] = 0.0
+                _recompute_linear(w, offset, total, error, row, n)
     S.bounds_stale[row] = True
     S.top_valid[row] = False
 
@@ -666,7 +762,7 @@ def _exchange(P, S, rng, n_active, step):
                     v = 1 if history_value[r, k, index] else 0
                     _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
                           row, history_cell[r, k, index], log_miss[k, v], delta[k, v],
-                          ratio[k, v], n)
+                          ratio[k, v], n, P.model_moving)
 
 
 @njit(cache=True, error_model="numpy")
