@@ -1,0 +1,124 @@
+"""Whole-process timings: `rocsafe-dbn simulate` against independent numpy references.
+
+    python benchmarks/bench_whole_process.py [--runs 2000] [--loop-runs 100] [--engine-runs 1000]
+
+Each row is timed as separate processes, wall clock, start-up included, warm (numba's cache is
+filled by one untimed `simulate` first):
+
+- ``simulate``: ``rocsafe-dbn simulate CONFIG --runs N --no-store --json`` (the compiled kernel);
+- ``engine``: the project's own reference loop for the same search in a process of its own
+  (``run_block(..., compiled=False)`` block by block: the vectorised loop for a static target,
+  the batched exact filter for a moving one);
+- ``vectorised`` and ``loop``: ``benchmarks/reference_search.py``, which imports nothing of the
+  toolkit (one vectorised numpy loop over runs; one run at a time).
+
+The references are slow, so they run fewer searches (``--engine-runs``, ``--loop-runs``);
+rows are compared by wall seconds per run, which charges each process's start-up to its own
+runs (an advantage to the side with fewer runs); on a shared machine the CPU seconds of
+each process (user + system, start-up included) are the steadier measure, and the ratio
+column is of CPU seconds per run. Mean times to decision are printed so that
+one can see the sides searched alike. ``bench_engine.py`` gives the in-process ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+CASES = {  # label: (TOML body, reference_search.py options)
+    "1 random, static": ('[search]\nstrategy = "random"\n', ["--strategy", "random"]),
+    "1 saccadic, static": ('[search]\nstrategy = "saccadic"\n', ["--strategy", "saccadic"]),
+    "3 saccadic, static": ('[search]\nstrategy = "saccadic"\nagents = 3\n', ["--agents", "3"]),
+    "1 saccadic, moving (stay 0.9)": (
+        '[world]\nmotion = "random_walk"\nstay = 0.9\n[model]\nmotion = "random_walk"\n'
+        'stay = 0.9\n[search]\nstrategy = "saccadic"\n', ["--stay", "0.9"]),
+    "2 saccadic, moving, lossy links": (
+        '[world]\nmotion = "random_walk"\nstay = 0.9\n[model]\nmotion = "random_walk"\n'
+        'stay = 0.9\n[search]\nstrategy = "saccadic"\nagents = 2\n'
+        '[comms]\nmodel = "inverse_distance"\nrange = 4.0\n', None),
+}
+
+ENGINE = """
+import sys
+from rocsafe_dbn.simulation import build_scenario, run_block
+from rocsafe_dbn.simulation.engine import block_sizes
+from rocsafe_dbn.spec import ExperimentSpec
+config = ExperimentSpec.load(sys.argv[1]).replace_run(runs=int(sys.argv[2]))
+scenario = build_scenario(config)
+team = scenario.teams[0]
+blocks = [run_block(scenario, team, b, size, compiled=False)
+          for b, size in enumerate(block_sizes(config.run.runs, config.run.block_size))]
+import numpy as np
+print(float(np.concatenate([b.ttd for b in blocks]).mean()))
+"""
+
+
+def timed(command: list[str], env: dict[str, str]) -> tuple[float, float, str]:
+    """Wall seconds, CPU seconds (user + system) and standard output of one process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    out = subprocess.run(command, env=env, check=True, capture_output=True, text=True, cwd=ROOT)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+    return wall, cpu, out.stdout
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=2000, help="runs of `simulate`")
+    parser.add_argument("--engine-runs", type=int, default=1000,
+                        help="runs of the project's reference loop")
+    parser.add_argument("--vectorised-runs", type=int, default=2000,
+                        help="runs of the independent vectorised reference")
+    parser.add_argument("--loop-runs", type=int, default=100,
+                        help="runs of the independent per-run loop")
+    parser.add_argument("--cases", nargs="*", default=list(CASES), help="row labels to time")
+    args = parser.parse_args()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
+    python = sys.executable
+    print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    header = (f"{'search':<34}{'side':<12}{'runs':>6}{'wall s':>8}{'CPU s':>8}{'CPU ms/run':>11}"
+              f"{'mean TTD':>10}{'x simulate':>12}")
+    with tempfile.TemporaryDirectory() as folder:
+        print(header)
+        print("-" * len(header))
+        for label in args.cases:
+            body, reference = CASES[label]
+            config = Path(folder) / "search.toml"
+            config.write_text(body + "[run]\nblock_size = 1000\n")
+            simulate = [python, "-m", "rocsafe_dbn.cli.main", "simulate", str(config),
+                        "--no-store", "--json"]
+            timed(simulate + ["--runs", "20"], env)  # fills numba's cache if it is cold
+            rows = []
+            wall, cpu, out = timed(simulate + ["--runs", str(args.runs)], env)
+            ttd = json.loads(out)["results"][0]["mean_ttd"]
+            rows.append(("simulate", args.runs, wall, cpu, ttd))
+            wall, cpu, out = timed([python, "-c", ENGINE, str(config), str(args.engine_runs)], env)
+            rows.append(("engine", args.engine_runs, wall, cpu, float(out.split()[-1])))
+            if reference is not None:
+                for side, runs in (("vectorised", args.vectorised_runs), ("loop", args.loop_runs)):
+                    wall, cpu, out = timed([python, str(HERE / "reference_search.py"), side,
+                                            "--runs", str(runs), *reference], env)
+                    rows.append((side, runs, wall, cpu, json.loads(out)["mean_ttd"]))
+            per_run = rows[0][3] / rows[0][1]
+            for i, (side, runs, wall, cpu, ttd) in enumerate(rows):
+                print(f"{label if i == 0 else '':<34}{side:<12}{runs:>6}{wall:>8.2f}{cpu:>8.2f}"
+                      f"{1000 * cpu / runs:>11.3f}{ttd:>10.1f}{cpu / runs / per_run:>11.1f}x",
+                      flush=True)
+    print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()
