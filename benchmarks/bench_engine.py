@@ -28,7 +28,9 @@ the agents): the engine on the compiled kernel (the transition lowered to a spar
 on the batched generic exact filter (``compiled=False``), and two agents with lossy
 (inverse-distance) links, against the same per-run loop with a sparse transition product
 before every reading. All ratios are in-process (CPU time of this process);
-``bench_first_run.py`` times whole processes.
+``bench_whole_process.py`` and ``bench_first_run.py`` time whole processes. Each row is timed
+``--repeat`` times and the best rate kept (the machines are shared: the best of a few is the
+steadiest estimate of what the code costs).
 """
 
 from __future__ import annotations
@@ -43,6 +45,21 @@ from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block, 
 from rocsafe_dbn.simulation.agent import Agent, World, search_once
 from rocsafe_dbn.simulation.engine import block_sizes
 from rocsafe_dbn.sprt import SPRT
+
+REPEAT = [3]
+
+
+def timed(run, readings):
+    """The best of ``REPEAT`` timings of ``run()``: (CPU seconds, its result), the repeat with
+    the most ``readings(result)`` per CPU second."""
+    best = None
+    for _ in range(REPEAT[0]):
+        start = time.process_time()
+        result = run()
+        seconds = max(time.process_time() - start, 1e-9)
+        if best is None or readings(result) / seconds > readings(best[1]) / best[0]:
+            best = (seconds, result)
+    return best
 
 
 def baseline_run(grid: Grid, strategy: str, fpr: float, fnr: float, upper: float, lower: float,
@@ -160,7 +177,9 @@ def main() -> None:
     parser.add_argument("--team-runs", type=int, default=2000, help="engine runs per team")
     parser.add_argument("--team-loop-runs", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeat", type=int, default=3, help="timings per row, best kept")
     args = parser.parse_args()
+    REPEAT[0] = args.repeat
 
     config = config_from_dict({
         "grid": {"rows": args.rows, "cols": args.cols},
@@ -190,17 +209,15 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     for team in teams(config):
-        start = time.process_time()
-        ttd = [baseline_run(grid, team.label, config.model.fpr, config.model.fnr, upper, lower, rng)
-               for _ in range(args.loop_runs)]
-        loop_time = time.process_time() - start
+        loop_time, ttd = timed(lambda: [
+            baseline_run(grid, team.label, config.model.fpr, config.model.fnr, upper, lower, rng)
+            for _ in range(args.loop_runs)], sum)
         loop_rate = sum(ttd) / loop_time
 
         for impl, compiled in (("compiled", True), ("vectorised", False)):
-            start = time.process_time()
-            blocks = [run_block(build_scenario(config), team, b, size, compiled=compiled)
-                      for b, size in enumerate(block_sizes(args.engine_runs, args.block_size))]
-            engine_time = time.process_time() - start
+            engine_time, blocks = timed(lambda: [
+                run_block(build_scenario(config), team, b, size, compiled=compiled)
+                for b, size in enumerate(block_sizes(args.engine_runs, args.block_size))], _readings)
             engine_readings = sum(int(block.readings.sum()) for block in blocks)
             mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
             engine_rate = engine_readings / engine_time
@@ -235,19 +252,17 @@ def main() -> None:
             "run": {"runs": args.team_runs, "block_size": args.block_size, "seed": args.seed},
             **sections})
         team = teams(team_config)[0]
-        start = time.process_time()
-        loop_runs = [baseline_team_run(grid, [s.value for s in team.strategies],
-                                           config.model.fpr, config.model.fnr, upper, lower, rng)
-                         for _ in range(args.team_loop_runs)]
-        loop_time = time.process_time() - start
+        loop_time, loop_runs = timed(lambda: [
+            baseline_team_run(grid, [s.value for s in team.strategies], config.model.fpr,
+                              config.model.fnr, upper, lower, rng)
+            for _ in range(args.team_loop_runs)], lambda runs: sum(r for r, _ in runs))
         loop_readings = [r for r, _ in loop_runs]
         loop_rate = sum(loop_readings) / loop_time
         rates = {}
         for impl, compiled in (("compiled", True), ("vectorised", False)):
-            start = time.process_time()
-            blocks = [run_block(build_scenario(team_config), team, b, size, compiled=compiled)
-                      for b, size in enumerate(block_sizes(args.team_runs, args.block_size))]
-            engine_time = time.process_time() - start
+            engine_time, blocks = timed(lambda: [
+                run_block(build_scenario(team_config), team, b, size, compiled=compiled)
+                for b, size in enumerate(block_sizes(args.team_runs, args.block_size))], _readings)
             engine_readings = sum(int(block.readings.sum()) for block in blocks)
             mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
             rates[impl] = engine_readings / engine_time
@@ -260,10 +275,9 @@ def main() -> None:
         print(f"{'':<10}compiled / vectorised: {rates['compiled'] / rates['vectorised']:.1f}x")
 
     matrix = RandomWalk(0.9, 4).matrix(grid)
-    start = time.process_time()
-    ttd = [baseline_run(grid, "saccadic", config.model.fpr, config.model.fnr, upper, lower, rng,
-                        motion=matrix, stay=0.9) for _ in range(args.moving_loop_runs)]
-    loop_time = time.process_time() - start
+    loop_time, ttd = timed(lambda: [
+        baseline_run(grid, "saccadic", config.model.fpr, config.model.fnr, upper, lower, rng,
+                     motion=matrix, stay=0.9) for _ in range(args.moving_loop_runs)], sum)
     loop_rate = sum(ttd) / loop_time
     print("saccadic, moving target (random walk, stay 0.9, known to the agents); ratio to the loop")
     rates = {}
@@ -280,14 +294,13 @@ def main() -> None:
             "search": {"strategy": "saccadic"},
             "run": {"runs": runs, "block_size": args.block_size, "seed": args.seed}, **extra})
         team = teams(moving)[0]
-        start = time.process_time()
         try:
-            blocks = [run_block(build_scenario(moving), team, b, size, compiled=compiled)
-                      for b, size in enumerate(block_sizes(runs, args.block_size))]
+            engine_time, blocks = timed(lambda: [
+                run_block(build_scenario(moving), team, b, size, compiled=compiled)
+                for b, size in enumerate(block_sizes(runs, args.block_size))], _readings)
         except ValueError as error:
             print(f"{'':<10}{label:<12} refused: {error}")
             continue
-        engine_time = time.process_time() - start
         engine_readings = sum(int(block.readings.sum()) for block in blocks)
         rates[label] = engine_readings / engine_time
         mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
@@ -297,6 +310,10 @@ def main() -> None:
           f"{loop_time:>8.2f}{loop_rate:>12.0f}{1:>7}x")
     if "compiled" in rates and "exact batch" in rates:
         print(f"{'':<10}compiled / exact batch: {rates['compiled'] / rates['exact batch']:.1f}x")
+
+def _readings(blocks) -> int:
+    return sum(int(block.readings.sum()) for block in blocks)
+
 
 if __name__ == "__main__":
     main()

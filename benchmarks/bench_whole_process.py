@@ -1,6 +1,6 @@
 """Whole-process timings: `rocsafe-dbn simulate` against independent numpy references.
 
-    python benchmarks/bench_whole_process.py [--runs 2000] [--loop-runs 100] [--engine-runs 1000]
+    python benchmarks/bench_whole_process.py [--runs 20000] [--engine-runs 1000] [--vectorised-runs 2000] [--loop-runs 100]
 
 Each row is timed as separate processes, wall clock, start-up included, warm (numba's cache is
 filled by one untimed `simulate` first):
@@ -76,7 +76,7 @@ def timed(command: list[str], env: dict[str, str]) -> tuple[float, float, str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=2000, help="runs of `simulate`")
+    parser.add_argument("--runs", type=int, default=20000, help="runs of `simulate`")
     parser.add_argument("--engine-runs", type=int, default=1000,
                         help="runs of the project's reference loop")
     parser.add_argument("--vectorised-runs", type=int, default=2000,
