@@ -102,11 +102,16 @@ def main() -> None:
                         "--no-store", "--json"]
             timed(simulate + ["--runs", "20"], env)  # fills numba's cache if it is cold
             rows = []
+            refused = []
             wall, cpu, out = timed(simulate + ["--runs", str(args.runs)], env)
             ttd = json.loads(out)["results"][0]["mean_ttd"]
             rows.append(("simulate", args.runs, wall, cpu, ttd))
-            wall, cpu, out = timed([python, "-c", ENGINE, str(config), str(args.engine_runs)], env)
-            rows.append(("engine", args.engine_runs, wall, cpu, float(out.split()[-1])))
+            try:
+                wall, cpu, out = timed([python, "-c", ENGINE, str(config), str(args.engine_runs)],
+                                       env)
+                rows.append(("engine", args.engine_runs, wall, cpu, float(out.split()[-1])))
+            except subprocess.CalledProcessError:  # only the kernel runs it
+                refused.append(label)
             if reference is not None:
                 for side, runs in (("vectorised", args.vectorised_runs), ("loop", args.loop_runs)):
                     wall, cpu, out = timed([python, str(HERE / "reference_search.py"), side,
@@ -117,6 +122,8 @@ def main() -> None:
                 print(f"{label if i == 0 else '':<34}{side:<12}{runs:>6}{wall:>8.2f}{cpu:>8.2f}"
                       f"{1000 * cpu / runs:>11.3f}{ttd:>10.1f}{cpu / runs / per_run:>11.1f}x",
                       flush=True)
+            if refused:
+                print(f"{'':<34}engine      refused: only the kernel runs this search")
     print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
