@@ -464,30 +464,17 @@ def _moves(P, S, n_active):
                     cell = _choose(w[row], origin, near_cells, near_count, near_shell_end,
                                    near_max_shell, _tie_threshold(top, linear), u_choice[i, a])
             elif code == SACCADIC:
-                cell = -1
                 if not top_valid[row]:
-                    # One pass for the maximum's count and the cells that tie with it: when
-                    # one cell ties it is the choice (every cell is a candidate), and the
-                    # nearest-first scan of _choose is skipped.
                     top = _top(w[row], n)
-                    threshold = _tie_threshold(top, linear)
                     count = 0
-                    tied = 0
                     for c in range(n):
-                        v = w[row, c]
-                        count += v == top
-                        if v >= threshold:
-                            tied += 1
-                            cell = c
+                        count += w[row, c] == top
                     top_w[row] = top
                     top_count[row] = count
                     top_valid[row] = True
-                    if tied != 1:
-                        cell = -1
-                if cell < 0:
-                    cell = _choose(w[row], origin, all_cells, all_count, all_shell_end,
-                                   all_max_shell, _tie_threshold(top_w[row], linear),
-                                   u_choice[i, a])
+                cell = _choose(w[row], origin, all_cells, all_count, all_shell_end,
+                               all_max_shell, _tie_threshold(top_w[row], linear),
+                               u_choice[i, a])
             else:  # COST_WEIGHTED: belief per unit cost, in log space
                 for c in range(n):
                     weight = w[row, c]
