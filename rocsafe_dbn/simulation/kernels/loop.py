@@ -30,7 +30,11 @@ What differs is arithmetic, not semantics. The vectorised strategies compare nor
 running total with one exponential instead of two and tests it against
 ``exp(threshold + w_absent)`` instead of taking a log per reading. The results differ in the
 last bits (about 1e-13 relative after many readings), far inside the tolerances that decide
-ties (1e-12 relative) and SPRT thresholds (1e-9 absolute).
+ties (1e-12 relative) and SPRT thresholds (1e-9 absolute). When the agents' model moves the
+target, the rows are linear instead, ``b_i = w_i exp(offset)`` (:func:`_predict`): the
+prediction is a sparse product, a reading multiplies one weight, and the ties and the SPRT
+compare weights and totals directly; the driver converts the rows at lowering and back to
+log-weights at the end.
 
 Knowledge is ``known[r, j, k]``, the number of reader ``k``'s readings agent ``j`` holds (every
 agent's log is a prefix of each reader's readings, see :mod:`~rocsafe_dbn.simulation.engine`);
@@ -679,7 +683,7 @@ def _refilter(P, S, r, j, step):
     w, offset, total, error = S.w, S.offset, S.total, S.error
     known, history_cell, history_value = S.known, S.history_cell, S.history_value
     agent_found, found_step, agent_n_found = S.agent_found, S.found_step, S.agent_n_found
-    log_miss, delta, ratio = P.log_miss, P.delta, P.ratio
+    log_miss, ratio = P.log_miss, P.ratio
     n = w.shape[1] - 1
     A = S.positions.shape[1]
     row = r * A + j
