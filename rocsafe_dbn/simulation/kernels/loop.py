@@ -259,6 +259,24 @@ def _apply_linear(w, offset, total, error, r, cell, lm, factor, n):
     return False
 
 
+@njit(cache=True, error_model="numpy")
+def belief_into(w, total, row, out, linear):
+    """Row ``row``'s normalised belief ``(n+1,)`` written into ``out``: from log-weights as
+    BatchStaticTargetFilter.belief computes it, or from a moving target's linear weights
+    (``linear``, the Plan's ``model_moving``). What reads a belief out of the State calls this,
+    so that it does not depend on the row's form."""
+    n = w.shape[1] - 1
+    if linear:
+        norm = total[row] + w[row, n]
+        for c in range(n + 1):
+            out[c] = w[row, c] / norm
+        return
+    scale = max(w[row, n], 0.0)
+    norm = total[row] * math.exp(-scale) + math.exp(w[row, n] - scale)
+    for c in range(n + 1):
+        out[c] = math.exp(w[row, c] - scale) / norm
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _tie_threshold(top, linear):
     """The ties rule ``b_i >= b_top (1 - TIE_RTOL)`` on log or linear weights."""
@@ -591,15 +609,7 @@ def _own_readings(P, S, n_active, step):
         if r == 0 and agent_active[0, 0]:
             for s in range(snapshot_steps.shape[0]):
                 if snapshot_steps[s] == step:
-                    if linear:
-                        norm = total[0] + w[0, n]
-                        for c in range(n + 1):
-                            snapshots[s, c] = w[0, c] / norm
-                        continue
-                    scale = max(w[0, n], 0.0)  # as BatchStaticTargetFilter.belief
-                    norm = total[0] * math.exp(-scale) + math.exp(w[0, n] - scale)
-                    for c in range(n + 1):
-                        snapshots[s, c] = math.exp(w[0, c] - scale) / norm
+                    belief_into(w, total, 0, snapshots[s], linear)
 
 
 @njit(cache=True, error_model="numpy")
