@@ -828,7 +828,7 @@ def advance(P, S, rng, until):
         if A > 1:
             _exchange(P, S, rng, n_active, step)
         if S.run0_frames.shape[0] > 0:
-            record_run_zero(S, step, False)  # the rows hold log-weights
+            record_run_zero(S, step, P.model_moving)  # a moving target's rows are linear
         n_active = _compact(S, n_active)
     S.clock[0] = step
     S.clock[1] = n_active
