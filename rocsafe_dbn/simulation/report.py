@@ -66,8 +66,10 @@ def text_table(result: ExperimentResult) -> str:
     if survey is not None:  # the survey's readings are reported apart from the search's
         where = "flown first in every run" if survey.flown else f"read from {Path(survey.source).name}"
         took = "" if survey.time_s is None else f", {survey.time_s:.0f} s"
+        # A search in seconds counts its time from the start of the search, after the survey.
+        counted = "TTD or time" if result.scenario.scene is not None else "TTD"
         lines.append(f"survey: {survey.n_readings} readings{took} before the search ({where}), not "
-                     f"counted in TTD; decided by the survey alone: " + "; ".join(
+                     f"counted in {counted}; decided by the survey alone: " + "; ".join(
                          f"{s.strategy}: {s.survey_decided_rate:.3f}" for s in result.summaries))
     k = result.scenario.target_limit
     if k > 1 or result.scenario.n_agents > 1:

@@ -67,7 +67,9 @@ class Summary:
     ``disagreement_rate``: runs whose agents did not all return the same cells.
     ``survey_readings``: with a survey before the search (``[survey]``), its mean readings per
     run (not counted in ``mean_ttd``), and ``survey_decided_rate`` the runs the survey alone
-    decided (no search reading); else None.
+    decided (no search reading); else None. ``survey_time_s``: a search in seconds after the
+    survey flown first, the survey plan's duration in seconds (its longest route, recharges
+    included; not counted in ``mean_time_s``, which starts with the search); else None.
 
     A search in seconds (``[grid] spacing_m`` and ``[[drone]]``) also reports (else None):
     ``mean_time_s`` and ``sd_time_s``, seconds from take-off to the reading whose update stopped
@@ -88,6 +90,7 @@ class Summary:
     decision_matrix: np.ndarray
     survey_readings: float | None = None
     survey_decided_rate: float | None = None
+    survey_time_s: float | None = None
     mean_time_s: float | None = None
     sd_time_s: float | None = None
     mean_air_time_s: float | None = None
@@ -107,6 +110,8 @@ class Summary:
         survey = ({} if self.survey_readings is None else
                   {"survey_readings": self.survey_readings,
                    "survey_decided_rate": self.survey_decided_rate})
+        if self.survey_time_s is not None:
+            survey["survey_time_s"] = self.survey_time_s
         return {
             "strategy": self.strategy, "runs": self.runs, "mean_ttd": self.mean_ttd,
             "sd_ttd": self.sd_ttd, "false_negative_rate": self.false_negative_rate,
@@ -116,8 +121,10 @@ class Summary:
         }
 
 
-def summarise(records: Records, max_targets: int) -> Summary:
-    """The the default experiment (docs/concepts/simulation.md) summary of one team's runs (``max_targets``: the decision matrix's K)."""
+def summarise(records: Records, max_targets: int, survey_time_s: float | None = None) -> Summary:
+    """The the default experiment (docs/concepts/simulation.md) summary of one team's runs (``max_targets``: the decision matrix's K;
+    ``survey_time_s``: the survey plan's duration, reported as it is, when the runs searched
+    after it in seconds)."""
     a = records.arrays
     ttd = a["ttd"].astype(float)
     n_found = a["n_found"]
@@ -152,6 +159,7 @@ def summarise(records: Records, max_targets: int) -> Summary:
         survey_readings=(float(a["survey_readings"].mean()) if "survey_readings" in a else None),
         survey_decided_rate=(float(((a["ttd"] == 0) & ~a["truncated"]).mean())
                              if "survey_readings" in a else None),
+        survey_time_s=(None if survey_time_s is None else float(survey_time_s)),
         **timed,
     )
 

@@ -188,7 +188,8 @@ def run_experiment(
     finally:
         bar.close()
     records = tuple(Records.from_blocks(t.label, done[t.label].values()) for t in all_teams)
-    summaries = tuple(summarise(r, scenario.target_limit) for r in records)
+    summaries = tuple(summarise(r, scenario.target_limit, scenario.survey_time_s)
+                      for r in records)
     loops = tuple(tuple(used[t.label]) or (search_loop(scenario, t),) for t in all_teams)
     first_runs = (tuple(getattr(done[t.label].get(0), "first_run", None) for t in all_teams)
                   if first_run_trace else ())

@@ -39,6 +39,7 @@ from rocsafe_dbn.simulation.scenario_types import (
 )
 from rocsafe_dbn.simulation.survey_prior import (
     SurveyPlan,
+    planned_survey,
     read_survey_readings,
     survey_route,
     world_target_prior,
@@ -324,9 +325,6 @@ def _survey(config: ExperimentConfig, grid: Grid,
     if not section.first and section.readings is None:
         return None
     key = "[survey] first = true" if section.first else f"[survey] readings = {section.readings!r}"
-    if config.has_scene:
-        raise ValueError(f"{key} is not yet supported with a search in seconds ([grid] spacing_m "
-                         f"and [[drone]] tables): give one or the other")
     if config.search.method is TargetMethod.OCCUPANCY:
         raise ValueError(f'{key} starts the sequential search from the survey\'s posterior; '
                          f'[search] method = "occupancy" is not supported with it')
@@ -351,6 +349,12 @@ def _survey(config: ExperimentConfig, grid: Grid,
                              f"posterior given the file's readings, which needs the built-in "
                              f"world with at most one target ([search] targets <= 1, no [world] "
                              f"file) read by a binary or radiation detector")
+    spacing = config.grid.spacing
+    if section.first and spacing is not None and config.drone:
+        # A search in seconds: the fleet flies the survey planner's routes from its depots.
+        plan, _ = planned_survey(grid, spacing, [d.flight() for d in config.drone],
+                                 [d.depot for d in config.drone])
+        return plan
     if section.first:
         return survey_route(grid, len(models[0].agents))
     return read_survey_readings(section.readings, grid)  # type: ignore[arg-type]

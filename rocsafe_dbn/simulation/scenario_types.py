@@ -231,6 +231,12 @@ class Scenario:
         """Agents per team."""
         return self.teams[0].size
 
+    @property
+    def survey_time_s(self) -> float | None:
+        """The survey plan's duration in seconds when a scene's fleet flies it before the
+        search (``[survey] first = true`` with ``[[drone]]`` tables), else None."""
+        return None if self.scene is None or self.survey is None else self.survey.time_s
+
     def team(self, label: str) -> Team:
         """The team called ``label``."""
         return self.teams[self._index(label)]

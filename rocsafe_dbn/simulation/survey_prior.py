@@ -364,15 +364,21 @@ def draw_survey_readings(plan: SurveyPlan, world_sensors: tuple[Any, ...], targe
     return rng.random((runs, S)) < p_one
 
 
-def apply_survey(beliefs: Any, plan: SurveyPlan, values: np.ndarray, agents: int) -> None:
+def apply_survey(beliefs: Any, plan: SurveyPlan, values: np.ndarray, agents: int, *,
+                 fpr: np.ndarray | None = None, fnr: np.ndarray | None = None) -> None:
     """Condition every agent's belief on the survey's readings.
 
     ``beliefs`` is a team's batched filter (rows ``r * agents + a``, with the readers' modelled
-    rates ``fpr``/``fnr`` per agent); ``values`` ``(R, S)`` the readings of each run (or
-    ``(S,)``, the same for every run). A reading with a reader is applied with that reader's
-    modelled rates (as a shared reading is); one without (a file's) with each agent's own.
-    One vectorised :meth:`update` per reading, in the survey's order.
+    rates ``fpr``/``fnr`` per agent, or those given as ``fpr``/``fnr`` ``(A,)``); ``values``
+    ``(R, S)`` the readings of each run (or ``(S,)``, the same for every run). A reading with a
+    reader is applied with that reader's modelled rates (as a shared reading is); one without
+    (a file's) with each agent's own. One vectorised :meth:`update` per reading, in the
+    survey's order. A team that keeps one shared belief per run (the search in seconds) passes
+    ``agents = 1`` and the drones' rates: a file's readings are then read with the first
+    drone's rates.
     """
+    fpr = beliefs.fpr if fpr is None else np.asarray(fpr, dtype=float)
+    fnr = beliefs.fnr if fnr is None else np.asarray(fnr, dtype=float)
     rows = np.arange(beliefs.runs, dtype=np.int64)
     runs, own = rows // agents, rows % agents
     values = np.asarray(values, dtype=bool)
@@ -382,7 +388,7 @@ def apply_survey(beliefs: Any, plan: SurveyPlan, values: np.ndarray, agents: int
         who = own if reader < 0 else reader
         beliefs.update(rows, np.full(len(rows), plan.cells[s], dtype=np.int64),
                        values[runs, s] if per_run else np.full(len(rows), values[s]),
-                       beliefs.fpr[who], beliefs.fnr[who])
+                       fpr[who], fnr[who])
 
 
 def survey_posterior(prior: np.ndarray, plan: SurveyPlan, values: np.ndarray, fpr: float,

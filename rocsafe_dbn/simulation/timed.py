@@ -18,6 +18,12 @@ The rules (docs/howto/search-time.md):
   reserve. If not, it flies back, lands, recharges for ``recharge_time_s`` (to full) and then
   chooses again from the depot (the belief may have moved on meanwhile; a sweep resumes at the
   cell it was going to).
+- With a survey (``[survey]``) the search starts from its posterior: every survey reading
+  conditions the team's belief (each with its reader's modelled rates; a file's with the first
+  drone's), the SPRT is tested once on it (a run it decides takes 0 readings and 0 s), and the
+  drones then start on the ground at their depots (the survey's routes end there) with a full
+  battery, at clock 0: ``time_s`` counts from the start of the search, the survey's own
+  duration is the plan's ``time_s`` (:func:`~rocsafe_dbn.simulation.survey_prior.planned_survey`).
 - Time to decision (``time_s``) is the clock at the end of the reading whose update stops the
   SPRT; ``ttd`` counts the team's readings until then. Energy (``air_time_s``) is every drone's
   air time until then (a drone in the middle of a flight counts the part flown). A sortie is the
@@ -41,10 +47,12 @@ from rocsafe_dbn.simulation.engine import (
     SNAPSHOT_STEPS,
     TRACE_RUNS,
     BlockResult,
+    _condition_world,
     agent_priors,
     block_rngs,
     draw_starts,
 )
+from rocsafe_dbn.simulation import survey_prior
 from rocsafe_dbn.simulation.scenario_types import Scenario
 from rocsafe_dbn.simulation.scene import Scene
 from rocsafe_dbn.simulation.team import Team
@@ -124,6 +132,9 @@ def run_timed_block(scenario: Scenario, team: Team, block: int, runs: int,
     world_rng, rng = block_rngs(scenario.run.seed, stream, block, team.label)
     starts = draw_starts(team, runs, n, world_rng)  # the depots
     world = WorldRuns(models.world, starts, world_rng, sampler=models.world_sampler)
+    plan = scenario.survey
+    if plan is not None and not plan.flown:
+        _condition_world(scenario, models, world, block, stream)
     targets = world.targets()
     # Perfect comms: every drone holds the same belief (the agents' priors agree, checked when
     # the scenario was built), so the team keeps one row per run.
@@ -132,6 +143,15 @@ def run_timed_block(scenario: Scenario, team: Team, block: int, runs: int,
     sensors = models.agent_sensors()
     fpr = np.array([s.fpr for s in sensors if s is not None])
     fnr = np.array([s.fnr for s in sensors if s is not None])
+    survey_readings = None
+    if plan is not None:  # the search starts from the survey's posterior
+        values = (survey_prior.draw_survey_readings(
+            plan, models.world_sensors(), targets,
+            survey_prior.survey_rng(scenario.run.seed, stream, block))
+            if plan.flown else plan.values)
+        assert values is not None
+        survey_prior.apply_survey(filt, plan, values, 1, fpr=fpr, fnr=fnr)
+        survey_readings = np.full(runs, plan.n_readings, dtype=np.int64)
     groups = [(scenario.strategies[s], agents) for s, agents in team.groups()]
     memories = [s.initial_memory(starts[:, agents], rng) for s, agents in groups]
     group_of, column_of = np.empty(A, dtype=np.int64), np.empty(A, dtype=np.int64)
@@ -141,7 +161,8 @@ def run_timed_block(scenario: Scenario, team: Team, block: int, runs: int,
     shape = (runs, A)
     d = _Drones(clock=np.zeros(shape), pending=np.full(shape, -1, dtype=np.int64),
                 position=starts.copy(), airborne=np.zeros(shape, dtype=bool),
-                left=np.broadcast_to(scene.initial_s, shape).copy(), air=np.zeros(shape),
+                left=np.broadcast_to(scene.initial_s if plan is None else scene.full_s,
+                                     shape).copy(), air=np.zeros(shape),
                 air_from=np.zeros(shape), air_to=np.zeros(shape), sortie=np.zeros(shape),
                 closing=np.zeros(shape, dtype=bool), recharges=np.zeros(shape, dtype=np.int64))
     active = np.ones(runs, dtype=bool)
@@ -159,6 +180,10 @@ def run_timed_block(scenario: Scenario, team: Team, block: int, runs: int,
     trace = np.full((64, trace_rows), np.nan)
     snapshots = np.full((len(SNAPSHOT_STEPS), n + 1), np.nan)
     max_steps = scenario.run.max_steps
+    if plan is not None:  # the SPRT tested once on the survey's posterior: 0 readings, 0 s
+        every = np.arange(runs)
+        active[every[_test(sprt, filt, world, prior_log_odds, every, K, found, correct,
+                           n_found)]] = False
 
     def stop(rows: np.ndarray, at: np.ndarray) -> None:
         """Runs ``rows`` end at clock ``at``: the parts of segments not flown by then are not air time."""
@@ -227,7 +252,7 @@ def run_timed_block(scenario: Scenario, team: Team, block: int, runs: int,
         targets=targets, distance=distance, agent_ttd=agent_ttd,
         agent_found=np.repeat(found[:, None, :], A, axis=1),
         agent_n_found=np.repeat(n_found[:, None], A, axis=1), truncated=truncated,
-        readings=n_read.copy(),
+        readings=n_read.copy(), survey_readings=survey_readings,
         trace=trace[:last_trace] if record else np.zeros((0, trace_rows)),
         snapshots=snapshots, time_s=time_s, air_time_s=air_time,
         recharges=d.recharges.sum(axis=1), max_sortie_air_s=max_sortie)

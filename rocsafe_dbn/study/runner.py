@@ -279,7 +279,8 @@ def run_study(
             scenario = scenarios[point.index]
             records = tuple(Records.from_blocks(t.label, done[(point.index, t.label)].values())
                             for t in point_teams[point.index])
-            summaries = tuple(summarise(r, scenario.target_limit) for r in records)
+            summaries = tuple(summarise(r, scenario.target_limit, scenario.survey_time_s)
+                              for r in records)
             sizes = block_sizes(scenario.run.runs, scenario.run.block_size)
             n_blocks = len(sizes) * len(records)
             point_simulated = sum(len(t.blocks) for t in tasks if t.point == point.index)
