@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocsafe_dbn.inference import BatchStaticTargetFilter
+from rocsafe_dbn.simulation import survey_prior
 from rocsafe_dbn.simulation.engine import (
     SNAPSHOT_STEPS,
     TRACE_RUNS,
@@ -52,7 +53,6 @@ from rocsafe_dbn.simulation.engine import (
     block_rngs,
     draw_starts,
 )
-from rocsafe_dbn.simulation import survey_prior
 from rocsafe_dbn.simulation.scenario_types import Scenario
 from rocsafe_dbn.simulation.scene import Scene
 from rocsafe_dbn.simulation.team import Team
