@@ -320,7 +320,9 @@ def _survey(config: ExperimentConfig, grid: Grid,
     """The survey the search starts from (``[survey]``), after the checks it needs: a static
     target in the agents' models, binary detectors (their update), the sequential method; for
     the survey flown first also a static world read by binary or radiation detectors at the
-    drones' cells (what :func:`~rocsafe_dbn.simulation.survey_prior.draw_survey_readings` draws)."""
+    drones' cells (what :func:`~rocsafe_dbn.simulation.survey_prior.draw_survey_readings` draws).
+    With a scene the survey flown first is the fleet's planned survey
+    (:func:`~rocsafe_dbn.simulation.survey_prior.planned_survey`, its ``time_s`` the plan's)."""
     section = config.survey
     if not section.first and section.readings is None:
         return None
