@@ -177,6 +177,21 @@ class SearchBody(_Body):
     world: dict[str, Any] | None = Field(
         default=None, description="the simulated world's declared model (the `[world] file`), likewise"
     )
+    # The fleet becomes the configuration's [[drone]] tables as the body is read; a dump (the
+    # job's payload) holds them there only, so that it reads back as the same body.
+    drones: Annotated[list[DroneBody], Field(max_length=MAX_DRONES)] | None = Field(
+        default=None, exclude=True, description="the planned fleet (the plan request's drone objects; needs points): "
+        "the search then runs in seconds, each drone taking off from the surveyed cell nearest its "
+        "depot (the configuration's [[drone]] tables and [grid] spacing_m)"
+    )
+    depot: Pair | None = Field(
+        default=None, exclude=True, description="the fleet's shared depot [lat, lon], as in the plan request; "
+        "default waypoint 0"
+    )
+    altitude_m: Annotated[float, Field(strict=True, gt=0, le=10_000, allow_inf_nan=False)] | None = Field(
+        default=None, exclude=True, description="the plan's mission altitude (the drones' take-off and landing "
+        "are timed at it); default each drone's altitude_m"
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -196,10 +211,15 @@ class SearchBody(_Body):
         from rocsafe_dbn.survey.points_io import points_from_geojson
 
         try:
-            cells = points_from_geojson(data["points"]).cells.tolist()
+            grid = points_from_geojson(data["points"])
         except ValueError:
             return data  # bad points: refused, naming them, when the search is prepared
-        return {**data, "config": {**config, "grid": {"cells": cells}}}
+        table: dict[str, Any] = {"cells": grid.cells.tolist()}
+        if isinstance(data.get("drones"), list):
+            # The planned fleet over the surveyed cells: the search in seconds.
+            table["spacing_m"] = list(grid.spacing)
+            config = {**config, "drone": work.search_drones(data, grid)}
+        return {**data, "config": {**config, "grid": table}}
 
     @field_serializer("config")
     def _plain_config(self, config: ExperimentSpec) -> dict[str, Any]:

@@ -68,6 +68,7 @@ __all__ = [
     "read_result",
     "read_view",
     "replay_page",
+    "search_drones",
     "search_exports",
 ]
 
@@ -482,6 +483,10 @@ def _check_sizes(data: Mapping[str, Any], limits: SearchLimits) -> None:
     seed = run.get("seed") if isinstance(run, dict) else None
     if isinstance(seed, int) and not isinstance(seed, bool) and not 0 <= seed <= MAX_SEED:
         raise InputError("config.run.seed", f"must be a non-negative integer of at most {MAX_SEED} (2**63 - 1), got {seed}")
+    drones = data.get("drone")
+    if isinstance(drones, list) and len(drones) > limits.max_agents:
+        raise InputError("config.drone", f"{len(drones)} [[drone]] tables; this server allows at "
+                         f"most {limits.max_agents} agents")
     agents = data.get("agent")
     if isinstance(agents, list) and len(agents) > limits.max_agents:
         raise InputError("config.agent", f"{len(agents)} [[agent]] tables; this server allows at most "
@@ -540,6 +545,66 @@ def check_request(data: Mapping[str, Any], limits: SearchLimits = SEARCH_LIMITS)
                 raise InputError(f"config.{section}", f"the request's {name!r} declares the whole "
                                  f"model; remove {', '.join(repr(k) for k in given)} (or the model)")
     _count_cells(data.get("points"), limits)
+    _check_fleet(data, limits)
+
+
+def _check_fleet(data: Mapping[str, Any], limits: SearchLimits) -> None:
+    """Refuse a planned fleet the search cannot fly: without the surveyed grid, beside a
+    configuration's own drones or spacing, or over the server's agents."""
+    drones = data.get("drones")
+    if drones is None:
+        return
+    if not isinstance(data.get("points"), dict):
+        raise InputError("drones", "the planned drones fly the surveyed grid: give its points too")
+    config = data.get("config")
+    grid = config.get("grid") if isinstance(config, dict) else None
+    if isinstance(config, dict) and "drone" in config:
+        raise InputError("config.drone", "give either drones (the planned fleet) or [[drone]] "
+                         "tables in the configuration, not both")
+    if isinstance(grid, dict) and "spacing_m" in grid:
+        raise InputError("config.grid.spacing_m", "the planned fleet flies the surveyed grid at "
+                         "its own spacing; leave out [grid] spacing_m")
+    if isinstance(drones, list) and len(drones) > limits.max_agents:
+        raise InputError("drones", f"{len(drones)} drones; this server searches with at most "
+                         f"{limits.max_agents} agents")
+
+
+def search_drones(data: Mapping[str, Any], grid: WaypointGrid) -> list[dict[str, Any]]:
+    """The ``[[drone]]`` tables of a search request's planned fleet on the surveyed grid.
+
+    Each drone keeps its flight keys (at the request's ``altitude_m``, the plan's, when given)
+    and takes off from the surveyed cell nearest its depot: its own ``depot``, else the
+    request's shared ``depot``, else waypoint 0 (as the plan's depots). A drone object that is
+    not valid is refused, naming it and its key.
+    """
+    from pydantic import ValidationError
+
+    from rocsafe_dbn.spec import DroneTable
+    from rocsafe_dbn.spec.drones import describe
+
+    altitude = data.get("altitude_m")
+    tables: list[dict[str, Any]] = []
+    for k, drone in enumerate(data["drones"]):
+        try:
+            spec = DroneTable.model_validate(drone)
+        except ValidationError as error:
+            raise InputError(f"drones.{k}", describe(error.errors()[0])) from None
+        flight = spec.flight().to_dict()
+        if math.isinf(flight["flight_time_s"]):
+            del flight["flight_time_s"]  # no battery limit, the key's default
+        if isinstance(altitude, int | float) and not isinstance(altitude, bool):
+            flight["altitude_m"] = altitude
+        if spec.depot is not None:
+            where, field = list(spec.depot), f"drones.{k}.depot"
+        else:
+            where, field = data.get("depot"), "depot"
+        depot = 0
+        if isinstance(where, list) and len(where) == 2 and all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in where):
+            x, y = _local(where, grid, field)
+            depot = int(np.argmin(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y)))
+        tables.append({**flight, "depot": depot})
+    return tables
 
 
 def _count_cells(points: Any, limits: SearchLimits) -> None:
@@ -738,10 +803,84 @@ def _search(config, store: Path) -> tuple[Any, list[dict[str, Any] | None]]:
         if scenario.method is TargetMethod.OCCUPANCY:
             replays.append(None)
             continue
+        if scenario.scene is not None:  # the timed loop records no trace: its own replay
+            replays.append(_timed_replay(scenario, team, first_runs, records[team.label].arrays))
+            continue
         if trace is None:
             trace = _rerun_first_run(scenario, team, first_runs)
         replays.append(_replay(team.label, trace, records[team.label].arrays))
     return result, replays
+
+
+def _timed_replay(scenario, team, runs: int,
+                  arrays: Mapping[str, np.ndarray]) -> dict[str, Any] | None:
+    """Run 0 of a search in seconds, for the page's belief map.
+
+    Block 0 is simulated again on the timed loop with an observer that keeps run 0's readings
+    (the clock, the drone, the cell, the value), and the team's belief is filtered again from
+    them: the prior, each reading with its drone's sensor, a cell the SPRT accepted excluded
+    before the next (the sequential method). Frames are the belief after a reading, as the
+    SPRT tested it, thinned evenly to at most :data:`REPLAY_FRAMES` (the last always kept);
+    each drone is drawn over the cell of its last reading (its depot before the first).
+    """
+    from rocsafe_dbn.inference import BatchStaticTargetFilter
+    from rocsafe_dbn.simulation.engine import agent_priors
+    from rocsafe_dbn.simulation.timed import TimedEvent, run_timed_block
+    from rocsafe_dbn.sprt import Decision
+
+    events: list[tuple[float, int, int, int]] = []
+
+    def observe(event: TimedEvent) -> None:
+        mine = np.flatnonzero(event.runs == 0)
+        if mine.size:
+            i = int(mine[0])
+            events.append((float(event.times[i]), int(event.drones[i]), int(event.cells[i]),
+                           int(event.values[i])))
+
+    run_timed_block(scenario, team, 0, runs, observer=observe)
+    models = scenario.models_of(team)
+    targets = np.asarray(arrays["targets"][:1])
+    filt = BatchStaticTargetFilter(agent_priors(scenario.prior, models, targets)[:1])
+    sensors = models.agent_sensors()
+    fpr = np.array([s.fpr for s in sensors if s is not None])
+    fnr = np.array([s.fnr for s in sensors if s is not None])
+    assert scenario.scene is not None
+    where = [int(c) for c in scenario.scene.depots]
+    keep = set(np.linspace(0, len(events) - 1, min(len(events), REPLAY_FRAMES)).round().astype(int).tolist())
+    steps: list[int] = []
+    times: list[float] = []
+    frames: list[np.ndarray] = []
+    positions: list[list[int]] = []
+    belief_max, found, row = 0.0, 0, np.array([0])
+    for k, (at, drone, cell, value) in enumerate(events):
+        filt.update(row, np.array([cell]), np.array([value]), fpr[[drone]], fnr[[drone]])
+        where[drone] = cell
+        belief = filt.belief(row)[0]
+        belief_max = max(belief_max, float(belief[:-1].max()))
+        if k in keep:
+            steps.append(k + 1)
+            times.append(round(at, 3))
+            frames.append(belief.copy())
+            positions.append(list(where))
+        decision = scenario.sprt.decide(scenario.sprt.log_statistic(*filt.log_joints(row),
+                                                                    filt.prior_log_odds))
+        if np.atleast_1d(decision)[0] == Decision.PRESENT:
+            found += 1
+            if found < scenario.target_limit:  # no target there: search again
+                filt.exclude(row, filt.most_probable_cells(row))
+    if not frames:
+        return None
+    return {
+        "strategy": team.label,
+        "steps": steps,
+        "times_s": times,
+        "frames": np.array(frames),
+        "positions": positions,
+        "belief_max": float(f"{belief_max:.4g}"),
+        "targets": arrays["targets"][0].tolist(),
+        "found": [int(c) for c in arrays["agent_found"][0, 0] if c >= 0],
+        "ttd": int(arrays["agent_ttd"][0, 0]),
+    }
 
 
 def _run_search(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, Any], dict[str, Any]]:
