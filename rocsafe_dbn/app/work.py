@@ -920,6 +920,12 @@ def _run_search(payload: Mapping[str, Any], directory: Path) -> tuple[dict[str, 
         "replays": kept,
         "thresholds": _thresholds(config),
     }
+    if body.points is not None:
+        # Where each search cell is on the map (the points' order is the cells' order).
+        surveyed = points_grid(body.points)
+        if surveyed.lonlat is not None:
+            view["latlon"] = surveyed.lonlat[:, ::-1].round(8).tolist()
+            view["spacing_m"] = list(surveyed.spacing)
     return document, view
 
 

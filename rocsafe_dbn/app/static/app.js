@@ -32,6 +32,10 @@ coordinates.addTo(map);
 const scene = L.polygon([], {color: "#c0392b", weight: 2, fillOpacity: 0.08, interactive: false,
                              className: "scene"}).addTo(map);
 const waypointLayer = L.featureGroup().addTo(map);
+// The search's belief, under the routes and waypoints (its own pane, below the overlays).
+map.createPane("belief").style.zIndex = 350;
+const beliefLayer = L.featureGroup().addTo(map);
+const beliefRenderer = L.svg({pane: "belief"});
 const routeLayer = L.featureGroup().addTo(map);
 const depotLayer = L.featureGroup().addTo(map);
 const legend = L.control({position: "topright"});
@@ -41,6 +45,16 @@ legend.onAdd = () => {
   return box;
 };
 legend.addTo(map);
+const beliefLegend = L.control({position: "bottomleft"});
+beliefLegend.onAdd = () => {
+  const box = Object.assign(L.DomUtil.create("div", "legend belief-legend"), {id: "belief-legend", hidden: true});
+  box.innerHTML = '<div id="belief-legend-title" class="key"></div>' +
+    '<svg id="belief-map-colourbar" xmlns="http://www.w3.org/2000/svg"></svg>' +
+    '<div class="key"><span class="target-key"></span> true target' +
+    ' <span class="drone-key"></span> drone</div>';
+  return box;
+};
+beliefLegend.addTo(map);
 
 // --- talking to the server ------------------------------------------------------------------
 async function api(method, path, body) {
@@ -535,6 +549,7 @@ function dropPlan() {
   $("replan-progress").value = 0;
   $("replan").hidden = true;
   resetReplan(new Set());
+  fleetInfo();
 }
 
 // One arrow per leg, at its middle, pointing the way the drone flies it. The angle is taken
@@ -626,6 +641,7 @@ function drawRoutes(routes, result) {
 
 async function showPlan(job) {
   state.plan = job;
+  fleetInfo();
   drawRoutes(await api("GET", `/api/jobs/${job.id}/export/routes.geojson`), job.result);
   resetReplan(new Set(job.result.replan ? job.result.replan.done : []));
   $("replan").hidden = false;
@@ -720,8 +736,38 @@ $("btn-search").onclick = async () => {
     const points = await currentGrid("search-note");
     if (points) body.points = points;
   } catch (error) { showError(error, "err-spacing_m"); return; }
+  // Gridding again drops a plan of the old grid: the fleet is asked for after it.
+  const fleet = plannedFleet();
+  if (fleet && body.points) {
+    Object.assign(body, fleet);
+    delete config.search.agents;
+  }
   return runJob("search", "/api/search", body);
 };
+
+// The fleet of the plan shown (its request's drones, depot and altitude; a re-plan's drones
+// not lost), when the search is to fly it; else null.
+function plannedFleet() {
+  if (!state.plan || !$("use-fleet").checked) return null;
+  const p = state.plan.params;
+  const lost = new Set(p.lost || []);
+  const drones = (typeof p.drones === "number" ? Array.from({length: p.drones}, () => ({})) : p.drones)
+    .filter((d, i) => !lost.has(i));
+  const fleet = {drones};
+  if (p.depot) fleet.depot = p.depot;
+  if (p.altitude_m !== undefined) fleet.altitude_m = p.altitude_m;
+  return fleet;
+}
+
+function fleetInfo() {
+  const fleet = state.plan ? plannedFleet() : null;
+  $("agents").disabled = Boolean(fleet);
+  $("fleet-note").textContent = !state.plan ? "(plan first)"
+    : fleet ? `${fleet.drones.length} drone${fleet.drones.length === 1 ? "" : "s"} of the plan, in seconds`
+      : "readings only";
+  if (fleet) $("agents").value = fleet.drones.length;
+}
+$("use-fleet").onchange = fleetInfo;
 
 function dropSearch() {
   if (!state.search) return;
@@ -730,14 +776,27 @@ function dropSearch() {
   for (const id of ["search-table", "histograms", "search-status", "search-note"]) $(id).textContent = "";
   $("search-progress").value = 0;
   $("replay").hidden = true;
+  beliefLayer.clearLayers();
+  $("belief-legend").hidden = true;
 }
 
 async function showSearch(job) {
   state.search = job;
   const pct = (v) => (v === null || Number.isNaN(v) ? "-" : v.toFixed(3));
-  fillTable($("search-table"), ["strategy", "runs", "mean TTD", "SD TTD", "FN rate", "wrong loc", "distance"],
+  const minutes = (v) => (v === null || v === undefined || Number.isNaN(v) ? "-" : (v / 60).toFixed(1));
+  // A search in seconds (the planned fleet): minutes and energy beside the readings.
+  const timed = job.result.results.some((s) => s.mean_time_s !== null && s.mean_time_s !== undefined);
+  const header = ["strategy", "runs", timed ? "mean readings" : "mean TTD", timed ? "SD readings" : "SD TTD",
+    ...(timed ? ["mean time min", "SD time min", "air time min", "recharges", "longest sortie min"] : []),
+    "FN rate", "wrong loc", "distance"];
+  fillTable($("search-table"), header,
     job.result.results.map((s) => [s.strategy, s.runs, s.mean_ttd.toFixed(2), pct(s.sd_ttd),
+      ...(timed ? [minutes(s.mean_time_s), minutes(s.sd_time_s), minutes(s.mean_air_time_s),
+        s.mean_recharges === null ? "-" : s.mean_recharges.toFixed(2), minutes(s.max_sortie_air_time_s)] : []),
       pct(s.false_negative_rate), pct(s.wrong_location_rate), s.mean_distance.toFixed(1)]));
+  $("search-table").classList.toggle("timed", timed);
+  $("search-table").title = timed ? "readings: the team's; time: from take-off to the reading that stopped the " +
+    "SPRT; air time: every drone's flight and hover (energy); longest sortie: air time between two recharges" : "";
   const box = $("histograms");
   box.innerHTML = "";
   job.view.histograms.forEach((h) => box.append(histogram(h)));
@@ -821,20 +880,19 @@ function beliefColour(value, top) {
 }
 
 
-function drawColourbar(top) {
-  const svg = $("belief-colourbar");
-  const [width, height, left, right] = [420, 34, 10, 40];
+function drawColourbar(top, svg = $("belief-colourbar"), width = 420) {
+  const [height, left, right] = [34, 10, 40];
   svg.setAttribute("width", width);
   svg.setAttribute("height", height);
   svg.innerHTML = "";
-  const gradient = svgElement("linearGradient", {id: "belief-gradient"});
+  const gradient = svgElement("linearGradient", {id: `${svg.id}-gradient`});
   BELIEF_STOPS.forEach((c, i) => gradient.append(svgElement("stop",
     {offset: `${(100 * i / (BELIEF_STOPS.length - 1)).toFixed(1)}%`, "stop-color": `rgb(${c.join(", ")})`})));
   const defs = svgElement("defs", {});
   defs.append(gradient);
   svg.append(defs);
   const span = width - left - right;
-  svg.append(svgElement("rect", {x: left, y: 2, width: span, height: 12, fill: "url(#belief-gradient)",
+  svg.append(svgElement("rect", {x: left, y: 2, width: span, height: 12, fill: `url(#${svg.id}-gradient)`,
     stroke: "#999", "stroke-width": 0.5}));
   for (const [fraction, anchor] of [[0, "start"], [0.5, "middle"], [1, "end"]]) {
     svg.append(svgElement("text", {class: "colourbar-tick", x: left + fraction * span, y: 27,
@@ -890,10 +948,12 @@ function startReplay(job, index) {
   slider.value = 0;
   const top = beliefMax(replay, store);
   drawColourbar(top);
+  const onMap = beliefOnMap(view, replay, top);
   const show = (frame) => {
     const belief = store.get(frame);
-    if (belief) { drawBelief(view, replay, frame, belief, top); return; }
-    store.load(frame).then((b) => { if (Number(slider.value) === frame) drawBelief(view, replay, frame, b, top); })
+    const draw = (b) => { drawBelief(view, replay, frame, b, top); if (onMap) onMap(frame, b); };
+    if (belief) { draw(belief); return; }
+    store.load(frame).then((b) => { if (Number(slider.value) === frame) draw(b); })
       .catch((error) => { $("err-search").textContent = `replay: ${error.message}`; });
   };
   slider.oninput = () => show(Number(slider.value));
@@ -959,9 +1019,53 @@ function drawBelief(view, replay, frame, belief, top) {
   });
   const t = view.thresholds;
   const who = cells.length > 1 ? `drone 0's belief (${cells.length} drones, dots)` : "the drone (dot)";
-  $("replay-info").textContent = `step ${replay.steps[frame]} of ${replay.ttd}, ${who}: belief in presence ` +
+  const clock = replay.times_s ? ` at ${(replay.times_s[frame] / 60).toFixed(2)} min` : "";
+  $("replay-info").textContent = `step ${replay.steps[frame]} of ${replay.ttd}${clock}, ${who}: belief in presence ` +
     `${replay.presence[frame].toFixed(3)} (the SPRT stops above ${t.upper.toFixed(3)} or below ` +
     `${t.lower.toFixed(3)})`;
+}
+
+// The belief on the map: one rectangle per surveyed cell at its place (the cell's spacing
+// around its waypoint), coloured on the replay's fixed scale, with the drones and true
+// targets, and the colourbar as the map's legend. Returns the frame drawer (null without the
+// cells' places: a search on the 10 x 10 grid has none).
+const METRES_PER_DEGREE = Math.PI * 6378137 / 180;
+function beliefOnMap(view, replay, top) {
+  beliefLayer.clearLayers();
+  const box = $("belief-legend");
+  if (!view.latlon) { box.hidden = true; return null; }
+  const [dy, dx] = view.spacing_m;
+  const cells = view.latlon.map(([lat, lon], i) => {
+    const [h, w] = [dy / 2 / METRES_PER_DEGREE, dx / 2 / (METRES_PER_DEGREE * Math.cos(lat * Math.PI / 180))];
+    const rect = L.rectangle([[lat - h, lon - w], [lat + h, lon + w]], {pane: "belief", renderer: beliefRenderer,
+      weight: 0.5, color: "#999", fillOpacity: 0.7, interactive: false, className: "belief-map-cell"})
+      .addTo(beliefLayer);
+    rect.getElement().dataset.cell = i;
+    return rect;
+  });
+  replay.targets.forEach((i) => L.circleMarker(view.latlon[i], {pane: "belief", renderer: beliefRenderer,
+    radius: 9, color: "#d62728", weight: 3, fill: false, interactive: false, className: "belief-target"})
+    .addTo(beliefLayer));
+  const drones = (replay.positions[0] || []).map((cell, a) => L.circleMarker(view.latlon[cell],
+    {pane: "belief", renderer: beliefRenderer, radius: 5, color: "#fff", weight: 1.5, fillOpacity: 1,
+     fillColor: COLOURS[a % COLOURS.length], interactive: false, className: `belief-drone belief-drone-${a}`})
+    .addTo(beliefLayer));
+  $("belief-legend-title").textContent = `${replay.strategy}: belief of run 0` +
+    (replay.times_s ? " (team's, in seconds)" : " (drone 0's)");
+  drawColourbar(top, $("belief-map-colourbar"), 260);
+  box.hidden = false;
+  return (frame, belief) => {
+    cells.forEach((rect, i) => {
+      rect.setStyle({fillColor: beliefColour(belief[i], top)});
+      rect.getElement().dataset.belief = belief[i];
+    });
+    ((replay.positions || [])[frame] || []).forEach((cell, a) => {
+      if (drones[a]) {
+        drones[a].setLatLng(view.latlon[cell]);
+        drones[a].getElement().dataset.cell = cell;
+      }
+    });
+  };
 }
 
 // --- start: settings, then any jobs named in the address ---------------------------------------
@@ -1029,6 +1133,7 @@ async function start() {
     try { await restore(id); } catch (error) { $("err-plan").textContent = `job ${id}: ${error.message}`; }
   }
   if (ids.length && !$("fleet").tBodies[0].rows.length) { addDrone(); addDrone(); }
+  fleetInfo();
   document.body.dataset.ready = "true";
 }
 
