@@ -590,14 +590,12 @@ def search_drones(data: Mapping[str, Any], grid: WaypointGrid) -> list[dict[str,
         except ValidationError as error:
             raise InputError(f"drones.{k}", describe(error.errors()[0])) from None
         flight = spec.flight().to_dict()
-        if math.isinf(flight["flight_time_s"]):
-            del flight["flight_time_s"]  # no battery limit, the key's default
         if isinstance(altitude, int | float) and not isinstance(altitude, bool):
             flight["altitude_m"] = altitude
+        where: Any = data.get("depot")
+        field = "depot"
         if spec.depot is not None:
             where, field = list(spec.depot), f"drones.{k}.depot"
-        else:
-            where, field = data.get("depot"), "depot"
         depot = 0
         if isinstance(where, list) and len(where) == 2 and all(
                 isinstance(v, int | float) and not isinstance(v, bool) for v in where):

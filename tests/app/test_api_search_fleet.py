@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 
 import numpy as np
 import pytest
-import tomllib
 from conftest import RECTANGLE, polygon_geometry, wait
 
 from rocsafe_dbn.cli.main import main
