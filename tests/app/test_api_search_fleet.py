@@ -152,3 +152,24 @@ def test_a_battery_too_small_for_the_grid_is_a_422(client, coarse_points):
                                                 "drones": drones})
     assert response.status_code == 422
     assert "cannot reach cell" in response.json()["error"]
+
+
+def test_the_replay_starts_from_the_first_reading_worked_by_hand(fleet_job, coarse_points):
+    # After one reading at cell c (the prior: p_present 0.5 spread evenly over the n cells), the
+    # belief of c over that of any other cell is P(reading | target at c) / P(reading | not):
+    # 0.9 / 0.1 for a 1, 0.1 / 0.9 for a 0 (fpr = fnr = 0.1); and the belief in presence is
+    # 0.5 (L_c / n + (n - 1) / n * L_o) / (that + 0.5 L_o).
+    n = len(coarse_points["features"])
+    for replay in fleet_job["view"]["replays"]:
+        assert replay["steps"][0] == 1
+        first = np.array(replay["belief"][0])
+        # The cell whose belief differs from the rest is the one read, and the drone that read
+        # it is over it (the other is still at its depot).
+        odd = [c for c in range(n) if not np.isclose(first[c], np.median(first))]
+        assert len(odd) == 1 and odd[0] in replay["positions"][0]
+        ratio = first[odd[0]] / np.median(first)
+        value = 1 if ratio > 1 else 0
+        l_c, l_o = (0.9, 0.1) if value else (0.1, 0.9)
+        assert ratio == pytest.approx(l_c / l_o, rel=2e-3)  # 4 significant digits sent
+        present = 0.5 * (l_c / n + (n - 1) / n * l_o)
+        assert replay["presence"][0] == pytest.approx(present / (present + 0.5 * l_o), abs=1e-6)
