@@ -159,7 +159,9 @@ class SearchBody(_Body):
 
     With ``points``, the search runs on the surveyed grid: its cells become the configuration's
     ``[grid] cells`` before the configuration is checked (a configuration that gives another
-    grid of its own is refused).
+    grid of its own is refused). With ``drones`` too (the planned fleet), the search runs in
+    seconds: they become the configuration's ``[[drone]]`` tables and the points' spacing its
+    ``[grid] spacing_m`` (:func:`~rocsafe_dbn.app.work.search_drones`).
     """
 
     config: ExperimentSpec = Field(
