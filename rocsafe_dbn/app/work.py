@@ -819,13 +819,17 @@ def _timed_replay(scenario, team, runs: int,
     them: the prior, each reading with its drone's sensor, a cell the SPRT accepted excluded
     before the next (the sequential method). Frames are the belief after a reading, as the
     SPRT tested it, thinned evenly to at most :data:`REPLAY_FRAMES` (the last always kept);
-    each drone is drawn over the cell of its last reading (its depot before the first).
+    each drone is drawn over the cell of its last reading (its depot before the first). A
+    search that flies the survey first (``[survey] first``) starts from the survey's posterior,
+    which its readings alone do not give: it has no replay (None).
     """
     from rocsafe_dbn.inference import BatchStaticTargetFilter
     from rocsafe_dbn.simulation.engine import agent_priors
     from rocsafe_dbn.simulation.timed import TimedEvent, run_timed_block
     from rocsafe_dbn.sprt import Decision
 
+    if scenario.survey is not None:
+        return None
     events: list[tuple[float, int, int, int]] = []
 
     def observe(event: TimedEvent) -> None:

@@ -173,3 +173,16 @@ def test_the_replay_starts_from_the_first_reading_worked_by_hand(fleet_job, coar
         assert ratio == pytest.approx(l_c / l_o, rel=2e-3)  # 4 significant digits sent
         present = 0.5 * (l_c / n + (n - 1) / n * l_o)
         assert replay["presence"][0] == pytest.approx(present / (present + 0.5 * l_o), abs=1e-6)
+
+
+def test_the_fleet_flying_the_survey_first_has_no_replay(client, coarse_points):
+    # Its search starts from the survey's posterior, which run 0's search readings alone do
+    # not give: the result is simulate's, the page has no belief to replay.
+    config = {**CONFIG, "search": {"strategy": "saccadic"}, "survey": {"first": True}}
+    response = client.post("/api/search", json={"config": config, "points": coarse_points,
+                                                "drones": DRONES[:1]})
+    assert response.status_code == 202, response.text
+    job = wait(client, response.json()["job"])
+    assert job["state"] == "done", job["error"]
+    assert job["result"]["results"][0]["mean_time_s"] is not None
+    assert job["view"]["replays"] == []
