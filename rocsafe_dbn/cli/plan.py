@@ -109,13 +109,19 @@ def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
 
 def check_outputs(args: argparse.Namespace) -> None:
     """Refuse unusable output paths before planning, so that a bad one found late never leaves
-    the earlier outputs half of a result: files must not be folders, folders not files, and
-    every parent folder must exist."""
+    the earlier outputs half of a result (:func:`check_output_paths`)."""
+    check_output_paths((("-o", args.output, "file"), ("--csv", args.csv, "file"),
+                        ("--map", args.map, "file"), ("--png", args.png, "file"),
+                        ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")))
+
+
+def check_output_paths(outputs) -> None:
+    """Refuse unusable output paths: ``outputs`` is ``(option, path or None, "file" or
+    "folder")`` triples; files must not be folders, folders not files, and every parent folder
+    must exist."""
     from pathlib import Path
 
-    for option, value, kind in (("-o", args.output, "file"), ("--csv", args.csv, "file"),
-                                ("--map", args.map, "file"), ("--png", args.png, "file"),
-                                ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")):
+    for option, value, kind in outputs:
         if value is None:
             continue
         path = Path(value)

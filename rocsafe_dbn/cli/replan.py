@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from rocsafe_dbn.cli.plan import _depot, _to_local
+    from rocsafe_dbn.cli.plan import _depot, _to_local, check_output_paths
     from rocsafe_dbn.spec import DroneFile
     from rocsafe_dbn.survey import route_export
     from rocsafe_dbn.survey.drones import at_altitude, identical_drones
@@ -94,17 +94,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 < args.time_limit < float("inf"):
         raise ValueError(f"--time-limit must be a positive, finite number of seconds, got {args.time_limit}")
-    for option, value, kind in (("-o", args.output, "file"), ("--routes", args.routes, "file"),
-                                ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")):
-        if value is None:
-            continue
-        path = Path(value)
-        if kind == "file" and path.is_dir():
-            raise ValueError(f"{option} {value}: is a folder; give a file name")
-        if kind == "folder" and path.exists() and not path.is_dir():
-            raise ValueError(f"{option} {value}: is a file; give a folder")
-        if not path.parent.is_dir():
-            raise ValueError(f"{option} {value}: the folder {str(path.parent)!r} does not exist")
+    check_output_paths((("-o", args.output, "file"), ("--routes", args.routes, "file"),
+                        ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")))
     own_depots: tuple = ()
     if args.drone_config:
         config = DroneFile.load(args.drone_config)
