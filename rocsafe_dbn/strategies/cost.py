@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName, check_batch, check_real
 from rocsafe_dbn.strategies.greedy import pairwise_distances
 from rocsafe_dbn.strategies.ties import CandidateTable
+
+if TYPE_CHECKING:
+    from rocsafe_dbn.strategies.information import InformationRateStrategy
 
 __all__ = ["MIN_SECONDS", "CostWeightedStrategy"]
 
@@ -77,18 +80,7 @@ class CostWeightedStrategy(BatchStrategy):
     _inverse_costs: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        look = check_real("look_cost", self.look_cost, low=0.0, low_open=True)
-        travel = check_real("travel_cost", self.travel_cost, low=0.0)
-        object.__setattr__(self, "look_cost", look)
-        object.__setattr__(self, "travel_cost", travel)
-        d = pairwise_distances(self.grid)
-        table = CandidateTable.build(d, np.ones(d.shape, dtype=bool))
-        # Multiplying by the reciprocal is cheaper per call than dividing (the engine calls this
-        # for thousands of runs every step); the rounding difference is far below TIE_RTOL.
-        inverse_costs = 1.0 / (look + travel * d)
-        inverse_costs.setflags(write=False)
-        object.__setattr__(self, "candidates", table)
-        object.__setattr__(self, "_inverse_costs", inverse_costs)
+        init_cell_costs(self)
 
     def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -100,3 +92,21 @@ class CostWeightedStrategy(BatchStrategy):
         check_batch(self.grid, belief, positions, memory)
         scores = belief[..., : self.grid.n_cells] / np.maximum(seconds, MIN_SECONDS)
         return self.candidates.choose(scores, positions, rng), memory
+
+
+def init_cell_costs(strategy: CostWeightedStrategy | InformationRateStrategy) -> None:
+    """Check a strategy's ``look_cost`` and ``travel_cost`` and set its ``candidates`` and
+    ``_inverse_costs`` (``1 / (look_cost + travel_cost * d(a, i))``, ``(n, n)``), the cell-unit
+    cost used when no scene is given."""
+    look = check_real("look_cost", strategy.look_cost, low=0.0, low_open=True)
+    travel = check_real("travel_cost", strategy.travel_cost, low=0.0)
+    object.__setattr__(strategy, "look_cost", look)
+    object.__setattr__(strategy, "travel_cost", travel)
+    d = pairwise_distances(strategy.grid)
+    table = CandidateTable.build(d, np.ones(d.shape, dtype=bool))
+    # Multiplying by the reciprocal is cheaper per call than dividing (the engine calls this
+    # for thousands of runs every step); the rounding difference is far below TIE_RTOL.
+    inverse_costs = 1.0 / (look + travel * d)
+    inverse_costs.setflags(write=False)
+    object.__setattr__(strategy, "candidates", table)
+    object.__setattr__(strategy, "_inverse_costs", inverse_costs)

@@ -8,8 +8,7 @@ from typing import ClassVar
 import numpy as np
 
 from rocsafe_dbn.strategies.base import BatchStrategy, StrategyName, check_batch, check_real
-from rocsafe_dbn.strategies.cost import MIN_SECONDS
-from rocsafe_dbn.strategies.greedy import pairwise_distances
+from rocsafe_dbn.strategies.cost import MIN_SECONDS, init_cell_costs
 from rocsafe_dbn.strategies.ties import CandidateTable
 
 __all__ = ["InformationRateStrategy", "reading_information"]
@@ -96,15 +95,7 @@ class InformationRateStrategy(BatchStrategy):
         if self.fpr + self.fnr >= 1.0:
             raise ValueError(f"fpr + fnr must be < 1 (an informative sensor), got "
                              f"{self.fpr} + {self.fnr}")
-        look = check_real("look_cost", self.look_cost, low=0.0, low_open=True)
-        travel = check_real("travel_cost", self.travel_cost, low=0.0)
-        object.__setattr__(self, "look_cost", look)
-        object.__setattr__(self, "travel_cost", travel)
-        d = pairwise_distances(self.grid)
-        inverse_costs = 1.0 / (look + travel * d)
-        inverse_costs.setflags(write=False)
-        object.__setattr__(self, "candidates", CandidateTable.build(d, np.ones(d.shape, dtype=bool)))
-        object.__setattr__(self, "_inverse_costs", inverse_costs)
+        init_cell_costs(self)
 
     def choose(self, cells_belief: np.ndarray, positions: np.ndarray, memory: np.ndarray,
                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
