@@ -66,6 +66,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--altitude must be a positive number of metres, got {args.altitude}")
     places = None
     session_path = Path(args.session) if args.session else None
+    if session_path is not None:  # refused now, not at the first reading's save
+        from rocsafe_dbn.cli.plan import check_output_paths
+
+        check_output_paths((("--session", args.session, "file"),))
     if session_path is not None and session_path.exists():
         live = LiveSearch.load(session_path)
         if args.points is not None:
@@ -134,6 +138,14 @@ def _build(args: argparse.Namespace) -> tuple[LiveSearch, CellPlaces | None]:
             starts = [int(c) for c in args.start.split(",")]
         except ValueError:
             raise ValueError(f"--start must be cell indices separated by commas, got {args.start!r}") from None
+        size, n_cells = scenario.teams[0].size, scenario.grid.n_cells
+        if len(starts) != size:
+            raise ValueError(f"--start {args.start}: {len(starts)} cell(s) for a team of {size} "
+                             "drones; give one cell a drone")
+        for cell in starts:
+            if not 0 <= cell < n_cells:
+                raise ValueError(f"--start {args.start}: cell {cell} is outside the grid's "
+                                 f"{n_cells} cells (0..{n_cells - 1})")
     if args.seed is not None and args.seed < 0:
         raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
     live = LiveSearch.from_scenario(scenario, starts=starts, seed=args.seed)

@@ -113,3 +113,16 @@ def test_qgc_mission_of_the_next_cell(tmp_path):
     assert [it["command"] for it in items] == [16]  # one NAV_WAYPOINT, nothing else
     lon, lat = points.lonlat[session.next_cell(0)]
     assert items[0]["params"][4:] == [lat, lon, 25.0]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--start", "0"], "--start 0: 1 cell(s) for a team of 2 drones"),
+    (["--start", "0,99"], "--start 0,99: cell 99 is outside the grid's 36 cells (0..35)"),
+    (["--start", "0,35", "--session", "nowhere/s.json"],
+     "--session nowhere/s.json: the folder 'nowhere' does not exist"),
+])
+def test_bad_options_are_refused_before_any_reading(tmp_path, args, message):
+    (tmp_path / "search.toml").write_text(config_toml(2))  # a 6 x 6 grid: cells 0..35
+    done = live(["search.toml", *args], ["0 0 0 1.0"], tmp_path)
+    assert done.returncode != 0 and done.stdout == ""
+    assert message in done.stderr
