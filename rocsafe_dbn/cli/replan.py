@@ -131,6 +131,8 @@ def run(args: argparse.Namespace) -> int:
     problem = flown.problem_for(problem)
     routes, done, lost = flown.routes, flown.done, flown.lost
     if args.done:
+        if not Path(args.done).is_file():
+            raise ValueError(f"--done {args.done}: not a file (give the CSV of the waypoints done)")
         done |= set(read_done_csv(args.done, grid))
     lost |= set(_numbers(args.lost, "--lost", int))
     at: list[tuple[float, float] | None] | None = None
@@ -140,7 +142,10 @@ def run(args: argparse.Namespace) -> int:
             if text.strip().lower() == "depot":
                 at.append(None)
                 continue
-            values = _numbers(text, f"--at {text}", float)
+            try:
+                values = _numbers(text, "--at", float)
+            except ValueError:
+                values = []
             if len(values) != 2:
                 raise ValueError(f"--at must be LAT,LON (X,Y for planar points) or depot, got {text!r}")
             a, b = values

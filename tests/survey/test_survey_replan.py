@@ -405,3 +405,19 @@ def test_cli_refusals_name_the_problem(flown, capsys):
     capsys.readouterr()
     assert main(base[:-2] + ["--depot", "53.2790,-9.0640"]) == 2
     assert "the plan was made with" in capsys.readouterr().err
+
+
+def test_cli_refuses_a_missing_done_file_and_a_bad_position(flown, capsys, tmp_path):
+    folder, _, _, _ = flown
+    base = ["replan", str(folder / "plan.json"), "--points", str(folder / "points.geojson"),
+            "--drone-config", str(folder / "drones.toml"), "--altitude", str(ALTITUDE), "--method", "nearest"]
+    missing = tmp_path / "no-such.csv"
+    cases = [
+        (["--done", str(missing)], re.escape(f"--done {missing}: not a file")),
+        (["--at", "north"] * 3, r"--at must be LAT,LON \(X,Y for planar points\) or depot, got 'north'"),
+        (["-o", str(tmp_path / "nowhere" / "new.json")], "the folder .* does not exist"),
+    ]
+    for extra, message in cases:
+        capsys.readouterr()
+        assert main(base + extra) == 2
+        assert re.search(message, capsys.readouterr().err), extra
