@@ -45,6 +45,7 @@ from rocsafe_dbn.survey import (
     polygon_from_geojson,
     waypoint_grid,
 )
+from rocsafe_dbn.survey.grid import DEPOT_MAX_M, nearest_waypoint
 from rocsafe_dbn.survey.points_io import points_from_geojson
 
 if TYPE_CHECKING:  # the simulation package is imported when a search runs
@@ -72,9 +73,6 @@ __all__ = [
     "search_exports",
 ]
 
-# A depot farther than this from every waypoint is taken for a typing mistake (latitude
-# and longitude swapped), as ``rocsafe-dbn plan`` does.
-DEPOT_MAX_M = 50_000.0
 
 # Steps of the replayed run kept for the page's belief map (longer runs are thinned): the
 # experiment's trace of its run 0 keeps as many (simulation.run_trace.TRACE_FRAMES).
@@ -239,15 +237,14 @@ def _local(latlon: list[float], grid: WaypointGrid, field: str) -> tuple[float, 
     if not (-90 <= lat <= 90 and -180 <= lon <= 180):
         raise InputError(field, f"must be [lat, lon] in degrees (latitude first), got {latlon}")
     assert grid.projection is not None  # WGS84 grids only reach here
-    x, y = grid.projection.to_local(lon, lat)
-    far = float(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y).min())
+    _, far, xy = nearest_waypoint(grid, lat, lon)
     if far > DEPOT_MAX_M:
         raise InputError(
             field,
             f"is {far / 1000:.0f} km from the nearest waypoint (more than "
             f"{DEPOT_MAX_M / 1000:.0f} km): give [lat, lon], latitude first",
         )
-    return float(x), float(y)
+    return xy
 
 
 def _count_points(document: Mapping[str, Any], limits: PlanLimits, drones: int) -> None:
@@ -520,6 +517,11 @@ def _refuse_files(data: Mapping[str, Any]) -> None:
                 f"request's {section!r} (the JSON object `TwoTBN.save` writes) and leave out "
                 f"[{section}] file",
             )
+    grid = data.get("grid")
+    if isinstance(grid, dict) and "points" in grid:
+        raise InputError("config.grid.points", "the server opens no file a request names; send the "
+                         "points FeatureCollection itself as the request's 'points' and leave out "
+                         "[grid] points")
     survey = data.get("survey")
     if isinstance(survey, dict) and "readings" in survey:
         raise InputError("config.survey.readings", "the server opens no file a request names; "

@@ -17,6 +17,7 @@ import dataclasses
 import enum
 import hashlib
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import field
 from pathlib import Path
@@ -27,6 +28,7 @@ from pydantic import (
     ConfigDict,
     ValidationError,
     ValidationInfo,
+    WithJsonSchema,
     model_validator,
 )
 from pydantic.dataclasses import dataclass
@@ -110,6 +112,9 @@ class GridConfig:
     spacing_m: Spacing | None = None
     """Metres between neighbouring cell centres: one number, or [north_south, east_west] (rows
     run north-south); with [[drone]] tables the search runs in seconds."""
+    points: Text | None = None
+    """A surveyed points file (what `rocsafe-dbn grid -o` writes), relative to this file: its
+    waypoints are the cells, its spacing the spacing_m; [[drone]] depots may then be [lat, lon]."""
 
     @property
     def spacing(self) -> tuple[float, float] | None:
@@ -269,13 +274,20 @@ class CommsConfig:
     """Distance beyond which no message arrives, cells."""
 
 
+# A depot as the file may give it: [lat, lon] is turned into the nearest waypoint's cell
+# before the table is validated (see ExperimentSpec._points_file).
+_DEPOT_SCHEMA = {"anyOf": [{"type": "integer", "minimum": 0},
+                           {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}]}
+
+
 class SearchDrone(DroneSpec):
     """A ``[[drone]]`` table of a search: the survey's drone keys (:class:`DroneSpec`) and the
     cell the drone takes off from, recharges and lands at."""
 
-    depot: NonNegativeInt = 0
+    depot: Annotated[NonNegativeInt, WithJsonSchema(_DEPOT_SCHEMA)] = 0
     """The drone's depot: a cell index (row-major on a lattice, the order of [grid] cells
-    otherwise); it starts there on the ground."""
+    otherwise), or [lat, lon] degrees with [grid] points (the nearest waypoint); it starts
+    there on the ground."""
 
     def flight(self) -> DroneSpec:
         """The drone's flight parameters (without the depot)."""
@@ -396,6 +408,9 @@ class ExperimentSpec(BaseModel):
         data = _plain({name: _asdict(getattr(self, name)) for name in type(self).model_fields})
         if not data["drone"]:  # no scene: the dictionary (and the store key) of before
             del data["drone"]
+        if data["grid"].get("points") is not None:  # the file gives the cells: they read back
+            for key in ("cells", "rows", "cols"):
+                del data["grid"][key]
         for section, keys in MODEL_BUILDER_KEYS.items():
             if data[section].get("file") is not None:
                 for key in keys:
@@ -427,6 +442,8 @@ class ExperimentSpec(BaseModel):
             if data[section].get("file"):
                 content = Path(data[section]["file"]).read_bytes()
                 data[section]["file"] = hashlib.sha256(content).hexdigest()
+        if data["grid"].get("points"):  # a points file counts by its content
+            data["grid"]["points"] = hashlib.sha256(Path(data["grid"]["points"]).read_bytes()).hexdigest()
         if data.get("survey", {}).get("readings"):  # a survey file counts by its content
             survey = data["survey"]
             survey["readings"] = hashlib.sha256(Path(survey["readings"]).read_bytes()).hexdigest()
@@ -488,6 +505,77 @@ class ExperimentSpec(BaseModel):
                 raise contradiction(f"survey.readings: no file {str(path)!r}")
             data["survey"] = {**survey, "readings": str(path.resolve())}
         return data
+
+    @model_validator(mode="before")
+    @classmethod
+    def _points_file(cls, data: Any, info: ValidationInfo) -> Any:
+        """``[grid] points``, a surveyed points file resolved against the configuration's
+        folder, gives the cells (and, with ``[[drone]]`` tables, the spacing); a ``[lat, lon]``
+        depot becomes the nearest waypoint's cell, as the app does with a points request."""
+        if not isinstance(data, Mapping):
+            return data
+        grid, drones = data.get("grid"), data.get("drone")
+        drones = list(drones) if isinstance(drones, (list, tuple)) else []
+        points = grid.get("points") if isinstance(grid, Mapping) else None
+        if points is None:
+            for i, drone in enumerate(drones):
+                if isinstance(drone, Mapping) and isinstance(drone.get("depot"), (list, tuple)):
+                    raise contradiction(f"drone {i + 1}.depot = {list(drone['depot'])!r} is a "
+                                        f"[lat, lon], which needs grid.points (a surveyed "
+                                        f"points file); otherwise a depot is a cell index")
+            return data
+        assert isinstance(grid, Mapping)
+        if not isinstance(points, str):
+            raise contradiction(f"grid.points must be a path (a string), got {points!r}")
+        for key in ("cells", "rows", "cols"):
+            if key in grid:
+                raise contradiction(f"grid.points = {points!r} gives the cells; remove "
+                                    f"grid.{key} (or grid.points)")
+        path = Path((info.context or {}).get("base") or ".") / points
+        if not path.is_file():
+            raise contradiction(f"grid.points: no file {str(path)!r}")
+        from rocsafe_dbn.survey.grid import DEPOT_MAX_M, nearest_waypoint
+        from rocsafe_dbn.survey.points_io import read_points_geojson
+
+        try:
+            surveyed = read_points_geojson(path)
+        except ValueError as error:
+            raise contradiction(f"grid.points: {error}") from None
+        table: dict[str, Any] = {**grid, "points": str(path.resolve()),
+                                 "cells": surveyed.cells.tolist()}
+        given = grid.get("spacing_m")
+        if given is not None:
+            pair = list(given) if isinstance(given, (list, tuple)) else [given, given]
+            agree = len(pair) == 2 and all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isclose(v, w)
+                for v, w in zip(pair, surveyed.spacing))
+            if not agree:
+                raise contradiction(f"grid.spacing_m = {given!r} but grid.points = {points!r} "
+                                    f"is spaced {list(surveyed.spacing)} m (north_south, "
+                                    f"east_west); remove grid.spacing_m (or make them agree)")
+        if drones:
+            table["spacing_m"] = list(surveyed.spacing)
+        tables = []
+        for i, drone in enumerate(drones):
+            depot = drone.get("depot") if isinstance(drone, Mapping) else None
+            if isinstance(depot, (list, tuple)):
+                name = f"drone {i + 1}.depot"
+                if len(depot) != 2 or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                              and math.isfinite(v) for v in depot):
+                    raise contradiction(f"{name} must be a cell index or [lat, lon] degrees, got "
+                                        f"{list(depot)!r}")
+                try:
+                    k, far, _ = nearest_waypoint(surveyed, float(depot[0]), float(depot[1]))
+                except ValueError as error:
+                    raise contradiction(f"{name} {error}") from None
+                if far > DEPOT_MAX_M:
+                    raise contradiction(f"{name} = {list(depot)!r} is {far / 1000:.0f} km from the "
+                                        f"nearest waypoint of grid.points (more than "
+                                        f"{DEPOT_MAX_M / 1000:.0f} km): give [lat, lon], latitude "
+                                        f"first")
+                drone = {**drone, "depot": k}
+            tables.append(drone)
+        return {**data, "grid": table, **({"drone": tables} if drones else {})}
 
     @model_validator(mode="before")
     @classmethod

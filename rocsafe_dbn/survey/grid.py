@@ -336,3 +336,39 @@ def waypoint_grid(
         crs=polygon.crs,
         projection=polygon.projection,
     )
+
+
+# A depot farther than this from every waypoint is taken for a typing mistake (latitude
+# and longitude swapped), as ``rocsafe-dbn plan`` does.
+DEPOT_MAX_M = 50_000.0
+
+
+def nearest_waypoint(grid: WaypointGrid, lat: float, lon: float) -> tuple[int, float, tuple[float, float]]:
+    """The waypoint of a WGS84 grid nearest ``(lat, lon)``.
+
+    Parameters
+    ----------
+    grid:
+        A grid laid over a WGS84 polygon (it has a :attr:`~WaypointGrid.projection`).
+    lat, lon:
+        Degrees.
+
+    Returns
+    -------
+    tuple
+        ``(index, distance_m, (x, y))``: the waypoint's index (its search cell), its distance
+        in the grid's local metres, and the point in those metres.
+
+    Raises
+    ------
+    ValueError
+        ``lat``/``lon`` are not degrees, or the grid is planar.
+    """
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise ValueError(f"must be [lat, lon] in degrees (latitude first), got {[lat, lon]}")
+    if grid.projection is None:
+        raise ValueError("a [lat, lon] needs WGS84 (lon/lat) points, got planar ones")
+    x, y = grid.projection.to_local(lon, lat)
+    distances = np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y)
+    k = int(np.argmin(distances))
+    return k, float(distances[k]), (float(x), float(y))
