@@ -207,7 +207,9 @@ def test_new_sorties_respect_the_batteries(flown, replanned):
             stem = f"drone{k}" if len(route["sorties"]) == 1 else f"drone{k}_sortie{j}"
             # The mission flies the sortie's waypoints in order.
             got = _qgc_waypoints(folder / "qgc" / f"{stem}.plan")
-            assert got == pytest.approx([tuple(lonlat[w]) for w in sortie], abs=1e-12)
+            want = [tuple(lonlat[w]) for w in sortie]
+            assert len(got) == len(want)  # pytest.approx takes no nested sequences: compare flat
+            np.testing.assert_allclose(np.reshape(got, -1), np.reshape(want, -1), rtol=0, atol=1e-12)
             times.append(_replay(folder / "wpl" / f"{stem}.waypoints"))
         np.testing.assert_allclose(route["sortie_times_s"], times, rtol=0, atol=2e-3)
         usable0 = (state["charge_at_depot"] - RESERVE) * FLIGHT[k]
