@@ -12,6 +12,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import PlaceHolderLayoutEngine
 
 from rocsafe_dbn._atomic import atomic_path
 from rocsafe_dbn.sprt import SPRT
@@ -147,10 +148,15 @@ def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG (whole: a temporary file, then renamed) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):
+        # What ``tight_layout`` leaves behind: it lays nothing out, but makes ``savefig`` draw
+        # the whole figure once more before the drawing it writes (about 40 % of a save).
+        fig.set_layout_engine(None)
     try:
-        # A unique temporary name: several runs may write the same figure at once.
+        # A unique temporary name: several runs may write the same figure at once. zlib level 1
+        # instead of 6: the same pixels, written in a fraction of the time, files ~1.3x larger.
         with atomic_path(path) as temporary:
-            fig.savefig(temporary, dpi=110, format="png")
+            fig.savefig(temporary, dpi=110, format="png", pil_kwargs={"compress_level": 1})
     finally:
         plt.close(fig)
     return path
