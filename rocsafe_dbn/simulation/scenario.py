@@ -359,7 +359,12 @@ def _survey(config: ExperimentConfig, grid: Grid,
         return plan
     if section.first:
         return survey_route(grid, len(models[0].agents))
-    return read_survey_readings(section.readings, grid)  # type: ignore[arg-type]
+    waypoints = None
+    if config.grid.points is not None:  # lat,lon rows go to the surveyed waypoints' cells
+        from rocsafe_dbn.survey.points_io import read_points_geojson
+
+        waypoints = read_points_geojson(config.grid.points)
+    return read_survey_readings(section.readings, grid, waypoints)  # type: ignore[arg-type]
 
 
 def _load_search_model(section: str, path: str, agents: int) -> TwoTBN:

@@ -215,3 +215,24 @@ def test_the_schema_shows_the_keys():
     assert "points" in definitions["GridConfig"]["properties"]
     depot = definitions["SearchDrone"]["properties"]["depot"]
     assert {"integer", "array"} <= {option["type"] for option in depot["anyOf"]}
+
+
+def test_lat_lon_survey_readings_go_to_the_points_files_cells(points, tmp_path):
+    # Readings at three waypoints' own positions (from the file's JSON, a metre or two off so
+    # that no position is exactly on a waypoint), and the same readings as cell indices: the
+    # file's waypoint k is cell k, so both files must give the same survey.
+    cells, _, lonlat = _waypoints(points)
+    picked, values = [5, 40, 5], [1, 0, 0]
+    shutil.copy(points, tmp_path / "points.geojson")
+    (tmp_path / "latlon.csv").write_text("lat,lon,reading\n" + "".join(
+        f"{float(lonlat[k, 1]) + 1e-5!r},{float(lonlat[k, 0]) - 1e-5!r},{v}\n" for k, v in zip(picked, values)))
+    (tmp_path / "cells.csv").write_text("cell,reading\n" + "".join(
+        f"{k},{v}\n" for k, v in zip(picked, values)))
+    by_latlon = _write(tmp_path, '[grid]\npoints = "points.geojson"\n[survey]\nreadings = "latlon.csv"\n')
+    plan = build_scenario(ExperimentSpec.load(by_latlon)).survey
+    (tmp_path / "search.toml").write_text(
+        f'[grid]\ncells = {json.dumps(cells)}\n[survey]\nreadings = "cells.csv"\n')
+    by_cells = build_scenario(ExperimentSpec.load(tmp_path / "search.toml")).survey
+    assert plan is not None and by_cells is not None
+    assert plan.cells.tolist() == picked == by_cells.cells.tolist()
+    assert plan.values.tolist() == [bool(v) for v in values] == by_cells.values.tolist()
