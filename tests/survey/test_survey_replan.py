@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pyproj import Geod
+
+# The source's battery case with its vertical rates, as the mission-replay test flies it.
+from test_survey_mission_replay import CHARGE0, DRONES, FLIGHT, GEOD, RESERVE
 
 from rocsafe_dbn.cli.main import main
 from rocsafe_dbn.survey import DroneSpec, Method, SurveyProblem, plan_routes
@@ -35,28 +37,6 @@ from rocsafe_dbn.survey.routing import Backend
 
 ROOT = Path(__file__).resolve().parents[2]
 REGION = ROOT / "experiments" / "survey" / "regions" / "rectangle.geojson"
-GEOD = Geod(ellps="WGS84")
-RESERVE = 0.05
-DRONES = """
-[[drone]]
-flight_time_s = 1200.0
-initial_charge = 0.175
-climb_rate_m_s = 2.5
-descent_rate_m_s = 1.5
-
-[[drone]]
-flight_time_s = 1200.0
-initial_charge = 0.333
-climb_rate_m_s = 2.5
-descent_rate_m_s = 1.5
-
-[[drone]]
-flight_time_s = 2400.0
-climb_rate_m_s = 2.5
-descent_rate_m_s = 1.5
-"""
-FLIGHT = [1200.0, 1200.0, 2400.0]
-CHARGE0 = [0.175, 0.333, 1.0]
 SPEED, SAMPLE, RECHARGE = 5.0, 2.0, 600.0  # the drone keys' defaults
 CLIMB, DESCENT, ALTITUDE = 2.5, 1.5, 40.0
 LOST = 1
