@@ -3,13 +3,21 @@
     python benchmarks/bench_first_run.py [--source .] [--runs 5000] [--warm-repeats 2]
 
 The working tree's committed files (``git archive HEAD``) are unpacked into a temporary
-folder, so that no numba cache from earlier runs is there; ``rocsafe-dbn simulate`` of the
-default experiment (one agent, random and saccadic) is then run there as a whole process,
-first cold, then warm. Cold, the static searches run on the vectorised loop (the same
-records) while a background process compiles the kernel into the clone's numba cache; the
-benchmark waits for that compile to end (and reports how long the cache took to fill) before
-the warm runs. Prints each wall time, the load average, and the first-run / warm-run ratio.
-``NUMBA_CACHE_DIR`` is unset for the children, so the cache is the clone's own.
+folder, so that no numba cache from earlier runs is there, and installed as a user would,
+``pip install -e`` into a new virtual environment (``--system-site-packages``, so the
+dependencies are this machine's and only the project's own build is timed; pip still builds
+it in an isolated build environment). ``rocsafe-dbn simulate`` of the default experiment (one
+agent, random and saccadic) is then run from that environment as a whole process, first,
+then warm. Two installs are measured:
+
+- ``compiled at install``: the README's install; the build step fills numba's cache with the
+  kernels (``tools/build_backend.py``), so the first run loads them;
+- ``compiled on first run``: the same with ``ROCSAFE_DBN_NO_PRECOMPILE=1``; the first run's
+  static searches run on the vectorised loop while a background process compiles the kernel
+  (the benchmark waits for that compile to end before the warm runs).
+
+Prints each install's time, each run's wall time, the load average, and the first-run /
+warm-run ratio. ``NUMBA_CACHE_DIR`` is unset for the children, so the cache is the clone's own.
 """
 
 from __future__ import annotations
@@ -27,14 +35,53 @@ import time
 from pathlib import Path
 
 
-def simulate(clone: Path, runs: int, out: Path) -> float:
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["PYTHONPATH"] = str(clone)
+def child_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    return {**env, **extra}
+
+
+def install(folder: Path, archive: bytes, precompile: bool) -> tuple[Path, Path, float]:
+    """Unpack the archive, make a venv, ``pip install -e`` the clone; (clone, python, seconds)."""
+    clone = folder / "clone"
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(clone, filter="data")
+    venv = folder / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
+                   check=True)
+    python = venv / "bin" / "python"
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate", "--runs", str(runs),
-                    "--out", str(out), "--no-plots", "--json"], cwd=clone, env=env, check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--no-deps", "-e", str(clone)],
+                   check=True, cwd=folder, stdout=subprocess.DEVNULL,
+                   env=child_env(**({} if precompile else {"ROCSAFE_DBN_NO_PRECOMPILE": "1"})))
+    return clone, python, time.perf_counter() - start
+
+
+def simulate(python: Path, cwd: Path, runs: int, out: Path) -> float:
+    start = time.perf_counter()
+    subprocess.run([str(python), "-m", "rocsafe_dbn.cli.main", "simulate", "--runs", str(runs),
+                    "--out", str(out), "--no-plots", "--json"], cwd=cwd, env=child_env(),
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - start
+
+
+def wait_for_background_compile(clone: Path) -> None:
+    cache = clone / "rocsafe_dbn" / "simulation" / "kernels" / "__pycache__"
+    key = hashlib.sha1(str(cache.parent.resolve()).encode()).hexdigest()[:16]
+    lock = Path(tempfile.gettempdir()) / f"rocsafe-dbn-kernel-compile-{key}.lock"
+    while lock.exists() or not list(cache.glob("loop.advance-*.nbi")):
+        time.sleep(0.5)
+
+
+def measure(archive: bytes, precompile: bool, runs: int, warm_repeats: int) -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
+        clone, python, installed = install(folder, archive, precompile)
+        first = simulate(python, folder, runs, folder / "store0")
+        if not precompile:
+            wait_for_background_compile(clone)
+        warm = [simulate(python, folder, runs, folder / f"store{i + 1}")
+                for i in range(warm_repeats)]
+    return {"install": installed, "first": first, "warm": statistics.median(warm)}
 
 
 def main() -> None:
@@ -45,27 +92,15 @@ def main() -> None:
     args = parser.parse_args()
     archive = subprocess.run(["git", "-C", args.source, "archive", "HEAD"], check=True,
                              capture_output=True).stdout
-    with tempfile.TemporaryDirectory() as folder:
-        clone = Path(folder) / "clone"
-        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-            tar.extractall(clone, filter="data")
-        print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-        # Each run gets a fresh store, so every run simulates (nothing is resumed).
-        start = time.perf_counter()
-        first = simulate(clone, args.runs, Path(folder) / "store0")
-        cache = clone / "rocsafe_dbn" / "simulation" / "kernels" / "__pycache__"
-        key = hashlib.sha1(str(cache.parent.resolve()).encode()).hexdigest()[:16]
-        lock = Path(tempfile.gettempdir()) / f"rocsafe-dbn-kernel-compile-{key}.lock"
-        while lock.exists() or not list(cache.glob("loop.advance-*.nbi")):
-            time.sleep(0.5)
-        filled = time.perf_counter() - start
-        warm = [simulate(clone, args.runs, Path(folder) / f"store{i + 1}")
-                for i in range(args.warm_repeats)]
-        print(f"first run (kernel compiling in the background): {first:.1f} s")
-        print(f"cache filled {filled:.1f} s after the first run started")
-        print(f"warm runs: {', '.join(f'{w:.1f}' for w in warm)} s")
-        print(f"first / warm (median): {first / statistics.median(warm):.2f}")
-        print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"rocsafe-dbn simulate --runs {args.runs} (default experiment), wall seconds")
+    print(f"{'install':<24}{'pip install -e':>16}{'first run':>11}{'warm run':>10}"
+          f"{'first / warm':>14}")
+    for label, precompile in (("compiled at install", True), ("compiled on first run", False)):
+        m = measure(archive, precompile, args.runs, args.warm_repeats)
+        print(f"{label:<24}{m['install']:>16.1f}{m['first']:>11.1f}{m['warm']:>10.1f}"
+              f"{m['first'] / m['warm']:>14.2f}", flush=True)
+    print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

@@ -25,19 +25,37 @@ _background: subprocess.Popen[bytes] | None = None
 
 
 def kernel_cached() -> bool:
-    """True if numba's cache holds the kernel's entry point for this Python version.
+    """True if numba's cache holds the kernel's entry point for this Python version, written
+    by the installed numba release after the kernel's source last changed.
 
-    The cache sits in the package's ``kernels/__pycache__`` or, where that is not writable,
-    under ``NUMBA_CACHE_DIR``; an index there that is stale (the source changed) reads as
-    cached, so the message can only be missing, never shown for nothing but a load.
+    The cache sits in the package's ``kernels/__pycache__`` (where an editable install's build
+    step puts it, ``tools/build_backend.py``) or, where that is not writable, under
+    ``NUMBA_CACHE_DIR``. numba reads an index written by another release, or older than its
+    source, as stale; so does this check, without importing numba.
     """
+    import pickle
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        numba_version = version("numba")
+    except PackageNotFoundError:
+        return False
+    source_mtime = (KERNELS / "loop.py").stat().st_mtime
     tag = f"py{sys.version_info.major}{sys.version_info.minor}"
     places = [KERNELS / "__pycache__"]
     if os.environ.get("NUMBA_CACHE_DIR"):
         places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
     for place in places:
-        if place.is_dir() and any(place.rglob(f"loop.advance-*.{tag}.nbi")):
-            return True
+        if not place.is_dir():
+            continue
+        for index in place.rglob(f"loop.advance-*.{tag}.nbi"):
+            try:
+                with open(index, "rb") as f:
+                    written_by = pickle.load(f)  # numba's index starts with its release
+            except (OSError, pickle.UnpicklingError, EOFError):
+                continue
+            if written_by == numba_version and index.stat().st_mtime >= source_mtime:
+                return True
     return False
 
 
@@ -84,18 +102,39 @@ def compile_in_background() -> None:
         env={**os.environ, "PYTHONPATH": path}, start_new_session=True)
 
 
-def _compile(lock: Path) -> None:
-    """Compile the kernel into numba's cache by running a one-run search on it (every
-    search shares the kernel's one signature), then remove ``lock``."""
-    try:
-        from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block
+# One tiny search per compiled entry point and Plan layout: numba compiles one specialisation
+# per argument types, and these are every layout the engine lowers (tests check that a search
+# of each kind after ``fill`` compiles nothing).
+FILL_SEARCHES = (
+    {},  # one agent, static target: `advance`
+    {"search": {"agents": 2, "strategy": "saccadic"},  # a team on a moving target, lossy links
+     "world": {"motion": "random_walk"}, "model": {"motion": "random_walk"},
+     "comms": {"model": "inverse_distance"}},
+    {"search": {"method": "occupancy", "strategy": "saccadic"}},  # `advance_occupancy`, `initial_scores`
+)
 
-        scenario = build_scenario(config_from_dict({"grid": {"rows": 2, "cols": 2},
-                                                    "run": {"runs": 1, "block_size": 1}}))
-        run_block(scenario, scenario.teams[0], 0, 1, compiled=True)
+
+def fill() -> None:
+    """Compile every kernel entry point into numba's cache by running a one-run search of each
+    kind on it, with run 0's trace recorded (the app's replay)."""
+    from rocsafe_dbn.simulation import config_from_dict, run_experiment
+
+    for extra in FILL_SEARCHES:
+        raw = {"grid": {"rows": 2, "cols": 2}, "run": {"runs": 1, "block_size": 1}, **extra}
+        run_experiment(config_from_dict(raw), progress=False, background_compile=False,
+                       first_run_trace=True)
+
+
+def _compile(lock: Path) -> None:
+    """The background compile: :func:`fill`, then remove ``lock``."""
+    try:
+        fill()
     finally:
         lock.unlink(missing_ok=True)
 
 
 if __name__ == "__main__":
-    _compile(Path(sys.argv[1]))
+    if sys.argv[1:] == ["--fill"]:  # the editable install's build step (tools/build_backend.py)
+        fill()
+    else:
+        _compile(Path(sys.argv[1]))
