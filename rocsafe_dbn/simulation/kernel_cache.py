@@ -105,7 +105,7 @@ def compile_in_background() -> None:
 # One tiny search per compiled entry point and Plan layout: numba compiles one specialisation
 # per argument types, and these are every layout the engine lowers (tests check that a search
 # of each kind after ``fill`` compiles nothing).
-FILL_SEARCHES = (
+FILL_SEARCHES: tuple[dict[str, dict[str, object]], ...] = (
     {},  # one agent, static target: `advance`
     {"search": {"agents": 2, "strategy": "saccadic"},  # a team on a moving target, lossy links
      "world": {"motion": "random_walk"}, "model": {"motion": "random_walk"},
