@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from rocsafe_dbn.survey.routing.nearest import nearest_neighbour_path
 
 __all__ = ["coverage_path", "lattice_indices"]
 
@@ -135,8 +134,12 @@ def coverage_path(xy: np.ndarray, start: int | None = None) -> np.ndarray:
     if start is not None and not (isinstance(start, (int, np.integer)) and 0 <= start < n):
         raise ValueError(f"start must be a waypoint index in 0..{n - 1}, got {start!r}")
 
+    # The nearest-neighbour path (scipy.spatial) is imported only off a lattice's corners:
+    # a search's sweep, which starts on one, loads no scipy.
     lattice = lattice_indices(points)
     if lattice is None:
+        from rocsafe_dbn.survey.routing.nearest import nearest_neighbour_path
+
         return nearest_neighbour_path(points, 0 if start is None else int(start))
     i0, i1, s0, s1 = lattice
     n0, n1 = int(i0.max()) + 1, int(i1.max()) + 1
@@ -146,6 +149,8 @@ def coverage_path(xy: np.ndarray, start: int | None = None) -> np.ndarray:
     if start is None:
         start = corners[0]
     elif int(start) not in corners:
+        from rocsafe_dbn.survey.routing.nearest import nearest_neighbour_path
+
         return nearest_neighbour_path(points, int(start))
 
     # Sweep along axis 1 means lines of constant i0, each line traversed along i1.

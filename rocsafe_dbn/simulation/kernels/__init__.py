@@ -23,9 +23,9 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse
 
 from rocsafe_dbn.choices import CommsModel
 from rocsafe_dbn.inference import BatchStaticTargetFilter
@@ -57,6 +57,9 @@ from rocsafe_dbn.strategies.greedy import (
 )
 from rocsafe_dbn.strategies.sweep import SweepStrategy
 from rocsafe_dbn.strategies.ties import CandidateTable
+
+if TYPE_CHECKING:
+    import scipy.sparse
 
 __all__ = [
     "STRATEGY_CODES",
@@ -94,12 +97,16 @@ class Motion:
 
     def model_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CSR rows: ``b'(i) = sum_k data[k] b(indices[k])`` for ``k`` in row ``i``."""
+        import scipy.sparse  # a moving target only: a static search loads no scipy
+
         csr = scipy.sparse.csr_array(self.matrix)
         csr.eliminate_zeros()
         return _ints(csr.indptr), _ints(csr.indices), _floats(csr.data)
 
     def world_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CSC columns with cumulative probabilities, to draw the next state from ``j``."""
+        import scipy.sparse
+
         csc = scipy.sparse.csc_array(self.matrix)
         csc.eliminate_zeros()
         csc.sort_indices()

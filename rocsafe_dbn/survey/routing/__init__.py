@@ -6,29 +6,8 @@ bounds on the longest route; ``solver`` (OR-Tools, batteries) and ``pyvrp_backen
 entry point :func:`plan_routes`.
 """
 
-from rocsafe_dbn.survey.routing.bounds import Bounds, lower_bound
-from rocsafe_dbn.survey.routing.nearest import round_robin_routes, round_robin_sorties
-from rocsafe_dbn.survey.routing.plan import (
-    DroneRoute,
-    Method,
-    RoutePlan,
-    SurveyProblem,
-    evaluate_route,
-    make_plan,
-)
-from rocsafe_dbn.survey.routing.planner import Backend, plan_routes
+import lazy_loader
 
-__all__ = [
-    "Backend",
-    "Bounds",
-    "DroneRoute",
-    "Method",
-    "RoutePlan",
-    "SurveyProblem",
-    "evaluate_route",
-    "lower_bound",
-    "make_plan",
-    "plan_routes",
-    "round_robin_routes",
-    "round_robin_sorties",
-]
+# Each name loads its submodule when first used (the names are those of __init__.pyi): the
+# search imports one submodule without the whole survey stack (shapely, pyproj, scipy.optimize).
+__getattr__, __dir__, __all__ = lazy_loader.attach_stub(__name__, __file__)
