@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 __all__ = ["coverage_path", "lattice_indices"]
 
 # Coordinates within this fraction of the lattice spacing count as equal.
