@@ -82,3 +82,23 @@ def test_a_vectorised_block_runs_without_heavy_imports():
         "config = default_config()\n"
         "run_block(build_scenario(config), teams(config)[0], 0, 20, compiled=False)")
     assert heavy(modules) == []
+
+
+def test_the_default_simulate_loads_only_the_scipy_numba_needs(tmp_path):
+    # numba itself imports scipy and scipy.linalg (its BLAS check); a static search, the sweep
+    # included, needs neither scipy's sparse matrices nor its kd-trees, and nothing of the survey.
+    script = (
+        "import json, sys\n"
+        "from rocsafe_dbn.cli.main import main\n"
+        "try:\n"
+        f"    main(['simulate', '--runs', '4', '--no-plots', '--json', '--out', {str(tmp_path)!r}])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "sys.stdout.write('\\n' + json.dumps(sorted(sys.modules)))\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, check=True)
+    modules = set(json.loads(done.stdout.splitlines()[-1]))
+    assert "numba" in modules  # the search ran on the compiled kernel
+    unneeded = ("scipy.sparse", "scipy.spatial", "scipy.optimize", "shapely", "pyproj",
+                "matplotlib", "rocsafe_dbn.survey.routing.bounds", "rocsafe_dbn.survey.grid")
+    assert sorted(m for m in modules if m.startswith(unneeded)) == []
