@@ -6,7 +6,7 @@ editable install leaves the sources where they are, and numba caches machine cod
 (``rocsafe_dbn/simulation/kernels/__pycache__``), keyed by the source file, the numba version,
 the Python version and the CPU. So here, after setuptools has built the editable wheel, the
 kernels are compiled once into that cache, in pip's build environment, which is given the
-numerical dependencies (the same requirements as the package's own, so the same numba
+dependencies that compiling imports (the same requirements as the package's own, so the same numba
 release). A compile that fails, or an install whose numba later differs, only leaves the
 cache empty: the first run then compiles in the background as before.
 
