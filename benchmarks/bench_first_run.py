@@ -17,7 +17,8 @@ then warm. Two installs are measured:
   (the benchmark waits for that compile to end before the warm runs).
 
 Prints each install's time, each run's wall time, the load average, and the first-run /
-warm-run ratio. ``NUMBA_CACHE_DIR`` is unset for the children, so the cache is the clone's own.
+warm-run ratio. ``NUMBA_CACHE_DIR`` is unset for the children, so the cache is the clone's own,
+and so is ``PYTHONDONTWRITEBYTECODE``, as on a machine that writes Python's bytecode.
 """
 
 from __future__ import annotations
@@ -36,7 +37,9 @@ from pathlib import Path
 
 
 def child_env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    # As on a machine that writes Python's bytecode (a first run writes it, warm runs read it).
+    unset = ("NUMBA_CACHE_DIR", "PYTHONPATH", "PYTHONDONTWRITEBYTECODE")
+    env = {k: v for k, v in os.environ.items() if k not in unset}
     return {**env, **extra}
 
 

@@ -2,8 +2,9 @@
 
     python benchmarks/bench_whole_process.py [--runs 20000] [--engine-runs 1000] [--vectorised-runs 2000] [--loop-runs 100]
 
-Each row is timed as separate processes, wall clock, start-up included, warm (numba's cache is
-filled by one untimed `simulate` first):
+Each row is timed as separate processes, wall clock, start-up included, warm (numba's cache and
+Python's bytecode are filled by one untimed `simulate` first; ``PYTHONDONTWRITEBYTECODE`` is
+unset for the children, as on a machine that writes bytecode):
 
 - ``simulate``: ``rocsafe-dbn simulate CONFIG --runs N --no-store --json`` (the compiled kernel);
 - ``engine``: the project's own reference loop for the same search in a process of its own
@@ -85,8 +86,10 @@ def main() -> None:
                         help="runs of the independent per-run loop")
     parser.add_argument("--cases", nargs="*", default=list(CASES), help="row labels to time")
     args = parser.parse_args()
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
+    # Warm means every cache filled, Python's bytecode too: a machine that sets
+    # PYTHONDONTWRITEBYTECODE would otherwise compile the toolkit's modules in every process.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
     python = sys.executable
     print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     header = (f"{'search':<34}{'side':<12}{'runs':>6}{'wall s':>8}{'CPU s':>8}{'CPU ms/run':>11}"
