@@ -110,7 +110,8 @@ FILL_SEARCHES: tuple[dict[str, dict[str, object]], ...] = (
     {"search": {"agents": 2, "strategy": "saccadic"},  # a team on a moving target, lossy links
      "world": {"motion": "random_walk"}, "model": {"motion": "random_walk"},
      "comms": {"model": "inverse_distance"}},
-    {"search": {"method": "occupancy", "strategy": "saccadic"}},  # `advance_occupancy`, `initial_scores`
+    # the occupancy method: `advance_occupancy`, and `initial_scores` for a scored strategy
+    {"search": {"method": "occupancy", "strategy": "saccadic"}},
 )
 
 
