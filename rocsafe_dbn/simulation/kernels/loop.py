@@ -324,6 +324,21 @@ def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, thresh
 
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _kept_top(top, count, old, new):
+    """A row's exact maximum ``top`` and the number of cells equal to it, ``count``, after one
+    cell's weight moved from ``old`` to ``new``. A count of 0 means the maximum left its last
+    cell and is no longer known (the caller marks the row for a rescan). Scalars in and out:
+    an array passed to a function, even an inlined one, is reference-counted at each call."""
+    if new > top:
+        return new, 1
+    if new == top:
+        return top, count + 1 if old != new else count
+    if old == top:
+        return top, count - 1
+    return top, count
+
+
 # Helpers on arrays, not on the records: inside a loop, reading an array out of a record at
 # each use cost 6x in a micro-benchmark (numba re-extracts and reference-counts it around
 # every call). Each phase of a step is its own function that unpacks the few fields it
@@ -344,17 +359,8 @@ def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, ro
         bounds_stale[row] = True
         top_valid[row] = False
     elif top_valid[row]:
-        new = w[row, cell]
-        if new > top_w[row]:
-            top_w[row] = new
-            top_count[row] = 1
-        elif new == top_w[row]:
-            if old != new:
-                top_count[row] += 1
-        elif old == top_w[row]:
-            top_count[row] -= 1
-            if top_count[row] == 0:
-                top_valid[row] = False
+        top_w[row], top_count[row] = _kept_top(top_w[row], top_count[row], old, w[row, cell])
+        top_valid[row] = top_count[row] > 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -571,7 +577,7 @@ def _own_readings(P, S, n_active, step):
             n_read[r, a] = slot + 1
             known[r, a, a] += 1
             row = r * A + a
-            # _read, written out (see _moves): the filter's O(1) update, then the maximum.
+            # _read, written out (see _moves): the filter's O(1) update, then the maximum kept.
             old = w[row, cell]
             offset[row] += log_miss[a, v]
             if linear:  # a moving target's linear row (see _predict)
@@ -598,16 +604,8 @@ def _own_readings(P, S, n_active, step):
                 bounds_stale[row] = True
                 top_valid[row] = False
             elif top_valid[row]:
-                if new > top_w[row]:
-                    top_w[row] = new
-                    top_count[row] = 1
-                elif new == top_w[row]:
-                    if old != new:
-                        top_count[row] += 1
-                elif old == top_w[row]:
-                    top_count[row] -= 1
-                    if top_count[row] == 0:
-                        top_valid[row] = False
+                top_w[row], top_count[row] = _kept_top(top_w[row], top_count[row], old, new)
+                top_valid[row] = top_count[row] > 0
         if r < trace_rows and agent_active[r, 0]:
             row = r * A
             if linear:

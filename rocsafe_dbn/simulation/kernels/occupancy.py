@@ -46,6 +46,7 @@ from rocsafe_dbn.simulation.kernels.loop import (
     Plan,
     State,
     _compact,
+    _kept_top,
     _moves,
     _readings,
     _strategy_uniforms,
@@ -91,20 +92,13 @@ def _log_p(logodds):
 
 @njit(cache=True, error_model="numpy")
 def _rescore(w, top_valid, top_w, top_count, row, cell, new):
-    """Set one score, keeping the row's running maximum and its count (as loop._read)."""
+    """Set one score, keeping the row's running maximum and its count
+    (:func:`~rocsafe_dbn.simulation.kernels.loop._kept_top`, as the sequential kernel does)."""
     old = w[row, cell]
     w[row, cell] = new
     if top_valid[row]:
-        if new > top_w[row]:
-            top_w[row] = new
-            top_count[row] = 1
-        elif new == top_w[row]:
-            if old != new:
-                top_count[row] += 1
-        elif old == top_w[row]:
-            top_count[row] -= 1
-            if top_count[row] == 0:
-                top_valid[row] = False
+        top_w[row], top_count[row] = _kept_top(top_w[row], top_count[row], old, new)
+        top_valid[row] = top_count[row] > 0
 
 
 @njit(cache=True, error_model="numpy")
