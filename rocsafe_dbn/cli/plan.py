@@ -9,9 +9,6 @@ import sys
 from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
 
-# A depot farther than this from every waypoint is taken for a typing mistake.
-_DEPOT_MAX_M = 50_000.0
-
 # argparse takes an argument starting with "-" for an option unless it looks like a
 # negative number, and "-33.86,151.21" does not; widen its test (this parser has no
 # option that looks like a number) so that southern and western depots need no "=".
@@ -87,6 +84,8 @@ def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
 
     import numpy as np  # here, not at the top: --help loads no numpy
 
+    from rocsafe_dbn.survey.grid import DEPOT_MAX_M
+
     if not (math.isfinite(a) and math.isfinite(b)):
         raise ValueError(f"{what} must be two finite numbers, got {a}, {b}")
     if grid.projection is None:
@@ -99,10 +98,10 @@ def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
         hint = "give LAT,LON, latitude first"
     # The same sanity check for planar points: a depot this far off is a typing mistake.
     far = float(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y).min())
-    if far > _DEPOT_MAX_M:
+    if far > DEPOT_MAX_M:
         raise ValueError(
             f"{what} is {far / 1000:.0f} km from the nearest waypoint "
-            f"(more than {_DEPOT_MAX_M / 1000:.0f} km): {hint}"
+            f"(more than {DEPOT_MAX_M / 1000:.0f} km): {hint}"
         )
     return float(x), float(y)
 

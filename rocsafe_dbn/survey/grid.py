@@ -339,7 +339,7 @@ def waypoint_grid(
 
 
 # A depot farther than this from every waypoint is taken for a typing mistake (latitude
-# and longitude swapped), as ``rocsafe-dbn plan`` does.
+# and longitude swapped): ``rocsafe-dbn plan``, a search's [[drone]] depot and the app.
 DEPOT_MAX_M = 50_000.0
 
 
