@@ -34,36 +34,57 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser._negative_number_matcher = _NEGATIVE_NUMBERS
     parser.add_argument("points", metavar="POINTS.geojson", help="waypoints file written by `rocsafe-dbn grid`")
-    parser.add_argument("--drones", type=int, default=None, metavar="K",
-                        help="number of identical default drones (or check the count of --drone-config)")
-    parser.add_argument("--depot", metavar="LAT,LON",
-                        help="shared depot (drones without their own depot in --drone-config): "
-                        "LAT,LON for WGS84 points, X,Y metres for planar points; negative values "
-                        "need no quoting (--depot -33.86,151.21)")
-    parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (see rocsafe_dbn.survey.drones)")
-    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
-                        help="nearest-neighbour round robin, or a solver started from it (default)")
-    parser.add_argument("--backend", choices=["auto", "sorties", "pyvrp", "ortools"], default="auto",
-                        help="solver backend (auto: PyVRP without battery limits, the battery-aware "
-                        "sortie search with them; see docs/survey.md)")
-    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
-    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+    add_drone_options(parser)
+    add_solver_options(parser, ("auto", "sorties", "pyvrp", "ortools"),
+                       "solver backend (auto: PyVRP without battery limits, the battery-aware "
+                       "sortie search with them; see docs/survey.md)")
     parser.add_argument("-o", "--output", metavar="ROUTES.geojson", help="write waypoints, depot and routes as GeoJSON")
     parser.add_argument("--csv", metavar="ROUTES.csv", help="write the routes stop by stop as CSV")
-    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
-    parser.add_argument("--wpl", metavar="DIR",
-                        help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
-    parser.add_argument("--altitude", type=float, default=None, metavar="M",
-                        help="every drone's flight altitude above home, for the sorties' take-off and "
-                        "landing times and the missions (default: each drone's altitude_m, 30 m)")
-    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
-                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
+    add_mission_options(parser)
     parser.add_argument("--map", metavar="PLAN.html", help="write an interactive HTML map")
     parser.add_argument("--png", metavar="PLAN.png", help="write a static PNG map")
     parser.add_argument("--polygon", metavar="POLYGON.geojson", help="polygon to draw on the maps")
     parser.add_argument("--json", action="store_true", help="print the plan as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.set_defaults(func=run)
+
+
+def add_drone_options(parser: argparse.ArgumentParser, *, as_given: bool = False) -> None:
+    """The fleet's options: --drones, --drone-config, --depot and --altitude (``replan`` takes
+    them as they were given to ``plan``, ``as_given``)."""
+    again = ", as given to `plan`" if as_given else ""
+    parser.add_argument("--drones", type=int, default=None, metavar="K",
+                        help="number of identical default drones"
+                        + (again or " (or check the count of --drone-config)"))
+    parser.add_argument("--drone-config", metavar="FILE.toml",
+                        help=f"[[drone]] tables (see rocsafe_dbn.survey.drones){again}")
+    parser.add_argument("--depot", metavar="LAT,LON",
+                        help=f"shared depot{again} (drones without their own depot in --drone-config; "
+                        "default waypoint 0): LAT,LON for WGS84 points, X,Y metres for planar "
+                        "points; negative values need no quoting (--depot -33.86,151.21)")
+    parser.add_argument("--altitude", type=float, default=None, metavar="M",
+                        help=f"every drone's flight altitude above home{again}, for the sorties' "
+                        "take-off and landing times and the missions (default: each drone's "
+                        "altitude_m, 30 m)")
+
+
+def add_solver_options(parser: argparse.ArgumentParser, backends: tuple[str, ...],
+                       backend_help: str) -> None:
+    """The solver's options: --method, --backend (of ``backends``), --time-limit, --seed."""
+    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
+                        help="nearest-neighbour round robin, or a solver started from it (default)")
+    parser.add_argument("--backend", choices=list(backends), default="auto", help=backend_help)
+    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
+    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+
+
+def add_mission_options(parser: argparse.ArgumentParser) -> None:
+    """The missions' exports: --qgc, --wpl and --home-altitude."""
+    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
+    parser.add_argument("--wpl", metavar="DIR",
+                        help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
+    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
+                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
 
 
 def _depot(text: str | None, grid) -> tuple[float, float]:

@@ -7,7 +7,12 @@ import sys
 
 from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
-from rocsafe_dbn.cli.plan import _NEGATIVE_NUMBERS
+from rocsafe_dbn.cli.plan import (
+    _NEGATIVE_NUMBERS,
+    add_drone_options,
+    add_mission_options,
+    add_solver_options,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,12 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("plan", metavar="PLAN.json", help="the plan being flown")
     parser.add_argument("--points", required=True, metavar="POINTS.geojson",
                         help="the waypoints file the plan was made for")
-    parser.add_argument("--drones", type=int, default=None, metavar="K",
-                        help="number of identical default drones (as given to `plan`)")
-    parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (as given to `plan`)")
-    parser.add_argument("--depot", metavar="LAT,LON", help="shared depot, as given to `plan` (default waypoint 0)")
-    parser.add_argument("--altitude", type=float, default=None, metavar="M",
-                        help="every drone's altitude, as given to `plan`")
+    add_drone_options(parser, as_given=True)
     parser.add_argument("--done", metavar="DONE.csv",
                         help="waypoints already visited: a CSV with a waypoint column (indices), or "
                         "lat and lon columns (x and y for planar points) matched to the nearest "
@@ -53,19 +53,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--charge", default=None, metavar="F[,F]",
                         help="each drone left's charge now, fractions of full, in drone order "
                         "(default: from the air time its route flew since its last recharge)")
-    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
-                        help="nearest-neighbour round robin, or a solver started from it (default)")
-    parser.add_argument("--backend", choices=["auto", "sorties", "pyvrp"], default="auto",
-                        help="solver backend, as for `plan` (OR-Tools does not model drones still "
-                        "flying home)")
-    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
-    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+    add_solver_options(parser, ("auto", "sorties", "pyvrp"),
+                       "solver backend, as for `plan` (OR-Tools does not model drones still "
+                       "flying home)")
     parser.add_argument("-o", "--output", metavar="NEW.json", help="write the new plan as JSON")
     parser.add_argument("--routes", metavar="ROUTES.geojson", help="write waypoints, depot and new routes as GeoJSON")
-    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
-    parser.add_argument("--wpl", metavar="DIR", help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
-    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
-                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
+    add_mission_options(parser)
     parser.add_argument("--json", action="store_true", help="print the new plan as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.set_defaults(func=run)
