@@ -3,8 +3,6 @@
 // the answers (errors beside the field they name).
 "use strict";
 
-const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
-                 "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
 const $ = (id) => document.getElementById(id);
 const state = {
   settings: null, vertices: [], holes: [], markers: [], points: null, depot: null, picking: null,
@@ -808,14 +806,6 @@ async function showSearch(job) {
   if (job.view.replays.length) startReplay(job, 0);
 }
 
-const SVG = "http://www.w3.org/2000/svg";
-function svgElement(name, attributes, text) {
-  const e = document.createElementNS(SVG, name);
-  for (const [k, v] of Object.entries(attributes)) e.setAttribute(k, v);
-  if (text !== undefined) e.textContent = text;
-  return e;
-}
-
 // About ``count`` round tick values (1, 2 or 5 times a power of ten, whole numbers: counts
 // and steps) within [low, high], or from low to the first at or above high when ``cover``.
 function ticks(low, high, count, cover = false) {
@@ -868,32 +858,14 @@ function histogram(h) {
   return svg;
 }
 
-// The belief map's colours: white (no belief) to dark red (the scale's maximum), through the
-// stops of a sequential map, so that equal beliefs always have equal colours.
-const BELIEF_STOPS = [[255, 255, 255], [252, 187, 161], [251, 106, 74], [203, 24, 29], [103, 0, 13]];
+// The belief map's colours (colours.js's scale), linear from 0 to the scale's maximum.
 function beliefColour(value, top) {
-  const t = Math.min(1, Math.max(0, value / top)) * (BELIEF_STOPS.length - 1);
-  const i = Math.min(BELIEF_STOPS.length - 2, Math.floor(t));
-  const [a, b] = [BELIEF_STOPS[i], BELIEF_STOPS[i + 1]];
-  const mix = a.map((v, k) => Math.round(v + (b[k] - v) * (t - i)));
-  return `rgb(${mix.join(", ")})`;
+  return scaleColour(value / top);
 }
-
 
 function drawColourbar(top, svg = $("belief-colourbar"), width = 420) {
   const [height, left, right] = [34, 10, 40];
-  svg.setAttribute("width", width);
-  svg.setAttribute("height", height);
-  svg.innerHTML = "";
-  const gradient = svgElement("linearGradient", {id: `${svg.id}-gradient`});
-  BELIEF_STOPS.forEach((c, i) => gradient.append(svgElement("stop",
-    {offset: `${(100 * i / (BELIEF_STOPS.length - 1)).toFixed(1)}%`, "stop-color": `rgb(${c.join(", ")})`})));
-  const defs = svgElement("defs", {});
-  defs.append(gradient);
-  svg.append(defs);
-  const span = width - left - right;
-  svg.append(svgElement("rect", {x: left, y: 2, width: span, height: 12, fill: `url(#${svg.id}-gradient)`,
-    stroke: "#999", "stroke-width": 0.5}));
+  const span = drawScaleBar(svg, width, height, left, right);
   for (const [fraction, anchor] of [[0, "start"], [0.5, "middle"], [1, "end"]]) {
     svg.append(svgElement("text", {class: "colourbar-tick", x: left + fraction * span, y: 27,
       "text-anchor": anchor, "data-value": fraction * top}, (fraction * top).toPrecision(3)));

@@ -3,50 +3,23 @@
 "use strict";
 
 const live = { id: null, doc: null, settings: null, leaflet: null, fitted: null };
-const SVG = "http://www.w3.org/2000/svg";
-const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
-                 "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
 
-// The belief's colours: the main page's stops (white to dark red) on a log scale fixed for the
+// The belief's colours: the main page's scale (colours.js) on a log scale fixed for the
 // session, from the decade at or below a tenth of the uniform share (0.1 / cells) up to 1, so
 // that a cell keeps its colour while its belief does, reading after reading.
-const BELIEF_STOPS = [[255, 255, 255], [252, 187, 161], [251, 106, 74], [203, 24, 29], [103, 0, 13]];
-
 function scaleBottom(cells) {
   return Math.floor(Math.log10(0.1 / cells));  // a power of ten, as its exponent
 }
 
 function beliefColour(value, bottom) {
-  const t = value > 0 ? Math.min(1, Math.max(0, 1 - Math.log10(value) / bottom)) * (BELIEF_STOPS.length - 1) : 0;
-  const i = Math.min(BELIEF_STOPS.length - 2, Math.floor(t));
-  const [a, b] = [BELIEF_STOPS[i], BELIEF_STOPS[i + 1]];
-  const mix = a.map((v, k) => Math.round(v + (b[k] - v) * (t - i)));
-  return `rgb(${mix.join(", ")})`;
-}
-
-function svgElement(name, attributes, text) {
-  const element = document.createElementNS(SVG, name);
-  for (const [key, value] of Object.entries(attributes)) element.setAttribute(key, value);
-  if (text !== undefined) element.textContent = text;
-  return element;
+  return scaleColour(value > 0 ? 1 - Math.log10(value) / bottom : 0);
 }
 
 // The colourbar: the gradient with a tick at every decade of the scale.
 function drawColourbar(bottom) {
-  const svg = $("live-colourbar");
   const [width, height, left, right] = [260, 34, 8, 44];
-  svg.setAttribute("width", width);
-  svg.setAttribute("height", height);
-  svg.innerHTML = "";
-  const gradient = svgElement("linearGradient", { id: "live-gradient" });
-  BELIEF_STOPS.forEach((c, i) => gradient.append(svgElement("stop",
-    { offset: `${(100 * i / (BELIEF_STOPS.length - 1)).toFixed(1)}%`, "stop-color": `rgb(${c.join(", ")})` })));
-  const defs = svgElement("defs", {});
-  defs.append(gradient);
-  svg.append(defs);
-  const span = width - left - right;
-  svg.append(svgElement("rect", { x: left, y: 2, width: span, height: 12, fill: "url(#live-gradient)",
-    stroke: "#999", "stroke-width": 0.5 }));
+  const svg = $("live-colourbar");
+  const span = drawScaleBar(svg, width, height, left, right);
   for (let e = bottom; e <= 0; e += 1) {
     const x = left + span * (1 - e / bottom);
     svg.append(svgElement("line", { x1: x, y1: 14, x2: x, y2: 18, stroke: "#666" }));
