@@ -27,7 +27,7 @@ import numpy as np
 
 from rocsafe_dbn.survey.geodesy import LocalProjection
 from rocsafe_dbn.survey.grid import WaypointGrid
-from rocsafe_dbn.survey.polygon import CRS
+from rocsafe_dbn.survey.polygon import CRS, load_geojson
 
 #: Largest distance (metres) allowed between a point read from a file and its lattice
 #: position ``origin + (col * dx, row * dy)``; a larger one means the file was edited.
@@ -228,18 +228,7 @@ def read_points_geojson(path: str | PathLike[str]) -> WaypointGrid:
     ValueError
         If it is not JSON or not a valid points file.
     """
-    with open(path, encoding="utf-8") as handle:
-        try:
-            document = json.load(handle)
-        except json.JSONDecodeError as error:
-            raise ValueError(f"{path} is not valid JSON: {error}") from None
-        except RecursionError:
-            raise ValueError(f"{path}: its JSON is nested too deeply to read (thousands of "
-                             "levels)") from None
-    try:
-        return points_from_geojson(document)
-    except ValueError as error:
-        raise ValueError(f"{path}: {error}") from None
+    return load_geojson(path, points_from_geojson)
 
 
 def write_points_csv(grid: WaypointGrid, path: str | PathLike[str]) -> None:

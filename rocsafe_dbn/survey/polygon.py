@@ -21,16 +21,18 @@ from __future__ import annotations
 
 import enum
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import shapely
 import shapely.validation
 
 from rocsafe_dbn.survey.geodesy import LocalProjection
+
+T = TypeVar("T")
 
 #: Largest distance (metres) from the projection centre to a WGS84 vertex. Beyond it
 #: the projection's scale error, about ``(d / R)**2 / 6``, passes 4e-5 (1 mm per 25 m).
@@ -360,6 +362,22 @@ def read_polygon_geojson(path: str | PathLike[str], crs: CRS | None = None) -> S
     ValueError
         If it is not JSON or holds no valid polygon.
     """
+    return load_geojson(path, lambda document: polygon_from_geojson(document, crs=crs),
+                        "; a polygon's coordinates are four levels deep")
+
+
+def load_geojson(path: str | PathLike[str], parse: Callable[[Any], T], deep_hint: str = "") -> T:
+    """``parse`` of a GeoJSON file's document, its refusals prefixed with the file's name.
+
+    ``deep_hint`` ends the refusal of a document nested too deeply to read.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If it is not JSON, or ``parse`` refuses it.
+    """
     with open(path, encoding="utf-8") as handle:
         try:
             document = json.load(handle)
@@ -367,9 +385,9 @@ def read_polygon_geojson(path: str | PathLike[str], crs: CRS | None = None) -> S
             raise ValueError(f"{path} is not valid JSON: {error}") from None
         except RecursionError:
             raise ValueError(f"{path}: its JSON is nested too deeply to read (thousands of "
-                             "levels); a polygon's coordinates are four levels deep") from None
+                             f"levels){deep_hint}") from None
     try:
-        return polygon_from_geojson(document, crs=crs)
+        return parse(document)
     except ValueError as error:
         raise ValueError(f"{path}: {error}") from None
 
