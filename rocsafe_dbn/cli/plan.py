@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+from typing import Any
 
 from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
@@ -87,6 +88,43 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
                         help="home (depot) altitude above mean sea level in the missions (default 0 m)")
 
 
+def drones_from_args(args: argparse.Namespace, again: str = "") -> tuple[Any, tuple]:
+    """The drones of --drones or --drone-config, at --altitude when given, and the drone file's
+    own depots (``(lat, lon)`` or None per drone; none without a file). ``again`` ends the
+    refusal of neither option."""
+    from rocsafe_dbn.spec import DroneFile
+    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
+
+    if args.drones is not None and args.drones < 1:
+        raise ValueError(f"--drones must be a positive integer, got {args.drones}")
+    own_depots: tuple = ()
+    if args.drone_config:
+        config = DroneFile.load(args.drone_config)
+        drones, own_depots = config.drones, config.depots
+        if args.drones is not None and args.drones != len(drones):
+            raise ValueError(
+                f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones"
+            )
+    elif args.drones is not None:
+        drones = identical_drones(args.drones)
+    else:
+        raise ValueError(f"give --drones K or --drone-config FILE.toml{again}")
+    if args.altitude is not None:
+        if not 0 < args.altitude < float("inf"):
+            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
+        drones = at_altitude(drones, args.altitude)
+    return drones, own_depots
+
+
+def local_depots(own_depots: tuple, grid, drone_config: str | None) -> list | None:
+    """The drone file's own depots in the grid's local metres (None where a drone has none),
+    or None when no drone has its own."""
+    if not any(d is not None for d in own_depots):
+        return None
+    return [None if d is None else _to_local(d[0], d[1], grid, f"{drone_config}: drone {k}: depot")
+            for k, d in enumerate(own_depots)]
+
+
 def _depot(text: str | None, grid) -> tuple[float, float]:
     """The --depot in the grid's local metres."""
     if text is None:
@@ -155,49 +193,25 @@ def check_output_paths(outputs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.spec import DroneFile
-    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem, plan_routes
 
-    if args.drones is not None and args.drones < 1:
-        raise ValueError(f"--drones must be a positive integer, got {args.drones}")
     if not 0 < args.time_limit < float("inf"):  # the solver and its progress bar need an end
         raise ValueError(f"--time-limit must be a positive, finite number of seconds, got "
                          f"{args.time_limit}")
     check_outputs(args)
-    own_depots: tuple = ()
-    if args.drone_config:
-        config = DroneFile.load(args.drone_config)
-        drones, own_depots = config.drones, config.depots
-        if args.drones is not None and args.drones != len(drones):
-            raise ValueError(
-                f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones"
-            )
-    elif args.drones is not None:
-        drones = identical_drones(args.drones)
-    else:
-        raise ValueError("give --drones K or --drone-config FILE.toml")
+    drones, own_depots = drones_from_args(args)
     grid = read_points_geojson(args.points)
     if grid.n_points == 0:
         raise ValueError(f"{args.points} holds no waypoints")
     if (args.qgc or args.wpl or args.map) and grid.lonlat is None:
         raise ValueError("--qgc, --wpl and --map need WGS84 (lat/lon) points, got planar ones")
-    if args.altitude is not None:
-        if not 0 < args.altitude < float("inf"):
-            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
-        drones = at_altitude(drones, args.altitude)
     polygon = None
     if args.polygon:
         from rocsafe_dbn.survey.polygon import CRS, read_polygon_geojson
 
         polygon = read_polygon_geojson(args.polygon, CRS.WGS84 if grid.lonlat is not None else CRS.PLANAR)
-    depots: list | None = None
-    if any(d is not None for d in own_depots):
-        depots = [
-            None if d is None else _to_local(d[0], d[1], grid, f"{args.drone_config}: drone {k}: depot")
-            for k, d in enumerate(own_depots)
-        ]
+    depots = local_depots(own_depots, grid, args.drone_config)
     problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)  # type: ignore[arg-type]
     plan = plan_routes(
         problem,

@@ -77,10 +77,14 @@ def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from rocsafe_dbn.cli.plan import _depot, _to_local, check_output_paths
-    from rocsafe_dbn.spec import DroneFile
+    from rocsafe_dbn.cli.plan import (
+        _depot,
+        _to_local,
+        check_output_paths,
+        drones_from_args,
+        local_depots,
+    )
     from rocsafe_dbn.survey import route_export
-    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.replan import read_done_csv, read_plan_document, replan
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem
@@ -89,31 +93,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--time-limit must be a positive, finite number of seconds, got {args.time_limit}")
     check_output_paths((("-o", args.output, "file"), ("--routes", args.routes, "file"),
                         ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")))
-    own_depots: tuple = ()
-    if args.drone_config:
-        config = DroneFile.load(args.drone_config)
-        drones, own_depots = config.drones, config.depots
-        if args.drones is not None and args.drones != len(drones):
-            raise ValueError(f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones")
-    elif args.drones is not None:
-        if args.drones < 1:
-            raise ValueError(f"--drones must be a positive integer, got {args.drones}")
-        drones = identical_drones(args.drones)
-    else:
-        raise ValueError("give --drones K or --drone-config FILE.toml, as given to `plan`")
-    if args.altitude is not None:
-        if not 0 < args.altitude < float("inf"):
-            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
-        drones = at_altitude(drones, args.altitude)
+    drones, own_depots = drones_from_args(args, ", as given to `plan`")
     grid = read_points_geojson(args.points)
     if grid.n_points == 0:
         raise ValueError(f"{args.points} holds no waypoints")
     if (args.qgc or args.wpl) and grid.lonlat is None:
         raise ValueError("--qgc and --wpl need WGS84 (lat/lon) points, got planar ones")
-    depots: list | None = None
-    if any(d is not None for d in own_depots):
-        depots = [None if d is None else _to_local(d[0], d[1], grid, f"{args.drone_config}: drone {k}: depot")
-                  for k, d in enumerate(own_depots)]
+    depots = local_depots(own_depots, grid, args.drone_config)
     problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)  # type: ignore[arg-type]
     try:
         document = json.loads(Path(args.plan).read_text(encoding="utf-8"))
