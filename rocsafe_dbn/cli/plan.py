@@ -5,12 +5,10 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+from typing import Any
 
 from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
-
-# A depot farther than this from every waypoint is taken for a typing mistake.
-_DEPOT_MAX_M = 50_000.0
 
 # argparse takes an argument starting with "-" for an option unless it looks like a
 # negative number, and "-33.86,151.21" does not; widen its test (this parser has no
@@ -37,36 +35,94 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser._negative_number_matcher = _NEGATIVE_NUMBERS
     parser.add_argument("points", metavar="POINTS.geojson", help="waypoints file written by `rocsafe-dbn grid`")
-    parser.add_argument("--drones", type=int, default=None, metavar="K",
-                        help="number of identical default drones (or check the count of --drone-config)")
-    parser.add_argument("--depot", metavar="LAT,LON",
-                        help="shared depot (drones without their own depot in --drone-config): "
-                        "LAT,LON for WGS84 points, X,Y metres for planar points; negative values "
-                        "need no quoting (--depot -33.86,151.21)")
-    parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (see rocsafe_dbn.survey.drones)")
-    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
-                        help="nearest-neighbour round robin, or a solver started from it (default)")
-    parser.add_argument("--backend", choices=["auto", "sorties", "pyvrp", "ortools"], default="auto",
-                        help="solver backend (auto: PyVRP without battery limits, the battery-aware "
-                        "sortie search with them; see docs/survey.md)")
-    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
-    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+    add_drone_options(parser)
+    add_solver_options(parser, ("auto", "sorties", "pyvrp", "ortools"),
+                       "solver backend (auto: PyVRP without battery limits, the battery-aware "
+                       "sortie search with them; see docs/survey.md)")
     parser.add_argument("-o", "--output", metavar="ROUTES.geojson", help="write waypoints, depot and routes as GeoJSON")
     parser.add_argument("--csv", metavar="ROUTES.csv", help="write the routes stop by stop as CSV")
-    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
-    parser.add_argument("--wpl", metavar="DIR",
-                        help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
-    parser.add_argument("--altitude", type=float, default=None, metavar="M",
-                        help="every drone's flight altitude above home, for the sorties' take-off and "
-                        "landing times and the missions (default: each drone's altitude_m, 30 m)")
-    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
-                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
+    add_mission_options(parser)
     parser.add_argument("--map", metavar="PLAN.html", help="write an interactive HTML map")
     parser.add_argument("--png", metavar="PLAN.png", help="write a static PNG map")
     parser.add_argument("--polygon", metavar="POLYGON.geojson", help="polygon to draw on the maps")
     parser.add_argument("--json", action="store_true", help="print the plan as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.set_defaults(func=run)
+
+
+def add_drone_options(parser: argparse.ArgumentParser, *, as_given: bool = False) -> None:
+    """The fleet's options: --drones, --drone-config, --depot and --altitude (``replan`` takes
+    them as they were given to ``plan``, ``as_given``)."""
+    again = ", as given to `plan`" if as_given else ""
+    parser.add_argument("--drones", type=int, default=None, metavar="K",
+                        help="number of identical default drones"
+                        + (again or " (or check the count of --drone-config)"))
+    parser.add_argument("--drone-config", metavar="FILE.toml",
+                        help=f"[[drone]] tables (see rocsafe_dbn.survey.drones){again}")
+    parser.add_argument("--depot", metavar="LAT,LON",
+                        help=f"shared depot{again} (drones without their own depot in --drone-config; "
+                        "default waypoint 0): LAT,LON for WGS84 points, X,Y metres for planar "
+                        "points; negative values need no quoting (--depot -33.86,151.21)")
+    parser.add_argument("--altitude", type=float, default=None, metavar="M",
+                        help=f"every drone's flight altitude above home{again}, for the sorties' "
+                        "take-off and landing times and the missions (default: each drone's "
+                        "altitude_m, 30 m)")
+
+
+def add_solver_options(parser: argparse.ArgumentParser, backends: tuple[str, ...],
+                       backend_help: str) -> None:
+    """The solver's options: --method, --backend (of ``backends``), --time-limit, --seed."""
+    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
+                        help="nearest-neighbour round robin, or a solver started from it (default)")
+    parser.add_argument("--backend", choices=list(backends), default="auto", help=backend_help)
+    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
+    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+
+
+def add_mission_options(parser: argparse.ArgumentParser) -> None:
+    """The missions' exports: --qgc, --wpl and --home-altitude."""
+    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
+    parser.add_argument("--wpl", metavar="DIR",
+                        help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
+    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
+                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
+
+
+def drones_from_args(args: argparse.Namespace, again: str = "") -> tuple[Any, tuple]:
+    """The drones of --drones or --drone-config, at --altitude when given, and the drone file's
+    own depots (``(lat, lon)`` or None per drone; none without a file). ``again`` ends the
+    refusal of neither option."""
+    from rocsafe_dbn.spec import DroneFile
+    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
+
+    if args.drones is not None and args.drones < 1:
+        raise ValueError(f"--drones must be a positive integer, got {args.drones}")
+    own_depots: tuple = ()
+    if args.drone_config:
+        config = DroneFile.load(args.drone_config)
+        drones, own_depots = config.drones, config.depots
+        if args.drones is not None and args.drones != len(drones):
+            raise ValueError(
+                f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones"
+            )
+    elif args.drones is not None:
+        drones = identical_drones(args.drones)
+    else:
+        raise ValueError(f"give --drones K or --drone-config FILE.toml{again}")
+    if args.altitude is not None:
+        if not 0 < args.altitude < float("inf"):
+            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
+        drones = at_altitude(drones, args.altitude)
+    return drones, own_depots
+
+
+def local_depots(own_depots: tuple, grid, drone_config: str | None) -> list | None:
+    """The drone file's own depots in the grid's local metres (None where a drone has none),
+    or None when no drone has its own."""
+    if not any(d is not None for d in own_depots):
+        return None
+    return [None if d is None else _to_local(d[0], d[1], grid, f"{drone_config}: drone {k}: depot")
+            for k, d in enumerate(own_depots)]
 
 
 def _depot(text: str | None, grid) -> tuple[float, float]:
@@ -87,6 +143,8 @@ def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
 
     import numpy as np  # here, not at the top: --help loads no numpy
 
+    from rocsafe_dbn.survey.grid import DEPOT_MAX_M
+
     if not (math.isfinite(a) and math.isfinite(b)):
         raise ValueError(f"{what} must be two finite numbers, got {a}, {b}")
     if grid.projection is None:
@@ -99,10 +157,10 @@ def _to_local(a: float, b: float, grid, what: str) -> tuple[float, float]:
         hint = "give LAT,LON, latitude first"
     # The same sanity check for planar points: a depot this far off is a typing mistake.
     far = float(np.hypot(grid.xy[:, 0] - x, grid.xy[:, 1] - y).min())
-    if far > _DEPOT_MAX_M:
+    if far > DEPOT_MAX_M:
         raise ValueError(
             f"{what} is {far / 1000:.0f} km from the nearest waypoint "
-            f"(more than {_DEPOT_MAX_M / 1000:.0f} km): {hint}"
+            f"(more than {DEPOT_MAX_M / 1000:.0f} km): {hint}"
         )
     return float(x), float(y)
 
@@ -135,49 +193,25 @@ def check_output_paths(outputs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rocsafe_dbn.spec import DroneFile
-    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem, plan_routes
 
-    if args.drones is not None and args.drones < 1:
-        raise ValueError(f"--drones must be a positive integer, got {args.drones}")
     if not 0 < args.time_limit < float("inf"):  # the solver and its progress bar need an end
         raise ValueError(f"--time-limit must be a positive, finite number of seconds, got "
                          f"{args.time_limit}")
     check_outputs(args)
-    own_depots: tuple = ()
-    if args.drone_config:
-        config = DroneFile.load(args.drone_config)
-        drones, own_depots = config.drones, config.depots
-        if args.drones is not None and args.drones != len(drones):
-            raise ValueError(
-                f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones"
-            )
-    elif args.drones is not None:
-        drones = identical_drones(args.drones)
-    else:
-        raise ValueError("give --drones K or --drone-config FILE.toml")
+    drones, own_depots = drones_from_args(args)
     grid = read_points_geojson(args.points)
     if grid.n_points == 0:
         raise ValueError(f"{args.points} holds no waypoints")
     if (args.qgc or args.wpl or args.map) and grid.lonlat is None:
         raise ValueError("--qgc, --wpl and --map need WGS84 (lat/lon) points, got planar ones")
-    if args.altitude is not None:
-        if not 0 < args.altitude < float("inf"):
-            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
-        drones = at_altitude(drones, args.altitude)
     polygon = None
     if args.polygon:
         from rocsafe_dbn.survey.polygon import CRS, read_polygon_geojson
 
         polygon = read_polygon_geojson(args.polygon, CRS.WGS84 if grid.lonlat is not None else CRS.PLANAR)
-    depots: list | None = None
-    if any(d is not None for d in own_depots):
-        depots = [
-            None if d is None else _to_local(d[0], d[1], grid, f"{args.drone_config}: drone {k}: depot")
-            for k, d in enumerate(own_depots)
-        ]
+    depots = local_depots(own_depots, grid, args.drone_config)
     problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)  # type: ignore[arg-type]
     plan = plan_routes(
         problem,

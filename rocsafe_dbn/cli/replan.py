@@ -7,7 +7,12 @@ import sys
 
 from rocsafe_dbn import _json as strict_json
 from rocsafe_dbn.cli._help import HelpFormatter, examples
-from rocsafe_dbn.cli.plan import _NEGATIVE_NUMBERS
+from rocsafe_dbn.cli.plan import (
+    _NEGATIVE_NUMBERS,
+    add_drone_options,
+    add_mission_options,
+    add_solver_options,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,12 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("plan", metavar="PLAN.json", help="the plan being flown")
     parser.add_argument("--points", required=True, metavar="POINTS.geojson",
                         help="the waypoints file the plan was made for")
-    parser.add_argument("--drones", type=int, default=None, metavar="K",
-                        help="number of identical default drones (as given to `plan`)")
-    parser.add_argument("--drone-config", metavar="FILE.toml", help="[[drone]] tables (as given to `plan`)")
-    parser.add_argument("--depot", metavar="LAT,LON", help="shared depot, as given to `plan` (default waypoint 0)")
-    parser.add_argument("--altitude", type=float, default=None, metavar="M",
-                        help="every drone's altitude, as given to `plan`")
+    add_drone_options(parser, as_given=True)
     parser.add_argument("--done", metavar="DONE.csv",
                         help="waypoints already visited: a CSV with a waypoint column (indices), or "
                         "lat and lon columns (x and y for planar points) matched to the nearest "
@@ -53,19 +53,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--charge", default=None, metavar="F[,F]",
                         help="each drone left's charge now, fractions of full, in drone order "
                         "(default: from the air time its route flew since its last recharge)")
-    parser.add_argument("--method", choices=["nearest", "solver"], default="solver",
-                        help="nearest-neighbour round robin, or a solver started from it (default)")
-    parser.add_argument("--backend", choices=["auto", "sorties", "pyvrp"], default="auto",
-                        help="solver backend, as for `plan` (OR-Tools does not model drones still "
-                        "flying home)")
-    parser.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="solver time limit, seconds (default 30)")
-    parser.add_argument("--seed", type=int, default=0, help="solver random seed")
+    add_solver_options(parser, ("auto", "sorties", "pyvrp"),
+                       "solver backend, as for `plan` (OR-Tools does not model drones still "
+                       "flying home)")
     parser.add_argument("-o", "--output", metavar="NEW.json", help="write the new plan as JSON")
     parser.add_argument("--routes", metavar="ROUTES.geojson", help="write waypoints, depot and new routes as GeoJSON")
-    parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
-    parser.add_argument("--wpl", metavar="DIR", help="write MAVLink waypoint files (QGC WPL 110, one per drone sortie)")
-    parser.add_argument("--home-altitude", type=float, default=0.0, metavar="M",
-                        help="home (depot) altitude above mean sea level in the missions (default 0 m)")
+    add_mission_options(parser)
     parser.add_argument("--json", action="store_true", help="print the new plan as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.set_defaults(func=run)
@@ -84,10 +77,14 @@ def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from rocsafe_dbn.cli.plan import _depot, _to_local, check_output_paths
-    from rocsafe_dbn.spec import DroneFile
+    from rocsafe_dbn.cli.plan import (
+        _depot,
+        _to_local,
+        check_output_paths,
+        drones_from_args,
+        local_depots,
+    )
     from rocsafe_dbn.survey import route_export
-    from rocsafe_dbn.survey.drones import at_altitude, identical_drones
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.replan import read_done_csv, read_plan_document, replan
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem
@@ -96,31 +93,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--time-limit must be a positive, finite number of seconds, got {args.time_limit}")
     check_output_paths((("-o", args.output, "file"), ("--routes", args.routes, "file"),
                         ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")))
-    own_depots: tuple = ()
-    if args.drone_config:
-        config = DroneFile.load(args.drone_config)
-        drones, own_depots = config.drones, config.depots
-        if args.drones is not None and args.drones != len(drones):
-            raise ValueError(f"--drones {args.drones} disagrees with {args.drone_config}, which has {len(drones)} drones")
-    elif args.drones is not None:
-        if args.drones < 1:
-            raise ValueError(f"--drones must be a positive integer, got {args.drones}")
-        drones = identical_drones(args.drones)
-    else:
-        raise ValueError("give --drones K or --drone-config FILE.toml, as given to `plan`")
-    if args.altitude is not None:
-        if not 0 < args.altitude < float("inf"):
-            raise ValueError(f"--altitude must be positive and finite (metres above home), got {args.altitude}")
-        drones = at_altitude(drones, args.altitude)
+    drones, own_depots = drones_from_args(args, ", as given to `plan`")
     grid = read_points_geojson(args.points)
     if grid.n_points == 0:
         raise ValueError(f"{args.points} holds no waypoints")
     if (args.qgc or args.wpl) and grid.lonlat is None:
         raise ValueError("--qgc and --wpl need WGS84 (lat/lon) points, got planar ones")
-    depots: list | None = None
-    if any(d is not None for d in own_depots):
-        depots = [None if d is None else _to_local(d[0], d[1], grid, f"{args.drone_config}: drone {k}: depot")
-                  for k, d in enumerate(own_depots)]
+    depots = local_depots(own_depots, grid, args.drone_config)
     problem = SurveyProblem(grid.xy, _depot(args.depot, grid), drones, depots=depots)  # type: ignore[arg-type]
     try:
         document = json.loads(Path(args.plan).read_text(encoding="utf-8"))
