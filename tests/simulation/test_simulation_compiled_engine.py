@@ -42,8 +42,12 @@ VARIANTS = {
                                  "sensor": {"fpr": 0.3, "fnr": 0.3},
                                  "model": {"fpr": 0.3, "fnr": 0.3},
                                  "sprt": {"alpha": 0.3, "beta": 0.3}},
+    # epsilon_greedy has no candidate and stays on its start cell: once that cell is cleared
+    # the run can only be truncated. Every run is decided or stuck by step 32, so max_steps
+    # 1000 truncates the same runs as the default 20000 (checked for all five strategies,
+    # blocks 0 and 3) and keeps every other record, at a twentieth of the steps.
     "one row of two cells, no neighbours within the radius": {
-        "grid": {"rows": 1, "cols": 2}, "search": {"radius": 0.5}},
+        "grid": {"rows": 1, "cols": 2}, "search": {"radius": 0.5}, "run": {"max_steps": 1000}},
     "always exploring": {"search": {"epsilon": 1.0}},
     "no target present": {"search": {"targets": 0, "max_targets": 1}},
     "more targets allowed than cells": {"grid": {"rows": 2, "cols": 3},
@@ -51,8 +55,33 @@ VARIANTS = {
 }
 
 
-@pytest.mark.parametrize("strategy", STRATEGIES)
-@pytest.mark.parametrize("variant", list(VARIANTS))
+# The variants a strategy's move rule cannot tell from the defaults: epsilon and radius are
+# read by epsilon_greedy only, travel_cost by cost_weighted only (kernels.lower puts them in
+# the plan for those strategies alone), so any other strategy would rerun "defaults" exactly.
+READ_BY = {"always exploring": {"epsilon_greedy"},
+           "wide neighbourhood, no exploration, free travel": {"epsilon_greedy", "cost_weighted"}}
+# Variants that change only the model, the SPRT or the number of targets: random and sweep
+# never read the belief, so on these variants they exercise only the filter and SPRT code,
+# which is the same for every strategy and runs here for the three belief-reading ones.
+# Random and sweep take these variants in turn (each meets half of them); both keep every
+# variant that changes the grid, the stop rule or the truncation.
+BELIEF_ONLY = ["three targets", "likelihood SPRT, Gaussian prior", "model differs from the truth",
+               "over-estimated sensor model (docs/concepts/simulation.md)",
+               "tiny error bounds, two targets", "thresholds on the lattice"]
+
+
+def _cases() -> list[tuple[str, str]]:
+    cases = []
+    for variant in VARIANTS:
+        strategies = [s for s in STRATEGIES if s in READ_BY.get(variant, STRATEGIES)]
+        if variant in BELIEF_ONLY:
+            blind = "random" if BELIEF_ONLY.index(variant) % 2 == 0 else "sweep"
+            strategies = [s for s in strategies if s not in ("random", "sweep") or s == blind]
+        cases += [(variant, strategy) for strategy in strategies]
+    return cases
+
+
+@pytest.mark.parametrize(("variant", "strategy"), _cases())
 def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str, kernel_calls):
     raw = {"grid": {"rows": 5, "cols": 6}, "search": {"strategy": strategy},
            "run": {"runs": 200, "block_size": 200, "seed": 21}}

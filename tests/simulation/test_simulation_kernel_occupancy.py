@@ -77,8 +77,30 @@ def occupancy_kernel_calls(monkeypatch):
     return calls
 
 
-@pytest.mark.parametrize("strategy", STRATEGIES)
-@pytest.mark.parametrize("variant", list(VARIANTS))
+# As in test_simulation_compiled_engine.py (the occupancy kernel moves its agents with the
+# same code): epsilon and radius are read by epsilon_greedy only, travel_cost by
+# cost_weighted only, so on that variant any other strategy would rerun "defaults" exactly.
+READ_BY = {"wide neighbourhood, no exploration, free travel": {"epsilon_greedy", "cost_weighted"}}
+# Variants that change only the model or the SPRT: random and sweep never read the belief,
+# so there they exercise only the occupancy update and test, the same for every strategy and
+# run here for the three belief-reading ones. Random and sweep take these in turn; both keep
+# every variant that changes the grid, the agents, the targets, the stop rule or truncation.
+BELIEF_ONLY = ["likelihood SPRT, Gaussian prior", "model differs from the truth",
+               "thresholds on the lattice"]
+
+
+def _cases() -> list[tuple[str, str]]:
+    cases = []
+    for variant in VARIANTS:
+        strategies = [s for s in STRATEGIES if s in READ_BY.get(variant, STRATEGIES)]
+        if variant in BELIEF_ONLY:
+            blind = "random" if BELIEF_ONLY.index(variant) % 2 == 0 else "sweep"
+            strategies = [s for s in strategies if s not in ("random", "sweep") or s == blind]
+        cases += [(variant, strategy) for strategy in strategies]
+    return cases
+
+
+@pytest.mark.parametrize(("variant", "strategy"), _cases())
 def test_the_occupancy_kernel_gives_the_vectorised_results(strategy, variant,
                                                            occupancy_kernel_calls):
     config = _config(strategy, variant)
