@@ -17,6 +17,36 @@ from matplotlib.layout_engine import PlaceHolderLayoutEngine
 from rocsafe_dbn._atomic import atomic_path
 from rocsafe_dbn.sprt import SPRT
 
+# Fixed margins, in inches, instead of ``tight_layout``: its layout pass measures every tick
+# label and title once more before the drawing that is saved (about a fifth of a figure's
+# cost). They are sized for the widest labels these figures get (counts up to six digits,
+# probabilities to five decimals), so nothing is clipped whatever the data.
+LEFT_IN = 0.85    # y tick labels and the y label
+RIGHT_IN = 0.2    # half of the last x tick label
+TOP_IN = 0.32     # a title
+BOTTOM_IN = 0.52  # x tick labels and the x label
+GAP_IN = 0.38     # between stacked axes: the lower one's title
+
+
+# A belief map's panel: a square of MAP_PANEL_IN, the map in a box of MAP_SIDE_IN (its title
+# above), then its colour bar and the bar's tick labels (up to "0.00125").
+MAP_PANEL_IN = 3.0
+MAP_SIDE_IN = 2.1
+MAP_LEFT_IN = 0.12
+MAP_BOTTOM_IN = 0.2
+CBAR_PAD_IN = 0.1
+CBAR_WIDTH_IN = 0.1
+CBAR_MIN_IN = 1.2
+
+
+def _stacked_margins(fig: Figure, rows: int) -> None:
+    """Fixed margins for ``rows`` axes stacked in one column, each with a title."""
+    width, height = fig.get_size_inches()
+    axes_height = (height - TOP_IN - BOTTOM_IN - (rows - 1) * GAP_IN) / rows
+    fig.subplots_adjust(left=LEFT_IN / width, right=1 - RIGHT_IN / width,
+                        top=1 - TOP_IN / height, bottom=BOTTOM_IN / height,
+                        hspace=GAP_IN / axes_height)
+
 
 def ttd_histograms(records: Sequence, bins: int = 40) -> Figure:
     """One histogram of time to decision per team (``records``: :class:`Records`)."""
@@ -32,7 +62,7 @@ def ttd_histograms(records: Sequence, bins: int = 40) -> Figure:
         ax.set_title(rec.label, fontsize=10, loc="left")
         ax.legend(fontsize=8)
     axes[-1, 0].set_xlabel("time to decision (readings); 99th percentile shown")
-    fig.tight_layout()
+    _stacked_margins(fig, len(records))
     return fig
 
 
@@ -52,7 +82,7 @@ def time_histograms(records: Sequence, bins: int = 40) -> Figure:
         ax.set_title(rec.label, fontsize=10, loc="left")
         ax.legend(fontsize=8)
     axes[-1, 0].set_xlabel("time to decision (s, from take-off); 99th percentile shown")
-    fig.tight_layout()
+    _stacked_margins(fig, len(records))
     return fig
 
 
@@ -111,7 +141,7 @@ def belief_traces(record, sprt: SPRT, prior_log_odds: float, max_traces: int = 6
     ax.set_ylim(0, 1)
     ax.set_title(f"{record.label}: belief traces (red: stopped wrongly)", fontsize=10)
     ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
+    _stacked_margins(fig, 1)
     return fig
 
 
@@ -128,8 +158,21 @@ def belief_maps(beliefs: np.ndarray, rows: int, cols: int, steps: Sequence[int],
     if not per_map or any(t is None for t in per_map):
         per_map = [list(targets)] * len(steps)  # type: ignore[list-item]
     shown = [(i, s, b) for i, (s, b) in enumerate(zip(steps, beliefs)) if np.isfinite(b).all()]
-    fig, axes = plt.subplots(1, max(len(shown), 1), figsize=(3 * max(len(shown), 1), 3), squeeze=False)
-    for ax, (i, step, belief) in zip(axes[0], shown):
+    fig = plt.figure(figsize=(MAP_PANEL_IN * max(len(shown), 1), MAP_PANEL_IN))
+    if not shown:
+        fig.add_subplot()
+    width, height = fig.get_size_inches()
+    # Each map in a fixed box of its panel, shaped like the grid, its colour bar beside it
+    # (as tall as the map, or CBAR_MIN_IN where the map is flat).
+    map_w = MAP_SIDE_IN * min(1.0, cols / rows)
+    map_h = MAP_SIDE_IN * min(1.0, rows / cols)
+    bar_h = max(map_h, min(CBAR_MIN_IN, MAP_SIDE_IN))
+    middle = MAP_BOTTOM_IN + MAP_SIDE_IN / 2
+    for j, (i, step, belief) in enumerate(shown):
+        left = j * MAP_PANEL_IN + MAP_LEFT_IN
+        ax = fig.add_axes((left / width, (middle - map_h / 2) / height, map_w / width, map_h / height))
+        cax = fig.add_axes(((left + map_w + CBAR_PAD_IN) / width, (middle - bar_h / 2) / height,
+                            CBAR_WIDTH_IN / width, bar_h / height))
         image = ax.imshow(belief[:-1].reshape(rows, cols), cmap="viridis", origin="upper")
         for t in per_map[i] or ():
             if int(t) >= 0:
@@ -139,8 +182,7 @@ def belief_maps(beliefs: np.ndarray, rows: int, cols: int, steps: Sequence[int],
             ax.plot(d % cols, d // cols, marker="o", markerfacecolor="none", color="white", markersize=9)
         ax.set_title(f"step {step}, P(absent) = {belief[-1]:.2f}", fontsize=9)
         ax.set_xticks([]), ax.set_yticks([])
-        fig.colorbar(image, ax=ax, fraction=0.046)
-    fig.tight_layout()
+        fig.colorbar(image, cax=cax)
     return fig
 
 
