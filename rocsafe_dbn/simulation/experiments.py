@@ -10,7 +10,14 @@ from pathlib import Path
 from rocsafe_dbn._atomic import atomic_path, atomic_write_text
 from rocsafe_dbn.simulation.config import ExperimentConfig, config_from_dict, load_config
 from rocsafe_dbn.simulation.limits import DEFAULT_LIMITS, Limits, check_size
-from rocsafe_dbn.simulation.report import COLUMNS, markdown_table, rows, write_csv, write_figures
+from rocsafe_dbn.simulation.report import (
+    COLUMNS,
+    FigureWriter,
+    figure_jobs,
+    markdown_table,
+    rows,
+    write_csv,
+)
 from rocsafe_dbn.simulation.results import TIMED_SUMMARY
 from rocsafe_dbn.simulation.runner import ExperimentResult, run_experiment
 from rocsafe_dbn.simulation.scenario import build_scenario
@@ -46,7 +53,8 @@ def _with_runs(config: ExperimentConfig, runs: int | None) -> ExperimentConfig:
 
 
 def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: int = 1,
-              progress: bool = True, limits: Limits = DEFAULT_LIMITS) -> list[ExperimentRun]:
+              progress: bool = True, limits: Limits = DEFAULT_LIMITS,
+              figure_worker: bool = True) -> list[ExperimentRun]:
     """Run every configuration under ``paths`` and write tables and figures into ``out``.
 
     Layout: ``out/<name>/table.md``, ``table.csv``, ``*.png``; ``out/summary.md`` and
@@ -55,6 +63,10 @@ def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: in
     a rerun resumes. Every configuration is validated, and its size checked against
     ``limits``, and built (:func:`~rocsafe_dbn.simulation.scenario.build_scenario`, which makes
     every cross-field check) before the first is run.
+
+    With ``figure_worker`` a configuration's figures are drawn in a worker process while the
+    next one searches (:class:`~rocsafe_dbn.simulation.report.FigureWriter`: the same files,
+    each written whole; an error in a figure stops the command as it would in process).
     """
     # Every configuration is read, checked and built first: a bad one is reported before any
     # runs and before anything is written.
@@ -63,19 +75,20 @@ def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: in
         check_size(config, limits)
     scenarios = [(path, build_scenario(config)) for path, config in configs]
     done: list[ExperimentRun] = []
-    for path, scenario in scenarios:
-        base = next((p for p in paths if p.is_dir() and path.is_relative_to(p)), path.parent)
-        name = str(path.relative_to(base).with_suffix(""))
-        if progress:
-            print(f"== {name}", flush=True)
-        result = run_experiment(scenario, out=out / "store", workers=workers, progress=progress,
-                                limits=limits)
-        directory = out / name
-        directory.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(directory / "table.md", markdown_table(result, title=name))
-        write_csv(result, directory / "table.csv", extra={"experiment": name})
-        write_figures(result, directory)
-        done.append(ExperimentRun(name, path, result))
+    with FigureWriter(worker=figure_worker) as figures:
+        for path, scenario in scenarios:
+            base = next((p for p in paths if p.is_dir() and path.is_relative_to(p)), path.parent)
+            name = str(path.relative_to(base).with_suffix(""))
+            if progress:
+                print(f"== {name}", flush=True)
+            result = run_experiment(scenario, out=out / "store", workers=workers,
+                                    progress=progress, limits=limits)
+            directory = out / name
+            directory.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(directory / "table.md", markdown_table(result, title=name))
+            write_csv(result, directory / "table.csv", extra={"experiment": name})
+            figures.submit(figure_jobs(result, directory))
+            done.append(ExperimentRun(name, path, result))
     summary = "# Search experiments\n\n" + "".join(
         markdown_table(run.result, title=run.name) + "\n" for run in done)
     atomic_write_text(out / "summary.md", summary)

@@ -5,7 +5,16 @@ from __future__ import annotations
 import csv
 import io
 import math
+import multiprocessing
+import signal
+import sys
+import threading
+from collections.abc import Iterable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -113,17 +122,25 @@ def write_csv(result: ExperimentResult, path: Path, extra: dict | None = None) -
             writer.writerow({**extra, **row})
 
 
-def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -> list[Path]:
-    """TTD histograms, belief traces and belief maps of every team as PNG files; for a search
-    in seconds also the TTD histograms in seconds and the seconds-against-readings figure."""
-    from rocsafe_dbn.plotting import (
-        belief_maps,
-        belief_traces,
-        save,
-        seconds_vs_readings,
-        time_histograms,
-        ttd_histograms,
-    )
+@dataclass(frozen=True)
+class FigureJob:
+    """One figure to write: a function of :mod:`rocsafe_dbn.plotting` (by name, so a worker
+    process looks it up as the caller does), its arguments, and the PNG file it goes to."""
+
+    plot: str
+    args: tuple
+    kwargs: dict[str, Any]
+    path: Path
+
+    def write(self) -> Path:
+        """Draw the figure and write it whole (:func:`rocsafe_dbn.plotting.save`)."""
+        import rocsafe_dbn.plotting as plotting
+
+        return plotting.save(getattr(plotting, self.plot)(*self.args, **self.kwargs), self.path)
+
+
+def figure_jobs(result: ExperimentResult, directory: Path, prefix: str = "") -> list[FigureJob]:
+    """The figures :func:`write_figures` writes, each as a :class:`FigureJob`, in its order."""
     from rocsafe_dbn.simulation.engine import agent_priors
 
     scenario = result.scenario
@@ -132,18 +149,113 @@ def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -
     prior = agent_priors(scenario.prior, models, np.full((1, 1), -1))[0]
     prior_log_odds = math.log((1.0 - prior[-1]) / prior[-1])  # p_present strictly inside (0, 1)
     grid = models.grid
-    written = [save(ttd_histograms(result.records), directory / f"{prefix}ttd_histograms.png")]
+    directory = Path(directory)
+    jobs = [FigureJob("ttd_histograms", (result.records,), {},
+                      directory / f"{prefix}ttd_histograms.png")]
     if all(r.timed for r in result.records):  # a search in seconds
-        written.append(save(time_histograms(result.records),
-                            directory / f"{prefix}time_histograms.png"))
-        written.append(save(seconds_vs_readings(result.summaries),
-                            directory / f"{prefix}seconds_vs_readings.png"))
+        jobs.append(FigureJob("time_histograms", (result.records,), {},
+                              directory / f"{prefix}time_histograms.png"))
+        jobs.append(FigureJob("seconds_vs_readings", (result.summaries,), {},
+                              directory / f"{prefix}seconds_vs_readings.png"))
     for rec in result.records:
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in rec.label)
-        written.append(save(belief_traces(rec, sprt, prior_log_odds), directory / f"{prefix}traces_{safe}.png"))
+        jobs.append(FigureJob("belief_traces", (rec, sprt, prior_log_odds), {},
+                              directory / f"{prefix}traces_{safe}.png"))
         if grid.is_full_lattice:  # a map needs the whole lattice
-            written.append(save(
-                belief_maps(rec.snapshots, grid.rows, grid.cols, SNAPSHOT_STEPS,
-                            targets=rec.arrays["targets"][0].tolist()),
-                directory / f"{prefix}belief_maps_{safe}.png"))
-    return written
+            jobs.append(FigureJob("belief_maps", (rec.snapshots, grid.rows, grid.cols, SNAPSHOT_STEPS),
+                                  {"targets": rec.arrays["targets"][0].tolist()},
+                                  directory / f"{prefix}belief_maps_{safe}.png"))
+    return jobs
+
+
+def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -> list[Path]:
+    """TTD histograms, belief traces and belief maps of every team as PNG files; for a search
+    in seconds also the TTD histograms in seconds and the seconds-against-readings figure."""
+    return [job.write() for job in figure_jobs(result, directory, prefix)]
+
+
+class FigureWriter:
+    """Writes figures in a worker process of its own while the caller goes on (the next
+    configuration's search): the same files as :func:`write_figures` in this process.
+
+    Use it as a context manager; :meth:`submit` queues figures and first raises the error of
+    any figure already failed, the exit of the ``with`` block waits for the rest and raises
+    the first error (noted with its file). When the block ends in an exception (Ctrl-C
+    included) the queued figures are dropped and only the one being drawn is finished, so no
+    file is left half-written (each is written whole) and the worker is gone when the
+    exception goes on; a rerun draws the dropped figures again.
+
+    Parameters
+    ----------
+    worker
+        False to write each figure at once in this process (what ``write_figures`` does).
+    """
+
+    def __init__(self, worker: bool = True) -> None:
+        self._worker = worker
+        self._pool: ProcessPoolExecutor | None = None
+        self._pending: list[tuple[FigureJob, Future]] = []
+
+    def __enter__(self) -> FigureWriter:
+        if self._worker:
+            # Forked where the platform allows: the worker starts with the toolkit and
+            # matplotlib already imported, and before any progress bar's thread exists.
+            context = multiprocessing.get_context(
+                "fork" if sys.platform.startswith("linux") else "spawn")
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=context,
+                                             initializer=_figure_worker)
+            # Started now, with Ctrl-C ignored from its first instruction: only this process
+            # acts on Ctrl-C (it stops the worker), so the worker never prints a traceback.
+            with _sigint_ignored():
+                self._pool.submit(int)  # a no-op: it starts the worker
+        return self
+
+    def submit(self, jobs: Iterable[FigureJob]) -> None:
+        """Queue ``jobs`` (or, without a worker, write them now)."""
+        self._raise_failed(wait=False)
+        for job in jobs:
+            if self._pool is None:
+                job.write()
+            else:
+                self._pending.append((job, self._pool.submit(job.write)))
+
+    def _raise_failed(self, wait: bool) -> None:
+        for job, future in list(self._pending):
+            if not wait and not future.done():
+                continue
+            error = future.exception()
+            self._pending.remove((job, future))
+            if error is not None:
+                error.add_note(f"while writing the figure {job.path}")
+                raise error
+
+    def __exit__(self, kind, error, traceback) -> None:
+        if self._pool is None:
+            return
+        try:
+            if kind is None:
+                self._raise_failed(wait=True)
+        finally:
+            # After an exception the queued figures are cancelled and the one being drawn is
+            # finished (a figure takes well under a second).
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+def _figure_worker() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import matplotlib.pyplot as plt
+
+    plt.switch_backend("agg")  # files only, whatever the caller's backend (a notebook's)
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread may set handlers; the worker's initializer still does
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
