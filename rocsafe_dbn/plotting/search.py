@@ -28,15 +28,16 @@ BOTTOM_IN = 0.52  # x tick labels and the x label
 GAP_IN = 0.38     # between stacked axes: the lower one's title
 
 
-# A belief map's panel: a square of MAP_PANEL_IN, the map in a box of MAP_SIDE_IN (its title
-# above), then its colour bar and the bar's tick labels (up to "0.00125").
+# A belief map's panel: a square of MAP_PANEL_IN, the map within a square of MAP_SIDE_IN (its
+# title above), then its colour bar and the bar's tick labels (up to "0.00125" at 9 points).
 MAP_PANEL_IN = 3.0
-MAP_SIDE_IN = 2.1
-MAP_LEFT_IN = 0.12
-MAP_BOTTOM_IN = 0.2
-CBAR_PAD_IN = 0.1
+MAP_SIDE_IN = 2.0
+MAP_LEFT_IN = 0.1
+MAP_BOTTOM_IN = 0.25
+CBAR_PAD_IN = 0.08
 CBAR_WIDTH_IN = 0.1
 CBAR_MIN_IN = 1.2
+CBAR_FONT_PT = 9
 
 
 def _stacked_margins(fig: Figure, rows: int) -> None:
@@ -162,14 +163,15 @@ def belief_maps(beliefs: np.ndarray, rows: int, cols: int, steps: Sequence[int],
     if not shown:
         fig.add_subplot()
     width, height = fig.get_size_inches()
-    # Each map in a fixed box of its panel, shaped like the grid, its colour bar beside it
-    # (as tall as the map, or CBAR_MIN_IN where the map is flat).
+    # Each map in a fixed box of its panel, shaped like the grid and centred in the square (a
+    # narrow map keeps its title inside the panel), its colour bar beside it (as tall as the
+    # map, or CBAR_MIN_IN where the map is flat).
     map_w = MAP_SIDE_IN * min(1.0, cols / rows)
     map_h = MAP_SIDE_IN * min(1.0, rows / cols)
     bar_h = max(map_h, min(CBAR_MIN_IN, MAP_SIDE_IN))
     middle = MAP_BOTTOM_IN + MAP_SIDE_IN / 2
     for j, (i, step, belief) in enumerate(shown):
-        left = j * MAP_PANEL_IN + MAP_LEFT_IN
+        left = j * MAP_PANEL_IN + MAP_LEFT_IN + (MAP_SIDE_IN - map_w) / 2
         ax = fig.add_axes((left / width, (middle - map_h / 2) / height, map_w / width, map_h / height))
         cax = fig.add_axes(((left + map_w + CBAR_PAD_IN) / width, (middle - bar_h / 2) / height,
                             CBAR_WIDTH_IN / width, bar_h / height))
@@ -182,7 +184,7 @@ def belief_maps(beliefs: np.ndarray, rows: int, cols: int, steps: Sequence[int],
             ax.plot(d % cols, d // cols, marker="o", markerfacecolor="none", color="white", markersize=9)
         ax.set_title(f"step {step}, P(absent) = {belief[-1]:.2f}", fontsize=9)
         ax.set_xticks([]), ax.set_yticks([])
-        fig.colorbar(image, cax=cax)
+        fig.colorbar(image, cax=cax).ax.tick_params(labelsize=CBAR_FONT_PT)
     return fig
 
 
