@@ -7,7 +7,8 @@ own (a fresh result store, numba's cache warm: one untimed tiny `simulate` first
 timings of a fixed yardstick (``reference_search.py vectorised``, 2000 saccadic runs, nothing
 of the toolkit imported), and prints the wall and CPU seconds of each, the load average
 around them, and the studies' time over the yardstick's (a ratio that carries across loads
-better than seconds do on a shared machine).
+better than seconds do on a shared machine). The CPU seconds of the studies include the
+worker process that draws their figures (the command waits for it, so the kernel counts it).
 """
 
 from __future__ import annotations

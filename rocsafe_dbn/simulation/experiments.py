@@ -4,6 +4,7 @@ of figures per configuration, and a combined summary of all of them."""
 from __future__ import annotations
 
 import csv
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,9 +65,10 @@ def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: in
     ``limits``, and built (:func:`~rocsafe_dbn.simulation.scenario.build_scenario`, which makes
     every cross-field check) before the first is run.
 
-    With ``figure_worker`` a configuration's figures are drawn in a worker process while the
-    next one searches (:class:`~rocsafe_dbn.simulation.report.FigureWriter`: the same files,
-    each written whole; an error in a figure stops the command as it would in process).
+    With ``figure_worker`` a configuration's figures are drawn in worker processes (two, or
+    one on a single core) while the next one searches
+    (:class:`~rocsafe_dbn.simulation.report.FigureWriter`: the same files, each written
+    whole; an error in a figure stops the command as it would in process).
     """
     # Every configuration is read, checked and built first: a bad one is reported before any
     # runs and before anything is written.
@@ -75,7 +77,8 @@ def reproduce(paths: list[Path], out: Path, runs: int | None = None, workers: in
         check_size(config, limits)
     scenarios = [(path, build_scenario(config)) for path, config in configs]
     done: list[ExperimentRun] = []
-    with FigureWriter(worker=figure_worker) as figures:
+    processes = min(2, os.cpu_count() or 1) if figure_worker else 0
+    with FigureWriter(processes) as figures:
         for path, scenario in scenarios:
             base = next((p for p in paths if p.is_dir() and path.is_relative_to(p)), path.parent)
             name = str(path.relative_to(base).with_suffix(""))

@@ -175,8 +175,8 @@ def write_figures(result: ExperimentResult, directory: Path, prefix: str = "") -
 
 
 class FigureWriter:
-    """Writes figures in a worker process of its own while the caller goes on (the next
-    configuration's search): the same files as :func:`write_figures` in this process.
+    """Writes figures in worker processes while the caller goes on (the next configuration's
+    search): the same files as :func:`write_figures` in this process.
 
     Use it as a context manager; :meth:`submit` queues figures and first raises the error of
     any figure already failed, the exit of the ``with`` block waits for the rest and raises
@@ -185,29 +185,37 @@ class FigureWriter:
     file is left half-written (each is written whole) and the worker is gone when the
     exception goes on; a rerun draws the dropped figures again.
 
+    Two processes by default in :func:`~rocsafe_dbn.simulation.experiments.reproduce`: the
+    figures take more CPU than the compiled searches, so with one worker it would be the last
+    to finish.
+
     Parameters
     ----------
-    worker
-        False to write each figure at once in this process (what ``write_figures`` does).
+    processes
+        How many worker processes draw (each figure is drawn by one of them); 0 writes each
+        figure at once in this process (what ``write_figures`` does).
     """
 
-    def __init__(self, worker: bool = True) -> None:
-        self._worker = worker
+    def __init__(self, processes: int = 1) -> None:
+        if processes < 0:
+            raise ValueError(f"processes must be >= 0, got {processes!r}")
+        self._processes = processes
         self._pool: ProcessPoolExecutor | None = None
         self._pending: list[tuple[FigureJob, Future]] = []
 
     def __enter__(self) -> FigureWriter:
-        if self._worker:
+        if self._processes:
             # Forked where the platform allows: the worker starts with the toolkit and
             # matplotlib already imported, and before any progress bar's thread exists.
             context = multiprocessing.get_context(
                 "fork" if sys.platform.startswith("linux") else "spawn")
-            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=context,
+            self._pool = ProcessPoolExecutor(max_workers=self._processes, mp_context=context,
                                              initializer=_figure_worker)
-            # Started now, with Ctrl-C ignored from its first instruction: only this process
-            # acts on Ctrl-C (it stops the worker), so the worker never prints a traceback.
+            # Started now, with Ctrl-C ignored from their first instruction: only this process
+            # acts on Ctrl-C (it stops the workers), so a worker never prints a traceback.
             with _sigint_ignored():
-                self._pool.submit(int)  # a no-op: it starts the worker
+                for _ in range(self._processes):
+                    self._pool.submit(int)  # a no-op: it starts a worker
         return self
 
     def submit(self, jobs: Iterable[FigureJob]) -> None:
@@ -236,7 +244,7 @@ class FigureWriter:
             if kind is None:
                 self._raise_failed(wait=True)
         finally:
-            # After an exception the queued figures are cancelled and the one being drawn is
+            # After an exception the queued figures are cancelled and those being drawn are
             # finished (a figure takes well under a second).
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
