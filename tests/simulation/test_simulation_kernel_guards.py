@@ -163,3 +163,15 @@ def test_ctrl_c_during_a_compiled_simulate_prints_one_line_and_exits_130(tmp_pat
     lines = [line for line in err.replace("\r", "\n").splitlines()
              if line.strip() and "blocks" not in line and "compiling" not in line]
     assert len(lines) == 1 and "interrupted" in lines[0], lines
+
+
+def test_a_ctrl_c_during_the_last_chunk_is_raised_after_it_not_lost():
+    # The kernel's driver notes Ctrl-C while a chunk runs and raises it between chunks; one
+    # noted during the block's last chunk (no check follows) must still be raised.
+    with pytest.raises(KeyboardInterrupt):
+        with kernels._interrupts_between_chunks() as interrupted:
+            signal.raise_signal(signal.SIGINT)  # what the user's Ctrl-C delivers
+            assert interrupted()  # noted, not raised inside the kernel's call
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    with kernels._interrupts_between_chunks() as interrupted:  # no Ctrl-C: nothing raised
+        assert not interrupted()

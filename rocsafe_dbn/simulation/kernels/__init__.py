@@ -386,6 +386,8 @@ def _interrupts_between_chunks() -> Iterator[Callable[[], bool]]:
         yield lambda: bool(noted)
     finally:
         signal.signal(signal.SIGINT, previous)
+    if noted:  # a Ctrl-C during the last chunk: raised now, not lost with the handler
+        raise KeyboardInterrupt
 
 
 def run_search(plan: Plan, state: State, rng: np.random.Generator,
