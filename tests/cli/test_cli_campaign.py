@@ -227,14 +227,16 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, 
     is the interpreter starting)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    def one(case: Case) -> tuple[Path, subprocess.CompletedProcess]:
-        root = tmp_path_factory.mktemp("case")
+    def one(case: Case, root: Path) -> tuple[Path, subprocess.CompletedProcess]:
         prepare(root, case.files)
         return root, run_cli(case.args, root, case.timeout)
 
     runnable = list(CASES)
+    # The folders are made here, in one thread: under pytest-xdist the first use of the
+    # worker's temporary folder empties it, which would race with the other threads.
+    roots = [tmp_path_factory.mktemp("case") for _ in runnable]
     with ThreadPoolExecutor(max_workers=4) as pool:
-        return dict(zip((c.name for c in runnable), pool.map(one, runnable)))
+        return dict(zip((c.name for c in runnable), pool.map(one, runnable, roots)))
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
