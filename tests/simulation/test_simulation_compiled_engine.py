@@ -70,18 +70,22 @@ BELIEF_ONLY = ["three targets", "likelihood SPRT, Gaussian prior", "model differ
                "tiny error bounds, two targets", "thresholds on the lattice"]
 
 
-def _cases() -> list[tuple[str, str]]:
+def strategy_variant_cases(variants, strategies, read_by, belief_only) -> list[tuple[str, str]]:
+    """The (variant, strategy) pairs kept: a variant only with the strategies that read its
+    parameters (``read_by``), and the ``belief_only`` variants taken by random and sweep in
+    turn (also used by the occupancy kernel's matrix)."""
     cases = []
-    for variant in VARIANTS:
-        strategies = [s for s in STRATEGIES if s in READ_BY.get(variant, STRATEGIES)]
-        if variant in BELIEF_ONLY:
-            blind = "random" if BELIEF_ONLY.index(variant) % 2 == 0 else "sweep"
-            strategies = [s for s in strategies if s not in ("random", "sweep") or s == blind]
-        cases += [(variant, strategy) for strategy in strategies]
+    for variant in variants:
+        kept = [s for s in strategies if s in read_by.get(variant, strategies)]
+        if variant in belief_only:
+            blind = "random" if belief_only.index(variant) % 2 == 0 else "sweep"
+            kept = [s for s in kept if s not in ("random", "sweep") or s == blind]
+        cases += [(variant, strategy) for strategy in kept]
     return cases
 
 
-@pytest.mark.parametrize(("variant", "strategy"), _cases())
+@pytest.mark.parametrize(("variant", "strategy"),
+                         strategy_variant_cases(VARIANTS, STRATEGIES, READ_BY, BELIEF_ONLY))
 def test_the_kernel_gives_the_vectorised_results(strategy: str, variant: str, kernel_calls):
     raw = {"grid": {"rows": 5, "cols": 6}, "search": {"strategy": strategy},
            "run": {"runs": 200, "block_size": 200, "seed": 21}}

@@ -139,16 +139,20 @@ def tomllib_loads(text: str) -> dict:
     return tomllib.loads(text)
 
 
-def test_ctrl_c_during_a_compiled_simulate_prints_one_line_and_exits_130(tmp_path: Path):
-    (tmp_path / "long.toml").write_text(LONG)
+def interrupted_simulate(folder: Path, config: str, warm_runs: int) -> tuple[str, int, str]:
+    """Run ``simulate`` of the TOML text ``config`` in ``folder`` once warm (``warm_runs``
+    runs, so numba's cache is filled), then again, sent SIGINT while its block runs in the
+    kernel; returns the warm run's stdout and the interrupted one's exit code and stderr.
+    (Also used by the occupancy kernel's Ctrl-C test.)"""
+    (folder / "long.toml").write_text(config)
     # Compile (or load) the kernel first, so that the signal lands in the kernel, not in numba.
     warm = subprocess.run([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate",
-                           "long.toml", "--runs", "4", "--no-plots", "--json"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=600)
+                           "long.toml", "--runs", str(warm_runs), "--no-plots", "--json"],
+                          cwd=folder, capture_output=True, text=True, timeout=600)
     assert warm.returncode == 0, warm.stderr[-2000:]
     process = subprocess.Popen([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate",
                                 "long.toml", "--out", "store", "--no-plots", "--json"],
-                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)
     time.sleep(6)  # imports, the models, then the one block in the kernel
     assert process.poll() is None, process.communicate()
@@ -158,7 +162,12 @@ def test_ctrl_c_during_a_compiled_simulate_prints_one_line_and_exits_130(tmp_pat
     except subprocess.TimeoutExpired:
         process.kill()
         raise
-    assert process.returncode == 130, err[-2000:]
+    return warm.stdout, process.returncode, err
+
+
+def test_ctrl_c_during_a_compiled_simulate_prints_one_line_and_exits_130(tmp_path: Path):
+    _, returncode, err = interrupted_simulate(tmp_path, LONG, warm_runs=4)
+    assert returncode == 130, err[-2000:]
     assert "Traceback" not in err and "SystemError" not in err
     lines = [line for line in err.replace("\r", "\n").splitlines()
              if line.strip() and "blocks" not in line and "compiling" not in line]

@@ -10,14 +10,12 @@ compares log-weights where the loop compares normalised beliefs and sums in anot
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
 from records import assert_same_block
+from test_simulation_compiled_engine import strategy_variant_cases
+from test_simulation_kernel_guards import interrupted_simulate
 
 from rocsafe_dbn.simulation import build_scenario, config_from_dict, run_block, teams
 from rocsafe_dbn.simulation.engine import SearchLoop, search_loop
@@ -89,18 +87,8 @@ BELIEF_ONLY = ["likelihood SPRT, Gaussian prior", "model differs from the truth"
                "thresholds on the lattice"]
 
 
-def _cases() -> list[tuple[str, str]]:
-    cases = []
-    for variant in VARIANTS:
-        strategies = [s for s in STRATEGIES if s in READ_BY.get(variant, STRATEGIES)]
-        if variant in BELIEF_ONLY:
-            blind = "random" if BELIEF_ONLY.index(variant) % 2 == 0 else "sweep"
-            strategies = [s for s in strategies if s not in ("random", "sweep") or s == blind]
-        cases += [(variant, strategy) for strategy in strategies]
-    return cases
-
-
-@pytest.mark.parametrize(("variant", "strategy"), _cases())
+@pytest.mark.parametrize(("variant", "strategy"),
+                         strategy_variant_cases(VARIANTS, STRATEGIES, READ_BY, BELIEF_ONLY))
 def test_the_occupancy_kernel_gives_the_vectorised_results(strategy, variant,
                                                            occupancy_kernel_calls):
     config = _config(strategy, variant)
@@ -211,26 +199,9 @@ seed = 3
 
 
 def test_ctrl_c_during_a_compiled_occupancy_simulate_prints_one_line_and_exits_130(tmp_path):
-    (tmp_path / "long.toml").write_text(LONG)
-    # Compile (or load) the kernel first, so that the signal lands in the kernel, not in numba.
-    warm = subprocess.run([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate",
-                           "long.toml", "--runs", "2", "--no-plots", "--json"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=600)
-    assert warm.returncode == 0, warm.stderr[-2000:]
-    assert json.loads(warm.stdout)["loops"] == {"random": "compiled occupancy kernel"}
-    process = subprocess.Popen([sys.executable, "-m", "rocsafe_dbn.cli.main", "simulate",
-                                "long.toml", "--out", "store", "--no-plots", "--json"],
-                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True)
-    time.sleep(6)  # imports, the models, then the one block in the kernel
-    assert process.poll() is None, process.communicate()
-    process.send_signal(signal.SIGINT)
-    try:
-        _, err = process.communicate(timeout=30)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        raise
-    assert process.returncode == 130, err[-2000:]
+    warm, returncode, err = interrupted_simulate(tmp_path, LONG, warm_runs=2)
+    assert json.loads(warm)["loops"] == {"random": "compiled occupancy kernel"}
+    assert returncode == 130, err[-2000:]
     assert "Traceback" not in err and "SystemError" not in err
     lines = [line for line in err.replace("\r", "\n").splitlines()
              if line.strip() and "blocks" not in line and "compiling" not in line]
