@@ -13,12 +13,16 @@ unset for the children, as on a machine that writes bytecode):
 - ``vectorised`` and ``loop``: ``benchmarks/reference_search.py``, which imports nothing of the
   toolkit (one vectorised numpy loop over runs; one run at a time).
 
-The references are slow, so they run fewer searches (``--engine-runs``, ``--loop-runs``);
-rows are compared by wall seconds per run, which charges each process's start-up to its own
-runs (an advantage to the side with fewer runs); on a shared machine the CPU seconds of
-each process (user + system, start-up included) are the steadier measure, and the ratio
-column is of CPU seconds per run. Mean times to decision are printed so that
-one can see the sides searched alike. ``bench_engine.py`` gives the in-process ratios.
+Every row is compared at the same number of runs (``--runs``), start-up included. The
+references are slow, so by default they search fewer runs (``--engine-runs``, ``--loop-runs``,
+``--vectorised-runs``) and their CPU seconds at ``--runs`` are extrapolated: each reference
+process reports the CPU seconds of its searches, the rest of its CPU is its start-up, and the
+searches scale with the runs (``start-up + searches x runs / runs timed``). Dividing a short
+process's whole CPU by its few runs instead would charge it its start-up many times over and
+flatter ``simulate``. ``--full`` runs every side at ``--runs``, to check the extrapolation. The
+ratio column is of CPU seconds (user + system, start-up included), the steadier measure on a
+shared machine. Mean times to decision are printed so that one can see the sides searched
+alike. ``bench_engine.py`` gives the in-process ratios.
 """
 
 from __future__ import annotations
@@ -57,10 +61,14 @@ from rocsafe_dbn.spec import ExperimentSpec
 config = ExperimentSpec.load(sys.argv[1]).replace_run(runs=int(sys.argv[2]))
 scenario = build_scenario(config)
 team = scenario.teams[0]
+import json, time
+start = time.process_time()
 blocks = [run_block(scenario, team, b, size, compiled=False)
           for b, size in enumerate(block_sizes(config.run.runs, config.run.block_size))]
+cpu_s = time.process_time() - start
 import numpy as np
-print(float(np.concatenate([b.ttd for b in blocks]).mean()))
+print(json.dumps({"mean_ttd": float(np.concatenate([b.ttd for b in blocks]).mean()),
+                  "cpu_s": cpu_s}))
 """
 
 
@@ -85,15 +93,19 @@ def main() -> None:
     parser.add_argument("--loop-runs", type=int, default=100,
                         help="runs of the independent per-run loop")
     parser.add_argument("--cases", nargs="*", default=list(CASES), help="row labels to time")
+    parser.add_argument("--full", action="store_true",
+                        help="run every side at --runs (slow: the per-run loop takes minutes)")
     args = parser.parse_args()
+    if args.full:
+        args.engine_runs = args.vectorised_runs = args.loop_runs = args.runs
     # Warm means every cache filled, Python's bytecode too: a machine that sets
     # PYTHONDONTWRITEBYTECODE would otherwise compile the toolkit's modules in every process.
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
     python = sys.executable
     print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    header = (f"{'search':<34}{'side':<12}{'runs':>6}{'wall s':>8}{'CPU s':>8}{'CPU ms/run':>11}"
-              f"{'mean TTD':>10}{'x simulate':>12}")
+    header = (f"{'search':<34}{'side':<12}{'runs':>6}{'wall s':>8}{'CPU s':>8}{'start-up':>9}"
+              f"{f'CPU s at {args.runs}':>16}{'mean TTD':>10}{'x simulate':>12}")
     with tempfile.TemporaryDirectory() as folder:
         print(header)
         print("-" * len(header))
@@ -104,26 +116,31 @@ def main() -> None:
             simulate = [python, "-m", "rocsafe_dbn.cli.main", "simulate", str(config),
                         "--no-store", "--json"]
             timed(simulate + ["--runs", "20"], env)  # fills numba's cache if it is cold
-            rows = []
+            rows = []  # side, runs timed, wall s, CPU s, start-up CPU s, CPU s at args.runs, TTD
             refused = []
             wall, cpu, out = timed(simulate + ["--runs", str(args.runs)], env)
-            ttd = json.loads(out)["results"][0]["mean_ttd"]
-            rows.append(("simulate", args.runs, wall, cpu, ttd))
-            try:
-                wall, cpu, out = timed([python, "-c", ENGINE, str(config), str(args.engine_runs)],
-                                       env)
-                rows.append(("engine", args.engine_runs, wall, cpu, float(out.split()[-1])))
-            except subprocess.CalledProcessError:  # only the kernel runs it
-                refused.append(label)
+            rows.append(("simulate", args.runs, wall, cpu, None, cpu,
+                         json.loads(out)["results"][0]["mean_ttd"]))
+            sides = [("engine", args.engine_runs, [python, "-c", ENGINE, str(config)])]
             if reference is not None:
-                for side, runs in (("vectorised", args.vectorised_runs), ("loop", args.loop_runs)):
-                    wall, cpu, out = timed([python, str(HERE / "reference_search.py"), side,
-                                            "--runs", str(runs), *reference], env)
-                    rows.append((side, runs, wall, cpu, json.loads(out)["mean_ttd"]))
-            per_run = rows[0][3] / rows[0][1]
-            for i, (side, runs, wall, cpu, ttd) in enumerate(rows):
+                sides += [(side, runs, [python, str(HERE / "reference_search.py"), side,
+                                        *reference, "--runs"])
+                          for side, runs in (("vectorised", args.vectorised_runs),
+                                             ("loop", args.loop_runs))]
+            for side, runs, command in sides:
+                try:
+                    wall, cpu, out = timed(command + [str(runs)], env)
+                except subprocess.CalledProcessError:  # only the kernel runs it
+                    refused.append(label)
+                    continue
+                report = json.loads(out.splitlines()[-1])
+                start_up = cpu - report["cpu_s"]
+                rows.append((side, runs, wall, cpu, start_up,
+                             start_up + report["cpu_s"] * args.runs / runs, report["mean_ttd"]))
+            for i, (side, runs, wall, cpu, start_up, at_runs, ttd) in enumerate(rows):
+                shown = "" if start_up is None else f"{start_up:.2f}"
                 print(f"{label if i == 0 else '':<34}{side:<12}{runs:>6}{wall:>8.2f}{cpu:>8.2f}"
-                      f"{1000 * cpu / runs:>11.3f}{ttd:>10.1f}{cpu / runs / per_run:>11.1f}x",
+                      f"{shown:>9}{at_runs:>16.2f}{ttd:>10.1f}{at_runs / rows[0][5]:>11.1f}x",
                       flush=True)
             if refused:
                 print(f"{'':<34}engine      refused: only the kernel runs this search")

@@ -9,9 +9,12 @@ the parsed namespace and returning an exit code). Modules are imported lazily so
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import os
 import sys
+import threading
+from typing import NoReturn
 
 from rocsafe_dbn.cli._help import HelpFormatter, examples
 
@@ -63,6 +66,29 @@ def main(argv: list[str] | None = None) -> int:
         # again at exit and report the same error, so point it at /dev/null first.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, what a shell reports for a killed writer
+
+
+def console() -> NoReturn:
+    """The installed ``rocsafe-dbn`` command: :func:`main`, then a quick exit.
+
+    Python's exit frees every object of the interpreter one by one: after a search that is
+    numba's and LLVM's many thousands, about 0.2 CPU seconds of a warm ``simulate`` (as long
+    as 10,000 searches on the kernel). The command has finished by then, so it does what that
+    exit does that anyone can see (waits for running threads, runs the exit handlers, flushes
+    the standard streams) and leaves without the teardown. :func:`main` itself returns, for
+    callers in Python.
+    """
+    code = main()
+    if any(thread.is_alive() and not thread.daemon for thread in threading.enumerate()
+           if thread is not threading.main_thread()):
+        sys.exit(code)  # Python's exit waits for them
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # the reader went away, or the stream is closed
+            pass
+    os._exit(code)
 
 
 def _run(argv: list[str] | None) -> int:
@@ -174,4 +200,4 @@ def _input_files(args: argparse.Namespace) -> list[str]:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
