@@ -207,7 +207,11 @@ def _describe_file(error: ErrorDetails) -> str:
         return f"unknown top-level key {loc[0]!r}; allowed: [[drone]] tables"
     if len(loc) <= 2 and (error["type"] in (*TABLE, "missing", "too_short") or len(loc) == 1):
         return "expected one or more [[drone]] tables"
-    return f"drone {loc[1]}: {describe({**error, 'loc': loc[2:]})}"
+    # Drones are numbered from 0, as in their mission files; the table's place is counted
+    # from 1, as an editor shows it.
+    k = int(loc[1])
+    message = describe({**error, "loc": loc[2:]}).removeprefix("drone ")
+    return f"drone {k} ([[drone]] table {k + 1}): {message}"
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ def test_file_errors_name_the_file(tmp_path):
         DroneFile.load(binary)
     bad = tmp_path / "bad.toml"
     bad.write_text("[[drone]]\nspeed_m_s = 0\n")
-    with pytest.raises(ValueError, match=r"bad\.toml: drone 0: drone speed_m_s must be positive "
+    with pytest.raises(ValueError, match=r"bad\.toml: drone 0 \(\[\[drone\]\] table 1\): speed_m_s must be positive "
                                          r"and finite, got 0\.0"):
         DroneFile.load(bad)
 

@@ -198,7 +198,7 @@ def test_drone_config_validation():
     for text, message in [
         ("[[drone]]\nspeed = 3", "unknown key 'speed'; allowed keys: speed_m_s"),
         ("[[drone]]\nspeed_m_s = -1", "speed_m_s must be positive"),
-        ("[[drone]]\n[[drone]]\ninitial_charge = 1.5", "drone 1: drone initial_charge must be a fraction in [0, 1], got 1.5"),
+        ("[[drone]]\n[[drone]]\ninitial_charge = 1.5", "drone 1 ([[drone]] table 2): initial_charge must be a fraction in [0, 1], got 1.5"),
         ("[[drone]]\nsample_time_s = 'x'", "sample_time_s must be a number"),
         ("speed_m_s = 1", "unknown top-level key"),
         ("", "expected one or more [[drone]] tables"),
