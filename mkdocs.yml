@@ -90,6 +90,7 @@ nav:
       - The DBN core: notebooks/dbn_core.ipynb
       - A search experiment: notebooks/search_experiment.ipynb
       - Several targets: notebooks/several_targets.ipynb
+      - The search in seconds: notebooks/search_in_seconds.ipynb
       - Declared variants: notebooks/declared_variants.ipynb
       - Survey planning: notebooks/survey_planning.ipynb
       - Particle filtering: notebooks/particle_filter.ipynb
