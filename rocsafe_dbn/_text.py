@@ -12,3 +12,8 @@ def shown(value: object) -> str:
     if isinstance(value, np.ndarray) and value.ndim == 0:
         return repr(value.item())
     return repr(value)
+
+
+def counted(n: int, noun: str) -> str:
+    """``1 [[drone]] table``, ``2 [[drone]] tables``: a count with its noun in agreement."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"

@@ -34,6 +34,7 @@ from pydantic import (
 from pydantic.dataclasses import dataclass
 from pydantic_core import ErrorDetails
 
+from rocsafe_dbn._text import counted
 from rocsafe_dbn.choices import CommsModel, FilterChoice, Motion, SensorKind, TargetMethod
 from rocsafe_dbn.models.builders import PriorShape
 from rocsafe_dbn.spec.drones import DroneSpec
@@ -589,8 +590,8 @@ class ExperimentSpec(BaseModel):
             return data
         if "agents" in search:
             if search["agents"] != len(drones):
-                raise contradiction(f"search.agents = {search['agents']!r} but {len(drones)} "
-                                    f"[[drone]] tables (one agent per drone; remove "
+                raise contradiction(f"search.agents = {search['agents']!r} but "
+                                    f"{counted(len(drones), '[[drone]] table')} (one agent per drone; remove "
                                     f"search.agents or make them agree)")
             return data
         return {**data, "search": {**search, "agents": len(drones)}}
@@ -642,7 +643,7 @@ class ExperimentSpec(BaseModel):
                                 "search in seconds needs both; add the drones or remove "
                                 "spacing_m)")
         if drones and spacing is None:
-            raise contradiction(f"{len(drones)} [[drone]] tables but no grid.spacing_m (the "
+            raise contradiction(f"{counted(len(drones), '[[drone]] table')} but no grid.spacing_m (the "
                                 f"search in seconds needs the metres between cells)")
         for i, drone in enumerate(drones):
             if drone.depot >= n:
@@ -650,8 +651,8 @@ class ExperimentSpec(BaseModel):
                                     f"{n} cells (0..{n - 1})")
         if drones and self.agent:
             if len(self.agent) != len(drones):
-                raise contradiction(f"{len(self.agent)} [[agent]] tables but {len(drones)} "
-                                    f"[[drone]] tables (one agent per drone)")
+                raise contradiction(f"{counted(len(self.agent), '[[agent]] table')} but "
+                                    f"{counted(len(drones), '[[drone]] table')} (one agent per drone)")
             for i, agent in enumerate(self.agent):
                 if agent.start is not None:
                     raise contradiction(f"agent {i + 1}.start is set, but each drone starts at "

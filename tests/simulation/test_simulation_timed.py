@@ -287,6 +287,8 @@ def test_the_scene_of_the_scenario():
 
 @pytest.mark.parametrize(("change", "message"), [
     ({"search": {"agents": 3}}, r"search.agents = 3 but 2 \[\[drone\]\] tables"),
+    ({"drone": [{}], "search": {"agents": 2}}, r"search.agents = 2 but 1 \[\[drone\]\] table \("),
+    ({"drone": [{}], "agent": [{}, {}]}, r"2 \[\[agent\]\] tables but 1 \[\[drone\]\] table \("),
     ({"grid": {"spacing_m": None}}, r"\[\[drone\]\] tables but no grid.spacing_m"),
     ({"drone": []}, r"grid.spacing_m is set but there are no \[\[drone\]\] tables"),
     ({"drone": [{"depot": 100}, {}]}, r"drone 1.depot = 100 is outside the grid's 100 cells"),
