@@ -70,6 +70,11 @@ def ttd_histograms(records: Sequence, bins: int = 40) -> Figure:
 def time_histograms(records: Sequence, bins: int = 40) -> Figure:
     """One histogram of the time to decision in seconds per team of a search in seconds
     (``records``: :class:`Records` with ``time_s``)."""
+    for rec in records:
+        if "time_s" not in rec.arrays:
+            raise ValueError(f"time_histograms needs the records of a search in seconds ([grid] "
+                             f"spacing_m and [[drone]] tables); {rec.label}'s are counted in "
+                             f"readings: plot them with ttd_histograms")
     fig, axes = plt.subplots(len(records), 1, figsize=(7, 2.2 * len(records)), squeeze=False,
                              sharex=True)
     top = max(float(np.percentile(r.arrays["time_s"], 99)) for r in records)
@@ -91,6 +96,11 @@ def seconds_vs_readings(summaries: Sequence, title: str = "") -> Figure:
     """Each strategy's mean time to decision in readings against seconds, with 95 % intervals
     of the means (``summaries``: :class:`Summary` of a search in seconds). A strategy low on one
     axis and high on the other is the ranking that readings alone hide."""
+    for s in summaries:
+        if s.mean_time_s is None:
+            raise ValueError(f"seconds_vs_readings needs the summaries of a search in seconds "
+                             f"([grid] spacing_m and [[drone]] tables); {s.strategy}'s are "
+                             f"counted in readings only")
     fig, ax = plt.subplots(figsize=(7, 4.5))
     markers = "osD^vP*Xh<>"
     for i, s in enumerate(summaries):

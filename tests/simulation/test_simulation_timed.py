@@ -356,6 +356,13 @@ def test_the_store_workers_and_report_keep_the_times(tmp_path):
     plain = run_experiment(config_from_dict({"run": {"runs": 20}}), progress=False)
     assert "mean_time_s" not in plain.summaries[0].to_json()
     assert "mean time" not in text_table(plain)
+    # ... and its figures in seconds say so rather than fail on a missing value.
+    from rocsafe_dbn.plotting import seconds_vs_readings, time_histograms
+
+    with pytest.raises(ValueError, match=r"seconds_vs_readings needs .* search in seconds"):
+        seconds_vs_readings(plain.summaries)
+    with pytest.raises(ValueError, match=r"time_histograms needs .*counted in readings"):
+        time_histograms(plain.records)
 
 
 def test_simulate_json_shows_the_times(tmp_path, capsys):
