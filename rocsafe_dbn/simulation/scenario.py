@@ -139,8 +139,8 @@ def build_scene(config: ExperimentConfig, grid: Grid) -> Scene | None:
         flight_time_s=np.array([d.flight_time_s for d in drones]),
         initial_charge=np.array([d.initial_charge for d in drones]),
         recharge_time_s=np.array([d.recharge_time_s for d in drones]),
-        climb_s=np.array([d.altitude_m / d.climb_rate_m_s for d in drones]),
-        descent_s=np.array([d.altitude_m / d.descent_rate_m_s for d in drones]),
+        climb_s=np.array([d.climb_s for d in drones]),
+        descent_s=np.array([d.descent_s for d in drones]),
         reserve=BATTERY_RESERVE,
     )
 

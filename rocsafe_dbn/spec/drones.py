@@ -152,10 +152,20 @@ class DroneSpec(BaseModel):
         return math.isfinite(self.flight_time_s)
 
     @property
+    def climb_s(self) -> float:
+        """Seconds of the take-off climb from the depot to ``altitude_m``."""
+        return self.altitude_m / self.climb_rate_m_s
+
+    @property
+    def descent_s(self) -> float:
+        """Seconds of the descent from ``altitude_m`` to land."""
+        return self.altitude_m / self.descent_rate_m_s
+
+    @property
     def takeoff_landing_s(self) -> float:
         """Air time of one sortie's vertical legs, seconds: the climb from the depot to
         ``altitude_m`` and the descent back, ``h / climb_rate + h / descent_rate``."""
-        return self.altitude_m / self.climb_rate_m_s + self.altitude_m / self.descent_rate_m_s
+        return self.climb_s + self.descent_s
 
     def usable_s(self, charge: float, reserve: float = BATTERY_RESERVE) -> float:
         """Seconds of flying/hovering from ``charge`` before reaching the ``reserve``."""

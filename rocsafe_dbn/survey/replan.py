@@ -183,7 +183,7 @@ def charge_at(problem: SurveyProblem, drone: int, sorties: Sequence[Sequence[int
         where = np.flatnonzero(sortie == last)
         if len(where):
             i = int(where[0])
-            flown = (spec.altitude_m / spec.climb_rate_m_s + legs[: i + 1].sum() / spec.speed_m_s
+            flown = (spec.climb_s + legs[: i + 1].sum() / spec.speed_m_s
                      + (i + 1) * spec.sample_time_s)
             return charge - flown / spec.flight_time_s
         charge -= used
@@ -283,7 +283,7 @@ def prepare_replan(
         home_s = 0.0
         if here is not None:
             home_m = math.hypot(here[0] - problem.depots[k][0], here[1] - problem.depots[k][1])
-            home_s = home_m / spec.speed_m_s + spec.altitude_m / spec.descent_rate_m_s
+            home_s = home_m / spec.speed_m_s + spec.descent_s
         landed = now - home_s / spec.flight_time_s if spec.has_battery_limit else now
         if spec.has_battery_limit and landed < problem.reserve - 1e-9:
             raise ReplanError(

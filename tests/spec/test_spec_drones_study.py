@@ -70,6 +70,15 @@ def test_the_app_drone_object_is_the_drone_table():
     assert drone.depot == (53.2, -9.1)
 
 
+def test_a_sorties_vertical_seconds():
+    # 30 m up at 3 m/s is 10 s, down at 1.5 m/s 20 s: 30 s of the sortie's air time.
+    drone = DroneSpec(altitude_m=30.0, climb_rate_m_s=3.0, descent_rate_m_s=1.5)
+    assert drone.climb_s == pytest.approx(10.0)
+    assert drone.descent_s == pytest.approx(20.0)
+    assert drone.takeoff_landing_s == pytest.approx(30.0)
+    assert DroneSpec(altitude_m=0.0).takeoff_landing_s == 0.0  # a ground robot: no vertical legs
+
+
 def test_drone_specs_are_immutable_and_hashable():
     a, b = DroneSpec(speed_m_s=3), DroneSpec(speed_m_s=3.0)
     assert a == b and hash(a) == hash(b) and a.speed_m_s == 3.0
