@@ -222,7 +222,7 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         u_explore=np.zeros((runs, A)), u_uniform=np.zeros((runs, A)),
         u_choice=np.zeros((runs, A)), values=np.zeros((runs, A), dtype=np.bool_),
         draws=np.zeros((runs, A, A)), before=np.zeros((A, A), dtype=np.int64),
-        scores=np.zeros(n + 1), spare=np.zeros(n + 1),
+        scores=np.zeros((1, n + 1)), spare=np.zeros(n + 1),
         bounds_stale=np.ones(rows, dtype=np.bool_), upper=np.zeros(rows), lower=np.zeros(rows),
         top_valid=np.zeros(rows, dtype=np.bool_), top_w=np.zeros(rows),
         top_count=np.zeros(rows, dtype=np.int64),

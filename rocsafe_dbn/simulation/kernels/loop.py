@@ -146,7 +146,7 @@ class State(NamedTuple):
     values: np.ndarray  # (R, A) scratch
     draws: np.ndarray  # (R, A, A) scratch
     before: np.ndarray  # (A, A) scratch
-    scores: np.ndarray  # (n+1,) scratch
+    scores: np.ndarray  # (1, n+1) scratch
     spare: np.ndarray  # (n+1,) scratch
     bounds_stale: np.ndarray  # (R*A,) w_absent moved since upper/lower were set
     upper: np.ndarray
@@ -171,25 +171,27 @@ class State(NamedTuple):
 
 
 @njit(cache=True, error_model="numpy")
-def _top(scores, n):
-    """The largest of ``scores[:n]``, with four running maxima so that the comparisons do not
-    wait on each other (no NaNs here, so the order of comparisons cannot change the result)."""
-    a = b = c = d = -np.inf
+def _top(a, row, n):
+    """The largest of ``a[row, :n]``, with four running maxima so that the comparisons do not
+    wait on each other (no NaNs here, so the order of comparisons cannot change the result).
+    A row of a 2-d array rather than a 1-d view: making the view takes and drops a reference
+    to the array (two atomic operations) at every call."""
+    b0 = b1 = b2 = b3 = -np.inf
     m = n - n % 4
     for i in range(0, m, 4):
-        a = max(a, scores[i])
-        b = max(b, scores[i + 1])
-        c = max(c, scores[i + 2])
-        d = max(d, scores[i + 3])
+        b0 = max(b0, a[row, i])
+        b1 = max(b1, a[row, i + 1])
+        b2 = max(b2, a[row, i + 2])
+        b3 = max(b3, a[row, i + 3])
     for i in range(m, n):
-        a = max(a, scores[i])
-    return max(max(a, b), max(c, d))
+        b0 = max(b0, a[row, i])
+    return max(max(b0, b1), max(b2, b3))
 
 
 @njit(cache=True, error_model="numpy")
 def _recompute(w, offset, total, error, r, n):
     """BatchStaticTargetFilter._recompute for one row: rebase on the best cell, re-sum exactly."""
-    top = _top(w[r], n)
+    top = _top(w, r, n)
     if not np.isfinite(top):
         top = 0.0
     for i in range(n + 1):
@@ -202,41 +204,50 @@ def _recompute(w, offset, total, error, r, n):
     error[r] = 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")  # per reading: no call overhead
-def _apply(w, offset, total, error, r, cell, lm, step, factor, n):
-    """BatchStaticTargetFilter.update for one row given the reading's terms (``log_miss``, ``delta``
-    and ``ratio = exp(delta)`` at the reading): O(1) unless the running total needs renewing
-    (then the row is rebased and ``True`` returned)."""
-    old = w[r, cell]
-    new = old + step
-    offset[r] += lm
-    w[r, cell] = new
-    removed = math.exp(old)
-    added = removed * factor
-    before = total[r]
-    t = before - removed + added
+@njit(cache=True, error_model="numpy", inline="always")
+def _reading(old, total, error, step, factor, linear):
+    """BatchStaticTargetFilter.update's arithmetic for one reading on one row, on scalars: the
+    read cell's weight ``old`` becomes ``new`` (``old + delta`` on a log row, ``old * ratio`` on
+    a moving target's linear row, see :func:`_predict`), the running total and its error
+    bound follow. Returns ``(new, total, error, renew)``; ``renew`` means the total must be
+    summed again (:func:`_recompute`). Scalars in and out, so that the per-reading code
+    (:func:`_own_readings`, :func:`_exchange`) takes no reference to an array."""
+    if linear:
+        new = old * factor
+        removed, added = old, new
+        big = new > BIG_WEIGHT
+    else:
+        new = old + step
+        removed = math.exp(old)
+        added = removed * factor
+        big = new > REBASE_GAP
+    t = total - removed + added
     bad = not (t > 0.0) or not np.isfinite(t)
     safe = 1.0 if bad else t
-    error[r] += EPS * (before + removed + added)
-    total[r] = safe
-    if bad or safe < TINY_TOTAL or error[r] > RECOMPUTE_TOLERANCE * safe or new > REBASE_GAP:
-        _recompute(w, offset, total, error, r, n)
-        return True
-    return False
+    error += EPS * (total + removed + added)
+    return new, safe, error, bad or safe < TINY_TOTAL or error > RECOMPUTE_TOLERANCE * safe or big
 
 
 @njit(cache=True, error_model="numpy")
 def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
-    """:func:`_apply` of a reading ``value`` with the (2,) terms of a reading of 0 and of 1."""
+    """BatchStaticTargetFilter.update of one log row by a reading ``value`` at ``cell``, given
+    the (2,) terms of a reading of 0 and of 1: O(1) unless the running total needs renewing
+    (then the row is rebased and ``True`` returned)."""
     v = 1 if value else 0
-    return _apply(w, offset, total, error, r, cell, log_miss[v], delta[v], ratio[v], n)
+    new, total[r], error[r], renew = _reading(w[r, cell], total[r], error[r], delta[v],
+                                              ratio[v], False)
+    w[r, cell] = new
+    offset[r] += log_miss[v]
+    if renew:
+        _recompute(w, offset, total, error, r, n)
+    return renew
 
 
 @njit(cache=True, error_model="numpy")
 def _recompute_linear(w, offset, total, error, r, n):
     """:func:`_recompute` for a linear row (``b_i = w_i exp(offset)``): divide by the best
     cell, re-sum exactly."""
-    top = _top(w[r], n)
+    top = _top(w, r, n)
     if not (top > 0.0 and np.isfinite(top)):
         top = 1.0
     for i in range(n + 1):
@@ -247,26 +258,6 @@ def _recompute_linear(w, offset, total, error, r, n):
         s += w[r, i]
     total[r] = s
     error[r] = 0.0
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _apply_linear(w, offset, total, error, r, cell, lm, factor, n):
-    """:func:`_apply` on a linear row: the sampled cell times ``ratio``, ``log_miss`` into
-    the offset (no exponential); ``True`` if the row was rebased."""
-    old = w[r, cell]
-    new = old * factor
-    offset[r] += lm
-    w[r, cell] = new
-    before = total[r]
-    t = before - old + new
-    bad = not (t > 0.0) or not np.isfinite(t)
-    safe = 1.0 if bad else t
-    error[r] += EPS * (before + old + new)
-    total[r] = safe
-    if bad or safe < TINY_TOTAL or error[r] > RECOMPUTE_TOLERANCE * safe or new > BIG_WEIGHT:
-        _recompute_linear(w, offset, total, error, r, n)
-        return True
-    return False
 
 
 @njit(cache=True, error_model="numpy")
@@ -294,34 +285,35 @@ def _tie_threshold(top, linear):
 
 
 @njit(cache=True, error_model="numpy")
-def _choose(scores, origin, cand_cells, cand_count, shell_end, max_shell, threshold, u):
-    """CandidateTable.choose for one agent: the best-scoring candidate, nearest, then at random.
+def _choose(scores, row, origin, cand_cells, cand_count, shell_end, max_shell, threshold, u):
+    """CandidateTable.choose for one agent on the scores ``scores[row]``: the best-scoring
+    candidate, nearest, then at random (-1 if no candidate reaches ``threshold``).
 
     ``threshold`` is the ties rule's bound (:func:`_tie_threshold` of the best score over the
-    candidates).
+    candidates); the origin lists at least one candidate (the callers check). Written with
+    one exit and every array read on every path (see :func:`_read`).
     """
-    first = -1
-    for j in range(cand_count[origin]):  # candidates are listed nearest first
-        if scores[cand_cells[origin, j]] >= threshold:
-            first = j
-            break
-    if first < 0:
-        return -1
+    count = cand_count[origin]
+    first = 0  # candidates are listed nearest first
+    while first < count and scores[row, cand_cells[origin, first]] < threshold:
+        first += 1
+    found = first < count
+    end = shell_end[origin, min(first, count - 1)]  # the last candidate as near as the first
     if max_shell == 1:
-        return cand_cells[origin, first]
-    end = shell_end[origin, first]
-    count = 0
+        end = first
+    if not found:
+        end = first - 1
+    ties = 0
     for j in range(first, end + 1):
-        if scores[cand_cells[origin, j]] >= threshold:
-            count += 1
-    pick = min(int(u * count), max(count - 1, 0))
-    for j in range(first, end + 1):
-        if scores[cand_cells[origin, j]] >= threshold:
-            if pick == 0:
-                return cand_cells[origin, j]
+        ties += scores[row, cand_cells[origin, j]] >= threshold
+    pick = min(int(u * ties), max(ties - 1, 0))
+    j = first  # on to the pick-th tie of the shell
+    while found and (pick > 0 or scores[row, cand_cells[origin, j]] < threshold):
+        if scores[row, cand_cells[origin, j]] >= threshold:
             pick -= 1
-    return -1
-
+        j += 1
+    cell = cand_cells[origin, min(j, count - 1)]
+    return cell if found else -1
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -344,23 +336,48 @@ def _kept_top(top, count, old, new):
 # every call). Each phase of a step is its own function that unpacks the few fields it
 # uses once: one function holding every array of both records made one-agent blocks 3x
 # slower (the arrays' pointers and strides no longer fit in registers).
-@njit(cache=True, error_model="numpy", inline="always")
+#
+# numba takes a reference to an array (an atomic increment, and a decrement after) wherever
+# a variable is bound to it: an inlined helper's array parameters, a row view ``w[row]``, and
+# a called function's parameters unless every path through it ends with the same uses of
+# its arrays (an early return, a ``break``, a use or a call under an ``if``: LLVM's
+# reference-count pruning then keeps them). Per reading and per move these pairs cost more
+# than the arithmetic (a third of a three-agent search's time), so the helpers called there
+# (:func:`_read`, :func:`_choose`, :func:`_top`) take rows of 2-d arrays and scalars, have
+# one exit and read their arrays on every path; the rare renewals are called by the phases.
+@njit(cache=True, error_model="numpy")
 def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, row, cell, lm,
-          step, factor, n, linear):
-    """:func:`_apply` on one row, keeping the exact maximum of its cells and how many cells
-    equal it (so saccadic needs no O(n) scan while the maximum stays put: cells never read keep
-    bit-identical weights, so equality is the common case)."""
+          step, factor, linear):
+    """One reading on one row (:func:`_reading`), keeping the exact maximum of its cells and
+    how many cells equal it (so saccadic needs no O(n) scan while the maximum stays put:
+    cells never read keep bit-identical weights, so equality is the common case). Returns
+    ``True`` if the row's total must be renewed: the caller then calls :func:`_renew` (a call
+    here would make numba count references at every reading); the row's bounds and maximum
+    are already marked stale."""
     old = w[row, cell]
+    new, t, e, renew = _reading(old, total[row], error[row], step, factor, linear)
+    w[row, cell] = new
+    offset[row] += lm
+    total[row] = t
+    error[row] = e
+    # Kept even when about to be marked unknown (top_valid false): the values are then unused.
+    top, count = _kept_top(top_w[row], top_count[row], old, new)
+    top_w[row] = top
+    top_count[row] = count
+    valid = top_valid[row]
+    top_valid[row] = valid and not renew and count > 0
+    stale = bounds_stale[row]
+    bounds_stale[row] = stale or renew
+    return renew
+
+
+@njit(cache=True, error_model="numpy")
+def _renew(w, offset, total, error, row, n, linear):
+    """:func:`_recompute` or :func:`_recompute_linear` of a row :func:`_read` flagged."""
     if linear:
-        rebased = _apply_linear(w, offset, total, error, row, cell, lm, factor, n)
+        _recompute_linear(w, offset, total, error, row, n)
     else:
-        rebased = _apply(w, offset, total, error, row, cell, lm, step, factor, n)
-    if rebased:
-        bounds_stale[row] = True
-        top_valid[row] = False
-    elif top_valid[row]:
-        top_w[row], top_count[row] = _kept_top(top_w[row], top_count[row], old, w[row, cell])
-        top_valid[row] = top_count[row] > 0
+        _recompute(w, offset, total, error, row, n)
 
 
 @njit(cache=True, error_model="numpy")
@@ -387,7 +404,7 @@ def _predict(w, offset, total, error, indptr, indices, data, q, row, n):
     error[row] = 0.0
     if not (s >= TINY_TOTAL) or top > BIG_WEIGHT:
         _recompute_linear(w, offset, total, error, row, n)
-        top = _top(w[row], n)
+        top = _top(w, row, n)
     count = 0
     for i in range(n):
         count += w[row, i] == top
@@ -499,18 +516,18 @@ def _moves(P, S, n_active):
                     top = -np.inf
                     for j in range(count):
                         top = max(top, w[row, near_cells[origin, j]])
-                    cell = _choose(w[row], origin, near_cells, near_count, near_shell_end,
+                    cell = _choose(w, row, origin, near_cells, near_count, near_shell_end,
                                    near_max_shell, _tie_threshold(top, linear), u_choice[i, a])
             elif code == SACCADIC:
                 if not top_valid[row]:
-                    top = _top(w[row], n)
+                    top = _top(w, row, n)
                     count = 0
                     for c in range(n):
                         count += w[row, c] == top
                     top_w[row] = top
                     top_count[row] = count
                     top_valid[row] = True
-                cell = _choose(w[row], origin, all_cells, all_count, all_shell_end,
+                cell = _choose(w, row, origin, all_cells, all_count, all_shell_end,
                                all_max_shell, _tie_threshold(top_w[row], linear),
                                u_choice[i, a])
             else:  # COST_WEIGHTED: belief per unit cost, in log space
@@ -518,9 +535,9 @@ def _moves(P, S, n_active):
                     weight = w[row, c]
                     if linear:
                         weight = math.log(weight) if weight > 0.0 else -np.inf
-                    scores[c] = weight + log_inverse_costs[origin, c]
-                cell = _choose(scores, origin, all_cells, all_count, all_shell_end,
-                               all_max_shell, _top(scores, n) + LOG_TIE, u_choice[i, a])
+                    scores[0, c] = weight + log_inverse_costs[origin, c]
+                cell = _choose(scores, 0, origin, all_cells, all_count, all_shell_end,
+                               all_max_shell, _top(scores, 0, n) + LOG_TIE, u_choice[i, a])
             dy = coordinates[origin, 0] - coordinates[cell, 0]
             dx = coordinates[origin, 1] - coordinates[cell, 1]
             distance[r, a] += math.sqrt(dy * dy + dx * dx)
@@ -577,35 +594,9 @@ def _own_readings(P, S, n_active, step):
             n_read[r, a] = slot + 1
             known[r, a, a] += 1
             row = r * A + a
-            # _read, written out (see _moves): the filter's O(1) update, then the maximum kept.
-            old = w[row, cell]
-            offset[row] += log_miss[a, v]
-            if linear:  # a moving target's linear row (see _predict)
-                new = old * ratio[a, v]
-                removed, added = old, new
-                big = new > BIG_WEIGHT
-            else:
-                new = old + delta[a, v]
-                removed = math.exp(old)
-                added = removed * ratio[a, v]
-                big = new > REBASE_GAP
-            w[row, cell] = new
-            previous = total[row]
-            t = previous - removed + added
-            bad = not (t > 0.0) or not np.isfinite(t)
-            safe = 1.0 if bad else t
-            error[row] += EPS * (previous + removed + added)
-            total[row] = safe
-            if bad or safe < TINY_TOTAL or error[row] > RECOMPUTE_TOLERANCE * safe or big:
-                if linear:
-                    _recompute_linear(w, offset, total, error, row, n)
-                else:
-                    _recompute(w, offset, total, error, row, n)
-                bounds_stale[row] = True
-                top_valid[row] = False
-            elif top_valid[row]:
-                top_w[row], top_count[row] = _kept_top(top_w[row], top_count[row], old, new)
-                top_valid[row] = top_count[row] > 0
+            if _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, row,
+                     cell, log_miss[a, v], delta[a, v], ratio[a, v], linear):
+                _renew(w, offset, total, error, row, n, linear)
         if r < trace_rows and agent_active[r, 0]:
             row = r * A
             if linear:
@@ -715,8 +706,13 @@ def _refilter(P, S, r, j, step):
         for k in range(A):
             if known[r, j, k] > s - 1:
                 v = 1 if history_value[r, k, s - 1] else 0
-                _apply_linear(w, offset, total, error, row, history_cell[r, k, s - 1],
-                              log_miss[k, v], ratio[k, v], n)
+                cell = history_cell[r, k, s - 1]
+                new, total[row], error[row], renew = _reading(w[row, cell], total[row],
+                                                              error[row], 0.0, ratio[k, v], True)
+                w[row, cell] = new
+                offset[row] += log_miss[k, v]
+                if renew:
+                    _recompute_linear(w, offset, total, error, row, n)
         for f in range(agent_n_found[r, j]):
             if found_step[r, j, f] == s:
                 w[row, agent_found[r, j, f]] = 0.0
@@ -735,6 +731,7 @@ def _exchange(P, S, rng, n_active, step):
     positions, agent_active, active, known = S.positions, S.agent_active, S.active, S.known
     history_cell, history_value, draws, before = S.history_cell, S.history_value, S.draws, S.before
     bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
+    linear = P.model_moving
     n = w.shape[1] - 1
     A = positions.shape[1]
     for i in range(n_active):
@@ -766,7 +763,7 @@ def _exchange(P, S, rng, n_active, step):
             if not agent_active[r, j]:
                 continue
             row = r * A + j
-            if P.model_moving:
+            if linear:
                 # Reading i of a reader was taken at step i + 1: one that arrives late is
                 # about an earlier position of the target, so the belief is filtered again
                 # from the prior with every reading at its own step.
@@ -782,9 +779,10 @@ def _exchange(P, S, rng, n_active, step):
                     continue
                 for index in range(before[j, k], known[r, j, k]):
                     v = 1 if history_value[r, k, index] else 0
-                    _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
-                          row, history_cell[r, k, index], log_miss[k, v], delta[k, v],
-                          ratio[k, v], n, P.model_moving)
+                    if _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
+                             row, history_cell[r, k, index], log_miss[k, v], delta[k, v],
+                             ratio[k, v], linear):
+                        _renew(w, offset, total, error, row, n, linear)
 
 
 @njit(cache=True, error_model="numpy")
