@@ -1,6 +1,7 @@
 """The Monte Carlo engine against a straightforward per-run loop, on the same configuration.
 
     python benchmarks/bench_engine.py [--rows 10 --cols 10] [--engine-runs 5000] [--loop-runs 200] [--block-size 1000]
+    python benchmarks/bench_engine.py --only teams   # only the team rows (--only one, --only moving)
 
 The baseline is what the source did: one run at a time, the belief a numpy vector over the
 ``n`` cells and ``absent``, every reading an O(n) multiply-and-renormalise, the strategy and
@@ -178,7 +179,10 @@ def main() -> None:
     parser.add_argument("--team-loop-runs", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeat", type=int, default=3, help="timings per row, best kept")
+    parser.add_argument("--only", choices=("one", "teams", "moving"), action="append",
+                        help="time only these parts (repeatable; default: all)")
     args = parser.parse_args()
+    parts = set(args.only or ("one", "teams", "moving"))
     REPEAT[0] = args.repeat
 
     config = config_from_dict({
@@ -208,7 +212,7 @@ def main() -> None:
               f"{'CPU s':>8}{'readings/s':>12}{'ratio':>8}")
     print(header)
     print("-" * len(header))
-    for team in teams(config):
+    for team in teams(config) if "one" in parts else ():
         loop_time, ttd = timed(lambda: [
             baseline_run(grid, team.label, config.model.fpr, config.model.fnr, upper, lower, rng)
             for _ in range(args.loop_runs)], sum)
@@ -244,9 +248,10 @@ def main() -> None:
         "mixed": {"agent": [{"strategy": "saccadic"}, {"strategy": "random"},
                             {"strategy": "epsilon_greedy"}]},
     }
-    print(f"teams, perfect communication ({args.team_runs} engine runs, "
-          f"{args.team_loop_runs} loop runs; ratio to the team loop, and compiled / vectorised)")
-    for label, sections in team_configs.items():
+    if "teams" in parts:
+        print(f"teams, perfect communication ({args.team_runs} engine runs, "
+              f"{args.team_loop_runs} loop runs; ratio to the team loop, and compiled / vectorised)")
+    for label, sections in team_configs.items() if "teams" in parts else ():
         team_config = config_from_dict({
             "grid": {"rows": args.rows, "cols": args.cols},
             "run": {"runs": args.team_runs, "block_size": args.block_size, "seed": args.seed},
@@ -274,6 +279,12 @@ def main() -> None:
               f"{1:>7}x")
         print(f"{'':<10}compiled / vectorised: {rates['compiled'] / rates['vectorised']:.1f}x")
 
+    if "moving" in parts:
+        _moving_rows(args, config, grid, upper, lower, rng)
+
+
+def _moving_rows(args, config, grid, upper, lower, rng) -> None:
+    """The moving-target rows (see the module docstring)."""
     matrix = RandomWalk(0.9, 4).matrix(grid)
     loop_time, ttd = timed(lambda: [
         baseline_run(grid, "saccadic", config.model.fpr, config.model.fnr, upper, lower, rng,
@@ -310,6 +321,7 @@ def main() -> None:
           f"{loop_time:>8.2f}{loop_rate:>12.0f}{1:>7}x")
     if "compiled" in rates and "exact batch" in rates:
         print(f"{'':<10}compiled / exact batch: {rates['compiled'] / rates['exact batch']:.1f}x")
+
 
 def _readings(blocks) -> int:
     return sum(int(block.readings.sum()) for block in blocks)
