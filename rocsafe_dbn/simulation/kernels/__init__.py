@@ -403,6 +403,7 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
     A = state.positions.shape[1]
     n = state.w.shape[1] - 1
     heavy = plan.model_moving or COST_WEIGHTED in plan.agent_code
+    logs = A > 1 and plan.comms != PERFECT  # loop._logs_readings
     per_step = A * (n + 1 if heavy else 16)
     with _interrupts_between_chunks() as interrupted:
         while state.clock[1] > 0 and state.clock[0] < plan.max_steps:
@@ -413,7 +414,7 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
             if state.run0_frames.shape[0]:  # run 0's trace (kernels/trace.py)
                 state = state._replace(run0_cells=_grown(state.run0_cells, 0, until, -1),
                                        run0_readings=_grown(state.run0_readings, 0, until, -1))
-            if A > 1:
+            if logs:
                 state = state._replace(history_cell=_grown(state.history_cell, 2, until, 0),
                                        history_value=_grown(state.history_value, 2, until, False))
             advance(plan, state, rng, until)

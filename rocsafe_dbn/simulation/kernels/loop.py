@@ -136,7 +136,7 @@ class State(NamedTuple):
     n_read: np.ndarray  # (R, A)
     known: np.ndarray  # (R, A, A)
     held_at_stop: np.ndarray  # (R, A)
-    history_cell: np.ndarray  # (R, A, capacity >= steps)
+    history_cell: np.ndarray  # (R, A, capacity >= steps) if _logs_readings, else (R, A, 0)
     history_value: np.ndarray
     active: np.ndarray  # (R,) runs with an agent still searching, first clock[1] entries
     clock: np.ndarray  # (2,) the step reached, the number of runs still searching
@@ -567,6 +567,14 @@ def _readings(P, S, rng, n_active):
             values[i, a] = rng.random() < (hit_rate if hit else fpr)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _logs_readings(A, comms):
+    """Whether the agents keep a log of their readings (``State.history_*``, which the driver
+    grows to hold every step): only a team on links that may drop a message needs one, for
+    the readings that arrive after their step (:func:`_exchange`)."""
+    return A > 1 and comms != PERFECT
+
+
 @njit(cache=True, error_model="numpy")
 def _own_readings(P, S, n_active, step):
     """Each searching agent logs and applies its own reading; the trace and snapshots."""
@@ -580,6 +588,7 @@ def _own_readings(P, S, n_active, step):
     linear = P.model_moving
     n = w.shape[1] - 1
     A = positions.shape[1]
+    logs = _logs_readings(A, P.comms)
     for i in range(n_active):
         r = active[i]
         for a in range(A):
@@ -588,7 +597,7 @@ def _own_readings(P, S, n_active, step):
             cell = positions[r, a]
             v = 1 if values[i, a] else 0
             slot = n_read[r, a]
-            if A > 1:
+            if logs:
                 history_cell[r, a, slot] = cell
                 history_value[r, a, slot] = v == 1
             n_read[r, a] = slot + 1
@@ -730,6 +739,7 @@ def _exchange(P, S, rng, n_active, step):
     w, offset, total, error = S.w, S.offset, S.total, S.error
     positions, agent_active, active, known = S.positions, S.agent_active, S.active, S.known
     history_cell, history_value, draws, before = S.history_cell, S.history_value, S.draws, S.before
+    values = S.values
     bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
     linear = P.model_moving
     n = w.shape[1] - 1
@@ -778,10 +788,19 @@ def _exchange(P, S, rng, n_active, step):
                 if k == j:
                     continue
                 for index in range(before[j, k], known[r, j, k]):
-                    v = 1 if history_value[r, k, index] else 0
+                    # Reading index of a reader is its reading at step index + 1 (an agent
+                    # reads at every step while it searches): this step's is where the
+                    # reader stands now, read from the arrays just written rather than its log.
+                    # With perfect links every reading arrives in its own step, so the log is
+                    # neither read nor kept (see _logs_readings).
+                    if index == step - 1:
+                        cell = positions[r, k]
+                        v = 1 if values[i, k] else 0
+                    else:
+                        cell = history_cell[r, k, index]
+                        v = 1 if history_value[r, k, index] else 0
                     if _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
-                             row, history_cell[r, k, index], log_miss[k, v], delta[k, v],
-                             ratio[k, v], linear):
+                             row, cell, log_miss[k, v], delta[k, v], ratio[k, v], linear):
                         _renew(w, offset, total, error, row, n, linear)
 
 
