@@ -228,9 +228,17 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         top_count=np.zeros(rows, dtype=np.int64),
         trace=np.full((0, int(trace_rows)), np.nan),
         snapshots=np.full((len(snapshot_steps), n + 1), np.nan),
-        found_step=np.zeros((runs, A, K), dtype=np.int64), prior_w=w.copy(),
-        prior_offset=offset.copy())
+        found_step=np.zeros((runs, A, K), dtype=np.int64),
+        # The prior is kept only where a late reading makes an agent filter again (loop._refilter).
+        prior_w=w.copy() if _refilters(plan) else np.zeros((0, n + 1)),
+        prior_offset=offset.copy() if _refilters(plan) else np.zeros(0))
     return plan, state
+
+
+def _refilters(plan: Plan) -> bool:
+    """Whether the kernel may filter a belief again from its prior (:func:`loop._refilter`): a
+    moving target, several agents, links that can deliver a reading after its step."""
+    return plan.model_moving and plan.agent_code.shape[0] > 1 and plan.comms != PERFECT
 
 
 def _to_linear(w: np.ndarray, offset: np.ndarray, total: np.ndarray, error: np.ndarray) -> None:
@@ -348,7 +356,9 @@ def check_plan(plan: Plan, state: State) -> None:
             _fail("world's reading table", f"is for one target, the world has {state.targets.shape[1]}")
     if state.snapshots.shape != (plan.snapshot_steps.shape[0], n + 1):
         _fail("snapshots", f"have shape {state.snapshots.shape}")
-    if state.prior_w.shape != state.w.shape or state.found_step.shape != state.agent_found.shape:
+    prior_rows = state.w.shape[0] if _refilters(plan) else 0
+    if (state.prior_w.shape != (prior_rows, width) or state.prior_offset.shape != (prior_rows,)
+            or state.found_step.shape != state.agent_found.shape):
         _fail("re-filter state", "does not match the beliefs")
     if plan.trace_rows > runs or state.trace.shape[1] != plan.trace_rows:
         _fail("trace", f"records {plan.trace_rows} rows of {runs} runs")

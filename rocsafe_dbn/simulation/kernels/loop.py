@@ -157,8 +157,8 @@ class State(NamedTuple):
     trace: np.ndarray  # (capacity >= steps, trace_rows)
     snapshots: np.ndarray  # (S, n+1)
     found_step: np.ndarray  # (R, A, K) the step at which each returned cell was recorded
-    prior_w: np.ndarray  # (R*A, n+1) the filter's weights before any reading (a re-filter's start)
-    prior_offset: np.ndarray  # (R*A,)
+    prior_w: np.ndarray  # (R*A, n+1) the filter's weights before any reading (a re-filter's
+    prior_offset: np.ndarray  # (R*A,) start), or (0, n+1) and (0,) where no agent re-filters
     # Run 0's trace (kernels/trace.py), empty unless recorded: every step's cells and
     # readings (grown chunk by chunk), agent 0's thinned beliefs, [kept, stride, last, stopped].
     run0_cells: np.ndarray = np.zeros((0, 0), dtype=np.int64)  # (capacity >= steps, A)
