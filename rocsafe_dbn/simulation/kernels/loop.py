@@ -342,9 +342,10 @@ def _kept_top(top, count, old, new):
 # a called function's parameters unless every path through it ends with the same uses of
 # its arrays (an early return, a ``break``, a use or a call under an ``if``: LLVM's
 # reference-count pruning then keeps them). Per reading and per move these pairs cost more
-# than the arithmetic (a third of a three-agent search's time), so the helpers called there
-# (:func:`_read`, :func:`_choose`, :func:`_top`) take rows of 2-d arrays and scalars, have
-# one exit and read their arrays on every path; the rare renewals are called by the phases.
+# than the arithmetic (about a quarter of a three-agent search's time), so the helpers
+# called there (:func:`_read`, :func:`_choose`, :func:`_top`) take rows of 2-d arrays and
+# scalars, have one exit and read their arrays on every path; the rare renewals are called
+# by the phases.
 @njit(cache=True, error_model="numpy")
 def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, row, cell, lm,
           step, factor, linear):
