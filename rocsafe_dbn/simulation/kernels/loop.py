@@ -496,9 +496,8 @@ def _moves(P, S, n_active):
             if not agent_active[r, a]:
                 continue
             origin = positions[r, a]
-            # The strategy's rule, written here rather than in a helper: every array passed
-            # to a function, even an inlined one, is reference-counted at each call, which
-            # cost ~300 ns per move.
+            # The strategy's rule, written here rather than in a helper taking the tables:
+            # see the note above _read on the references numba takes (~300 ns per move).
             row = r * A + a
             code = agent_code[a]
             if code == RANDOM:
