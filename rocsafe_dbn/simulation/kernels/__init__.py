@@ -222,15 +222,23 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         u_explore=np.zeros((runs, A)), u_uniform=np.zeros((runs, A)),
         u_choice=np.zeros((runs, A)), values=np.zeros((runs, A), dtype=np.bool_),
         draws=np.zeros((runs, A, A)), before=np.zeros((A, A), dtype=np.int64),
-        scores=np.zeros(n + 1), spare=np.zeros(n + 1),
+        scores=np.zeros((1, n + 1)), spare=np.zeros(n + 1),
         bounds_stale=np.ones(rows, dtype=np.bool_), upper=np.zeros(rows), lower=np.zeros(rows),
         top_valid=np.zeros(rows, dtype=np.bool_), top_w=np.zeros(rows),
         top_count=np.zeros(rows, dtype=np.int64),
         trace=np.full((0, int(trace_rows)), np.nan),
         snapshots=np.full((len(snapshot_steps), n + 1), np.nan),
-        found_step=np.zeros((runs, A, K), dtype=np.int64), prior_w=w.copy(),
-        prior_offset=offset.copy())
+        found_step=np.zeros((runs, A, K), dtype=np.int64),
+        # The prior is kept only where a late reading makes an agent filter again (loop._refilter).
+        prior_w=w.copy() if _refilters(plan) else np.zeros((0, n + 1)),
+        prior_offset=offset.copy() if _refilters(plan) else np.zeros(0))
     return plan, state
+
+
+def _refilters(plan: Plan) -> bool:
+    """Whether the kernel may filter a belief again from its prior (:func:`loop._refilter`): a
+    moving target, several agents, links that can deliver a reading after its step."""
+    return plan.model_moving and plan.agent_code.shape[0] > 1 and plan.comms != PERFECT
 
 
 def _to_linear(w: np.ndarray, offset: np.ndarray, total: np.ndarray, error: np.ndarray) -> None:
@@ -348,7 +356,9 @@ def check_plan(plan: Plan, state: State) -> None:
             _fail("world's reading table", f"is for one target, the world has {state.targets.shape[1]}")
     if state.snapshots.shape != (plan.snapshot_steps.shape[0], n + 1):
         _fail("snapshots", f"have shape {state.snapshots.shape}")
-    if state.prior_w.shape != state.w.shape or state.found_step.shape != state.agent_found.shape:
+    prior_rows = state.w.shape[0] if _refilters(plan) else 0
+    if (state.prior_w.shape != (prior_rows, width) or state.prior_offset.shape != (prior_rows,)
+            or state.found_step.shape != state.agent_found.shape):
         _fail("re-filter state", "does not match the beliefs")
     if plan.trace_rows > runs or state.trace.shape[1] != plan.trace_rows:
         _fail("trace", f"records {plan.trace_rows} rows of {runs} runs")
@@ -403,6 +413,7 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
     A = state.positions.shape[1]
     n = state.w.shape[1] - 1
     heavy = plan.model_moving or COST_WEIGHTED in plan.agent_code
+    logs = A > 1 and plan.comms != PERFECT  # loop._logs_readings
     per_step = A * (n + 1 if heavy else 16)
     with _interrupts_between_chunks() as interrupted:
         while state.clock[1] > 0 and state.clock[0] < plan.max_steps:
@@ -413,7 +424,7 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
             if state.run0_frames.shape[0]:  # run 0's trace (kernels/trace.py)
                 state = state._replace(run0_cells=_grown(state.run0_cells, 0, until, -1),
                                        run0_readings=_grown(state.run0_readings, 0, until, -1))
-            if A > 1:
+            if logs:
                 state = state._replace(history_cell=_grown(state.history_cell, 2, until, 0),
                                        history_value=_grown(state.history_value, 2, until, False))
             advance(plan, state, rng, until)
