@@ -14,7 +14,8 @@ strategies differ in readings per run. The mean TTD of both is printed as a sani
 The engine is timed twice: on its compiled one-agent kernel (the default, numba) and on the
 vectorised numpy loop that is its reference (``compiled=False``). The kernel is compiled (or
 loaded from numba's on-disk cache) once per process before timing; that one-off cost is
-printed first. A further row times the package's own per-run reference loop,
+printed first. Each engine timing builds the scenario once and then runs its blocks, as
+``run_experiment`` does. A further row times the package's own per-run reference loop,
 :func:`rocsafe_dbn.simulation.agent.search_once` (validated strategy and SPRT calls, the O(1)
 grid filter), for users choosing between it and the engine.
 
@@ -61,6 +62,14 @@ def timed(run, readings):
         if best is None or readings(result) / seconds > readings(best[1]) / best[0]:
             best = (seconds, result)
     return best
+
+
+def engine_blocks(config, team, runs: int, block_size: int, compiled: bool) -> list:
+    """The engine's blocks of one search as ``run_experiment`` runs them: the scenario built
+    once, then block after block."""
+    scenario = build_scenario(config)
+    return [run_block(scenario, team, b, size, compiled=compiled)
+            for b, size in enumerate(block_sizes(runs, block_size))]
 
 
 def baseline_run(grid: Grid, strategy: str, fpr: float, fnr: float, upper: float, lower: float,
@@ -219,9 +228,8 @@ def main() -> None:
         loop_rate = sum(ttd) / loop_time
 
         for impl, compiled in (("compiled", True), ("vectorised", False)):
-            engine_time, blocks = timed(lambda: [
-                run_block(build_scenario(config), team, b, size, compiled=compiled)
-                for b, size in enumerate(block_sizes(args.engine_runs, args.block_size))], _readings)
+            engine_time, blocks = timed(lambda: engine_blocks(
+                config, team, args.engine_runs, args.block_size, compiled), _readings)
             engine_readings = sum(int(block.readings.sum()) for block in blocks)
             mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
             engine_rate = engine_readings / engine_time
@@ -265,9 +273,8 @@ def main() -> None:
         loop_rate = sum(loop_readings) / loop_time
         rates = {}
         for impl, compiled in (("compiled", True), ("vectorised", False)):
-            engine_time, blocks = timed(lambda: [
-                run_block(build_scenario(team_config), team, b, size, compiled=compiled)
-                for b, size in enumerate(block_sizes(args.team_runs, args.block_size))], _readings)
+            engine_time, blocks = timed(lambda: engine_blocks(
+                team_config, team, args.team_runs, args.block_size, compiled), _readings)
             engine_readings = sum(int(block.readings.sum()) for block in blocks)
             mean_ttd = np.concatenate([block.ttd for block in blocks]).mean()
             rates[impl] = engine_readings / engine_time
@@ -306,9 +313,8 @@ def _moving_rows(args, config, grid, upper, lower, rng) -> None:
             "run": {"runs": runs, "block_size": args.block_size, "seed": args.seed}, **extra})
         team = teams(moving)[0]
         try:
-            engine_time, blocks = timed(lambda: [
-                run_block(build_scenario(moving), team, b, size, compiled=compiled)
-                for b, size in enumerate(block_sizes(runs, args.block_size))], _readings)
+            engine_time, blocks = timed(lambda: engine_blocks(
+                moving, team, runs, args.block_size, compiled), _readings)
         except ValueError as error:
             print(f"{'':<10}{label:<12} refused: {error}")
             continue
