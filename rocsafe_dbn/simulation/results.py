@@ -122,7 +122,8 @@ class Summary:
 
 
 def summarise(records: Records, max_targets: int, survey_time_s: float | None = None) -> Summary:
-    """The the default experiment (docs/concepts/simulation.md) summary of one team's runs (``max_targets``: the decision matrix's K;
+    """The summary of one team's runs that the default experiment reports
+    (docs/concepts/simulation.md; ``max_targets``: the decision matrix's K;
     ``survey_time_s``: the survey plan's duration, reported as it is, when the runs searched
     after it in seconds)."""
     a = records.arrays
