@@ -21,8 +21,9 @@ searches scale with the runs (``start-up + searches x runs / runs timed``). Divi
 process's whole CPU by its few runs instead would charge it its start-up many times over and
 flatter ``simulate``. ``--full`` runs every side at ``--runs``, to check the extrapolation. The
 ratio column is of CPU seconds (user + system, start-up included), the steadier measure on a
-shared machine. Mean times to decision are printed so that one can see the sides searched
-alike. ``bench_engine.py`` gives the in-process ratios.
+shared machine. The start-up column is each process's CPU outside its searches: for
+``simulate``, the CPU of the same command with one run. Mean times to decision are printed so
+that one can see the sides searched alike. ``bench_engine.py`` gives the in-process ratios.
 """
 
 from __future__ import annotations
@@ -118,8 +119,9 @@ def main() -> None:
             timed(simulate + ["--runs", "20"], env)  # fills numba's cache if it is cold
             rows = []  # side, runs timed, wall s, CPU s, start-up CPU s, CPU s at args.runs, TTD
             refused = []
+            start_up = timed(simulate + ["--runs", "1"], env)[1]  # one search: start-up
             wall, cpu, out = timed(simulate + ["--runs", str(args.runs)], env)
-            rows.append(("simulate", args.runs, wall, cpu, None, cpu,
+            rows.append(("simulate", args.runs, wall, cpu, start_up, cpu,
                          json.loads(out)["results"][0]["mean_ttd"]))
             sides = [("engine", args.engine_runs, [python, "-c", ENGINE, str(config)])]
             if reference is not None:
@@ -138,9 +140,8 @@ def main() -> None:
                 rows.append((side, runs, wall, cpu, start_up,
                              start_up + report["cpu_s"] * args.runs / runs, report["mean_ttd"]))
             for i, (side, runs, wall, cpu, start_up, at_runs, ttd) in enumerate(rows):
-                shown = "" if start_up is None else f"{start_up:.2f}"
                 print(f"{label if i == 0 else '':<34}{side:<12}{runs:>6}{wall:>8.2f}{cpu:>8.2f}"
-                      f"{shown:>9}{at_runs:>16.2f}{ttd:>10.1f}{at_runs / rows[0][5]:>11.1f}x",
+                      f"{start_up:>9.2f}{at_runs:>16.2f}{ttd:>10.1f}{at_runs / rows[0][5]:>11.1f}x",
                       flush=True)
             if refused:
                 print(f"{'':<34}engine      refused: only the kernel runs this search")
