@@ -79,6 +79,14 @@ def add_solver_options(parser: argparse.ArgumentParser, backends: tuple[str, ...
     parser.add_argument("--seed", type=int, default=0, help="solver random seed")
 
 
+def check_solver_options(args: argparse.Namespace) -> None:
+    """Refuse a --time-limit that is not a positive, finite number of seconds (the solver and
+    its progress bar need an end)."""
+    if not 0 < args.time_limit < float("inf"):
+        raise ValueError(f"--time-limit must be a positive, finite number of seconds, got "
+                         f"{args.time_limit}")
+
+
 def add_mission_options(parser: argparse.ArgumentParser) -> None:
     """The missions' exports: --qgc, --wpl and --home-altitude."""
     parser.add_argument("--qgc", metavar="DIR", help="write QGroundControl .plan missions (one per drone sortie)")
@@ -196,9 +204,7 @@ def run(args: argparse.Namespace) -> int:
     from rocsafe_dbn.survey.points_io import read_points_geojson
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem, plan_routes
 
-    if not 0 < args.time_limit < float("inf"):  # the solver and its progress bar need an end
-        raise ValueError(f"--time-limit must be a positive, finite number of seconds, got "
-                         f"{args.time_limit}")
+    check_solver_options(args)
     check_outputs(args)
     drones, own_depots = drones_from_args(args)
     grid = read_points_geojson(args.points)

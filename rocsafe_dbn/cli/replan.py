@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         _depot,
         _to_local,
         check_output_paths,
+        check_solver_options,
         drones_from_args,
         local_depots,
     )
@@ -89,8 +90,7 @@ def run(args: argparse.Namespace) -> int:
     from rocsafe_dbn.survey.replan import read_done_csv, read_plan_document, replan
     from rocsafe_dbn.survey.routing import Backend, Method, SurveyProblem
 
-    if not 0 < args.time_limit < float("inf"):
-        raise ValueError(f"--time-limit must be a positive, finite number of seconds, got {args.time_limit}")
+    check_solver_options(args)
     check_output_paths((("-o", args.output, "file"), ("--routes", args.routes, "file"),
                         ("--qgc", args.qgc, "folder"), ("--wpl", args.wpl, "folder")))
     drones, own_depots = drones_from_args(args, ", as given to `plan`")
