@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rocsafe_dbn.inference.lowering import LoweredModel, check_exact_size
+from rocsafe_dbn.inference.ties import first_best
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import split_reference
@@ -327,10 +328,11 @@ class BatchExactFilter:
         return 1.0 - belief[:, self.absent] / belief.sum(axis=1)
 
     def most_probable_cells(self, rows: ArrayLike | None = None) -> np.ndarray:
-        """Per row, the most probable target state other than ``absent`` (ties: lowest index)."""
+        """Per row, the most probable target state other than ``absent`` (ties, within
+        :data:`~rocsafe_dbn.inference.ties.TIE_RTOL`: the lowest index)."""
         belief = self.belief(rows).copy()
         belief[:, self.absent] = -np.inf
-        return np.argmax(belief, axis=1)
+        return first_best(belief)
 
     def exclude(self, rows: ArrayLike, cells: ArrayLike) -> None:
         """Condition rows on "no target at ``cells``" (the sequential search's restart)."""

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocsafe_dbn.inference.lowering import LoweredModel, TransitionOperator, check_exact_size
+from rocsafe_dbn.inference.ties import first_best
 from rocsafe_dbn.models.cpds import StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import Hypothesis, TwoTBN
 
@@ -207,10 +208,11 @@ class ExactFilter:
 
     @property
     def most_probable_cell(self) -> int:
-        """The most probable target state other than ``absent`` (ties: the lowest index)."""
+        """The most probable target state other than ``absent`` (ties, within
+        :data:`~rocsafe_dbn.inference.ties.TIE_RTOL`: the lowest index)."""
         belief = self.belief.copy()
         belief[self._hypothesis().absent] = -np.inf
-        return int(np.argmax(belief))
+        return int(first_best(belief[None, :])[0])
 
     def exclude(self, state: int) -> None:
         """Condition on "no target in ``state``" of the hypothesis variable (the sequential

@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike
 
 from rocsafe_dbn.inference.exact import search_inputs
 from rocsafe_dbn.inference.lowering import LoweredModel
+from rocsafe_dbn.inference.ties import first_best
 from rocsafe_dbn.models.cpds import CPD, BinarySensorCPD, StaticCPD, TransitionCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role, split_reference
@@ -533,10 +534,11 @@ class BatchParticleFilter:
                          f"previous state only, got a {cpd.kind} CPD")
 
     def most_probable_cells(self, rows: ArrayLike | None = None) -> np.ndarray:
-        """Per run, the most probable hypothesis state other than ``absent`` (ties: lowest)."""
+        """Per run, the most probable hypothesis state other than ``absent`` (ties, within
+        :data:`~rocsafe_dbn.inference.ties.TIE_RTOL`: the lowest index)."""
         belief = self.belief(rows).copy()
         belief[:, self._absent_value] = -np.inf
-        return np.argmax(belief, axis=1)
+        return first_best(belief)
 
     def exclude(self, rows: ArrayLike, cells: ArrayLike) -> None:
         """Condition runs on "no target at ``cells``" of the single hypothesis variable."""

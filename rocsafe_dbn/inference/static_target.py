@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rocsafe_dbn.inference.lowering import LoweredModel
+from rocsafe_dbn.inference.ties import LOG_TIE, first_best
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role, split_reference
@@ -272,11 +273,13 @@ class StaticTargetFilter:
 
     @property
     def most_probable_cell(self) -> int:
-        """The cell of highest belief (lowest index among exact ties), O(log n) amortised."""
+        """The cell of highest belief (ties, within :data:`~rocsafe_dbn.inference.ties.TIE_RTOL`:
+        the lowest index). The best weight is the heap's top, O(log n) amortised; the ties are
+        one vectorised pass."""
         while self._heap:
             _, cell, version = self._heap[0]
             if version == self._version[cell] and self._w[cell] > -np.inf:
-                return cell
+                return int(np.argmax(self._w[: self.n] >= self._w[cell] + LOG_TIE))
             heapq.heappop(self._heap)
         raise ValueError("every cell has zero probability")
 
@@ -507,8 +510,9 @@ class BatchStaticTargetFilter:
         return self.belief(rows)
 
     def most_probable_cells(self, rows: ArrayLike | None = None) -> np.ndarray:
-        """``(m,)`` the cell of highest belief per run (ties: the lowest index)."""
-        return np.argmax(self.log_weights(rows)[:, : self.n], axis=1)
+        """``(m,)`` the cell of highest belief per run (ties, within
+        :data:`~rocsafe_dbn.inference.ties.TIE_RTOL`: the lowest index)."""
+        return first_best(self.log_weights(rows)[:, : self.n], log=True)
 
     def known(self, rows: ArrayLike | None = None) -> dict[str, np.ndarray]:
         """The agents' positions (and other known variables) of a filter made by

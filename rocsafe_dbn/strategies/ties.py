@@ -25,9 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# The tolerance is the filters' too (their most probable cell).
+from rocsafe_dbn.inference.ties import TIE_RTOL
+
 __all__ = ["DISTANCE_ATOL", "TIE_RTOL", "CandidateTable", "pick_uniform"]
 
-TIE_RTOL = 1e-12
 DISTANCE_ATOL = 1e-9
 
 

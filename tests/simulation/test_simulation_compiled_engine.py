@@ -2,8 +2,8 @@
 
 Both draw the same variates in the same order, so every per-run record must agree: integers
 (TTD, returned cells, readings, truncation) exactly, floats (distance, traces, snapshots) to
-rounding, since the kernel compares log-weights where the loop compares normalised beliefs
-and the two use different exp/log implementations.
+rounding, since the kernel compares linear weights where the loop compares normalised beliefs
+computed from log-weights.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from rocsafe_dbn.inference import BatchStaticTargetFilter
 from rocsafe_dbn.inference.static_target import reading_log_terms
 from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block, teams
 from rocsafe_dbn.simulation.engine import COMPILED_STRATEGIES
+from rocsafe_dbn.simulation.kernels import loop
 
 STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
 VARIANTS = {
@@ -122,32 +123,41 @@ def test_the_kernel_covers_exactly_the_strategies_the_engine_sends_it():
 
 @pytest.mark.parametrize("rebase", [False, True])
 def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
-    # _update / _recompute restate BatchStaticTargetFilter.update / exclude for one row (A fast path is a second implementation, proven equal:
-    # a second implementation proven equal). A random reading sequence on 3 rows of 7
-    # cells, with exclusions; with ``rebase`` the positive readings pile up on one cell so
-    # that its weight passes REBASE_GAP and the row is rebased.
+    # loop._read / loop._recompute restate BatchStaticTargetFilter.update / exclude for one
+    # row, on the kernel's linear rows (a second implementation, proven equal). A random
+    # reading sequence on 3 rows of 7 cells, with exclusions; with ``rebase`` the positive
+    # readings pile up on one cell so that its weight passes BIG_WEIGHT and the row is
+    # rescaled. The filter is the reference; the kernel's rows are compared after converting
+    # a copy back to log-weights, as the driver does at the end of a block.
     rng = np.random.default_rng(8)
     prior = rng.dirichlet(np.ones(8), size=3)
     reference, replay = BatchStaticTargetFilter(prior), BatchStaticTargetFilter(prior)
     w, offset, total, error = replay.state_arrays()
+    kernels._to_linear(w, offset, total, error)
     fpr, fnr = 0.2, 0.15
     log_miss, delta = reading_log_terms(fpr, fnr)
     ratio = np.exp(delta)
-    rebased = False
+    top_valid, top_w, top_count = np.zeros(3, bool), np.zeros(3), np.zeros(3, np.int64)
+    stale = np.zeros(3, bool)
+    rescaled = False
     for step in range(400):
         row = step % 3
         cell = 2 if rebase else int(rng.integers(7))
-        value = bool(rng.random() < (0.95 if rebase else 0.4))
-        reference.update(np.array([row]), np.array([cell]), np.array([value]), fpr, fnr)
-        rebased |= kernels._update(w, offset, total, error, row, cell, value, log_miss,
-                                           delta, ratio, 7)
+        value = int(rng.random() < (0.95 if rebase else 0.4))
+        reference.update(np.array([row]), np.array([cell]), np.array([bool(value)]), fpr, fnr)
+        renew = loop._read(w, offset, total, error, stale, top_valid, top_w, top_count, row,
+                           cell, log_miss[value], ratio[value])
+        if renew:
+            loop._recompute(w, offset, total, error, row, 7)
+        rescaled |= renew and bool(w[row, cell] == 1.0)  # the read cell became the scale
         if not rebase and step % 97 == 96:
             reference.exclude(np.array([row]), np.array([cell]))
-            w[row, cell] = -np.inf
-            kernels._recompute(w, offset, total, error, row, 7)
-        np.testing.assert_allclose(replay.log_joints()[0], reference.log_joints()[0],
-                                   rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(replay.log_joints()[1], reference.log_joints()[1],
-                                   rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(replay.belief(), reference.belief(), rtol=1e-9, atol=1e-15)
-    assert rebased == rebase
+            w[row, cell] = 0.0
+            loop._recompute(w, offset, total, error, row, 7)
+        with np.errstate(divide="ignore"):
+            present, absent = offset + np.log(total), offset + np.log(w[:, 7])
+        np.testing.assert_allclose(present, reference.log_joints()[0], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(absent, reference.log_joints()[1], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(w / (total + w[:, 7])[:, None], reference.belief(),
+                                   rtol=1e-9, atol=1e-15)
+    assert rescaled == rebase

@@ -43,8 +43,6 @@ from rocsafe_dbn.simulation.kernels.loop import (
     SWEEP,
     Plan,
     State,
-    _recompute,
-    _update,
     advance,
 )
 from rocsafe_dbn.sprt import SPRT, Statistic
@@ -66,8 +64,6 @@ __all__ = [
     "KernelInputError",
     "Plan",
     "State",
-    "_recompute",
-    "_update",
     "check_plan",
     "run_search",
 ]
@@ -158,7 +154,7 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
     near = everything = None
     cycle = np.zeros(1, dtype=np.int64)
     epsilon = 0.0
-    log_inverse_costs = np.zeros((1, 1))
+    costs = np.ones((1, 1))
     for (strategy, agents), start in zip(groups, memories, strict=True):
         agent_code[agents] = STRATEGY_CODES[strategy.name]
         if isinstance(strategy, SweepStrategy):
@@ -171,7 +167,6 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
             everything = strategy.candidates
         if isinstance(strategy, CostWeightedStrategy):
             costs = strategy.look_cost + strategy.travel_cost * pairwise_distances(grid)
-            log_inverse_costs = -np.log(costs)
     near_cells, near_count, near_shell_end, near_max_shell = _table(near, n)
     all_cells, all_count, all_shell_end, all_max_shell = _table(everything, n)
     log_miss, delta = reading_log_terms(model_rates[:, 0], model_rates[:, 1])  # (A, 2)
@@ -185,9 +180,9 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         near_cells=near_cells, near_count=near_count, near_shell_end=near_shell_end,
         near_max_shell=near_max_shell, all_cells=all_cells, all_count=all_count,
         all_shell_end=all_shell_end, all_max_shell=all_max_shell, epsilon=epsilon,
-        log_inverse_costs=_floats(log_inverse_costs), true_fpr=_floats(true_rates[:, 0]),
+        costs=_floats(costs), true_fpr=_floats(true_rates[:, 0]),
         true_fnr=_floats(true_rates[:, 1]), reading_order=_ints(reading_order),
-        log_miss=_floats(log_miss), delta=_floats(delta), ratio=_floats(np.exp(delta)),
+        log_miss=_floats(log_miss), ratio=_floats(np.exp(delta)),
         prior_log_odds=_floats(prior_log_odds),
         likelihood=sprt.statistic is Statistic.LIKELIHOOD,
         log_upper=float(sprt.stop_upper), log_lower=float(sprt.stop_lower),
@@ -201,8 +196,7 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         world_table=world_p_one is not None,
         world_p_one=_floats(np.zeros((A, 1, 1)) if world_p_one is None else world_p_one))
     w, offset, total, error = filt.state_arrays()
-    if model_motion is not None:
-        _to_linear(w, offset, total, error)
+    _to_linear(w, offset, total, error)
     K = int(max_targets)
     rows = runs * A
     state = State(
@@ -242,9 +236,9 @@ def _refilters(plan: Plan) -> bool:
 
 
 def _to_linear(w: np.ndarray, offset: np.ndarray, total: np.ndarray, error: np.ndarray) -> None:
-    """A moving target's rows in the kernel's linear form, in place: ``w_i`` the belief's
+    """The filter's log rows in the kernel's linear form, in place: ``w_i`` the belief's
     weights over the best cell's (``b_i = w_i exp(offset)``), ``total`` their sum over the
-    cells (the kernel's prediction is then a sparse product, no exponential or logarithm)."""
+    cells (a reading is then one product, a prediction a sparse product: no exponential)."""
     top = w[:, :-1].max(axis=1)
     top = np.where(np.isfinite(top), top, 0.0)
     w -= top[:, None]
@@ -326,7 +320,7 @@ def check_plan(plan: Plan, state: State) -> None:
     for name in ("true_fpr", "true_fnr"):
         if getattr(plan, name).shape != (A,):
             _fail(name, f"has shape {getattr(plan, name).shape}, not ({A},)")
-    for name in ("log_miss", "delta", "ratio"):
+    for name in ("log_miss", "ratio"):
         if getattr(plan, name).shape != (A, 2):
             _fail(name, f"has shape {getattr(plan, name).shape}, not ({A}, 2)")
     if not np.array_equal(np.sort(plan.reading_order), np.arange(A)):
@@ -341,8 +335,8 @@ def check_plan(plan: Plan, state: State) -> None:
                  plan.near_shell_end, n, needed=False)
     _check_table("candidates", plan.all_cells, plan.all_count, plan.all_shell_end, n,
                  needed=bool(codes & {SACCADIC, COST_WEIGHTED}))
-    if COST_WEIGHTED in codes and plan.log_inverse_costs.shape != (n, n):
-        _fail("travel costs", f"have shape {plan.log_inverse_costs.shape}, not ({n}, {n})")
+    if COST_WEIGHTED in codes and plan.costs.shape != (n, n):
+        _fail("travel costs", f"have shape {plan.costs.shape}, not ({n}, {n})")
     if plan.model_moving:
         _check_sparse("agents' target transition", plan.model_indptr, plan.model_indices, n)
     if plan.world_moving:
@@ -438,8 +432,7 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
     state.agent_ttd[left] = np.where(searching, state.clock[0], state.agent_ttd[left])
     state.held_at_stop[left] = np.where(searching, state.known[left].sum(axis=2),
                                         state.held_at_stop[left])
-    if plan.model_moving:  # the filter's arrays back in log space
-        _to_log(state.w)
+    _to_log(state.w)  # the filter's arrays back in log space
     return state._replace(trace=state.trace[: state.clock[0]])
 
 

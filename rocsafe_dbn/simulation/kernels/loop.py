@@ -24,17 +24,17 @@ tests prove it record for record). A moving target's step is drawn here from its
 transition (the vectorised loop forward-samples the world model instead), so moving-target
 results agree in distribution, not draw for draw.
 
-What differs is arithmetic, not semantics. The vectorised strategies compare normalised beliefs
-``b_i = exp(w_i) / Z``; the kernel compares the log-weights ``w_i`` (the ties rule
-``b_i >= b_top (1 - TIE_RTOL)`` becomes ``w_i >= w_top + log(1 - TIE_RTOL)``); it updates the
-running total with one exponential instead of two and tests it against
-``exp(threshold + w_absent)`` instead of taking a log per reading. The results differ in the
-last bits (about 1e-13 relative after many readings), far inside the tolerances that decide
-ties (1e-12 relative) and SPRT thresholds (1e-9 absolute). When the agents' model moves the
-target, the rows are linear instead, ``b_i = w_i exp(offset)`` (:func:`_predict`): the
-prediction is a sparse product, a reading multiplies one weight, and the ties and the SPRT
-compare weights and totals directly; the driver converts the rows at lowering and back to
-log-weights at the end.
+What differs is arithmetic, not semantics. The filter keeps log-weights; the kernel's belief
+rows are linear, ``b_i = w_i exp(offset) / Z`` with the weights ``w_i`` of the cells and
+``absent`` scaled so that the best cell's is near 1 (the driver converts the rows at lowering
+and back to log-weights at the end). A reading multiplies one weight by its likelihood ratio and
+renews the running total with no exponential; a moving target's prediction is a sparse product
+(:func:`_predict`); the strategies compare weights (the ties rule ``b_i >= b_top (1 - TIE_RTOL)``
+becomes ``w_i >= w_top (1 - TIE_RTOL)``), and the SPRT compares the total with
+``w_absent exp(threshold)`` instead of taking a log per reading. The results differ from the
+vectorised loop's in the last bits (about 1e-13 relative after many readings), far inside the
+tolerances that decide ties (1e-12 relative) and SPRT thresholds (1e-9 absolute). A row is
+rescaled when a weight passes ``BIG_WEIGHT`` or the total falls below ``TINY_TOTAL``.
 
 Knowledge is ``known[r, j, k]``, the number of reader ``k``'s readings agent ``j`` holds (every
 agent's log is a prefix of each reader's readings, see :mod:`~rocsafe_dbn.simulation.engine`);
@@ -56,15 +56,14 @@ import numpy as np
 from numba import njit
 
 from rocsafe_dbn.inference.static_target import EPS, REBASE_GAP, RECOMPUTE_TOLERANCE, TINY_TOTAL
+from rocsafe_dbn.inference.ties import TIE_RTOL
 from rocsafe_dbn.simulation.kernels.trace import record_run_zero
-from rocsafe_dbn.strategies.ties import TIE_RTOL
 
 # Strategy codes (numba cannot dispatch on enums; module-level ints are compile-time constants).
 RANDOM, SWEEP, EPSILON_GREEDY, SACCADIC, COST_WEIGHTED = range(5)
 PERFECT, INVERSE_DISTANCE = range(2)  # communication codes
-LOG_TIE = math.log1p(-TIE_RTOL)
-# A moving target's beliefs are kept linear (see _predict): weights above this, or a total
-# below TINY_TOTAL, are rebased (the log rows' REBASE_GAP, as a factor).
+# Weights above this, or a total below TINY_TOTAL, are rescaled (the filter's REBASE_GAP, as a
+# factor).
 BIG_WEIGHT = math.exp(REBASE_GAP)
 
 
@@ -89,13 +88,12 @@ class Plan(NamedTuple):
     all_shell_end: np.ndarray  # (n, n)
     all_max_shell: int
     epsilon: float
-    log_inverse_costs: np.ndarray  # (n, n) cost-weighted's log(1 / cost), or (1, 1)
+    costs: np.ndarray  # (n, n) cost-weighted's cost of a look at j from i, or (1, 1)
     true_fpr: np.ndarray  # (A,) the world's rates
     true_fnr: np.ndarray  # (A,)
     reading_order: np.ndarray  # (A,) the agents in the order the world draws their readings
-    log_miss: np.ndarray  # (A, 2) each agent's model log terms for a reading of 0 and of 1
-    delta: np.ndarray  # (A, 2)
-    ratio: np.ndarray  # (A, 2) exp(delta)
+    log_miss: np.ndarray  # (A, 2) each agent's model: a reading of 0 and of 1 adds log_miss
+    ratio: np.ndarray  # (A, 2) to the offset and multiplies the read cell's weight by ratio
     prior_log_odds: np.ndarray  # (R*A,)
     likelihood: bool  # the likelihood-ratio statistic (else posterior odds)
     log_upper: float  # the SPRT's stopping points for the log statistic, tolerance included
@@ -120,7 +118,7 @@ class Plan(NamedTuple):
 class State(NamedTuple):
     """A block's search state, updated in place chunk by chunk (``clock`` = [step, runs left])."""
 
-    w: np.ndarray  # (R*A, n+1) BatchStaticTargetFilter state, row r * A + a
+    w: np.ndarray  # (R*A, n+1) linear weights (BatchStaticTargetFilter's), row r * A + a
     offset: np.ndarray  # (R*A,)
     total: np.ndarray
     error: np.ndarray
@@ -190,63 +188,8 @@ def _top(a, row, n):
 
 @njit(cache=True, error_model="numpy")
 def _recompute(w, offset, total, error, r, n):
-    """BatchStaticTargetFilter._recompute for one row: rebase on the best cell, re-sum exactly."""
-    top = _top(w, r, n)
-    if not np.isfinite(top):
-        top = 0.0
-    for i in range(n + 1):
-        w[r, i] -= top
-    offset[r] += top
-    s = 0.0
-    for i in range(n):
-        s += math.exp(w[r, i])
-    total[r] = s
-    error[r] = 0.0
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _reading(old, total, error, step, factor, linear):
-    """BatchStaticTargetFilter.update's arithmetic for one reading on one row, on scalars: the
-    read cell's weight ``old`` becomes ``new`` (``old + delta`` on a log row, ``old * ratio`` on
-    a moving target's linear row, see :func:`_predict`), the running total and its error
-    bound follow. Returns ``(new, total, error, renew)``; ``renew`` means the total must be
-    summed again (:func:`_recompute`). Scalars in and out, so that the per-reading code
-    (:func:`_own_readings`, :func:`_exchange`) takes no reference to an array."""
-    if linear:
-        new = old * factor
-        removed, added = old, new
-        big = new > BIG_WEIGHT
-    else:
-        new = old + step
-        removed = math.exp(old)
-        added = removed * factor
-        big = new > REBASE_GAP
-    t = total - removed + added
-    bad = not (t > 0.0) or not np.isfinite(t)
-    safe = 1.0 if bad else t
-    error += EPS * (total + removed + added)
-    return new, safe, error, bad or safe < TINY_TOTAL or error > RECOMPUTE_TOLERANCE * safe or big
-
-
-@njit(cache=True, error_model="numpy")
-def _update(w, offset, total, error, r, cell, value, log_miss, delta, ratio, n):
-    """BatchStaticTargetFilter.update of one log row by a reading ``value`` at ``cell``, given
-    the (2,) terms of a reading of 0 and of 1: O(1) unless the running total needs renewing
-    (then the row is rebased and ``True`` returned)."""
-    v = 1 if value else 0
-    new, total[r], error[r], renew = _reading(w[r, cell], total[r], error[r], delta[v],
-                                              ratio[v], False)
-    w[r, cell] = new
-    offset[r] += log_miss[v]
-    if renew:
-        _recompute(w, offset, total, error, r, n)
-    return renew
-
-
-@njit(cache=True, error_model="numpy")
-def _recompute_linear(w, offset, total, error, r, n):
-    """:func:`_recompute` for a linear row (``b_i = w_i exp(offset)``): divide by the best
-    cell, re-sum exactly."""
+    """BatchStaticTargetFilter._recompute for one linear row: divide by the best cell, re-sum
+    exactly."""
     top = _top(w, r, n)
     if not (top > 0.0 and np.isfinite(top)):
         top = 1.0
@@ -260,28 +203,31 @@ def _recompute_linear(w, offset, total, error, r, n):
     error[r] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def belief_into(w, total, row, out, linear):
-    """Row ``row``'s normalised belief ``(n+1,)`` written into ``out``: from log-weights as
-    BatchStaticTargetFilter.belief computes it, or from a moving target's linear weights
-    (``linear``, the Plan's ``model_moving``). What reads a belief out of the State calls this,
-    so that it does not depend on the row's form."""
-    n = w.shape[1] - 1
-    if linear:
-        norm = total[row] + w[row, n]
-        for c in range(n + 1):
-            out[c] = w[row, c] / norm
-        return
-    scale = max(w[row, n], 0.0)
-    norm = total[row] * math.exp(-scale) + math.exp(w[row, n] - scale)
-    for c in range(n + 1):
-        out[c] = math.exp(w[row, c] - scale) / norm
-
-
 @njit(cache=True, error_model="numpy", inline="always")
-def _tie_threshold(top, linear):
-    """The ties rule ``b_i >= b_top (1 - TIE_RTOL)`` on log or linear weights."""
-    return top * (1.0 - TIE_RTOL) if linear else top + LOG_TIE
+def _reading(old, total, error, factor):
+    """BatchStaticTargetFilter.update's arithmetic for one reading on one row, on scalars: the
+    read cell's weight ``old`` becomes ``new = old * factor`` (the reading's likelihood ratio),
+    the running total and its error bound follow. Returns ``(new, total, error, renew)``;
+    ``renew`` means the row must be summed again (:func:`_recompute`). Scalars in and out, so
+    that the per-reading code (:func:`_own_readings`, :func:`_exchange`) takes no reference to
+    an array."""
+    new = old * factor
+    t = total - old + new
+    bad = not (t > 0.0) or not np.isfinite(t)
+    safe = 1.0 if bad else t
+    error += EPS * (total + old + new)
+    return (new, safe, error,
+            bad or safe < TINY_TOTAL or error > RECOMPUTE_TOLERANCE * safe or new > BIG_WEIGHT)
+
+
+@njit(cache=True, error_model="numpy")
+def belief_into(w, total, row, out):
+    """Row ``row``'s normalised belief ``(n+1,)`` written into ``out`` (what reads a belief out
+    of the State calls this)."""
+    n = w.shape[1] - 1
+    norm = total[row] + w[row, n]
+    for c in range(n + 1):
+        out[c] = w[row, c] / norm
 
 
 @njit(cache=True, error_model="numpy")
@@ -289,7 +235,7 @@ def _choose(scores, row, origin, cand_cells, cand_count, shell_end, max_shell, t
     """CandidateTable.choose for one agent on the scores ``scores[row]``: the best-scoring
     candidate, nearest, then at random (-1 if no candidate reaches ``threshold``).
 
-    ``threshold`` is the ties rule's bound (:func:`_tie_threshold` of the best score over the
+    ``threshold`` is the ties rule's bound (``(1 - TIE_RTOL)`` times the best score over the
     candidates); the origin lists at least one candidate (the callers check). Written with
     one exit and every array read on every path (see :func:`_read`).
     """
@@ -348,15 +294,15 @@ def _kept_top(top, count, old, new):
 # by the phases.
 @njit(cache=True, error_model="numpy")
 def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, row, cell, lm,
-          step, factor, linear):
+          factor):
     """One reading on one row (:func:`_reading`), keeping the exact maximum of its cells and
     how many cells equal it (so saccadic needs no O(n) scan while the maximum stays put:
     cells never read keep bit-identical weights, so equality is the common case). Returns
-    ``True`` if the row's total must be renewed: the caller then calls :func:`_renew` (a call
+    ``True`` if the row's total must be renewed: the caller then calls :func:`_recompute` (a call
     here would make numba count references at every reading); the row's bounds and maximum
     are already marked stale."""
     old = w[row, cell]
-    new, t, e, renew = _reading(old, total[row], error[row], step, factor, linear)
+    new, t, e, renew = _reading(old, total[row], error[row], factor)
     w[row, cell] = new
     offset[row] += lm
     total[row] = t
@@ -373,19 +319,9 @@ def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, ro
 
 
 @njit(cache=True, error_model="numpy")
-def _renew(w, offset, total, error, row, n, linear):
-    """:func:`_recompute` or :func:`_recompute_linear` of a row :func:`_read` flagged."""
-    if linear:
-        _recompute_linear(w, offset, total, error, row, n)
-    else:
-        _recompute(w, offset, total, error, row, n)
-
-
-@njit(cache=True, error_model="numpy")
 def _predict(w, offset, total, error, indptr, indices, data, q, row, n):
-    """The target's motion on one linear belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the
-    sparse rows of the agents' transition (O(n * neighbours), no exponential: a moving
-    target's rows are kept linear, ``b_i = w_i exp(offset)``). The new total is summed from
+    """The target's motion on one belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the sparse
+    rows of the agents' transition (O(n * neighbours), no exponential). The new total is summed from
     the predicted cells; the row is rebased only when its weights drift out of range. Returns
     the best cell's weight and how many cells equal it."""
     for i in range(n + 1):
@@ -404,7 +340,7 @@ def _predict(w, offset, total, error, indptr, indices, data, q, row, n):
     total[row] = s
     error[row] = 0.0
     if not (s >= TINY_TOTAL) or top > BIG_WEIGHT:
-        _recompute_linear(w, offset, total, error, row, n)
+        _recompute(w, offset, total, error, row, n)
         top = _top(w, row, n)
     count = 0
     for i in range(n):
@@ -482,12 +418,12 @@ def _moves(P, S, n_active):
     near_cells, near_count, near_shell_end = P.near_cells, P.near_count, P.near_shell_end
     all_cells, all_count, all_shell_end = P.all_cells, P.all_count, P.all_shell_end
     near_max_shell, all_max_shell = P.near_max_shell, P.all_max_shell
-    log_inverse_costs = P.log_inverse_costs
+    costs = P.costs
     w, positions, memory, agent_active = S.w, S.positions, S.memory, S.agent_active
     distance, active, scores = S.distance, S.active, S.scores
     u_explore, u_uniform, u_choice = S.u_explore, S.u_uniform, S.u_choice
     top_valid, top_w, top_count = S.top_valid, S.top_w, S.top_count
-    linear = P.model_moving
+    tie = 1.0 - TIE_RTOL  # the ties rule: within TIE_RTOL of the best
     n = w.shape[1] - 1
     A = positions.shape[1]
     for i in range(n_active):
@@ -517,7 +453,7 @@ def _moves(P, S, n_active):
                     for j in range(count):
                         top = max(top, w[row, near_cells[origin, j]])
                     cell = _choose(w, row, origin, near_cells, near_count, near_shell_end,
-                                   near_max_shell, _tie_threshold(top, linear), u_choice[i, a])
+                                   near_max_shell, top * tie, u_choice[i, a])
             elif code == SACCADIC:
                 if not top_valid[row]:
                     top = _top(w, row, n)
@@ -528,16 +464,12 @@ def _moves(P, S, n_active):
                     top_count[row] = count
                     top_valid[row] = True
                 cell = _choose(w, row, origin, all_cells, all_count, all_shell_end,
-                               all_max_shell, _tie_threshold(top_w[row], linear),
-                               u_choice[i, a])
-            else:  # COST_WEIGHTED: belief per unit cost, in log space
+                               all_max_shell, top_w[row] * tie, u_choice[i, a])
+            else:  # COST_WEIGHTED: belief per unit cost
                 for c in range(n):
-                    weight = w[row, c]
-                    if linear:
-                        weight = math.log(weight) if weight > 0.0 else -np.inf
-                    scores[0, c] = weight + log_inverse_costs[origin, c]
+                    scores[0, c] = w[row, c] / costs[origin, c]
                 cell = _choose(scores, 0, origin, all_cells, all_count, all_shell_end,
-                               all_max_shell, _top(scores, 0, n) + LOG_TIE, u_choice[i, a])
+                               all_max_shell, _top(scores, 0, n) * tie, u_choice[i, a])
             dy = coordinates[origin, 0] - coordinates[cell, 0]
             dx = coordinates[origin, 1] - coordinates[cell, 1]
             distance[r, a] += math.sqrt(dy * dy + dx * dx)
@@ -578,14 +510,13 @@ def _logs_readings(A, comms):
 @njit(cache=True, error_model="numpy")
 def _own_readings(P, S, n_active, step):
     """Each searching agent logs and applies its own reading; the trace and snapshots."""
-    log_miss, delta, ratio = P.log_miss, P.delta, P.ratio
+    log_miss, ratio = P.log_miss, P.ratio
     trace_rows, snapshot_steps = P.trace_rows, P.snapshot_steps
     w, offset, total, error = S.w, S.offset, S.total, S.error
     positions, values, agent_active, active = S.positions, S.values, S.agent_active, S.active
     n_read, known, history_cell, history_value = S.n_read, S.known, S.history_cell, S.history_value
     bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
     trace, snapshots = S.trace, S.snapshots
-    linear = P.model_moving
     n = w.shape[1] - 1
     A = positions.shape[1]
     logs = _logs_readings(A, P.comms)
@@ -604,20 +535,15 @@ def _own_readings(P, S, n_active, step):
             known[r, a, a] += 1
             row = r * A + a
             if _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, row,
-                     cell, log_miss[a, v], delta[a, v], ratio[a, v], linear):
-                _renew(w, offset, total, error, row, n, linear)
+                     cell, log_miss[a, v], ratio[a, v]):
+                _recompute(w, offset, total, error, row, n)
         if r < trace_rows and agent_active[r, 0]:
             row = r * A
-            if linear:
-                trace[step - 1, r] = total[row] / (total[row] + w[row, n])
-            else:
-                present = offset[row] + math.log(total[row])
-                absent = offset[row] + w[row, n]
-                trace[step - 1, r] = 1.0 / (1.0 + math.exp(min(absent - present, 700.0)))
+            trace[step - 1, r] = total[row] / (total[row] + w[row, n])
         if r == 0 and agent_active[0, 0]:
             for s in range(snapshot_steps.shape[0]):
                 if snapshot_steps[s] == step:
-                    belief_into(w, total, 0, snapshots[s], linear)
+                    belief_into(w, total, 0, snapshots[s])
 
 
 @njit(cache=True, error_model="numpy")
@@ -630,7 +556,6 @@ def _tests(P, S, n_active, step):
     agent_ttd, agent_found, agent_correct = S.agent_ttd, S.agent_found, S.agent_correct
     agent_n_found, held_at_stop, found_step = S.agent_n_found, S.held_at_stop, S.found_step
     bounds_stale, upper, lower, top_valid = S.bounds_stale, S.upper, S.lower, S.top_valid
-    linear = P.model_moving
     n = w.shape[1] - 1
     A = agent_active.shape[1]
     K = agent_found.shape[2]
@@ -640,26 +565,23 @@ def _tests(P, S, n_active, step):
             if not agent_active[r, a]:
                 continue
             row = r * A + a
-            # The log statistic is log(total) - w_absent (- prior log-odds), so the test
-            # compares the running total with exp(threshold + w_absent (+ prior log-odds)),
-            # renewed only when w_absent moves (rebasing, exclusion, prediction): no log per
+            # The log statistic is log(total / w_absent) (- prior log-odds), so the test
+            # compares the running total with w_absent exp(threshold (+ prior log-odds)),
+            # renewed only when w_absent moves (rescaling, exclusion, prediction): no log per
             # reading. The thresholds include SPRT.decide's tolerance.
             if bounds_stale[row]:
                 prior = prior_log_odds[row] if likelihood else 0.0
-                if linear:  # the total against w_absent exp(threshold (+ prior log-odds))
-                    upper[row] = w[row, n] * math.exp(log_upper + prior)
-                    lower[row] = w[row, n] * math.exp(log_lower + prior)
-                else:
-                    base = w[row, n] + prior
-                    upper[row] = math.exp(log_upper + base)
-                    lower[row] = math.exp(log_lower + base)
+                upper[row] = w[row, n] * math.exp(log_upper + prior)
+                lower[row] = w[row, n] * math.exp(log_lower + prior)
                 bounds_stale[row] = False
             searching = True
             if total[row] >= upper[row]:
+                # The most probable cell: the lowest index tied with the best (the filters'
+                # most_probable_cells, inference/ties.py).
+                bound = _top(w, row, n) * (1.0 - TIE_RTOL)
                 best = 0
-                for c in range(1, n):
-                    if w[row, c] > w[row, best]:
-                        best = c
+                while w[row, best] < bound:
+                    best += 1
                 count = agent_n_found[r, a]
                 agent_found[r, a, count] = best
                 hit = False
@@ -670,13 +592,8 @@ def _tests(P, S, n_active, step):
                 agent_n_found[r, a] = count + 1
                 if count + 1 >= K:
                     searching = False
-                elif linear:  # condition on "no target at the recorded cell" and search on
+                else:  # condition on "no target at the recorded cell" and search on
                     w[row, best] = 0.0
-                    _recompute_linear(w, offset, total, error, row, n)
-                    bounds_stale[row] = True
-                    top_valid[row] = False
-                else:
-                    w[row, best] = -np.inf
                     _recompute(w, offset, total, error, row, n)
                     bounds_stale[row] = True
                     top_valid[row] = False
@@ -696,8 +613,7 @@ def _refilter(P, S, r, j, step):
     """Agent ``j`` of run ``r``'s belief filtered again from its prior over steps 1..``step``:
     at each step the target's motion, then every reading of that step the agent holds, then
     the cells it recorded at that step set to zero (products and zeroing commute within a
-    step, so this is the belief it would have had with every reading on time). The row is
-    linear (a moving target's, see :func:`_predict`)."""
+    step, so this is the belief it would have had with every reading on time)."""
     w, offset, total, error = S.w, S.offset, S.total, S.error
     known, history_cell, history_value = S.known, S.history_cell, S.history_value
     agent_found, found_step, agent_n_found = S.agent_found, S.found_step, S.agent_n_found
@@ -708,7 +624,7 @@ def _refilter(P, S, r, j, step):
     for c in range(n + 1):
         w[row, c] = S.prior_w[row, c]
     offset[row] = S.prior_offset[row]
-    _recompute_linear(w, offset, total, error, row, n)
+    _recompute(w, offset, total, error, row, n)
     for s in range(1, step + 1):
         _predict(w, offset, total, error, P.model_indptr, P.model_indices, P.model_data,
                  S.spare, row, n)
@@ -717,15 +633,15 @@ def _refilter(P, S, r, j, step):
                 v = 1 if history_value[r, k, s - 1] else 0
                 cell = history_cell[r, k, s - 1]
                 new, total[row], error[row], renew = _reading(w[row, cell], total[row],
-                                                              error[row], 0.0, ratio[k, v], True)
+                                                              error[row], ratio[k, v])
                 w[row, cell] = new
                 offset[row] += log_miss[k, v]
                 if renew:
-                    _recompute_linear(w, offset, total, error, row, n)
+                    _recompute(w, offset, total, error, row, n)
         for f in range(agent_n_found[r, j]):
             if found_step[r, j, f] == s:
                 w[row, agent_found[r, j, f]] = 0.0
-                _recompute_linear(w, offset, total, error, row, n)
+                _recompute(w, offset, total, error, row, n)
     S.bounds_stale[row] = True
     S.top_valid[row] = False
 
@@ -735,13 +651,13 @@ def _exchange(P, S, rng, n_active, step):
     """One simultaneous round of messages: sender s's log reaches receiver j with its
     probability; each receiver still searching applies what it lacked, reader by reader."""
     coordinates, comms, comms_range = P.coordinates, P.comms, P.comms_range
-    log_miss, delta, ratio = P.log_miss, P.delta, P.ratio
+    log_miss, ratio = P.log_miss, P.ratio
     w, offset, total, error = S.w, S.offset, S.total, S.error
     positions, agent_active, active, known = S.positions, S.agent_active, S.active, S.known
     history_cell, history_value, draws, before = S.history_cell, S.history_value, S.draws, S.before
     values = S.values
     bounds_stale, top_valid, top_w, top_count = S.bounds_stale, S.top_valid, S.top_w, S.top_count
-    linear = P.model_moving
+    moving = P.model_moving
     n = w.shape[1] - 1
     A = positions.shape[1]
     for i in range(n_active):
@@ -773,7 +689,7 @@ def _exchange(P, S, rng, n_active, step):
             if not agent_active[r, j]:
                 continue
             row = r * A + j
-            if linear:
+            if moving:
                 # Reading i of a reader was taken at step i + 1: one that arrives late is
                 # about an earlier position of the target, so the belief is filtered again
                 # from the prior with every reading at its own step.
@@ -800,8 +716,8 @@ def _exchange(P, S, rng, n_active, step):
                         cell = history_cell[r, k, index]
                         v = 1 if history_value[r, k, index] else 0
                     if _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count,
-                             row, cell, log_miss[k, v], delta[k, v], ratio[k, v], linear):
-                        _renew(w, offset, total, error, row, n, linear)
+                             row, cell, log_miss[k, v], ratio[k, v]):
+                        _recompute(w, offset, total, error, row, n)
 
 
 @njit(cache=True, error_model="numpy")
@@ -843,7 +759,7 @@ def advance(P, S, rng, until):
         if A > 1:
             _exchange(P, S, rng, n_active, step)
         if S.run0_frames.shape[0] > 0:
-            record_run_zero(S, step, P.model_moving)  # a moving target's rows are linear
+            record_run_zero(S, step)
         n_active = _compact(S, n_active)
     S.clock[0] = step
     S.clock[1] = n_active

@@ -14,9 +14,9 @@ are this module's:
 - the team's one map of per-cell log-odds ``logodds (R, n)``, updated at the read cells only
   (:class:`~rocsafe_dbn.inference.BatchOccupancyFilter`'s O(1) update, its terms computed by
   the same numpy expression, :func:`~rocsafe_dbn.inference.occupancy.reading_log_odds`);
-- the strategies' scores: the kernel's strategies compare log-weights, and the vectorised loop
-  hands them a belief proportional to ``p_i`` on undecided cells and 0 on decided ones, so the
-  weights ``w[r * A + a, i]`` are ``log p_i`` and ``-inf``, renewed at the cells read (with the
+- the strategies' scores: the kernel's strategies compare linear weights, and the vectorised
+  loop hands them a belief proportional to ``p_i`` on undecided cells and 0 on decided ones, so
+  the weights ``w[r * A + a, i]`` are ``p_i`` and 0, renewed at the cells read (with the
   running maximum that saccadic reads, as the sequential kernel keeps it);
 - the per-cell SPRT: a cell's statistic moves only when it is read, so after step 0 (tested on
   every cell, in Python, by the reference's own routine) only the cells read in a step are
@@ -67,7 +67,7 @@ class Occupancy(NamedTuple):
     decided: np.ndarray  # (R, n) int8 UNDECIDED, OCCUPIED or CLEARED
     undecided: np.ndarray  # (R,) cells still undecided
     terms: np.ndarray  # (A, 2) log-odds increment of a reading 0 and of a reading 1, per agent
-    scored: bool  # some strategy reads the belief: keep State.w = log p (undecided), -inf
+    scored: bool  # some strategy reads the belief: keep State.w = p (undecided), 0
     crossing: np.ndarray  # (A,) scratch
 
 
@@ -85,20 +85,24 @@ def check_occupancy(state: State, occ: Occupancy) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _log_p(logodds):
-    """``log p`` of the vectorised loop's ``p = 1 / (1 + exp(-logodds))`` (0 -> -inf)."""
-    return math.log(1.0 / (1.0 + math.exp(-logodds)))
+def _p(logodds):
+    """The vectorised loop's ``p = 1 / (1 + exp(-logodds))``."""
+    return 1.0 / (1.0 + math.exp(-logodds))
 
 
 @njit(cache=True, error_model="numpy")
 def _rescore(w, top_valid, top_w, top_count, row, cell, new):
     """Set one score, keeping the row's running maximum and its count
-    (:func:`~rocsafe_dbn.simulation.kernels.loop._kept_top`, as the sequential kernel does)."""
+    (:func:`~rocsafe_dbn.simulation.kernels.loop._kept_top`, as the sequential kernel does).
+    One path through, as :func:`~rocsafe_dbn.simulation.kernels.loop._read` (where it says
+    why): the maximum is updated even where it is unknown, and then unused."""
     old = w[row, cell]
     w[row, cell] = new
-    if top_valid[row]:
-        top_w[row], top_count[row] = _kept_top(top_w[row], top_count[row], old, new)
-        top_valid[row] = top_count[row] > 0
+    top, count = _kept_top(top_w[row], top_count[row], old, new)
+    top_w[row] = top
+    top_count[row] = count
+    valid = top_valid[row]
+    top_valid[row] = valid and count > 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -174,7 +178,7 @@ def _update_and_test(P, S, M, n_active, step):
         if M.scored and not done:
             for a in range(A):
                 cell = positions[r, a]
-                new = -np.inf if decided[r, cell] != UNDECIDED else _log_p(logodds[r, cell])
+                new = 0.0 if decided[r, cell] != UNDECIDED else _p(logodds[r, cell])
                 for b in range(A):
                     _rescore(w, top_valid, top_w, top_count, r * A + b, cell, new)
         if r < trace.shape[1]:  # P(some cell occupied) = 1 - prod_i (1 - p_i)
@@ -246,12 +250,12 @@ def run_occupancy_search(plan: Plan, state: State, occ: Occupancy,
 
 @njit(cache=True, error_model="numpy")
 def initial_scores(w, logodds, decided):
-    """The strategies' scores before step 1: ``w[r * A + a, i] = log p_i``, ``-inf`` where
+    """The strategies' scores before step 1: ``w[r * A + a, i] = p_i``, 0 where
     decided (computed as the kernel renews them, so that equal log-odds give equal scores)."""
     runs, n = logodds.shape
     A = w.shape[0] // runs
     for r in range(runs):
         for c in range(n):
-            new = -np.inf if decided[r, c] != UNDECIDED else _log_p(logodds[r, c])
+            new = 0.0 if decided[r, c] != UNDECIDED else _p(logodds[r, c])
             for a in range(A):
                 w[r * A + a, c] = new

@@ -9,8 +9,6 @@ one run, nothing for the others.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -50,10 +48,8 @@ def run_zero_trace(state) -> RunTrace | None:
 
 
 @njit(cache=True, error_model="numpy")
-def record_run_zero(S, step, linear):
-    """Run 0's step ``step``: cells, readings, agent 0's belief (thinned), its largest cell.
-
-    ``linear``: the belief rows hold weights ``b_i = w_i e^offset`` rather than their logs."""
+def record_run_zero(S, step):
+    """Run 0's step ``step``: cells, readings, agent 0's belief (thinned), its largest cell."""
     status, frames, frame_steps, last = S.run0_status, S.run0_frames, S.run0_frame_steps, S.run0_last
     if status[STOPPED] == 1 or S.clock[1] == 0 or S.active[0] != 0:
         return
@@ -65,11 +61,10 @@ def record_run_zero(S, step, linear):
         # Run 0 is the first run still searching (the list stays in run order): values[0].
         took = S.agent_active[0, a] or S.agent_ttd[0, a] >= step
         S.run0_readings[step - 1, a] = (1 if S.values[0, a] else 0) if took else -1
-    scale = 0.0 if linear else max(w[0, n], 0.0)  # as BatchStaticTargetFilter.belief
-    norm = total[0] + w[0, n] if linear else total[0] * math.exp(-scale) + math.exp(w[0, n] - scale)
+    norm = total[0] + w[0, n]  # the kernel's rows are linear (loop.py)
     top = 0.0
     for c in range(n + 1):
-        last[c] = (w[0, c] if linear else math.exp(w[0, c] - scale)) / norm
+        last[c] = w[0, c] / norm
         if c < n:
             top = max(top, last[c])
     S.run0_max[0] = max(S.run0_max[0], top)
