@@ -154,7 +154,7 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
     near = everything = None
     cycle = np.zeros(1, dtype=np.int64)
     epsilon = 0.0
-    costs = np.ones((1, 1))
+    inverse_costs = np.ones((1, 1))
     for (strategy, agents), start in zip(groups, memories, strict=True):
         agent_code[agents] = STRATEGY_CODES[strategy.name]
         if isinstance(strategy, SweepStrategy):
@@ -166,7 +166,7 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
             # Both list every cell from every origin, nearest first: one table serves both.
             everything = strategy.candidates
         if isinstance(strategy, CostWeightedStrategy):
-            costs = strategy.look_cost + strategy.travel_cost * pairwise_distances(grid)
+            inverse_costs = 1.0 / (strategy.look_cost + strategy.travel_cost * pairwise_distances(grid))
     near_cells, near_count, near_shell_end, near_max_shell = _table(near, n)
     all_cells, all_count, all_shell_end, all_max_shell = _table(everything, n)
     log_miss, delta = reading_log_terms(model_rates[:, 0], model_rates[:, 1])  # (A, 2)
@@ -180,7 +180,8 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
         near_cells=near_cells, near_count=near_count, near_shell_end=near_shell_end,
         near_max_shell=near_max_shell, all_cells=all_cells, all_count=all_count,
         all_shell_end=all_shell_end, all_max_shell=all_max_shell, epsilon=epsilon,
-        costs=_floats(costs), true_fpr=_floats(true_rates[:, 0]),
+        cost_weighted=bool((agent_code == COST_WEIGHTED).any()),
+        inverse_costs=_floats(inverse_costs), true_fpr=_floats(true_rates[:, 0]),
         true_fnr=_floats(true_rates[:, 1]), reading_order=_ints(reading_order),
         log_miss=_floats(log_miss), ratio=_floats(np.exp(delta)),
         prior_log_odds=_floats(prior_log_odds),
@@ -335,8 +336,8 @@ def check_plan(plan: Plan, state: State) -> None:
                  plan.near_shell_end, n, needed=False)
     _check_table("candidates", plan.all_cells, plan.all_count, plan.all_shell_end, n,
                  needed=bool(codes & {SACCADIC, COST_WEIGHTED}))
-    if COST_WEIGHTED in codes and plan.costs.shape != (n, n):
-        _fail("travel costs", f"have shape {plan.costs.shape}, not ({n}, {n})")
+    if COST_WEIGHTED in codes and plan.inverse_costs.shape != (n, n):
+        _fail("travel costs", f"have shape {plan.inverse_costs.shape}, not ({n}, {n})")
     if plan.model_moving:
         _check_sparse("agents' target transition", plan.model_indptr, plan.model_indices, n)
     if plan.world_moving:

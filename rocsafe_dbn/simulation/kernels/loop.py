@@ -88,7 +88,8 @@ class Plan(NamedTuple):
     all_shell_end: np.ndarray  # (n, n)
     all_max_shell: int
     epsilon: float
-    costs: np.ndarray  # (n, n) cost-weighted's cost of a look at j from i, or (1, 1)
+    cost_weighted: bool  # some agent's strategy is cost_weighted
+    inverse_costs: np.ndarray  # (n, n) its 1 / (cost of a look at j from i), or (1, 1)
     true_fpr: np.ndarray  # (A,) the world's rates
     true_fnr: np.ndarray  # (A,)
     reading_order: np.ndarray  # (A,) the agents in the order the world draws their readings
@@ -413,23 +414,22 @@ def _strategy_uniforms(P, S, rng, n_active):
 
 @njit(cache=True, error_model="numpy")
 def _moves(P, S, n_active):
-    """Each searching agent moves, from its (predicted) belief; travel is added up."""
+    """Each searching agent moves, from its (predicted) belief; travel is added up
+    (cost_weighted agents: :func:`_cost_weighted_moves`)."""
     agent_code, coordinates, cycle, epsilon = P.agent_code, P.coordinates, P.cycle, P.epsilon
     near_cells, near_count, near_shell_end = P.near_cells, P.near_count, P.near_shell_end
     all_cells, all_count, all_shell_end = P.all_cells, P.all_count, P.all_shell_end
     near_max_shell, all_max_shell = P.near_max_shell, P.all_max_shell
-    costs = P.costs
     w, positions, memory, agent_active = S.w, S.positions, S.memory, S.agent_active
-    distance, active, scores = S.distance, S.active, S.scores
+    distance, active = S.distance, S.active
     u_explore, u_uniform, u_choice = S.u_explore, S.u_uniform, S.u_choice
     top_valid, top_w, top_count = S.top_valid, S.top_w, S.top_count
-    tie = 1.0 - TIE_RTOL  # the ties rule: within TIE_RTOL of the best
     n = w.shape[1] - 1
     A = positions.shape[1]
     for i in range(n_active):
         r = active[i]
         for a in range(A):
-            if not agent_active[r, a]:
+            if not agent_active[r, a] or agent_code[a] == COST_WEIGHTED:
                 continue
             origin = positions[r, a]
             # The strategy's rule, written here rather than in a helper taking the tables:
@@ -453,8 +453,8 @@ def _moves(P, S, n_active):
                     for j in range(count):
                         top = max(top, w[row, near_cells[origin, j]])
                     cell = _choose(w, row, origin, near_cells, near_count, near_shell_end,
-                                   near_max_shell, top * tie, u_choice[i, a])
-            elif code == SACCADIC:
+                                   near_max_shell, top * (1.0 - TIE_RTOL), u_choice[i, a])
+            else:  # SACCADIC (cost_weighted agents were skipped)
                 if not top_valid[row]:
                     top = _top(w, row, n)
                     count = 0
@@ -464,12 +464,40 @@ def _moves(P, S, n_active):
                     top_count[row] = count
                     top_valid[row] = True
                 cell = _choose(w, row, origin, all_cells, all_count, all_shell_end,
-                               all_max_shell, top_w[row] * tie, u_choice[i, a])
-            else:  # COST_WEIGHTED: belief per unit cost
-                for c in range(n):
-                    scores[0, c] = w[row, c] / costs[origin, c]
-                cell = _choose(scores, 0, origin, all_cells, all_count, all_shell_end,
-                               all_max_shell, _top(scores, 0, n) * tie, u_choice[i, a])
+                               all_max_shell, top_w[row] * (1.0 - TIE_RTOL), u_choice[i, a])
+            dy = coordinates[origin, 0] - coordinates[cell, 0]
+            dx = coordinates[origin, 1] - coordinates[cell, 1]
+            distance[r, a] += math.sqrt(dy * dy + dx * dx)
+            positions[r, a] = cell
+
+
+@njit(cache=True, error_model="numpy")
+def _cost_weighted_moves(P, S, n_active):
+    """Each searching cost_weighted agent moves to the cell of best belief per unit cost. A
+    pass of its own (moves are independent, so the order of agents does not matter): this
+    O(n) loop written inside :func:`_moves` made the other strategies' moves 5-15 % slower,
+    and a call to a helper there cost cost_weighted a fifth of its speed."""
+    agent_code, coordinates, inverse_costs = P.agent_code, P.coordinates, P.inverse_costs
+    all_cells, all_count, all_shell_end = P.all_cells, P.all_count, P.all_shell_end
+    all_max_shell = P.all_max_shell
+    w, positions, agent_active = S.w, S.positions, S.agent_active
+    distance, active, scores, u_choice = S.distance, S.active, S.scores, S.u_choice
+    n = w.shape[1] - 1
+    A = positions.shape[1]
+    for i in range(n_active):
+        r = active[i]
+        for a in range(A):
+            if not agent_active[r, a] or agent_code[a] != COST_WEIGHTED:
+                continue
+            origin = positions[r, a]
+            row = r * A + a
+            best = 0.0
+            for c in range(n):
+                score = w[row, c] * inverse_costs[origin, c]
+                scores[0, c] = score
+                best = max(best, score)
+            cell = _choose(scores, 0, origin, all_cells, all_count, all_shell_end,
+                           all_max_shell, best * (1.0 - TIE_RTOL), u_choice[i, a])
             dy = coordinates[origin, 0] - coordinates[cell, 0]
             dx = coordinates[origin, 1] - coordinates[cell, 1]
             distance[r, a] += math.sqrt(dy * dy + dx * dx)
@@ -578,7 +606,10 @@ def _tests(P, S, n_active, step):
             if total[row] >= upper[row]:
                 # The most probable cell: the lowest index tied with the best (the filters'
                 # most_probable_cells, inference/ties.py).
-                bound = _top(w, row, n) * (1.0 - TIE_RTOL)
+                top = 0.0  # written out: a call here would count references (see _read)
+                for c in range(n):
+                    top = max(top, w[row, c])
+                bound = top * (1.0 - TIE_RTOL)
                 best = 0
                 while w[row, best] < bound:
                     best += 1
@@ -753,6 +784,8 @@ def advance(P, S, rng, until):
             _predict_all(P, S, n_active)
         _strategy_uniforms(P, S, rng, n_active)
         _moves(P, S, n_active)
+        if P.cost_weighted:
+            _cost_weighted_moves(P, S, n_active)
         _readings(P, S, rng, n_active)
         _own_readings(P, S, n_active, step)
         _tests(P, S, n_active, step)

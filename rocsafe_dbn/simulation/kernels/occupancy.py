@@ -46,6 +46,7 @@ from rocsafe_dbn.simulation.kernels.loop import (
     Plan,
     State,
     _compact,
+    _cost_weighted_moves,
     _kept_top,
     _moves,
     _readings,
@@ -214,6 +215,8 @@ def advance_occupancy(P, S, M, rng, until):
         step += 1
         _strategy_uniforms(P, S, rng, n_active)
         _moves(P, S, n_active)
+        if P.cost_weighted:
+            _cost_weighted_moves(P, S, n_active)
         _readings(P, S, rng, n_active)
         _update_and_test(P, S, M, n_active, step)
         n_active = _compact(S, n_active)
