@@ -232,7 +232,8 @@ class FigureWriter:
             if not wait and not future.done():
                 continue
             error = future.exception()
-            self._pending.remove((job, future))
+            # By identity: jobs hold arrays, so == between two of them raises.
+            self._pending = [entry for entry in self._pending if entry[1] is not future]
             if error is not None:
                 error.add_note(f"while writing the figure {job.path}")
                 raise error

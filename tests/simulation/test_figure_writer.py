@@ -9,6 +9,7 @@ process behind when the command is interrupted. The fixed margins that replace
 from __future__ import annotations
 
 import multiprocessing
+import time
 
 import matplotlib
 import numpy as np
@@ -18,6 +19,7 @@ from PIL import Image
 import rocsafe_dbn.simulation.experiments as experiments
 from rocsafe_dbn.plotting import belief_maps, belief_traces, ttd_histograms
 from rocsafe_dbn.simulation.experiments import reproduce
+from rocsafe_dbn.simulation.report import FigureJob, FigureWriter
 from rocsafe_dbn.simulation.results import Records
 from rocsafe_dbn.sprt import SPRT
 
@@ -151,3 +153,30 @@ def test_maps_and_their_colour_bars_are_not_clipped_and_do_not_overlap(rows, col
     for ax in maps:  # the map's box has the grid's shape (square cells)
         extent = ax.get_window_extent(renderer)
         assert extent.width / extent.height == pytest.approx(cols / rows, rel=0.02)
+
+
+class _Sleeper(FigureJob):
+    """A figure job that sleeps instead of drawing, then writes an empty file."""
+
+    def write(self):
+        time.sleep(self.kwargs["seconds"])
+        self.path.write_bytes(b"")
+        return self.path
+
+
+def test_a_figure_finished_before_an_earlier_one_is_collected(tmp_path):
+    # Two workers: the later job finishes while the earlier one still sleeps. Jobs hold
+    # arrays, so comparing two with == raises; collecting the finished one used to compare it
+    # with the earlier one (list.remove) and failed with "The truth value of an array ... is
+    # ambiguous", stopping `experiments` whenever a later figure finished first.
+    slow = _Sleeper("none", (np.zeros(3),), {"seconds": 3.0}, tmp_path / "slow.png")
+    fast = _Sleeper("none", (np.ones(3),), {"seconds": 0.0}, tmp_path / "fast.png")
+    with FigureWriter(2) as figures:
+        figures.submit([slow, fast])
+        deadline = time.monotonic() + 30
+        while not fast.path.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert fast.path.exists() and not slow.path.exists()
+        time.sleep(0.1)  # the worker has reported the job done
+        figures.submit([])  # collects the finished job
+    assert slow.path.exists()
