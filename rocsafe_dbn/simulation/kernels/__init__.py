@@ -166,7 +166,8 @@ def lower(filt: BatchStaticTargetFilter, prior_log_odds: np.ndarray, targets: np
             # Both list every cell from every origin, nearest first: one table serves both.
             everything = strategy.candidates
         if isinstance(strategy, CostWeightedStrategy):
-            inverse_costs = 1.0 / (strategy.look_cost + strategy.travel_cost * pairwise_distances(grid))
+            costs = strategy.look_cost + strategy.travel_cost * pairwise_distances(grid)
+            inverse_costs = 1.0 / costs
     near_cells, near_count, near_shell_end, near_max_shell = _table(near, n)
     all_cells, all_count, all_shell_end, all_max_shell = _table(everything, n)
     log_miss, delta = reading_log_terms(model_rates[:, 0], model_rates[:, 1])  # (A, 2)

@@ -322,9 +322,9 @@ def _read(w, offset, total, error, bounds_stale, top_valid, top_w, top_count, ro
 @njit(cache=True, error_model="numpy")
 def _predict(w, offset, total, error, indptr, indices, data, q, row, n):
     """The target's motion on one belief row: ``b'(i) = sum_j M[i, j] b(j)`` over the sparse
-    rows of the agents' transition (O(n * neighbours), no exponential). The new total is summed from
-    the predicted cells; the row is rebased only when its weights drift out of range. Returns
-    the best cell's weight and how many cells equal it."""
+    rows of the agents' transition (O(n * neighbours), no exponential). The new total is
+    summed from the predicted cells; the row is rescaled only when its weights drift out of
+    range. Returns the best cell's weight and how many cells equal it."""
     for i in range(n + 1):
         acc = 0.0
         for k in range(indptr[i], indptr[i + 1]):
