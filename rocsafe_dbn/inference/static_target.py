@@ -18,7 +18,6 @@ This is the toolkit's own algorithm (no library offers it); tests prove it equal
 
 from __future__ import annotations
 
-import heapq
 import math
 import warnings
 from collections.abc import Mapping
@@ -27,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rocsafe_dbn.inference.lowering import LoweredModel
-from rocsafe_dbn.inference.ties import LOG_TIE, first_best
+from rocsafe_dbn.inference.ties import first_best
 from rocsafe_dbn.models.cpds import BinarySensorCPD, StaticCPD
 from rocsafe_dbn.models.network import TwoTBN
 from rocsafe_dbn.models.variables import Role, split_reference
@@ -75,7 +74,7 @@ class StaticTargetFilter:
     Attributes match :class:`~rocsafe_dbn.inference.exact.ExactFilter`: :attr:`belief`
     (length ``n+1``, ``absent`` last), :attr:`p_present`, :attr:`log_evidence`,
     :attr:`log_joint_present`, :attr:`log_joint_absent`, :attr:`prior_log_odds`, and
-    :attr:`most_probable_cell` (ties go to the lowest index).
+    :attr:`most_probable_cell` (ties, within 1e-12 relative, go to the lowest index).
 
     Examples
     --------
@@ -99,9 +98,7 @@ class StaticTargetFilter:
             self._w = np.log(prior)
         self.n = len(prior) - 1
         self._offset = 0.0
-        self._shift = 0.0  # sum of all rebases: w + shift is the weight in a fixed frame
         self._recompute(rebase=True)
-        self._rebuild_heap()
         self.prior_log_odds = self.log_joint_present - self.log_joint_absent
         self.readings = 0
         self.recomputations = 0
@@ -114,17 +111,8 @@ class StaticTargetFilter:
             if np.isfinite(top):
                 self._w -= top
                 self._offset += top
-                self._shift += top
         self._total = float(np.exp(self._w[: self.n]).sum())
         self._error = 0.0
-
-    def _rebuild_heap(self) -> None:
-        """A max-heap of the cells' weights in the fixed frame; an entry is current while its
-        version matches the cell's (every change of a weight bumps the version)."""
-        self._version = np.zeros(self.n, dtype=np.int64)
-        values = (self._w[: self.n] + self._shift).tolist()
-        self._heap = [(-v, i, 0) for i, v in enumerate(values)]
-        heapq.heapify(self._heap)
 
     def update(self, cell: int | tuple[int, int], reading: int, agent: int = 0) -> float:
         """Apply reading ``reading`` (0/1) of agent ``agent``'s sensor at ``cell``.
@@ -171,8 +159,6 @@ class StaticTargetFilter:
             self._w[state] = new
             removed, added = math.exp(old) if old > -math.inf else 0.0, math.exp(new) if new > -math.inf else 0.0
             total = self._total - removed + added
-            self._version[state] += 1
-            heapq.heappush(self._heap, (-(new + self._shift), state, int(self._version[state])))
             if total < TINY_TOTAL or not np.isfinite(total):  # zero, or too small to keep digits
                 self._recompute(rebase=True)
             else:
@@ -185,8 +171,6 @@ class StaticTargetFilter:
                 if self._error > RECOMPUTE_TOLERANCE * total or new > REBASE_GAP:
                     self._recompute(rebase=new > REBASE_GAP)
                     self.recomputations += 1
-            if len(self._heap) > 4 * self.n + 64:
-                self._rebuild_heap()  # drop stale entries: amortised O(1) per reading
         self.readings += 1
         after = self.log_evidence
         if after == -np.inf:
@@ -204,12 +188,10 @@ class StaticTargetFilter:
             raise ValueError(f"reading at state {state} has zero probability under the model")
         self._w = weights
         self._recompute(rebase=True)
-        self._rebuild_heap()
 
     def exclude(self, state: int) -> None:
         """Condition on "no target at ``state``" (the sequential multi-target search): O(n)."""
         self._w[state] = -np.inf
-        self._version[state] += 1  # its heap entries go stale; it is never the most probable
         self._recompute(rebase=True)
 
     # ---- read-outs ----------------------------------------------------------------------
@@ -274,19 +256,16 @@ class StaticTargetFilter:
     @property
     def most_probable_cell(self) -> int:
         """The cell of highest belief (ties, within :data:`~rocsafe_dbn.inference.ties.TIE_RTOL`:
-        the lowest index). The best weight is the heap's top, O(log n) amortised; the ties are
-        one vectorised pass."""
-        while self._heap:
-            _, cell, version = self._heap[0]
-            if version == self._version[cell] and self._w[cell] > -np.inf:
-                return int(np.argmax(self._w[: self.n] >= self._w[cell] + LOG_TIE))
-            heapq.heappop(self._heap)
-        raise ValueError("every cell has zero probability")
+        the lowest index): one vectorised pass, O(n)."""
+        weights = self._w[: self.n]
+        if not (weights > -np.inf).any():
+            raise ValueError("every cell has zero probability")
+        return int(first_best(weights[None, :], log=True)[0])
 
 
 def check_open_rates(fpr: float | np.ndarray, fnr: float | np.ndarray) -> None:
     """Raise ``ValueError`` naming the first rate pair not strictly inside (0, 1): the batched
-    fast path (and the simulator's compiled kernel, which replays it) works in log space."""
+    fast path works in log space (and the simulator's compiled kernel replays it)."""
     fpr, fnr = np.asarray(fpr, dtype=float), np.asarray(fnr, dtype=float)
     outside = (fpr <= 0) | (fpr >= 1) | (fnr <= 0) | (fnr >= 1)
     if outside.any():
@@ -458,7 +437,7 @@ class BatchStaticTargetFilter:
     def state_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The filter's own state ``(log_weights (R, n+1), offset, total, error)`` (each
         ``(R,)``), for a compiled loop that replays :meth:`update` and :meth:`exclude` in place
-        (the simulator's single-agent kernel). Anything else should use the methods."""
+        (the simulator's compiled kernel). Anything else should use the methods."""
         return self._w, self._offset, self._total, self._error
 
     def exclude(self, rows: ArrayLike, states: ArrayLike) -> None:
