@@ -77,6 +77,11 @@ BELIEF_FREE = frozenset({StrategyName.RANDOM, StrategyName.SWEEP})
 # a test keeps the two equal). A team with another strategy runs on the vectorised loop.
 COMPILED_STRATEGIES = frozenset({StrategyName.RANDOM, StrategyName.SWEEP, StrategyName.EPSILON_GREEDY,
                                  StrategyName.SACCADIC, StrategyName.COST_WEIGHTED})
+# The kernel's belief rows are linear weights, which hold about 745 nats between a cell and the
+# best before the cell underflows to 0 for good (log-weights have no such floor). SPRT
+# thresholds further apart than this (alpha * beta below about 1e-260) can carry a search
+# there, so such searches run on the vectorised loop.
+KERNEL_SPRT_SPAN = 600.0
 TRACE_RUNS = 64  # runs of block 0 whose belief in presence is recorded step by step
 SNAPSHOT_STEPS = (1, 5, 20, 50, 100)
 
@@ -253,7 +258,8 @@ def run_block(scenario: Scenario, team: Team, block: int, runs: int,
 
     beliefs: Beliefs
     extra_evidence: tuple[str, ...] = ()
-    loop, lowered = _choose_loop(scenario.filter_choice, models, team, compiled and observer is None)
+    loop, lowered = _choose_loop(scenario.filter_choice, models, team,
+                                 compiled and observer is None, scenario.sprt)
     if lowered is not None:
         reading_order, model_motion, world_motion = lowered
         beliefs = StaticTargetBeliefs(prior, models.agent_sensors() if model_motion is None
@@ -391,14 +397,18 @@ def search_loop(scenario: Scenario, team: Team, compiled: bool = True) -> Search
         if compiled and occupancy_kernel_inputs(scenario.models_of(team), team) is not None:
             return SearchLoop.OCCUPANCY_KERNEL
         return SearchLoop.OCCUPANCY
-    return _choose_loop(scenario.filter_choice, scenario.models_of(team), team, compiled)[0]
+    return _choose_loop(scenario.filter_choice, scenario.models_of(team), team, compiled,
+                        scenario.sprt)[0]
 
 
 def _choose_loop(choice: FilterChoice, models: SearchModels, team: Team, compiled: bool,
+                 sprt: SPRT,
                  ) -> tuple[SearchLoop, tuple[np.ndarray, Motion | None, Motion | None] | None]:
     """The loop for a sequential search, and with :attr:`SearchLoop.KERNEL` what the kernel
-    needs (:func:`_kernel_models`): the kernel wherever the search lowers, else the filter's loop."""
-    lowered = _kernel_models(choice, models, team) if compiled else None
+    needs (:func:`_kernel_models`): the kernel wherever the search lowers and the SPRT's
+    thresholds are at most :data:`KERNEL_SPRT_SPAN` apart, else the filter's loop."""
+    fits = sprt.stop_upper - sprt.stop_lower <= KERNEL_SPRT_SPAN
+    lowered = _kernel_models(choice, models, team) if compiled and fits else None
     if lowered is not None:
         return SearchLoop.KERNEL, lowered
     if models.filter is FilterKind.STATIC_TARGET:

@@ -8,6 +8,8 @@ computed from log-weights.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from records import assert_same_block
@@ -15,7 +17,12 @@ from records import assert_same_block
 from rocsafe_dbn.inference import BatchStaticTargetFilter
 from rocsafe_dbn.inference.static_target import reading_log_terms
 from rocsafe_dbn.simulation import build_scenario, config_from_dict, kernels, run_block, teams
-from rocsafe_dbn.simulation.engine import COMPILED_STRATEGIES
+from rocsafe_dbn.simulation.engine import (
+    COMPILED_STRATEGIES,
+    KERNEL_SPRT_SPAN,
+    SearchLoop,
+    search_loop,
+)
 from rocsafe_dbn.simulation.kernels import loop
 
 STRATEGIES = ["random", "sweep", "epsilon_greedy", "saccadic", "cost_weighted"]
@@ -117,6 +124,25 @@ def test_the_kernel_agrees_on_the_default_experiment(kernel_calls):
     assert len(kernel_calls) == 2
 
 
+@pytest.mark.parametrize(("alpha", "beta", "loop"), [
+    (1e-300, 1e-100, SearchLoop.STATIC_TARGET), (1e-30, 1e-30, SearchLoop.KERNEL)])
+def test_sprt_thresholds_beyond_the_kernels_range_run_on_the_vectorised_loop(alpha, beta, loop):
+    # The thresholds are log((1 - beta) / alpha) and log(beta / (1 - alpha)): 921 nats apart
+    # for 1e-300 and 1e-100, more than the kernel's linear rows hold between a cell and the
+    # best (about 745 nats before a cell underflows to 0; the engine allows 600), and 138 nats
+    # for 1e-30 and 1e-30. With the first pair the kernel had stopped runs early: after the
+    # first found cell was excluded, the underflowed cells summed to 0.
+    config = config_from_dict({
+        "grid": {"rows": 2, "cols": 2}, "model": {"fpr": 0.2, "fnr": 0.5},
+        "search": {"strategy": "random", "max_targets": 2},
+        "sprt": {"alpha": alpha, "beta": beta}, "run": {"runs": 20, "block_size": 20}})
+    upper = math.log((1 - beta) / alpha)
+    lower = math.log(beta / (1 - alpha))
+    assert (upper - lower > KERNEL_SPRT_SPAN) == (loop is SearchLoop.STATIC_TARGET)
+    scenario = build_scenario(config)
+    assert search_loop(scenario, teams(config)[0]) is loop
+
+
 def test_the_kernel_covers_exactly_the_strategies_the_engine_sends_it():
     assert set(kernels.STRATEGY_CODES) == COMPILED_STRATEGIES
 
@@ -149,7 +175,8 @@ def test_the_kernels_filter_update_replays_the_batched_filter(rebase: bool):
                            cell, log_miss[value], ratio[value])
         if renew:
             loop._recompute(w, offset, total, error, row, 7)
-        rescaled |= renew and bool(w[row, cell] == 1.0)  # the read cell became the scale
+        # A rescale divides the row by its best weight, which becomes exactly 1.
+        rescaled |= renew and bool(w[row, :7].max() == 1.0)
         if not rebase and step % 97 == 96:
             reference.exclude(np.array([row]), np.array([cell]))
             w[row, cell] = 0.0

@@ -402,9 +402,20 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
     (the filter's arrays are updated in place).
 
     Between chunks control returns to Python, where a Ctrl-C noted meanwhile is raised as
-    KeyboardInterrupt; ``on_chunk``, if given, is called with the state after each chunk.
-    Raises :class:`KernelInputError` before the kernel runs if an input is out of bounds.
+    KeyboardInterrupt; ``on_chunk``, if given, is called with the state after each chunk
+    (its belief rows linear, ``b_i = w_i exp(offset)``). The filter's arrays are back in log
+    space when this returns or raises. Raises :class:`KernelInputError` before the kernel runs if an input is out of bounds.
     """
+    try:
+        state = _run_chunks(plan, state, rng, on_chunk)
+    finally:  # the filter's arrays back in log space, also after an error or a Ctrl-C
+        _to_log(state.w)
+    return state._replace(trace=state.trace[: state.clock[0]])
+
+
+def _run_chunks(plan: Plan, state: State, rng: np.random.Generator,
+                on_chunk: Callable[[State], None] | None) -> State:
+    """:func:`run_search`'s loop over chunks, on the kernel's linear rows."""
     check_plan(plan, state)
     A = state.positions.shape[1]
     n = state.w.shape[1] - 1
@@ -434,8 +445,7 @@ def run_search(plan: Plan, state: State, rng: np.random.Generator,
     state.agent_ttd[left] = np.where(searching, state.clock[0], state.agent_ttd[left])
     state.held_at_stop[left] = np.where(searching, state.known[left].sum(axis=2),
                                         state.held_at_stop[left])
-    _to_log(state.w)  # the filter's arrays back in log space
-    return state._replace(trace=state.trace[: state.clock[0]])
+    return state
 
 
 def truncated(state: State) -> np.ndarray:

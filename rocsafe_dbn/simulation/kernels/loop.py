@@ -93,8 +93,8 @@ class Plan(NamedTuple):
     true_fpr: np.ndarray  # (A,) the world's rates
     true_fnr: np.ndarray  # (A,)
     reading_order: np.ndarray  # (A,) the agents in the order the world draws their readings
-    log_miss: np.ndarray  # (A, 2) each agent's model: a reading of 0 and of 1 adds log_miss
-    ratio: np.ndarray  # (A, 2) to the offset and multiplies the read cell's weight by ratio
+    log_miss: np.ndarray  # (A, 2) per agent and reading (0, 1): added to the row's offset
+    ratio: np.ndarray  # (A, 2) the same: the read cell's weight is multiplied by it
     prior_log_odds: np.ndarray  # (R*A,)
     likelihood: bool  # the likelihood-ratio statistic (else posterior odds)
     log_upper: float  # the SPRT's stopping points for the log statistic, tolerance included
@@ -596,17 +596,19 @@ def _tests(P, S, n_active, step):
             # The log statistic is log(total / w_absent) (- prior log-odds), so the test
             # compares the running total with w_absent exp(threshold (+ prior log-odds)),
             # renewed only when w_absent moves (rescaling, exclusion, prediction): no log per
-            # reading. The thresholds include SPRT.decide's tolerance.
+            # reading. The thresholds include SPRT.decide's tolerance. log(w_absent) goes
+            # into the exponent, so that a threshold beyond exp's range (709) does not
+            # overflow while w_absent is small; w_absent = 0 accepts H1.
             if bounds_stale[row]:
-                prior = prior_log_odds[row] if likelihood else 0.0
-                upper[row] = w[row, n] * math.exp(log_upper + prior)
-                lower[row] = w[row, n] * math.exp(log_lower + prior)
+                base = math.log(w[row, n]) + (prior_log_odds[row] if likelihood else 0.0)
+                upper[row] = math.exp(log_upper + base)
+                lower[row] = math.exp(log_lower + base)
                 bounds_stale[row] = False
             searching = True
             if total[row] >= upper[row]:
                 # The most probable cell: the lowest index tied with the best (the filters'
                 # most_probable_cells, inference/ties.py).
-                top = 0.0  # written out: a call here would count references (see _read)
+                top = 0.0  # written out, as the per-reading code is (see _read)
                 for c in range(n):
                     top = max(top, w[row, c])
                 bound = top * (1.0 - TIE_RTOL)
