@@ -143,6 +143,23 @@ def test_sprt_thresholds_beyond_the_kernels_range_run_on_the_vectorised_loop(alp
     assert search_loop(scenario, teams(config)[0]) is loop
 
 
+def test_the_kernel_agrees_near_the_limit_of_its_range(kernel_calls):
+    # alpha = beta = 1e-130: thresholds 2 log(1e130) = 599 nats apart, just inside
+    # KERNEL_SPRT_SPAN, on the case that broke beyond it (a 2 x 2 grid, a weak detector, two
+    # targets sought, so that a found cell is excluded and the search goes on over cells
+    # read thousands of times).
+    config = config_from_dict({
+        "grid": {"rows": 2, "cols": 2}, "model": {"fpr": 0.2, "fnr": 0.5},
+        "search": {"strategy": "random", "max_targets": 2},
+        "sprt": {"alpha": 1e-130, "beta": 1e-130}, "run": {"runs": 20, "block_size": 20}})
+    scenario, team = build_scenario(config), teams(config)[0]
+    assert search_loop(scenario, team) is SearchLoop.KERNEL
+    compiled = run_block(scenario, team, 0, 20, compiled=True)
+    assert_same_block(compiled, run_block(scenario, team, 0, 20, compiled=False))
+    assert len(kernel_calls) == 1
+    assert compiled.readings.mean() > 1000  # long searches: the weights spread far
+
+
 def test_the_kernel_covers_exactly_the_strategies_the_engine_sends_it():
     assert set(kernels.STRATEGY_CODES) == COMPILED_STRATEGIES
 
